@@ -1,0 +1,23 @@
+//! # eusbsp
+//!
+//! Epistemic-uncertainty-aware semantic belief space planning (Tchuiev, 2021).
+//! The library holds every stage of the pipeline; the `eusbsp` binary only
+//! drives it. Equation numbers such as (6.49) refer to the thesis; see
+//! `DESIGN.md` of the project for conventions and errata.
+//!
+//! Modules, in pipeline order:
+//! - [`simplex`]: probability vectors — logit (6.14), logistic-Gaussian,
+//!   Dirichlet, entropies, MSDE;
+//! - [`geometry`]: SE(2) poses, relative poses and viewpoints;
+//! - [`classifier_model`]: viewpoint-dependent classifier uncertainty models (6.15);
+//! - [`world`]: the simulated world and its experiment configs;
+//! - [`measurement_log`]: the measurement-log interchange format.
+
+pub mod classifier_model;
+pub mod error;
+pub mod geometry;
+pub mod measurement_log;
+pub mod simplex;
+pub mod world;
+
+pub use error::{Error, Result};
