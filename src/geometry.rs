@@ -63,7 +63,11 @@ impl From<Pose2> for [f64; 3] {
 impl Pose2 {
     /// A pose with its yaw wrapped to (-π, π].
     pub fn new(x: f64, y: f64, yaw: f64) -> Self {
-        Pose2 { x, y, yaw: wrap_angle(yaw) }
+        Pose2 {
+            x,
+            y,
+            yaw: wrap_angle(yaw),
+        }
     }
 
     /// `[x, y, yaw]`.
@@ -154,7 +158,11 @@ impl Pose2 {
     /// Inverse of [`Pose2::retract`]: `(x, y)` difference and wrapped yaw
     /// difference, so `self.retract(&self.local(other)) == other` (up to rounding).
     pub fn local(&self, other: &Pose2) -> [f64; 3] {
-        [other.x - self.x, other.y - self.y, wrap_angle(other.yaw - self.yaw)]
+        [
+            other.x - self.x,
+            other.y - self.y,
+            wrap_angle(other.yaw - self.yaw),
+        ]
     }
 }
 
@@ -186,7 +194,10 @@ impl Viewpoint {
     /// front of the object); θ given (pitch). ψ is wrapped to (-π, π] (atan2 gives
     /// -π for y = -0.0). A camera at the object's origin gives ψ = 0.
     pub fn from_relative_pose(rel: &Pose2, theta: f64) -> Viewpoint {
-        Viewpoint { psi: bearing([rel.x, rel.y]), theta }
+        Viewpoint {
+            psi: bearing([rel.x, rel.y]),
+            theta,
+        }
     }
 
     /// Gradient of ψ w.r.t. (x, y, yaw) of the relative pose: `[-y/r², x/r², 0]`.
@@ -244,7 +255,10 @@ mod tests {
 
     fn assert_close(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Result<(), TestCaseError> {
         for (x, y) in a.iter().zip(b.iter()) {
-            prop_assert!((x - y).abs() <= 1e-6 * x.abs().max(1.0), "\n{a}\nvs FD\n{b}");
+            prop_assert!(
+                (x - y).abs() <= 1e-6 * x.abs().max(1.0),
+                "\n{a}\nvs FD\n{b}"
+            );
         }
         Ok(())
     }
@@ -374,10 +388,19 @@ mod tests {
         close(psi(t, [1.0, 3.0]), -FRAC_PI_2);
         // atan2(-0.0, -x) is -π; ψ stays in (-π, π].
         let v = Viewpoint::from_relative_pose(&Pose2::new(-5.0, -0.0, 0.0), 0.2);
-        assert_eq!(v, Viewpoint { psi: PI, theta: 0.2 });
+        assert_eq!(
+            v,
+            Viewpoint {
+                psi: PI,
+                theta: 0.2
+            }
+        );
         assert_eq!(bearing([-1.0, -0.0]), PI);
         close(bearing([1.0, 1.0]), PI / 4.0);
-        assert_eq!(Viewpoint::psi_jacobian(&Pose2::default()), RowVector3::zeros());
+        assert_eq!(
+            Viewpoint::psi_jacobian(&Pose2::default()),
+            RowVector3::zeros()
+        );
         let g = Viewpoint::psi_jacobian(&Pose2::new(0.0, 2.0, 1.0));
         assert_eq!(g, RowVector3::new(-0.5, 0.0, 0.0));
     }

@@ -16,7 +16,9 @@
 pub mod classifier_model;
 pub mod error;
 pub mod geometry;
+pub mod inspect;
 pub mod measurement_log;
+mod random;
 pub mod simplex;
 pub mod world;
 

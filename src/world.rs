@@ -1,1 +1,594 @@
-//! (in progress)
+//! The simulated world of the thesis' simulation section: objects with poses
+//! and true classes, a robot moving by named motion primitives with Gaussian
+//! odometry noise, a forward camera (range 10 m, field of view 120°) giving
+//! noisy geometric measurements and γ clouds drawn from the classifier
+//! uncertainty model of each object's true class.
+//!
+//! Worlds come from the `[world]` table of an experiment TOML file in
+//! `experiments/`; [`simulate`] turns one into a measurement log.
+
+use crate::classifier_model::{ClassifierModelSpec, ClassifierUncertaintyModel};
+use crate::geometry::{bearing, relative_pose, wrap_angle, Pose2, Viewpoint};
+use crate::measurement_log::{
+    GroundTruth, GroundTruthObject, LlambdaPrior, MeasurementHeader, MeasurementLog, Noise,
+    ObjectPrior, Observation, PosePrior, Prior, Step, FORMAT, VERSION,
+};
+use crate::{Error, Result};
+use rand::{Rng, RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The five-object inference study, embedded so that `eusbsp simulate` runs
+/// without any file.
+pub const DEFAULT_EXPERIMENT: &str = include_str!("../experiments/sim-inference-five-objects.toml");
+
+/// An experiment file: its name and world. Other top-level tables (methods,
+/// runs, …) belong to later stages and are ignored here.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExperimentConfig {
+    /// Study name; results go to `results/<name>/`.
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub world: WorldConfig,
+}
+
+impl ExperimentConfig {
+    /// Parses and validates an experiment from TOML text; `origin` names the
+    /// source in errors.
+    pub fn from_toml(text: &str, origin: &Path) -> Result<Self> {
+        let config: ExperimentConfig = toml::from_str(text).map_err(|e| Error::File {
+            path: origin.to_path_buf(),
+            message: format!("invalid experiment config: {e}"),
+        })?;
+        config.world.validate().map_err(|e| Error::File {
+            path: origin.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        Ok(config)
+    }
+
+    /// Reads, parses and validates an experiment file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_toml(&text, path)
+    }
+
+    /// The embedded default study ([`DEFAULT_EXPERIMENT`]).
+    pub fn embedded_default() -> Result<Self> {
+        Self::from_toml(
+            DEFAULT_EXPERIMENT,
+            Path::new("<embedded sim-inference-five-objects.toml>"),
+        )
+    }
+}
+
+/// The `[world]` table of an experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldConfig {
+    /// Candidate class names; their count is m.
+    pub classes: Vec<String>,
+    pub classifier_model: ClassifierModelSpec,
+    /// |W|, the number of probability vectors per detection.
+    #[serde(default = "default_cloud_size")]
+    pub cloud_size: usize,
+    #[serde(default)]
+    pub camera: CameraConfig,
+    pub noise: Noise,
+    pub prior: PriorConfig,
+    #[serde(default)]
+    pub actions: MotionPrimitives,
+    /// Start pose of the robot `[x, y, yaw]` (yaw in radians).
+    pub start: [f64; 3],
+    /// Action names executed at steps 1, 2, …; `"forward*5"` repeats.
+    pub trajectory: Vec<String>,
+    /// Objects with fixed poses …
+    #[serde(default)]
+    pub objects: Vec<ObjectConfig>,
+    /// … or objects drawn at random from the seed.
+    #[serde(default)]
+    pub random_objects: Option<RandomObjects>,
+}
+
+fn default_cloud_size() -> usize {
+    10
+}
+
+/// The camera: it looks along the robot's heading.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Maximal range in metres.
+    pub range: f64,
+    /// Full opening angle in degrees.
+    pub field_of_view_deg: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            range: 10.0,
+            field_of_view_deg: 120.0,
+        }
+    }
+}
+
+/// Prior uncertainties written into the measurement log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PriorConfig {
+    pub robot_sigmas: [f64; 3],
+    /// Prior sigmas of every object pose; the prior mean is the true pose
+    /// perturbed by a draw with these sigmas.
+    pub object_sigmas: [f64; 3],
+    /// Prior of every object's lλ; default N(0, I) (E(λ) uniform).
+    #[serde(default)]
+    pub llambda_mean: Option<Vec<f64>>,
+    #[serde(default)]
+    pub llambda_cov: Option<Vec<Vec<f64>>>,
+}
+
+/// One object with a fixed pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectConfig {
+    pub id: u32,
+    /// `[x, y, yaw]`; the yaw is the object's front (ψ = 0).
+    pub pose: [f64; 3],
+    /// True class index, 0-based.
+    pub class: usize,
+}
+
+/// Objects drawn uniformly in a rectangle with uniform yaw; ids 1..=count.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomObjects {
+    pub count: u32,
+    pub x_range: [f64; 2],
+    pub y_range: [f64; 2],
+    /// True classes of objects 1..=count; drawn uniformly when absent.
+    #[serde(default)]
+    pub classes: Option<Vec<usize>>,
+}
+
+/// A named set of actions that moves a robot pose (motion primitives here;
+/// image-graph moves on real data).
+pub trait ActionSet {
+    /// Names of the actions, in a fixed order.
+    fn names(&self) -> Vec<String>;
+    /// The motion of `action` in the robot frame, or an error naming the
+    /// valid actions.
+    fn motion(&self, action: &str) -> Result<Pose2>;
+}
+
+/// The five motion primitives of the planning study: circular arcs of
+/// `step_length` metres turning by each of `turns_deg`, named
+/// `sharp-right, right, forward, left, sharp-left` by default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionPrimitives {
+    pub step_length: f64,
+    pub names: Vec<String>,
+    pub turns_deg: Vec<f64>,
+}
+
+impl Default for MotionPrimitives {
+    fn default() -> Self {
+        Self {
+            step_length: 1.0,
+            names: ["sharp-right", "right", "forward", "left", "sharp-left"]
+                .map(String::from)
+                .to_vec(),
+            turns_deg: vec![-60.0, -30.0, 0.0, 30.0, 60.0],
+        }
+    }
+}
+
+impl ActionSet for MotionPrimitives {
+    fn names(&self) -> Vec<String> {
+        self.names.clone()
+    }
+
+    fn motion(&self, action: &str) -> Result<Pose2> {
+        let i = self.names.iter().position(|n| n == action).ok_or_else(|| {
+            Error::invalid(
+                "action",
+                format!(
+                    "unknown action {action:?}; expected one of {:?}",
+                    self.names
+                ),
+            )
+        })?;
+        let turn = self.turns_deg[i].to_radians();
+        let l = self.step_length;
+        // End point of an arc of length l turning by `turn` (straight if 0).
+        let (dx, dy) = if turn.abs() < 1e-12 {
+            (l, 0.0)
+        } else {
+            (l * turn.sin() / turn, l * (1.0 - turn.cos()) / turn)
+        };
+        Ok(Pose2::new(dx, dy, turn))
+    }
+}
+
+fn check_sigmas(s: &[f64; 3], field: &str) -> Result<()> {
+    if s.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+        return Err(Error::invalid(
+            field,
+            format!("sigmas must be finite and > 0, got {s:?}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Expands `"name*count"` entries of a trajectory.
+fn expand_trajectory(entries: &[String]) -> Result<Vec<String>> {
+    let mut out = Vec::new();
+    for (i, e) in entries.iter().enumerate() {
+        match e.split_once('*') {
+            Some((name, count)) => {
+                let n: usize = count.trim().parse().map_err(|_| {
+                    Error::invalid(
+                        format!("world.trajectory[{i}]"),
+                        format!("{e:?}: expected NAME*COUNT with a whole number COUNT"),
+                    )
+                })?;
+                out.extend(std::iter::repeat_n(name.trim().to_string(), n));
+            }
+            None => out.push(e.trim().to_string()),
+        }
+    }
+    Ok(out)
+}
+
+impl WorldConfig {
+    /// Checks the whole world; errors name the offending field.
+    pub fn validate(&self) -> Result<()> {
+        let m = self.classes.len();
+        if m < 2 {
+            return Err(Error::invalid(
+                "world.classes",
+                format!("needs at least 2 classes, got {m}"),
+            ));
+        }
+        let model = self.classifier_model.build()?;
+        if model.num_classes() != m {
+            return Err(Error::invalid(
+                "world.classifier_model",
+                format!(
+                    "the model has {} classes but world.classes lists {m}",
+                    model.num_classes()
+                ),
+            ));
+        }
+        if self.cloud_size < 2 {
+            return Err(Error::invalid(
+                "world.cloud_size",
+                format!(
+                    "needs |W| ≥ 2 to estimate a covariance, got {}",
+                    self.cloud_size
+                ),
+            ));
+        }
+        let c = &self.camera;
+        if !(c.range.is_finite() && c.range > 0.0) {
+            return Err(Error::invalid(
+                "world.camera.range",
+                "must be finite and > 0",
+            ));
+        }
+        if !(c.field_of_view_deg > 0.0 && c.field_of_view_deg <= 360.0) {
+            return Err(Error::invalid(
+                "world.camera.field_of_view_deg",
+                "must be in (0, 360]",
+            ));
+        }
+        check_sigmas(&self.noise.motion_sigmas, "world.noise.motion_sigmas")?;
+        check_sigmas(&self.noise.geometric_sigmas, "world.noise.geometric_sigmas")?;
+        check_sigmas(&self.prior.robot_sigmas, "world.prior.robot_sigmas")?;
+        check_sigmas(&self.prior.object_sigmas, "world.prior.object_sigmas")?;
+        let a = &self.actions;
+        if a.names.len() != a.turns_deg.len() || a.names.is_empty() {
+            return Err(Error::invalid(
+                "world.actions",
+                "names and turns_deg must be non-empty lists of the same length",
+            ));
+        }
+        if !(a.step_length.is_finite() && a.step_length >= 0.0)
+            || a.turns_deg.iter().any(|t| !t.is_finite())
+        {
+            return Err(Error::invalid(
+                "world.actions",
+                "step_length and turns_deg must be finite",
+            ));
+        }
+        for name in expand_trajectory(&self.trajectory)? {
+            a.motion(&name)
+                .map_err(|e| Error::invalid("world.trajectory", e.to_string()))?;
+        }
+        if self.start.iter().any(|v| !v.is_finite()) {
+            return Err(Error::invalid("world.start", "must be finite"));
+        }
+        match (&self.random_objects, self.objects.is_empty()) {
+            (Some(_), false) => {
+                return Err(Error::invalid(
+                    "world",
+                    "give either [[world.objects]] or [world.random_objects], not both",
+                ))
+            }
+            (None, true) => {
+                return Err(Error::invalid(
+                    "world",
+                    "no objects: add [[world.objects]] or [world.random_objects]",
+                ))
+            }
+            _ => {}
+        }
+        let mut ids = std::collections::BTreeSet::new();
+        for (i, o) in self.objects.iter().enumerate() {
+            if !ids.insert(o.id) {
+                return Err(Error::invalid(
+                    format!("world.objects[{i}].id"),
+                    format!("duplicate object id {}", o.id),
+                ));
+            }
+            if o.class >= m {
+                return Err(Error::invalid(
+                    format!("world.objects[{i}].class"),
+                    format!("class {} out of range for {m} classes (0-based)", o.class),
+                ));
+            }
+            if o.pose.iter().any(|v| !v.is_finite()) {
+                return Err(Error::invalid(
+                    format!("world.objects[{i}].pose"),
+                    "must be finite",
+                ));
+            }
+        }
+        if let Some(r) = &self.random_objects {
+            if r.count == 0 {
+                return Err(Error::invalid("world.random_objects.count", "must be ≥ 1"));
+            }
+            for (name, range) in [("x_range", r.x_range), ("y_range", r.y_range)] {
+                if !(range[0].is_finite() && range[1].is_finite() && range[0] < range[1]) {
+                    return Err(Error::invalid(
+                        format!("world.random_objects.{name}"),
+                        "expected [min, max] with min < max",
+                    ));
+                }
+            }
+            if let Some(cl) = &r.classes {
+                if cl.len() != r.count as usize || cl.iter().any(|&c| c >= m) {
+                    return Err(Error::invalid(
+                        "world.random_objects.classes",
+                        format!("expected {} class indices below {m}", r.count),
+                    ));
+                }
+            }
+        }
+        self.llambda_prior().map(|_| ())
+    }
+
+    /// The lλ prior of every object, N(0, I) unless configured.
+    pub fn llambda_prior(&self) -> Result<LlambdaPrior> {
+        let d = self.classes.len() - 1;
+        let mean = self
+            .prior
+            .llambda_mean
+            .clone()
+            .unwrap_or_else(|| vec![0.0; d]);
+        let cov = self.prior.llambda_cov.clone().unwrap_or_else(|| {
+            (0..d)
+                .map(|i| (0..d).map(|j| if i == j { 1.0 } else { 0.0 }).collect())
+                .collect()
+        });
+        crate::simplex::lg::LogisticGaussian::from_rows(mean.clone(), &cov)
+            .map_err(|e| Error::invalid("world.prior.llambda", e.to_string()))?;
+        Ok(LlambdaPrior { mean, cov })
+    }
+}
+
+/// An object of a built world.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorldObject {
+    pub id: u32,
+    pub pose: Pose2,
+    pub class: usize,
+}
+
+/// A world ready to simulate: objects placed, model built.
+pub struct World {
+    pub objects: Vec<WorldObject>,
+    pub camera: CameraConfig,
+    pub model: Box<dyn ClassifierUncertaintyModel>,
+    pub cloud_size: usize,
+    pub geometric_sigmas: [f64; 3],
+}
+
+impl World {
+    /// Builds the world of a validated config; random objects are drawn from `rng`.
+    pub fn build(config: &WorldConfig, rng: &mut dyn Rng) -> Result<World> {
+        let m = config.classes.len();
+        let objects = match &config.random_objects {
+            None => config
+                .objects
+                .iter()
+                .map(|o| WorldObject {
+                    id: o.id,
+                    pose: Pose2::from(o.pose),
+                    class: o.class,
+                })
+                .collect(),
+            Some(r) => (1..=r.count)
+                .map(|id| {
+                    let pose = Pose2::new(
+                        rng.random_range(r.x_range[0]..r.x_range[1]),
+                        rng.random_range(r.y_range[0]..r.y_range[1]),
+                        rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+                    );
+                    let class = match &r.classes {
+                        Some(c) => c[id as usize - 1],
+                        None => rng.random_range(0..m),
+                    };
+                    WorldObject { id, pose, class }
+                })
+                .collect(),
+        };
+        Ok(World {
+            objects,
+            camera: config.camera,
+            model: config.classifier_model.build()?,
+            cloud_size: config.cloud_size,
+            geometric_sigmas: config.noise.geometric_sigmas,
+        })
+    }
+
+    /// Whether the camera at `robot` sees `object`: within range and within
+    /// the field of view around the heading.
+    pub fn sees(&self, robot: &Pose2, object: &Pose2) -> bool {
+        let rel = robot.between(object);
+        let range = rel.x.hypot(rel.y);
+        range <= self.camera.range
+            && bearing([rel.x, rel.y]).abs() <= 0.5 * self.camera.field_of_view_deg.to_radians()
+    }
+
+    /// The observations taken at the true pose `robot`: for every visible
+    /// object, the noisy geometric measurement x⁻¹ ∘ x^o and a γ cloud from
+    /// the model of its true class at the true viewpoint.
+    pub fn observe(&self, robot: &Pose2, rng: &mut dyn Rng) -> Result<Vec<Observation>> {
+        let mut out = Vec::new();
+        for o in &self.objects {
+            if !self.sees(robot, &o.pose) {
+                continue;
+            }
+            let z = perturb(&robot.between(&o.pose), &self.geometric_sigmas, rng);
+            let viewpoint = Viewpoint::from_relative_pose(&relative_pose(&o.pose, robot), 0.0);
+            let gamma = self
+                .model
+                .sample_cloud(o.class, &viewpoint, self.cloud_size, rng)?;
+            out.push(Observation {
+                object: o.id,
+                relative_pose: z.to_array(),
+                gamma,
+            });
+        }
+        Ok(out)
+    }
+}
+
+/// `pose` plus independent Gaussian noise on x, y and yaw.
+fn perturb(pose: &Pose2, sigmas: &[f64; 3], rng: &mut dyn Rng) -> Pose2 {
+    let mut n = [0.0; 3];
+    for (v, &s) in n.iter_mut().zip(sigmas) {
+        *v = s * crate::random::standard_normal(rng);
+    }
+    Pose2::new(pose.x + n[0], pose.y + n[1], wrap_angle(pose.yaw + n[2]))
+}
+
+/// Simulates the experiment's trajectory with one seeded RNG and returns
+/// its measurement log. The same config and seed give the same log.
+pub fn simulate(config: &ExperimentConfig, seed: u64) -> Result<MeasurementLog> {
+    let w = &config.world;
+    w.validate()?;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let world = World::build(w, &mut rng)?;
+    let prior_objects = world
+        .objects
+        .iter()
+        .map(|o| ObjectPrior {
+            id: o.id,
+            mean: perturb(&o.pose, &w.prior.object_sigmas, &mut rng).to_array(),
+            sigmas: w.prior.object_sigmas,
+        })
+        .collect();
+    let header = MeasurementHeader {
+        format: FORMAT.to_string(),
+        version: VERSION,
+        classes: w.classes.clone(),
+        classifier_model: world.model.spec(),
+        noise: w.noise.clone(),
+        prior: Prior {
+            robot: PosePrior {
+                mean: Pose2::from(w.start).to_array(),
+                sigmas: w.prior.robot_sigmas,
+            },
+            objects: prior_objects,
+            llambda: w.llambda_prior()?,
+        },
+        ground_truth: Some(GroundTruth {
+            objects: world
+                .objects
+                .iter()
+                .map(|o| GroundTruthObject {
+                    id: o.id,
+                    pose: o.pose.to_array(),
+                    class: o.class,
+                })
+                .collect(),
+        }),
+    };
+    let mut robot = Pose2::from(w.start);
+    let mut steps = Vec::new();
+    for (k, action) in expand_trajectory(&w.trajectory)?.iter().enumerate() {
+        let motion = w.actions.motion(action)?;
+        robot = robot.compose(&motion);
+        let odometry = perturb(&motion, &w.noise.motion_sigmas, &mut rng);
+        let observations = world.observe(&robot, &mut rng)?;
+        steps.push(Step {
+            step: k + 1,
+            odometry: odometry.to_array(),
+            gt_robot: Some(robot.to_array()),
+            observations,
+        });
+    }
+    let log = MeasurementLog { header, steps };
+    log.validate()?;
+    Ok(log)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn motion_primitives_are_arcs() {
+        let a = MotionPrimitives::default();
+        let f = a.motion("forward").unwrap();
+        assert_eq!(f.to_array(), [1.0, 0.0, 0.0]);
+        let l = a.motion("left").unwrap();
+        let t = 30f64.to_radians();
+        // Chord of a unit-length arc: length 2 sin(t/2)/t, direction t/2.
+        let chord = 2.0 * (t / 2.0).sin() / t;
+        assert!((l.x.hypot(l.y) - chord).abs() < 1e-12);
+        assert!((l.y.atan2(l.x) - t / 2.0).abs() < 1e-12);
+        assert!((l.yaw - t).abs() < 1e-15);
+        let r = a.motion("right").unwrap();
+        assert!((r.y + l.y).abs() < 1e-15 && (r.yaw + l.yaw).abs() < 1e-15);
+        assert!(a
+            .motion("jump")
+            .unwrap_err()
+            .to_string()
+            .contains("forward"));
+    }
+
+    #[test]
+    fn trajectory_repeats_expand() {
+        let t = expand_trajectory(&["forward*3".into(), "left".into()]).unwrap();
+        assert_eq!(t, vec!["forward", "forward", "forward", "left"]);
+        assert!(expand_trajectory(&["forward*x".into()]).is_err());
+    }
+
+    #[test]
+    fn field_of_view_and_range() {
+        let config = ExperimentConfig::embedded_default().unwrap();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(0);
+        let world = World::build(&config.world, &mut rng).unwrap();
+        let robot = Pose2::new(0.0, 0.0, 0.0);
+        assert!(world.sees(&robot, &Pose2::new(5.0, 0.0, 0.0)));
+        assert!(world.sees(&robot, &Pose2::new(5.0, 8.0, 0.0))); // bearing 58°
+        assert!(!world.sees(&robot, &Pose2::new(5.0, 9.0, 0.0))); // bearing 61°
+        assert!(!world.sees(&robot, &Pose2::new(10.1, 0.0, 0.0)));
+        assert!(!world.sees(&robot, &Pose2::new(-3.0, 0.0, 0.0)));
+    }
+}

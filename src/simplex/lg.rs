@@ -71,7 +71,10 @@ impl LogisticGaussian {
         }
         let asym = (&cov - cov.transpose()).abs().max();
         if asym > 1e-9 * cov.abs().max().max(1.0) {
-            return Err(Error::invalid("cov", format!("not symmetric (max |Σ − Σᵀ| = {asym:e})")));
+            return Err(Error::invalid(
+                "cov",
+                format!("not symmetric (max |Σ − Σᵀ| = {asym:e})"),
+            ));
         }
         let sym = (&cov + cov.transpose()) * 0.5;
         let chol = sym
@@ -104,7 +107,10 @@ impl LogisticGaussian {
     pub fn from_rows(mean: Vec<f64>, cov: &[Vec<f64>]) -> Result<Self> {
         let d = mean.len();
         if cov.len() != d || cov.iter().any(|r| r.len() != d) {
-            return Err(Error::invalid("cov", format!("expected {d} rows of {d} entries")));
+            return Err(Error::invalid(
+                "cov",
+                format!("expected {d} rows of {d} entries"),
+            ));
         }
         Self::new(mean, DMatrix::from_fn(d, d, |i, j| cov[i][j]))
     }
@@ -279,7 +285,9 @@ impl LogisticGaussian {
         let mut orders: Vec<usize> = self
             .axes
             .iter()
-            .map(|(s, _)| ((10.0 + 6.0 * s * s).ceil() as usize).min(crate::simplex::quadrature::MAX_ORDER))
+            .map(|(s, _)| {
+                ((10.0 + 6.0 * s * s).ceil() as usize).min(crate::simplex::quadrature::MAX_ORDER)
+            })
             .collect();
         // Shrink the largest orders until the tensor fits the budget.
         while orders.iter().product::<usize>() > self.node_budget {
@@ -447,13 +455,20 @@ mod tests {
     fn reference_1d(mu: f64, var: f64) -> [f64; 3] {
         let s = var.sqrt();
         let mut acc = [0.0; 3];
-        composite_legendre(mu - 12.0 * s, mu + 12.0 * s, 0.05f64.min(s / 4.0), 10, |x, w| {
-            let g = w * (-0.5 * (x - mu).powi(2) / var).exp() / (2.0 * std::f64::consts::PI * var).sqrt();
-            let p = logistic(x);
-            acc[0] += g * log_normaliser(&[x]);
-            acc[1] += g * p;
-            acc[2] += g * p * p;
-        });
+        composite_legendre(
+            mu - 12.0 * s,
+            mu + 12.0 * s,
+            0.05f64.min(s / 4.0),
+            10,
+            |x, w| {
+                let g = w * (-0.5 * (x - mu).powi(2) / var).exp()
+                    / (2.0 * std::f64::consts::PI * var).sqrt();
+                let p = logistic(x);
+                acc[0] += g * log_normaliser(&[x]);
+                acc[1] += g * p;
+                acc[2] += g * p * p;
+            },
+        );
         acc
     }
 
@@ -467,16 +482,30 @@ mod tests {
 
     #[test]
     fn entropy_accuracy_m2_over_the_whole_range() {
-        for &var in &[1e-4, 0.01, 0.5, 1.0, 1.0001, 2.0, 10.0, 50.0, 100.0, 500.0, 1000.0] {
+        for &var in &[
+            1e-4, 0.01, 0.5, 1.0, 1.0001, 2.0, 10.0, 50.0, 100.0, 500.0, 1000.0,
+        ] {
             for &mu in &[-50.0, -20.0, -3.0, -0.7, 0.0, 0.3, 1.0, 8.0, 35.0, 50.0] {
                 let lg = lg1(mu, var);
                 let r = reference_1d(mu, var);
                 let e = lg.expected_log_normaliser();
-                assert!((e - r[0]).abs() < 1e-9, "E ln Z: mu={mu} var={var}: {e} vs {}", r[0]);
+                assert!(
+                    (e - r[0]).abs() < 1e-9,
+                    "E ln Z: mu={mu} var={var}: {e} vs {}",
+                    r[0]
+                );
                 let (mean, cov) = lg.moments();
-                assert!((mean[0] - r[1]).abs() < 1e-9, "E λ0: mu={mu} var={var}: {} vs {}", mean[0], r[1]);
+                assert!(
+                    (mean[0] - r[1]).abs() < 1e-9,
+                    "E λ0: mu={mu} var={var}: {} vs {}",
+                    mean[0],
+                    r[1]
+                );
                 let var_ref = r[2] - r[1] * r[1];
-                assert!((cov[(0, 0)] - var_ref).abs() < 1e-9, "Var λ0: mu={mu} var={var}");
+                assert!(
+                    (cov[(0, 0)] - var_ref).abs() < 1e-9,
+                    "Var λ0: mu={mu} var={var}"
+                );
                 assert!((mean[0] + mean[1] - 1.0).abs() < 1e-15);
             }
         }
@@ -490,12 +519,16 @@ mod tests {
             let lg = lg1(mu, var);
             let mut total = 0.0;
             // Split (0, 1) into panels dense near the ends where the mass sits.
-            let edges: Vec<f64> = (0..=400).map(|i| {
-                let t = i as f64 / 400.0;
-                0.5 - 0.5 * (std::f64::consts::PI * t).cos()
-            }).collect();
+            let edges: Vec<f64> = (0..=400)
+                .map(|i| {
+                    let t = i as f64 / 400.0;
+                    0.5 - 0.5 * (std::f64::consts::PI * t).cos()
+                })
+                .collect();
             for w in edges.windows(2) {
-                composite_legendre(w[0], w[1], 1.0, 12, |l0, wt| total += wt * lg.pdf(&[l0, 1.0 - l0]));
+                composite_legendre(w[0], w[1], 1.0, 12, |l0, wt| {
+                    total += wt * lg.pdf(&[l0, 1.0 - l0])
+                });
             }
             assert!((total - 1.0).abs() < 1e-6, "mu={mu} var={var}: {total}");
         }
@@ -532,7 +565,10 @@ mod tests {
             let lg = LogisticGaussian::new(mean, random_spd(m - 1, scale, &mut rng)).expect("spd");
             let h = lg.entropy();
             let (mc, se) = mc_entropy(&lg, 200_000, 11 + m as u64);
-            assert!((h - mc).abs() < 4.0 * se, "m={m}: quadrature {h}, MC {mc} ± {se}");
+            assert!(
+                (h - mc).abs() < 4.0 * se,
+                "m={m}: quadrature {h}, MC {mc} ± {se}"
+            );
         }
     }
 
@@ -570,7 +606,8 @@ mod tests {
     #[test]
     fn moments_are_consistent_m4() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-        let lg = LogisticGaussian::new(vec![0.5, -1.0, 0.2], random_spd(3, 1.0, &mut rng)).expect("spd");
+        let lg =
+            LogisticGaussian::new(vec![0.5, -1.0, 0.2], random_spd(3, 1.0, &mut rng)).expect("spd");
         let (mean, cov) = lg.moments();
         assert!((mean.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         for i in 0..4 {
@@ -591,7 +628,11 @@ mod tests {
         for i in 0..4 {
             let mc = acc[i] / n as f64;
             let se = ((acc2[i] / n as f64 - mc * mc) / n as f64).sqrt();
-            assert!((mean[i] - mc).abs() < 4.0 * se, "E λ{i}: {} vs {mc} ± {se}", mean[i]);
+            assert!(
+                (mean[i] - mc).abs() < 4.0 * se,
+                "E λ{i}: {} vs {mc} ± {se}",
+                mean[i]
+            );
             assert!(cov[(i, i)] > 0.0);
         }
     }
@@ -600,7 +641,11 @@ mod tests {
     fn rejects_bad_parameters() {
         assert!(LogisticGaussian::new(vec![], DMatrix::zeros(0, 0)).is_err());
         assert!(LogisticGaussian::new(vec![0.0], DMatrix::from_element(1, 1, -1.0)).is_err());
-        assert!(LogisticGaussian::new(vec![0.0, 0.0], DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 0.0, 1.0])).is_err());
+        assert!(LogisticGaussian::new(
+            vec![0.0, 0.0],
+            DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 0.0, 1.0])
+        )
+        .is_err());
         assert!(LogisticGaussian::new(vec![f64::NAN], DMatrix::from_element(1, 1, 1.0)).is_err());
         assert!(LogisticGaussian::from_rows(vec![0.0, 0.0], &[vec![1.0]]).is_err());
     }
@@ -643,7 +688,8 @@ mod tests {
         // (6.88) as printed: H(lλ) + Σμ − m·max(0, μ) − m ln m − √(σ²_max / 2π).
         let lg = lg1(0.0, 1000.0);
         let m: f64 = 2.0;
-        let printed = lg.logit_entropy() - m * m.ln() - (1000.0 / (2.0 * std::f64::consts::PI)).sqrt();
+        let printed =
+            lg.logit_entropy() - m * m.ln() - (1000.0 / (2.0 * std::f64::consts::PI)).sqrt();
         let h = lg.entropy();
         assert!(printed > h, "the erratum is real: {printed} > {h}");
         assert!(lg.entropy_lower_bound() <= h);

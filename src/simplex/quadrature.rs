@@ -165,7 +165,12 @@ mod tests {
     fn hermite_integrates_cosine() {
         // E[cos z] = e^{-1/2}.
         let rule = gauss_hermite(30);
-        let q: f64 = rule.nodes.iter().zip(&rule.weights).map(|(z, w)| w * z.cos()).sum();
+        let q: f64 = rule
+            .nodes
+            .iter()
+            .zip(&rule.weights)
+            .map(|(z, w)| w * z.cos())
+            .sum();
         assert!((q - (-0.5f64).exp()).abs() < 1e-14);
     }
 
@@ -174,8 +179,17 @@ mod tests {
         for n in [1usize, 2, 5, 8, 17, 64] {
             let rule = gauss_legendre(n);
             for k in 0..(2 * n as i32) {
-                let q: f64 = rule.nodes.iter().zip(&rule.weights).map(|(x, w)| w * x.powi(k)).sum();
-                let exact = if k % 2 == 1 { 0.0 } else { 2.0 / (k as f64 + 1.0) };
+                let q: f64 = rule
+                    .nodes
+                    .iter()
+                    .zip(&rule.weights)
+                    .map(|(x, w)| w * x.powi(k))
+                    .sum();
+                let exact = if k % 2 == 1 {
+                    0.0
+                } else {
+                    2.0 / (k as f64 + 1.0)
+                };
                 assert!((q - exact).abs() < 1e-13, "n={n} k={k}: {q}");
             }
         }
