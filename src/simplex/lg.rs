@@ -19,7 +19,7 @@
 //!   nodes of negligible weight pruned. The accuracy this reaches is stated
 //!   on [`LogisticGaussian::entropy`] and tested.
 
-use crate::simplex::quadrature::{composite_legendre, gauss_hermite};
+use crate::simplex::quadrature::{composite_legendre, gauss_hermite, MAX_ORDER};
 use crate::simplex::{inverse_logit_into, log_normaliser, logit_into};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
@@ -38,7 +38,7 @@ const WINDOW_SIGMAS: f64 = 10.0;
 /// Default upper bound on the number of tensor nodes for m ≥ 3.
 pub const DEFAULT_NODE_BUDGET: usize = 1 << 17;
 /// Tensor nodes whose weight is below this fraction are skipped.
-const PRUNE_WEIGHT: f64 = 1e-16;
+const PRUNE_WEIGHT: f64 = 1e-14;
 
 /// A logistic-Gaussian LG(μ, Σ) over m-class probability vectors, with
 /// μ = E(lλ) ∈ R^{m−1} and Σ = Cov(lλ) positive definite.
@@ -281,21 +281,17 @@ impl LogisticGaussian {
     /// Gauss–Hermite order of each eigen-axis, fitted to the node budget.
     fn axis_orders(&self) -> Vec<usize> {
         // The integrands bend over ≈ 1 logit unit, i.e. 1/σ whitened units;
-        // the order needed for 1e-8 grows roughly like 6σ² (measured in 1-D).
+        // measured (2-D and 4-D, error of E ln Z ≲ 1e-7): order ≈ 5 + 6σ².
         let mut orders: Vec<usize> = self
             .axes
             .iter()
-            .map(|(s, _)| {
-                ((10.0 + 6.0 * s * s).ceil() as usize).min(crate::simplex::quadrature::MAX_ORDER)
-            })
+            .map(|(s, _)| ((5.0 + 6.0 * s * s).ceil() as usize).min(MAX_ORDER))
             .collect();
         // Shrink the largest orders until the tensor fits the budget.
         while orders.iter().product::<usize>() > self.node_budget {
-            let (i, _) = orders
-                .iter()
-                .enumerate()
-                .max_by_key(|(_, n)| **n)
-                .expect("at least one axis");
+            let Some(i) = (0..orders.len()).max_by_key(|&i| orders[i]) else {
+                break;
+            };
             if orders[i] <= 2 {
                 break;
             }
@@ -305,44 +301,66 @@ impl LogisticGaussian {
     }
 
     /// Σ over the pruned tensor Gauss–Hermite grid on the eigen-axes of
-    /// `f(x, w)` with x = μ + Σ_i s_i z_i v_i.
+    /// `f(x, w)`, with x = μ + Σ_k s_k z_k v_k.
     fn tensor_expectation(&self, mut f: impl FnMut(&[f64], f64)) {
         let d = self.mean.len();
         let orders = self.axis_orders();
         let rules: Vec<_> = orders.iter().map(|&n| gauss_hermite(n)).collect();
-        let max_w: f64 = rules
+        // offsets[k][i] = s_k z_i v_k: the node's displacement along axis k.
+        let offsets: Vec<Vec<f64>> = rules
             .iter()
-            .map(|r| r.weights.iter().fold(0.0_f64, |a, &b| a.max(b)))
-            .product();
-        let threshold = PRUNE_WEIGHT * max_w;
+            .zip(&self.axes)
+            .map(|(rule, (s, dir))| {
+                rule.nodes
+                    .iter()
+                    .flat_map(|z| dir.iter().map(move |v| s * z * v))
+                    .collect()
+            })
+            .collect();
+        // Largest weight product of the axes after k: prunes whole sub-grids.
+        let mut tail_max = vec![1.0; d + 1];
+        for k in (0..d).rev() {
+            tail_max[k] = tail_max[k + 1] * rules[k].weights.iter().fold(0.0_f64, |a, &b| a.max(b));
+        }
+        let threshold = PRUNE_WEIGHT * tail_max[0];
+        // Depth-first walk; level k holds the partial point and weight.
+        let mut points = vec![0.0; (d + 1) * d];
+        points[..d].copy_from_slice(&self.mean);
+        let mut weights = vec![1.0; d + 1];
         let mut index = vec![0usize; d];
-        let mut x = vec![0.0; d];
-        // Odometer over the tensor grid; the partial weight of the outer axes
-        // prunes whole sub-grids at once.
-        'outer: loop {
-            let mut w = 1.0;
-            for (k, rule) in rules.iter().enumerate() {
-                w *= rule.weights[index[k]];
-            }
-            if w >= threshold {
-                x.copy_from_slice(&self.mean);
-                for (k, rule) in rules.iter().enumerate() {
-                    let (s, dir) = &self.axes[k];
-                    let step = s * rule.nodes[index[k]];
-                    for (xi, di) in x.iter_mut().zip(dir) {
-                        *xi += step * di;
-                    }
-                }
-                f(&x, w);
-            }
-            for k in (0..d).rev() {
-                index[k] += 1;
-                if index[k] < orders[k] {
-                    continue 'outer;
+        let mut k = 0;
+        loop {
+            if index[k] == orders[k] {
+                if k == 0 {
+                    break;
                 }
                 index[k] = 0;
+                k -= 1;
+                index[k] += 1;
+                continue;
             }
-            break;
+            let i = index[k];
+            let w = weights[k] * rules[k].weights[i];
+            if w * tail_max[k + 1] < threshold {
+                index[k] += 1;
+                continue;
+            }
+            let (head, tail) = points.split_at_mut((k + 1) * d);
+            let (parent, child) = (&head[k * d..], &mut tail[..d]);
+            for ((c, p), o) in child
+                .iter_mut()
+                .zip(parent)
+                .zip(&offsets[k][i * d..(i + 1) * d])
+            {
+                *c = p + o;
+            }
+            if k + 1 == d {
+                f(child, w);
+                index[k] += 1;
+            } else {
+                weights[k + 1] = w;
+                k += 1;
+            }
         }
     }
 }
@@ -444,6 +462,34 @@ mod tests {
     use crate::simplex::quadrature::composite_legendre;
     use proptest::prelude::*;
     use rand::SeedableRng;
+
+    /// Plain tensor Gauss–Hermite of a fixed order on the Cholesky factor,
+    /// without pruning: an implementation independent of the library's.
+    pub(super) fn plain_tensor_reference(mean: &[f64], cov: &DMatrix<f64>, order: usize) -> f64 {
+        let d = mean.len();
+        let l = cov.clone().cholesky().unwrap().l();
+        let rule = crate::simplex::quadrature::gauss_hermite(order);
+        let mut idx = vec![0usize; d];
+        let mut acc = 0.0;
+        loop {
+            let z = DVector::from_iterator(d, idx.iter().map(|&i| rule.nodes[i]));
+            let w: f64 = idx.iter().map(|&i| rule.weights[i]).product();
+            let x: Vec<f64> = (&l * z).iter().zip(mean).map(|(a, b)| a + b).collect();
+            acc += w * log_normaliser(&x);
+            let mut k = 0;
+            while k < d {
+                idx[k] += 1;
+                if idx[k] < order {
+                    break;
+                }
+                idx[k] = 0;
+                k += 1;
+            }
+            if k == d {
+                return acc;
+            }
+        }
+    }
 
     fn lg1(mu: f64, var: f64) -> LogisticGaussian {
         LogisticGaussian::new(vec![mu], DMatrix::from_element(1, 1, var)).expect("valid")
@@ -693,5 +739,54 @@ mod tests {
         let h = lg.entropy();
         assert!(printed > h, "the erratum is real: {printed} > {h}");
         assert!(lg.entropy_lower_bound() <= h);
+    }
+}
+
+#[cfg(test)]
+mod accuracy_probe {
+    use super::*;
+    use crate::simplex::quadrature::composite_legendre;
+
+    #[test]
+    #[ignore = "prints an accuracy table; run with --ignored --nocapture"]
+    fn probe() {
+        for var in [1.0, 3.0, 10.0, 30.0, 100.0, 1000.0] {
+            let lg = LogisticGaussian::new(
+                vec![0.4, -0.8],
+                DMatrix::from_row_slice(2, 2, &[var, 0.3 * var, 0.3 * var, 0.8 * var]),
+            )
+            .unwrap();
+            let mu = lg.mean_logit().to_vec();
+            let cov = lg.cov_logit().clone();
+            let (s0, s1) = (cov[(0, 0)].sqrt(), cov[(1, 1)].sqrt());
+            let width = |s: f64| (s / 3.0).min(0.25);
+            let mut r = 0.0;
+            composite_legendre(mu[0] - 9.0 * s0, mu[0] + 9.0 * s0, width(s0), 8, |x, wx| {
+                composite_legendre(mu[1] - 9.0 * s1, mu[1] + 9.0 * s1, width(s1), 8, |y, wy| {
+                    r += wx * wy * lg.ln_pdf_logit(&[x, y]).exp() * log_normaliser(&[x, y]);
+                })
+            });
+            let e = lg.expected_log_normaliser();
+            println!(
+                "m=3 var={var}: orders {:?} err {:e}",
+                lg.axis_orders(),
+                e - r
+            );
+        }
+        for var in [0.3, 1.0, 3.0] {
+            for budget in [1usize << 10, 1 << 12, 1 << 14, DEFAULT_NODE_BUDGET] {
+                let mean = vec![0.5, -0.2, 1.0, -1.5];
+                let cov = DMatrix::from_fn(4, 4, |i, j| if i == j { var } else { 0.2 * var });
+                let lg = LogisticGaussian::new(mean.clone(), cov.clone())
+                    .unwrap()
+                    .with_node_budget(budget);
+                let r = tests::plain_tensor_reference(&mean, &cov, 30);
+                println!(
+                    "m=5 var={var} budget={budget}: orders {:?} err {:e}",
+                    lg.axis_orders(),
+                    lg.expected_log_normaliser() - r
+                );
+            }
+        }
     }
 }
