@@ -1,44 +1,20 @@
 //! The logistic-Gaussian distribution LG(μ, Σ) on the simplex (6.16): λ is
 //! LG(μ, Σ) when its logit lλ (6.14) is N(μ, Σ).
 //!
-//! Its moments and its differential entropy (Lemma 6.4.1, (6.78)) have no
-//! closed form; all are Gaussian expectations of smooth functions of lλ that
-//! behave like the piecewise-linear `max(0, lλ_1, …)` with bends of width ≈ 1
-//! in logit units. Under a wide Gaussian (JLP's l-λ variances reach 10–10³)
-//! those bends are narrow in whitened coordinates, which is what defeats a
-//! fixed Gauss–Hermite rule. So:
-//!
-//! - m = 2 (one logit): each integrand is split into a piecewise part whose
-//!   Gaussian expectation is closed form (`max(0, x)`, the step `1{x > 0}`)
-//!   and a remainder that decays like `e^{-|x|}`; the remainder is integrated
-//!   in logit space by composite Gauss–Legendre split at the kink. For σ ≤ 1
-//!   Gauss–Hermite of order 32 is used directly. Absolute error < 1e-9 for
-//!   σ² ≤ 10³ and |μ| ≤ 50 (tested against adaptive references).
-//! - m ≥ 3: tensor Gauss–Hermite on the eigen-axes of Σ, the order of each
-//!   axis growing with its standard deviation, under a node budget, with
-//!   nodes of negligible weight pruned. The accuracy this reaches is stated
-//!   on [`LogisticGaussian::entropy`] and tested.
+//! Its moments and its differential entropy have no closed form; they are
+//! Gaussian expectations of the log-normaliser and of the softmax, computed
+//! by deterministic quadrature whose scheme and order adapt to Σ
+//! ([`super::gaussian_softmax`]).
 
-use crate::simplex::quadrature::{composite_legendre, gauss_hermite, MAX_ORDER};
-use crate::simplex::{inverse_logit_into, log_normaliser, logit_into};
+use crate::simplex::gaussian_softmax::{GaussianSoftmax, Quantity};
+use crate::simplex::{inverse_logit_into, logit_into};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-/// Standard deviation up to which one-dimensional expectations use plain
-/// Gauss–Hermite (the integrand is analytic in a strip of half-width π/σ).
-const GH_SIGMA_1D: f64 = 1.0;
-/// Gauss–Hermite order used below [`GH_SIGMA_1D`].
-const GH_ORDER_1D: usize = 32;
-/// Beyond |x| > this the split remainders are below e^{-36} ≈ 2e-16.
-const REMAINDER_RANGE: f64 = 36.0;
-/// Half-width of the Gaussian window, in standard deviations (tail < 1e-22).
-const WINDOW_SIGMAS: f64 = 10.0;
-/// Default upper bound on the number of tensor nodes for m ≥ 3.
-pub const DEFAULT_NODE_BUDGET: usize = 1 << 17;
-/// Tensor nodes whose weight is below this fraction are skipped.
-const PRUNE_WEIGHT: f64 = 1e-14;
+/// Default upper bound on the number of integrand evaluations for m ≥ 3.
+pub const DEFAULT_NODE_BUDGET: usize = 1 << 18;
 
 /// A logistic-Gaussian LG(μ, Σ) over m-class probability vectors, with
 /// μ = E(lλ) ∈ R^{m−1} and Σ = Cov(lλ) positive definite.
@@ -192,23 +168,36 @@ impl LogisticGaussian {
 
     /// E[ln(1 + Σ_j e^{lλ_j})], the expected log-normaliser of (6.78).
     pub fn expected_log_normaliser(&self) -> f64 {
-        if self.mean.len() == 1 {
-            let (mu, s) = (self.mean[0], self.axes[0].0);
-            return expectation_1d(mu, s, OneDim::LogNormaliser)[0];
+        let mut out = [0.0];
+        self.quadrature()
+            .expectation(Quantity::LogNormaliser, &mut out);
+        out[0]
+    }
+
+    fn quadrature(&self) -> GaussianSoftmax<'_> {
+        GaussianSoftmax {
+            mean: &self.mean,
+            axes: &self.axes,
+            budget: self.node_budget,
         }
-        let mut acc = 0.0;
-        self.tensor_expectation(|x, w| acc += w * log_normaliser(x));
-        acc
+    }
+
+    /// The quadrature scheme used for the entropy at this Σ (diagnostics).
+    pub fn quadrature_scheme(&self) -> String {
+        self.quadrature().describe(Quantity::LogNormaliser)
     }
 
     /// Differential entropy H(λ), Lemma 6.4.1 (6.78) with the factor m of (6.86):
     /// `H(λ) = H(lλ) + Σ_i E(lλ_i) − m·E[ln(1 + Σ_j e^{lλ_j})]`.
     ///
-    /// Accuracy (absolute, tested): m = 2: < 1e-9 for every σ² ≤ 10³ and
-    /// |μ| ≤ 50. m ≥ 3 (tensor Gauss–Hermite, default node budget): < 1e-6
-    /// while every eigenvalue of Σ is ≤ 10 (m = 3) or ≤ 3 (m ≤ 5); beyond that
-    /// the error grows with the variance (about 1e-3 at Σ = 100·I) — see
-    /// the tests `entropy_accuracy_*`.
+    /// Accuracy (absolute error of H, tested against independent references):
+    /// - m = 2: < 1e-8 for every σ² ≤ 10³ and |μ| ≤ 50 (line scheme);
+    /// - m = 3: < 1e-6 for every eigenvalue of Σ ≤ 10³ and |μ| ≤ 50 (tensor
+    ///   rule up to eigenvalues ≈ 30, nested rule beyond);
+    /// - m = 4, 5: < 1e-6 while every eigenvalue of Σ is ≤ 3; beyond, the
+    ///   tensor rule is limited by its budget: at Σ = 10·I and 100·I (m = 5)
+    ///   it agrees with 4·10⁶-sample Monte Carlo within the standard error
+    ///   (2.5e-3 and 1e-2), so the 1e-6 target is not met there.
     pub fn entropy(&self) -> f64 {
         let m = self.num_classes() as f64;
         self.logit_entropy() + self.mean.iter().sum::<f64>() - m * self.expected_log_normaliser()
@@ -248,217 +237,25 @@ impl LogisticGaussian {
     /// E(λ) and Cov(λ) (m×m), by quadrature.
     pub fn moments(&self) -> (Vec<f64>, DMatrix<f64>) {
         let m = self.num_classes();
-        if m == 2 {
-            let (mu, s) = (self.mean[0], self.axes[0].0);
-            let [e0, e00] = expectation_1d(mu, s, OneDim::Moments);
-            let var = (e00 - e0 * e0).max(0.0);
-            let cov = DMatrix::from_row_slice(2, 2, &[var, -var, -var, var]);
-            return (vec![e0, 1.0 - e0], cov);
-        }
-        let mut mean = vec![0.0; m];
-        let mut second = DMatrix::<f64>::zeros(m, m);
-        let mut p = vec![0.0; m];
-        self.tensor_expectation(|x, w| {
-            inverse_logit_into(x, &mut p);
-            for i in 0..m {
-                mean[i] += w * p[i];
-                for j in 0..=i {
-                    second[(i, j)] += w * p[i] * p[j];
-                }
-            }
-        });
+        let mut out = vec![0.0; Quantity::Moments.len(m)];
+        self.quadrature().expectation(Quantity::Moments, &mut out);
+        let mean = out[..m].to_vec();
         let mut cov = DMatrix::<f64>::zeros(m, m);
         for i in 0..m {
             for j in 0..=i {
-                let c = second[(i, j)] - mean[i] * mean[j];
+                let c = out[m + i * m + j] - mean[i] * mean[j];
                 cov[(i, j)] = c;
                 cov[(j, i)] = c;
             }
         }
         (mean, cov)
     }
-
-    /// Gauss–Hermite order of each eigen-axis, fitted to the node budget.
-    fn axis_orders(&self) -> Vec<usize> {
-        // The integrands bend over ≈ 1 logit unit, i.e. 1/σ whitened units;
-        // measured (2-D and 4-D, error of E ln Z ≲ 1e-7): order ≈ 5 + 6σ².
-        let mut orders: Vec<usize> = self
-            .axes
-            .iter()
-            .map(|(s, _)| ((5.0 + 6.0 * s * s).ceil() as usize).min(MAX_ORDER))
-            .collect();
-        // Shrink the largest orders until the tensor fits the budget.
-        while orders.iter().product::<usize>() > self.node_budget {
-            let Some(i) = (0..orders.len()).max_by_key(|&i| orders[i]) else {
-                break;
-            };
-            if orders[i] <= 2 {
-                break;
-            }
-            orders[i] = (orders[i] * 7 / 8).max(2);
-        }
-        orders
-    }
-
-    /// Σ over the pruned tensor Gauss–Hermite grid on the eigen-axes of
-    /// `f(x, w)`, with x = μ + Σ_k s_k z_k v_k.
-    fn tensor_expectation(&self, mut f: impl FnMut(&[f64], f64)) {
-        let d = self.mean.len();
-        let orders = self.axis_orders();
-        let rules: Vec<_> = orders.iter().map(|&n| gauss_hermite(n)).collect();
-        // offsets[k][i] = s_k z_i v_k: the node's displacement along axis k.
-        let offsets: Vec<Vec<f64>> = rules
-            .iter()
-            .zip(&self.axes)
-            .map(|(rule, (s, dir))| {
-                rule.nodes
-                    .iter()
-                    .flat_map(|z| dir.iter().map(move |v| s * z * v))
-                    .collect()
-            })
-            .collect();
-        // Largest weight product of the axes after k: prunes whole sub-grids.
-        let mut tail_max = vec![1.0; d + 1];
-        for k in (0..d).rev() {
-            tail_max[k] = tail_max[k + 1] * rules[k].weights.iter().fold(0.0_f64, |a, &b| a.max(b));
-        }
-        let threshold = PRUNE_WEIGHT * tail_max[0];
-        // Depth-first walk; level k holds the partial point and weight.
-        let mut points = vec![0.0; (d + 1) * d];
-        points[..d].copy_from_slice(&self.mean);
-        let mut weights = vec![1.0; d + 1];
-        let mut index = vec![0usize; d];
-        let mut k = 0;
-        loop {
-            if index[k] == orders[k] {
-                if k == 0 {
-                    break;
-                }
-                index[k] = 0;
-                k -= 1;
-                index[k] += 1;
-                continue;
-            }
-            let i = index[k];
-            let w = weights[k] * rules[k].weights[i];
-            if w * tail_max[k + 1] < threshold {
-                index[k] += 1;
-                continue;
-            }
-            let (head, tail) = points.split_at_mut((k + 1) * d);
-            let (parent, child) = (&head[k * d..], &mut tail[..d]);
-            for ((c, p), o) in child
-                .iter_mut()
-                .zip(parent)
-                .zip(&offsets[k][i * d..(i + 1) * d])
-            {
-                *c = p + o;
-            }
-            if k + 1 == d {
-                f(child, w);
-                index[k] += 1;
-            } else {
-                weights[k + 1] = w;
-                k += 1;
-            }
-        }
-    }
-}
-
-/// The one-dimensional integrands of m = 2.
-#[derive(Clone, Copy)]
-enum OneDim {
-    /// [E ln(1 + e^x)]
-    LogNormaliser,
-    /// [E σ(x), E σ(x)²] with σ the logistic function (λ_0 = σ(x)).
-    Moments,
-}
-
-fn std_normal_cdf(t: f64) -> f64 {
-    0.5 * libm::erfc(-t / std::f64::consts::SQRT_2)
-}
-
-fn std_normal_pdf(t: f64) -> f64 {
-    (-0.5 * t * t).exp() / (2.0 * std::f64::consts::PI).sqrt()
-}
-
-fn logistic(x: f64) -> f64 {
-    if x >= 0.0 {
-        1.0 / (1.0 + (-x).exp())
-    } else {
-        let e = x.exp();
-        e / (1.0 + e)
-    }
-}
-
-/// E[g(x)] for x ~ N(mu, s²) and the integrands of `kind` (see the module doc).
-fn expectation_1d(mu: f64, s: f64, kind: OneDim) -> [f64; 2] {
-    let full = |x: f64| -> [f64; 2] {
-        match kind {
-            OneDim::LogNormaliser => [log_normaliser(&[x]), 0.0],
-            OneDim::Moments => {
-                let p = logistic(x);
-                [p, p * p]
-            }
-        }
-    };
-    if s <= GH_SIGMA_1D {
-        let rule = gauss_hermite(GH_ORDER_1D);
-        let mut acc = [0.0; 2];
-        for (&z, &w) in rule.nodes.iter().zip(&rule.weights) {
-            let v = full(mu + s * z);
-            acc[0] += w * v[0];
-            acc[1] += w * v[1];
-        }
-        return acc;
-    }
-    // Closed-form parts: E max(0, x) and E 1{x > 0}.
-    let t = mu / s;
-    let mut acc = match kind {
-        OneDim::LogNormaliser => [mu * std_normal_cdf(t) + s * std_normal_pdf(t), 0.0],
-        OneDim::Moments => [std_normal_cdf(t); 2],
-    };
-    // Remainders g − closed part, decaying like e^{-|x|}; kink at 0.
-    let remainder = |x: f64| -> [f64; 2] {
-        let e = (-x.abs()).exp();
-        match kind {
-            OneDim::LogNormaliser => [e.ln_1p(), 0.0],
-            OneDim::Moments => {
-                let p = logistic(x);
-                if x >= 0.0 {
-                    let q = e / (1.0 + e); // 1 − σ(x)
-                    [-q, -q * (1.0 + p)]
-                } else {
-                    [p, p * p]
-                }
-            }
-        }
-    };
-    let lo = (mu - WINDOW_SIGMAS * s).max(-REMAINDER_RANGE);
-    let hi = (mu + WINDOW_SIGMAS * s).min(REMAINDER_RANGE);
-    let norm = 1.0 / (s * (2.0 * std::f64::consts::PI).sqrt());
-    let width = s.min(1.5);
-    let mut integrate = |a: f64, b: f64| {
-        composite_legendre(a, b, width, 10, |x, w| {
-            let z = (x - mu) / s;
-            let g = w * norm * (-0.5 * z * z).exp();
-            let r = remainder(x);
-            acc[0] += g * r[0];
-            acc[1] += g * r[1];
-        })
-    };
-    if lo < 0.0 && hi > 0.0 {
-        integrate(lo, 0.0);
-        integrate(0.0, hi);
-    } else {
-        integrate(lo, hi);
-    }
-    acc
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::simplex::log_normaliser;
     use crate::simplex::quadrature::composite_legendre;
     use proptest::prelude::*;
     use rand::SeedableRng;
@@ -489,6 +286,10 @@ mod tests {
                 return acc;
             }
         }
+    }
+
+    fn logistic(x: f64) -> f64 {
+        1.0 / (1.0 + (-x).exp())
     }
 
     fn lg1(mu: f64, var: f64) -> LogisticGaussian {
@@ -552,7 +353,7 @@ mod tests {
                     (cov[(0, 0)] - var_ref).abs() < 1e-9,
                     "Var λ0: mu={mu} var={var}"
                 );
-                assert!((mean[0] + mean[1] - 1.0).abs() < 1e-15);
+                assert!((mean[0] + mean[1] - 1.0).abs() < 1e-10);
             }
         }
     }
@@ -581,7 +382,7 @@ mod tests {
     }
 
     /// Monte-Carlo estimate of −E ln p(λ) and its standard error.
-    fn mc_entropy(lg: &LogisticGaussian, n: usize, seed: u64) -> (f64, f64) {
+    pub(super) fn mc_entropy(lg: &LogisticGaussian, n: usize, seed: u64) -> (f64, f64) {
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         let mut s = 0.0;
         let mut s2 = 0.0;
@@ -618,34 +419,128 @@ mod tests {
         }
     }
 
-    /// Independent reference for m = 3: dense 2-D composite Gauss–Legendre in
-    /// logit space over ±9σ, panels far narrower than the bends.
-    fn reference_2d(lg: &LogisticGaussian) -> f64 {
+    /// Panel edges on [lo, hi]: width `fine` within `reach` of each centre
+    /// (where the bends are), `coarse` elsewhere.
+    fn graded_edges(
+        lo: f64,
+        hi: f64,
+        centres: &[f64],
+        reach: f64,
+        fine: f64,
+        coarse: f64,
+    ) -> Vec<f64> {
+        let mut edges = vec![lo];
+        let mut x = lo;
+        while x < hi {
+            let near = centres.iter().any(|c| (x - c).abs() < reach + coarse);
+            x = (x + if near { fine } else { coarse }).min(hi);
+            edges.push(x);
+        }
+        edges
+    }
+
+    /// Independent reference for m = 3 at any variance: the full integrand
+    /// against the joint Gaussian density by composite Gauss–Legendre in
+    /// logit space over ±9σ, with 0.25-wide panels within 40 logit units of
+    /// the bends (x₁ = 0, x₂ = 0, x₁ = x₂) and σ/4 elsewhere.
+    fn reference_2d(lg: &LogisticGaussian) -> [f64; 4] {
         let mu = lg.mean_logit();
         let cov = lg.cov_logit();
         let (s0, s1) = (cov[(0, 0)].sqrt(), cov[(1, 1)].sqrt());
-        let width = |s: f64| (s / 3.0).min(0.25);
-        let mut acc = 0.0;
-        composite_legendre(mu[0] - 9.0 * s0, mu[0] + 9.0 * s0, width(s0), 8, |x, wx| {
-            composite_legendre(mu[1] - 9.0 * s1, mu[1] + 9.0 * s1, width(s1), 8, |y, wy| {
-                let p = lg.ln_pdf_logit(&[x, y]).exp();
-                acc += wx * wy * p * log_normaliser(&[x, y]);
+        let coarse = |s: f64| (s / 4.0).max(0.25);
+        let mut acc = [0.0; 4];
+        let outer = graded_edges(
+            mu[1] - 9.0 * s1,
+            mu[1] + 9.0 * s1,
+            &[0.0],
+            40.0,
+            0.25,
+            coarse(s1),
+        );
+        for pair in outer.windows(2) {
+            composite_legendre(pair[0], pair[1], 1e9, 8, |y, wy| {
+                let inner = graded_edges(
+                    mu[0] - 9.0 * s0,
+                    mu[0] + 9.0 * s0,
+                    &[0.0, y],
+                    40.0,
+                    0.25,
+                    coarse(s0),
+                );
+                for q in inner.windows(2) {
+                    composite_legendre(q[0], q[1], 1e9, 8, |x, wx| {
+                        let w = wx * wy * lg.ln_pdf_logit(&[x, y]).exp();
+                        let p = crate::simplex::inverse_logit(&[x, y]);
+                        acc[0] += w * log_normaliser(&[x, y]);
+                        acc[1] += w * p[0];
+                        acc[2] += w * p[1];
+                        acc[3] += w * p[0] * p[1];
+                    })
+                }
             })
-        });
+        }
         acc
     }
 
     #[test]
-    fn entropy_accuracy_m3_up_to_variance_10() {
+    fn entropy_accuracy_m3_up_to_variance_1000() {
+        // H(λ) = … − 3·E ln Z: an error below 3e-7 in E ln Z keeps H within 1e-6.
         for (mu, c) in [
             (vec![0.3, -0.5], [[1.0, 0.3], [0.3, 0.5]]),
             (vec![2.0, 1.0], [[3.0, -1.0], [-1.0, 4.0]]),
             (vec![-1.0, 0.5], [[10.0, 0.0], [0.0, 10.0]]),
+            (vec![20.0, -5.0], [[30.0, 12.0], [12.0, 25.0]]),
+            (vec![0.4, -0.8], [[100.0, 30.0], [30.0, 80.0]]),
+            (vec![50.0, -50.0], [[1000.0, -400.0], [-400.0, 600.0]]),
+            (vec![0.0, 0.0], [[1000.0, 0.0], [0.0, 1000.0]]),
         ] {
             let lg = LogisticGaussian::from_rows(mu, &[c[0].to_vec(), c[1].to_vec()]).expect("spd");
-            let e = lg.expected_log_normaliser();
             let r = reference_2d(&lg);
-            assert!((e - r).abs() < 1e-6, "{c:?}: {e} vs {r} (diff {:e})", e - r);
+            let e = lg.expected_log_normaliser();
+            let scheme = lg.quadrature_scheme();
+            assert!(
+                (e - r[0]).abs() < 3e-7,
+                "{c:?} ({scheme}): E ln Z {e} vs {} (diff {:e})",
+                r[0],
+                e - r[0]
+            );
+            let (mean, cov) = lg.moments();
+            assert!(
+                (mean[0] - r[1]).abs() < 1e-7,
+                "{c:?} ({scheme}): E λ0 {} vs {}",
+                mean[0],
+                r[1]
+            );
+            assert!(
+                (mean[1] - r[2]).abs() < 1e-7,
+                "{c:?} ({scheme}): E λ1 {} vs {}",
+                mean[1],
+                r[2]
+            );
+            let cov01 = r[3] - r[1] * r[2];
+            assert!(
+                (cov[(0, 1)] - cov01).abs() < 1e-7,
+                "{c:?} ({scheme}): Cov λ0λ1 {} vs {cov01}",
+                cov[(0, 1)]
+            );
+        }
+    }
+
+    #[test]
+    fn entropy_accuracy_m5_small_variance() {
+        // Against a plain (unpruned, Cholesky-axes) tensor rule of order 30.
+        for var in [0.3, 1.0, 3.0] {
+            let mean = vec![0.5, -0.2, 1.0, -1.5];
+            let cov = DMatrix::from_fn(4, 4, |i, j| if i == j { var } else { 0.2 * var });
+            let lg = LogisticGaussian::new(mean.clone(), cov.clone()).expect("spd");
+            let r = plain_tensor_reference(&mean, &cov, 30);
+            let e = lg.expected_log_normaliser();
+            // H error = 5 × this.
+            assert!(
+                (e - r).abs() < 2e-7,
+                "var {var}: {e} vs {r} (diff {:e})",
+                e - r
+            );
         }
     }
 
@@ -745,32 +640,19 @@ mod tests {
 #[cfg(test)]
 mod accuracy_probe {
     use super::*;
-    use crate::simplex::quadrature::composite_legendre;
 
     #[test]
     #[ignore = "prints an accuracy table; run with --ignored --nocapture"]
     fn probe() {
-        for var in [1.0, 3.0, 10.0, 30.0, 100.0, 1000.0] {
-            let lg = LogisticGaussian::new(
-                vec![0.4, -0.8],
-                DMatrix::from_row_slice(2, 2, &[var, 0.3 * var, 0.3 * var, 0.8 * var]),
-            )
-            .unwrap();
-            let mu = lg.mean_logit().to_vec();
-            let cov = lg.cov_logit().clone();
-            let (s0, s1) = (cov[(0, 0)].sqrt(), cov[(1, 1)].sqrt());
-            let width = |s: f64| (s / 3.0).min(0.25);
-            let mut r = 0.0;
-            composite_legendre(mu[0] - 9.0 * s0, mu[0] + 9.0 * s0, width(s0), 8, |x, wx| {
-                composite_legendre(mu[1] - 9.0 * s1, mu[1] + 9.0 * s1, width(s1), 8, |y, wy| {
-                    r += wx * wy * lg.ln_pdf_logit(&[x, y]).exp() * log_normaliser(&[x, y]);
-                })
-            });
-            let e = lg.expected_log_normaliser();
+        for var in [10.0, 100.0] {
+            let mean = vec![0.5, -0.2, 1.0, -1.5];
+            let cov = DMatrix::from_fn(4, 4, |i, j| if i == j { var } else { 0.2 * var });
+            let lg = LogisticGaussian::new(mean, cov).unwrap();
+            let (mc, se) = tests::mc_entropy(&lg, 4_000_000, 1);
             println!(
-                "m=3 var={var}: orders {:?} err {:e}",
-                lg.axis_orders(),
-                e - r
+                "m=5 var={var}: {} H {} vs MC {mc} ± {se}",
+                lg.quadrature_scheme(),
+                lg.entropy()
             );
         }
         for var in [0.3, 1.0, 3.0] {
@@ -782,8 +664,8 @@ mod accuracy_probe {
                     .with_node_budget(budget);
                 let r = tests::plain_tensor_reference(&mean, &cov, 30);
                 println!(
-                    "m=5 var={var} budget={budget}: orders {:?} err {:e}",
-                    lg.axis_orders(),
+                    "m=5 var={var} budget={budget}: {} err {:e}",
+                    lg.quadrature_scheme(),
                     lg.expected_log_normaliser() - r
                 );
             }

@@ -9,6 +9,7 @@
 //! - [`shannon_entropy`] and [`msde`] (6.102).
 
 pub mod dirichlet;
+mod gaussian_softmax;
 pub mod lg;
 pub mod quadrature;
 pub mod special;
