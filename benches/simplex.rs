@@ -27,6 +27,15 @@ fn entropy(c: &mut Criterion) {
             );
         }
     }
+    // The fast mode for planning.
+    for m in [3usize, 5] {
+        let dist = lg(m, 1.0).for_planning();
+        group.bench_with_input(
+            BenchmarkId::new(format!("m{m}-planning"), "var1"),
+            &dist,
+            |b, d| b.iter(|| black_box(d).entropy()),
+        );
+    }
     group.finish();
 }
 

@@ -9,7 +9,7 @@
 //! (6.105) is wrong).
 
 use crate::geometry::Viewpoint;
-use crate::simplex::inverse_logit_into;
+use crate::simplex::lg::LogisticGaussian;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -91,9 +91,9 @@ pub trait ClassifierUncertaintyModel: Send + Sync {
     fn likelihood(&self, class: usize, viewpoint: &Viewpoint) -> Result<LogitLikelihood>;
 
     /// A cloud of `size` probability vectors for one image of an object of
-    /// `class` seen from `viewpoint`: each member's logit is drawn from
-    /// N(h_c, Σ_c), the spread standing for the classifier's epistemic
-    /// uncertainty.
+    /// `class` seen from `viewpoint`: each member is drawn from the
+    /// logistic-Gaussian LG(h_c, Σ_c) of (6.15)-(6.16), the spread standing
+    /// for the classifier's epistemic uncertainty.
     fn sample_cloud(
         &self,
         class: usize,
@@ -102,24 +102,14 @@ pub trait ClassifierUncertaintyModel: Send + Sync {
         rng: &mut dyn rand::Rng,
     ) -> Result<Vec<Vec<f64>>> {
         let lik = self.likelihood(class, viewpoint)?;
-        let d = lik.mean.len();
-        let chol = lik.cov.clone().cholesky().ok_or_else(|| {
-            Error::invalid(
-                "classifier model",
-                format!("Σ_{class} is not positive definite at {viewpoint:?}"),
-            )
-        })?;
-        let l = chol.l();
-        let mut cloud = Vec::with_capacity(size);
-        let mut logit = vec![0.0; d];
-        for _ in 0..size {
-            let z = DVector::from_fn(d, |_, _| crate::random::standard_normal(rng));
-            let x = &lik.mean + &l * z;
-            logit.copy_from_slice(x.as_slice());
-            let mut p = vec![0.0; d + 1];
-            inverse_logit_into(&logit, &mut p);
-            cloud.push(p);
-        }
+        let lg =
+            LogisticGaussian::new(lik.mean.iter().copied().collect(), lik.cov).map_err(|e| {
+                Error::invalid(
+                    "classifier model",
+                    format!("class {class} at {viewpoint:?}: {e}"),
+                )
+            })?;
+        let cloud = (0..size).map(|_| lg.sample(rng)).collect();
         Ok(cloud)
     }
 }

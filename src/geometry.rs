@@ -166,7 +166,8 @@ impl Pose2 {
     }
 }
 
-/// Relative pose x_rel: the camera pose in the object's frame, `object⁻¹ ∘ camera` (DESIGN.md).
+/// Relative pose x_rel = x^o ⊖ x of (6.15): the camera pose in the object's
+/// frame, `object⁻¹ ∘ camera` (DESIGN.md).
 pub fn relative_pose(object: &Pose2, camera: &Pose2) -> Pose2 {
     object.between(camera)
 }
@@ -209,6 +210,15 @@ impl Viewpoint {
             return RowVector3::zeros();
         }
         RowVector3::new(-rel.y / r2, rel.x / r2, 0.0)
+    }
+
+    /// Gradients of ψ w.r.t. the object pose and the camera pose, by the
+    /// chain rule through [`relative_pose_with_jacobians`]: what the JLP
+    /// factor needs, as its mean and covariance depend on ψ.
+    pub fn psi_jacobians(object: &Pose2, camera: &Pose2) -> (RowVector3<f64>, RowVector3<f64>) {
+        let (rel, j_object, j_camera) = relative_pose_with_jacobians(object, camera);
+        let g = Viewpoint::psi_jacobian(&rel);
+        (g * j_object, g * j_camera)
     }
 }
 
@@ -316,6 +326,24 @@ mod tests {
                 let minus = psi(&rel.retract(&d));
                 let num = wrap_angle(plus - minus) / (2.0 * H);
                 prop_assert!((g[i] - num).abs() <= 1e-6 * g[i].abs().max(1.0), "{g} vs {num} at {i}");
+            }
+        }
+
+        #[test]
+        fn psi_jacobians_fd(o in pose(), c in pose()) {
+            prop_assume!(relative_pose(&o, &c).x.hypot(relative_pose(&o, &c).y) > 0.1);
+            let (go, gc) = Viewpoint::psi_jacobians(&o, &c);
+            let psi = |o: &Pose2, c: &Pose2| Viewpoint::from_relative_pose(&relative_pose(o, c), 0.0).psi;
+            for i in 0..3 {
+                let mut d = [0.0; 3];
+                d[i] = H;
+                let (op, cp) = (o.retract(&d), c.retract(&d));
+                d[i] = -H;
+                let (om, cm) = (o.retract(&d), c.retract(&d));
+                let num_o = wrap_angle(psi(&op, &c) - psi(&om, &c)) / (2.0 * H);
+                let num_c = wrap_angle(psi(&o, &cp) - psi(&o, &cm)) / (2.0 * H);
+                prop_assert!((go[i] - num_o).abs() <= 1e-6 * go[i].abs().max(1.0), "object {go} vs {num_o} at {i}");
+                prop_assert!((gc[i] - num_c).abs() <= 1e-6 * gc[i].abs().max(1.0), "camera {gc} vs {num_c} at {i}");
             }
         }
 

@@ -9,30 +9,45 @@ use std::path::Path;
 /// human-readable summary, or the reader's error for an invalid file.
 pub fn inspect(path: &Path) -> Result<String> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut first = String::new();
+    let mut first = Vec::new();
     std::io::BufReader::new(file)
-        .read_line(&mut first)
+        .read_until(b'\n', &mut first)
         .map_err(|e| Error::io(path, e))?;
-    let format = serde_json::from_str::<serde_json::Value>(&first)
-        .ok()
-        .and_then(|v| v.get("format").and_then(|f| f.as_str()).map(String::from));
-    match format.as_deref() {
-        Some(MEASUREMENTS) => {
+    let header: Option<serde_json::Value> = serde_json::from_slice(&first).ok();
+    let format = header
+        .as_ref()
+        .and_then(|v| v.get("format"))
+        .and_then(|f| f.as_str());
+    match (format, &header) {
+        (Some(MEASUREMENTS), _) => {
             let log = MeasurementLog::read(path)?;
-            Ok(format!("{}: measurement log (format {MEASUREMENTS}, version {})\n{}",
-                path.display(), log.header.version, log.summary()))
+            Ok(format!(
+                "{}: measurement log (format {MEASUREMENTS}, version {})\n{}",
+                path.display(),
+                log.header.version,
+                log.summary()
+            ))
         }
-        Some(other) => Err(Error::Line {
+        (Some(other), _) => Err(Error::Line {
             path: path.to_path_buf(),
             line: 1,
             message: format!("unknown format {other:?}; this version reads {MEASUREMENTS:?}"),
         }),
-        None => Err(Error::Line {
-            path: path.to_path_buf(),
-            line: 1,
-            message: format!(
-                "not an eusbsp file: expected a JSON header line with a \"format\" field (e.g. {MEASUREMENTS:?})"
-            ),
-        }),
+        // Not a JSON header at all: the measurement-log reader says why
+        // (column of the syntax error, empty file, invalid UTF-8).
+        (None, None) => Err(MeasurementLog::read(path)
+            .err()
+            .unwrap_or_else(|| not_eusbsp(path))),
+        (None, Some(_)) => Err(not_eusbsp(path)),
+    }
+}
+
+fn not_eusbsp(path: &Path) -> Error {
+    Error::Line {
+        path: path.to_path_buf(),
+        line: 1,
+        message: format!(
+            "not an eusbsp file: expected a JSON header with a \"format\" field (e.g. {MEASUREMENTS:?})"
+        ),
     }
 }

@@ -18,7 +18,6 @@ pub mod error;
 pub mod geometry;
 pub mod inspect;
 pub mod measurement_log;
-mod random;
 pub mod simplex;
 pub mod world;
 

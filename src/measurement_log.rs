@@ -183,11 +183,15 @@ impl MeasurementHeader {
                 format!("duplicate class name {dup:?}"),
             ));
         }
-        if let ClassifierModelSpec::Analytic { m: Some(mm), .. } = self.classifier_model {
-            if mm != m {
+        if let ClassifierModelSpec::Analytic { .. } = self.classifier_model {
+            let model = self.classifier_model.build()?;
+            if model.num_classes() != m {
                 return Err(Error::invalid(
-                    "classifier_model.m",
-                    format!("model has {mm} classes, expected {m} (the length of classes)"),
+                    "classifier_model",
+                    format!(
+                        "the model has {} classes, expected {m} (the length of classes)",
+                        model.num_classes()
+                    ),
                 ));
             }
         }
@@ -213,7 +217,12 @@ impl MeasurementHeader {
                 &format!("prior.objects[{i}] (object {}).sigmas", o.id),
             )?;
         }
-        check_llambda_prior(&prior.llambda, m - 1)?;
+        check_llambda_prior(
+            &prior.llambda,
+            m - 1,
+            "prior.llambda.mean",
+            "prior.llambda.cov",
+        )?;
         if let Some(gt) = &self.ground_truth {
             let mut seen = HashSet::new();
             for (i, o) in gt.objects.iter().enumerate() {
@@ -293,10 +302,13 @@ impl StepChecker {
             }
             check_finite(&obs.relative_pose, &format!("{at}.relative_pose"))?;
             let size = obs.gamma.len();
-            if size == 0 {
+            if size < 2 {
                 return Err(Error::invalid(
                     format!("{at}.gamma"),
-                    "empty cloud, expected at least one probability vector",
+                    format!(
+                        "cloud of {size} vector(s), expected at least 2 \
+                         (the cloud's covariance needs |W| ≥ 2)"
+                    ),
                 ));
             }
             match self.cloud {
@@ -564,7 +576,8 @@ fn check_finite(values: &[f64], field: &str) -> Result<()> {
     }
 }
 
-fn check_sigmas(sigmas: &[f64], field: &str) -> Result<()> {
+/// Checks that every sigma is finite and > 0; `field` names them in errors.
+pub(crate) fn check_sigmas(sigmas: &[f64], field: &str) -> Result<()> {
     check_finite(sigmas, field)?;
     match sigmas.iter().enumerate().find(|(_, s)| **s <= 0.0) {
         Some((i, s)) => Err(Error::invalid(
@@ -576,35 +589,39 @@ fn check_sigmas(sigmas: &[f64], field: &str) -> Result<()> {
 }
 
 /// Mean of length `d`; covariance d × d, finite, symmetric and positive
-/// definite (checked by a Cholesky factorisation).
-fn check_llambda_prior(prior: &LlambdaPrior, d: usize) -> Result<()> {
-    const MEAN: &str = "prior.llambda.mean";
-    const COV: &str = "prior.llambda.cov";
+/// definite (checked by a Cholesky factorisation). `mean_field` and
+/// `cov_field` name the two in errors.
+pub(crate) fn check_llambda_prior(
+    prior: &LlambdaPrior,
+    d: usize,
+    mean_field: &str,
+    cov_field: &str,
+) -> Result<()> {
     if prior.mean.len() != d {
         return Err(Error::invalid(
-            MEAN,
+            mean_field,
             format!(
                 "length {}, expected {d} (number of classes − 1)",
                 prior.mean.len()
             ),
         ));
     }
-    check_finite(&prior.mean, MEAN)?;
+    check_finite(&prior.mean, mean_field)?;
     let cov = &prior.cov;
     if cov.len() != d || cov.iter().any(|row| row.len() != d) {
         let shape: Vec<_> = cov.iter().map(Vec::len).collect();
         return Err(Error::invalid(
-            COV,
+            cov_field,
             format!("row lengths {shape:?}, expected a {d}×{d} matrix (number of classes − 1)"),
         ));
     }
     for (i, row) in cov.iter().enumerate() {
-        check_finite(row, &format!("{COV}[{i}]"))?;
+        check_finite(row, &format!("{cov_field}[{i}]"))?;
         for (j, &a) in row.iter().enumerate().skip(i + 1) {
             let b = cov[j][i];
             if (a - b).abs() > SYMMETRY_TOLERANCE * a.abs().max(b.abs()).max(1.0) {
                 return Err(Error::invalid(
-                    COV,
+                    cov_field,
                     format!("[{i}][{j}] = {a} but [{j}][{i}] = {b}, expected a symmetric matrix"),
                 ));
             }
@@ -618,7 +635,7 @@ fn check_llambda_prior(prior: &LlambdaPrior, d: usize) -> Result<()> {
             if i == j {
                 if s.is_nan() || s <= 0.0 {
                     return Err(Error::invalid(
-                        COV,
+                        cov_field,
                         format!("not positive definite (Cholesky pivot {i} is {s}), expected a positive definite covariance"),
                     ));
                 }
@@ -870,7 +887,10 @@ mod tests {
         assert!(err(&l).contains("non-negative"));
         let mut l = log();
         l.steps[0].observations[0].gamma.clear();
-        assert!(err(&l).contains("empty cloud"));
+        assert!(err(&l).contains("cloud of 0 vector(s)"));
+        let mut l = log();
+        l.steps[0].observations[0].gamma.truncate(1);
+        assert!(err(&l).contains("at least 2"));
     }
 
     #[test]
@@ -884,11 +904,20 @@ mod tests {
             (
                 |h| {
                     h.classifier_model = ClassifierModelSpec::Analytic {
-                        name: "x".into(),
+                        name: "sim-mclass".into(),
                         m: Some(3),
                     }
                 },
-                "classifier_model.m",
+                "the model has 3 classes, expected 2",
+            ),
+            (
+                |h| {
+                    h.classifier_model = ClassifierModelSpec::Analytic {
+                        name: "no-such-model".into(),
+                        m: None,
+                    }
+                },
+                "unknown analytic model",
             ),
             (|h| h.prior.objects[1].id = 1, "duplicate object id 1"),
             (|h| h.prior.objects[0].sigmas[2] = 0.0, "positive"),
@@ -923,11 +952,29 @@ mod tests {
             mean: vec![0.0, 0.0],
             cov,
         };
-        assert!(check_llambda_prior(&prior(vec![vec![2.0, 0.5], vec![0.5, 1.0]]), 2).is_ok());
-        let e = check_llambda_prior(&prior(vec![vec![2.0, 0.5], vec![0.4, 1.0]]), 2).unwrap_err();
+        assert!(check_llambda_prior(
+            &prior(vec![vec![2.0, 0.5], vec![0.5, 1.0]]),
+            2,
+            "prior.llambda.mean",
+            "prior.llambda.cov"
+        )
+        .is_ok());
+        let e = check_llambda_prior(
+            &prior(vec![vec![2.0, 0.5], vec![0.4, 1.0]]),
+            2,
+            "prior.llambda.mean",
+            "prior.llambda.cov",
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("symmetric"));
         // Positive diagonal but indefinite: eigenvalues 3 and −1.
-        let e = check_llambda_prior(&prior(vec![vec![1.0, 2.0], vec![2.0, 1.0]]), 2).unwrap_err();
+        let e = check_llambda_prior(
+            &prior(vec![vec![1.0, 2.0], vec![2.0, 1.0]]),
+            2,
+            "prior.llambda.mean",
+            "prior.llambda.cov",
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("positive definite"));
     }
 

@@ -10,11 +10,13 @@
 use crate::classifier_model::{ClassifierModelSpec, ClassifierUncertaintyModel};
 use crate::geometry::{bearing, relative_pose, wrap_angle, Pose2, Viewpoint};
 use crate::measurement_log::{
-    GroundTruth, GroundTruthObject, LlambdaPrior, MeasurementHeader, MeasurementLog, Noise,
-    ObjectPrior, Observation, PosePrior, Prior, Step, FORMAT, VERSION,
+    check_llambda_prior, check_sigmas, GroundTruth, GroundTruthObject, LlambdaPrior,
+    MeasurementHeader, MeasurementLog, Noise, ObjectPrior, Observation, PosePrior, Prior, Step,
+    FORMAT, VERSION,
 };
 use crate::{Error, Result};
 use rand::{Rng, RngExt, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -41,6 +43,21 @@ impl ExperimentConfig {
             path: origin.to_path_buf(),
             message: format!("invalid experiment config: {e}"),
         })?;
+        let name_ok = !config.name.starts_with('.')
+            && !config.name.is_empty()
+            && config
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c));
+        if !name_ok {
+            return Err(Error::File {
+                path: origin.to_path_buf(),
+                message: format!(
+                    "name {:?}: expected letters, digits, '.', '_' or '-' (it names the folder results/<name>/)",
+                    config.name
+                ),
+            });
+        }
         config.world.validate().map_err(|e| Error::File {
             path: origin.to_path_buf(),
             message: e.to_string(),
@@ -212,15 +229,11 @@ impl ActionSet for MotionPrimitives {
     }
 }
 
-fn check_sigmas(s: &[f64; 3], field: &str) -> Result<()> {
-    if s.iter().any(|v| !v.is_finite() || *v <= 0.0) {
-        return Err(Error::invalid(
-            field,
-            format!("sigmas must be finite and > 0, got {s:?}"),
-        ));
-    }
-    Ok(())
-}
+/// Upper limits on sizes a config may ask for (far above any study; they
+/// keep a typo from exhausting memory).
+const MAX_STEPS: usize = 1_000_000;
+const MAX_CLOUD_SIZE: usize = 100_000;
+const MAX_OBJECTS: u32 = 100_000;
 
 /// Expands `"name*count"` entries of a trajectory.
 fn expand_trajectory(entries: &[String]) -> Result<Vec<String>> {
@@ -234,6 +247,12 @@ fn expand_trajectory(entries: &[String]) -> Result<Vec<String>> {
                         format!("{e:?}: expected NAME*COUNT with a whole number COUNT"),
                     )
                 })?;
+                if out.len().saturating_add(n) > MAX_STEPS {
+                    return Err(Error::invalid(
+                        format!("world.trajectory[{i}]"),
+                        format!("{e:?}: the trajectory would exceed {MAX_STEPS} steps"),
+                    ));
+                }
                 out.extend(std::iter::repeat_n(name.trim().to_string(), n));
             }
             None => out.push(e.trim().to_string()),
@@ -262,11 +281,11 @@ impl WorldConfig {
                 ),
             ));
         }
-        if self.cloud_size < 2 {
+        if !(2..=MAX_CLOUD_SIZE).contains(&self.cloud_size) {
             return Err(Error::invalid(
                 "world.cloud_size",
                 format!(
-                    "needs |W| ≥ 2 to estimate a covariance, got {}",
+                    "got {}, expected 2 ≤ |W| ≤ {MAX_CLOUD_SIZE} (|W| ≥ 2 to estimate a covariance)",
                     self.cloud_size
                 ),
             ));
@@ -303,10 +322,15 @@ impl WorldConfig {
                 "step_length and turns_deg must be finite",
             ));
         }
-        for name in expand_trajectory(&self.trajectory)? {
-            a.motion(&name)
-                .map_err(|e| Error::invalid("world.trajectory", e.to_string()))?;
+        for (i, entry) in self.trajectory.iter().enumerate() {
+            let name = entry
+                .split_once('*')
+                .map_or(entry.as_str(), |(n, _)| n)
+                .trim();
+            a.motion(name)
+                .map_err(|e| Error::invalid(format!("world.trajectory[{i}]"), e.to_string()))?;
         }
+        expand_trajectory(&self.trajectory)?;
         if self.start.iter().any(|v| !v.is_finite()) {
             return Err(Error::invalid("world.start", "must be finite"));
         }
@@ -347,11 +371,14 @@ impl WorldConfig {
             }
         }
         if let Some(r) = &self.random_objects {
-            if r.count == 0 {
-                return Err(Error::invalid("world.random_objects.count", "must be ≥ 1"));
+            if !(1..=MAX_OBJECTS).contains(&r.count) {
+                return Err(Error::invalid(
+                    "world.random_objects.count",
+                    format!("got {}, expected 1 ≤ count ≤ {MAX_OBJECTS}", r.count),
+                ));
             }
             for (name, range) in [("x_range", r.x_range), ("y_range", r.y_range)] {
-                if !(range[0].is_finite() && range[1].is_finite() && range[0] < range[1]) {
+                if !((range[1] - range[0]).is_finite() && range[0] < range[1]) {
                     return Err(Error::invalid(
                         format!("world.random_objects.{name}"),
                         "expected [min, max] with min < max",
@@ -367,12 +394,19 @@ impl WorldConfig {
                 }
             }
         }
-        self.llambda_prior().map(|_| ())
+        let prior = self.llambda_prior();
+        check_llambda_prior(
+            &prior,
+            m - 1,
+            "world.prior.llambda_mean",
+            "world.prior.llambda_cov",
+        )
     }
 
-    /// The lλ prior of every object, N(0, I) unless configured.
-    pub fn llambda_prior(&self) -> Result<LlambdaPrior> {
-        let d = self.classes.len() - 1;
+    /// The lλ prior of every object, N(0, I) unless configured (checked by
+    /// [`Self::validate`]).
+    pub fn llambda_prior(&self) -> LlambdaPrior {
+        let d = self.classes.len().saturating_sub(1);
         let mean = self
             .prior
             .llambda_mean
@@ -383,9 +417,7 @@ impl WorldConfig {
                 .map(|i| (0..d).map(|j| if i == j { 1.0 } else { 0.0 }).collect())
                 .collect()
         });
-        crate::simplex::lg::LogisticGaussian::from_rows(mean.clone(), &cov)
-            .map_err(|e| Error::invalid("world.prior.llambda", e.to_string()))?;
-        Ok(LlambdaPrior { mean, cov })
+        LlambdaPrior { mean, cov }
     }
 }
 
@@ -454,8 +486,9 @@ impl World {
     }
 
     /// The observations taken at the true pose `robot`: for every visible
-    /// object, the noisy geometric measurement x⁻¹ ∘ x^o and a γ cloud from
-    /// the model of its true class at the true viewpoint.
+    /// object, the geometric measurement z^g = x⁻¹ ∘ x^o plus Gaussian noise
+    /// (DESIGN.md), and a γ cloud from the classifier uncertainty model (6.15)
+    /// of its true class at the true viewpoint.
     pub fn observe(&self, robot: &Pose2, rng: &mut dyn Rng) -> Result<Vec<Observation>> {
         let mut out = Vec::new();
         for o in &self.objects {
@@ -481,7 +514,8 @@ impl World {
 fn perturb(pose: &Pose2, sigmas: &[f64; 3], rng: &mut dyn Rng) -> Pose2 {
     let mut n = [0.0; 3];
     for (v, &s) in n.iter_mut().zip(sigmas) {
-        *v = s * crate::random::standard_normal(rng);
+        let z: f64 = StandardNormal.sample(&mut *rng);
+        *v = s * z;
     }
     Pose2::new(pose.x + n[0], pose.y + n[1], wrap_angle(pose.yaw + n[2]))
 }
@@ -514,7 +548,7 @@ pub fn simulate(config: &ExperimentConfig, seed: u64) -> Result<MeasurementLog> 
                 sigmas: w.prior.robot_sigmas,
             },
             objects: prior_objects,
-            llambda: w.llambda_prior()?,
+            llambda: w.llambda_prior(),
         },
         ground_truth: Some(GroundTruth {
             objects: world
@@ -577,6 +611,72 @@ mod tests {
         let t = expand_trajectory(&["forward*3".into(), "left".into()]).unwrap();
         assert_eq!(t, vec!["forward", "forward", "forward", "left"]);
         assert!(expand_trajectory(&["forward*x".into()]).is_err());
+    }
+
+    #[test]
+    fn bad_configs_name_the_field() {
+        let cases = [
+            (
+                "name = \"sim-inference-five-objects\"",
+                "name = \"../escape\"",
+                "name \"../escape\"",
+            ),
+            ("cloud_size = 10", "cloud_size = 1", "world.cloud_size"),
+            (
+                "cloud_size = 10",
+                "cloud_size = 100000000",
+                "world.cloud_size",
+            ),
+            (
+                "[\"forward*20\"]",
+                "[\"forward*18446744073709551615\"]",
+                "world.trajectory[0]",
+            ),
+            (
+                "[\"forward*20\"]",
+                "[\"forward*2\", \"jump\"]",
+                "world.trajectory[1]",
+            ),
+            (
+                "object_sigmas = [1.0, 1.0, 0.1]",
+                "object_sigmas = [1.0, 1.0, 0.1], llambda_mean = [0.0, 0.0]",
+                "world.prior.llambda_mean",
+            ),
+            (
+                "object_sigmas = [1.0, 1.0, 0.1]",
+                "object_sigmas = [1.0, 1.0, 0.1], llambda_cov = [[-1.0]]",
+                "world.prior.llambda_cov",
+            ),
+            (
+                "object_sigmas = [1.0, 1.0, 0.1]",
+                "object_sigmas = [1.0, 1.0, 0.0]",
+                "world.prior.object_sigmas[2]",
+            ),
+            ("class = 1\n", "class = 2\n", "class 2 out of range"),
+            (
+                "name = \"sim-equal-cov\"",
+                "name = \"sim-mclass\", m = 3",
+                "world.classifier_model",
+            ),
+            ("[world]", "[world]\nbogus = 1", "unknown field"),
+        ];
+        for (from, to, want) in cases {
+            assert!(DEFAULT_EXPERIMENT.contains(from), "fixture lacks {from:?}");
+            let text = DEFAULT_EXPERIMENT.replacen(from, to, 1);
+            let err = ExperimentConfig::from_toml(&text, Path::new("x.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.starts_with("x.toml: ") && err.contains(want),
+                "{want:?} not in {err:?}"
+            );
+        }
+        let random = DEFAULT_EXPERIMENT.split("[[world.objects]]").next().unwrap().to_string()
+            + "[world.random_objects]\ncount = 3\nx_range = [-1e308, 1e308]\ny_range = [0.0, 1.0]\n";
+        let err = ExperimentConfig::from_toml(&random, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("world.random_objects.x_range"), "{err}");
     }
 
     #[test]

@@ -47,9 +47,16 @@ fn good_log(m: usize) -> MeasurementLog {
                 .iter()
                 .map(|s| s.to_string())
                 .collect(),
-            classifier_model: ClassifierModelSpec::Analytic {
-                name: "sim-equal-cov".into(),
-                m: None,
+            classifier_model: if m == 2 {
+                ClassifierModelSpec::Analytic {
+                    name: "sim-equal-cov".into(),
+                    m: None,
+                }
+            } else {
+                ClassifierModelSpec::Analytic {
+                    name: "sim-mclass".into(),
+                    m: Some(m),
+                }
             },
             noise: Noise {
                 motion_sigmas: [0.1, 0.1, 0.05],

@@ -38,7 +38,11 @@ fn five_object_log_is_valid_and_reproducible() {
         "same seed, same bytes"
     );
     let c = dir.path().join("c.measurements.jsonl");
-    eusbsp(&["simulate", "--seed", "8", "--out", c.to_str().unwrap()]);
+    assert!(
+        eusbsp(&["simulate", "--seed", "8", "--out", c.to_str().unwrap()])
+            .status
+            .success()
+    );
     assert_ne!(
         std::fs::read(&a).unwrap(),
         std::fs::read(&c).unwrap(),
@@ -238,6 +242,15 @@ fn inspect_rejects_corrupted_copies() {
             "finite",
         ),
     ];
+    let truncated = corrupt(&good, dir.path(), "header.jsonl", 1, |l: &str| {
+        l[..40].to_string()
+    });
+    let o = eusbsp(&["inspect", truncated.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("header.jsonl:1") && err.contains("column"),
+        "{err}"
+    );
     for (name, line, edit, needle) in cases {
         let bad = corrupt(&good, dir.path(), &format!("{name}.jsonl"), line, edit);
         let o = eusbsp(&["inspect", bad.to_str().unwrap()]);

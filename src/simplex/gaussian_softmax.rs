@@ -21,8 +21,8 @@
 //!   scheme along a direction q transversal to the three bends, under a
 //!   one-dimensional outer integral over the orthogonal direction w.
 //!   Integrating along q first turns each bend into a feature of width
-//!   |α/β| in w (α, β: the bend normal's components along q and w), which
-//!   does not shrink with the variance; only the projection w* of the point
+//!   √(1 + α²)/|β| in w (α, β: the bend normal's components along q and w
+//!   in whitened coordinates), which does not shrink with the variance; only the projection w* of the point
 //!   where the three bends meet (lλ = 0) keeps a feature of width ≈ 1/σ, so
 //!   the outer integral is split there and uses Gauss–Legendre panels graded
 //!   towards it.
@@ -49,6 +49,8 @@ const GH_ORDER_LINE: usize = 32;
 const PANEL_ORDER: usize = 10;
 /// Tensor nodes (or nested outer nodes) of relative weight below this are skipped.
 const PRUNE_WEIGHT: f64 = 1e-14;
+/// Integrand evaluations of one steep line integral (measured: ≈ 6 µs).
+const LINE_EVALS: usize = 300;
 /// Candidate inner directions tried by the nested rule (angles in [0, π)).
 const NESTED_ANGLES: usize = 96;
 
@@ -145,8 +147,8 @@ impl GaussianSoftmax<'_> {
     }
 
     /// Chooses the scheme: the tensor rule when its orders fit the budget
-    /// (it is the cheaper one then), else for d = 2 the nested rule, else the
-    /// tensor rule shrunk to the budget.
+    /// (it is the cheaper one then), else for d = 2 the nested rule if it
+    /// fits, else the tensor rule shrunk to the budget.
     fn plan(&self, quantity: Quantity) -> Plan {
         let d = self.mean.len();
         let l = self.columns();
@@ -158,7 +160,10 @@ impl GaussianSoftmax<'_> {
         let fits = orders.iter().all(|&n| n < MAX_ORDER) && cost(&orders) <= self.budget as f64;
         if !fits && d == 2 {
             if let Some(plan) = self.nested_plan(&l) {
-                return plan;
+                if matches!(&plan, Plan::Nested { nodes, .. } if nodes.len() * LINE_EVALS <= self.budget)
+                {
+                    return plan;
+                }
             }
         }
         fit_budget(&mut orders, self.budget);
@@ -353,22 +358,26 @@ fn walk_tensor(
 
 /// Reusable buffers of the integrand evaluations.
 struct Scratch {
-    p: Vec<f64>,
-    e: Vec<f64>,
-    a: Vec<f64>,
-    b: Vec<f64>,
-    x: Vec<f64>,
+    /// Softmax values (or their remainders) per class.
+    probabilities: Vec<f64>,
+    /// e^{−gap} of each class below the envelope.
+    exp_gaps: Vec<f64>,
+    /// Offsets and slopes of the m lines ℓ_i(t) = offsets_i + slopes_i t.
+    offsets: Vec<f64>,
+    slopes: Vec<f64>,
+    /// A logit point of m − 1 entries.
+    point: Vec<f64>,
 }
 
 impl Scratch {
     fn new(m: usize) -> Self {
         let z = vec![0.0; m];
         Self {
-            p: z.clone(),
-            e: z.clone(),
-            a: z.clone(),
-            b: z,
-            x: vec![0.0; m - 1],
+            probabilities: z.clone(),
+            exp_gaps: z.clone(),
+            offsets: z.clone(),
+            slopes: z,
+            point: vec![0.0; m - 1],
         }
     }
 }
@@ -378,13 +387,13 @@ fn add_full(quantity: Quantity, x: &[f64], w: f64, out: &mut [f64], s: &mut Scra
     match quantity {
         Quantity::LogNormaliser => out[0] += w * log_normaliser(x),
         Quantity::Moments => {
-            crate::simplex::inverse_logit_into(x, &mut s.p);
-            let m = s.p.len();
+            crate::simplex::inverse_logit_into(x, &mut s.probabilities);
+            let m = s.probabilities.len();
             for i in 0..m {
-                let wp = w * s.p[i];
+                let wp = w * s.probabilities[i];
                 out[i] += wp;
                 for j in 0..=i {
-                    out[m + i * m + j] += wp * s.p[j];
+                    out[m + i * m + j] += wp * s.probabilities[j];
                 }
             }
         }
@@ -417,31 +426,33 @@ fn line_expectation(
     let m = d + 1;
     if b.iter().all(|v| v.abs() <= GH_SLOPE_LINE) {
         let rule = gauss_hermite(GH_ORDER_LINE);
-        let mut x = std::mem::take(&mut s.x);
+        let mut x = std::mem::take(&mut s.point);
         for (&t, &w) in rule.nodes.iter().zip(&rule.weights) {
             for i in 0..d {
                 x[i] = a[i] + b[i] * t;
             }
             add_full(quantity, &x, weight * w, out, s);
         }
-        s.x = x;
+        s.point = x;
         return;
     }
-    s.a[..d].copy_from_slice(a);
-    s.b[..d].copy_from_slice(b);
-    s.a[d] = 0.0;
-    s.b[d] = 0.0;
+    s.offsets[..d].copy_from_slice(a);
+    s.slopes[..d].copy_from_slice(b);
+    s.offsets[d] = 0.0;
+    s.slopes[d] = 0.0;
     // Upper envelope from t = −∞: start with the smallest slope (largest
     // offset on ties), then follow the first crossing by a steeper line.
     let mut top = 0;
     for j in 1..m {
-        if s.b[j] < s.b[top] || (s.b[j] == s.b[top] && s.a[j] > s.a[top]) {
+        if s.slopes[j] < s.slopes[top]
+            || (s.slopes[j] == s.slopes[top] && s.offsets[j] > s.offsets[top])
+        {
             top = j;
         }
     }
     let mut start = f64::NEG_INFINITY;
     loop {
-        let (la, lb) = (&s.a, &s.b);
+        let (la, lb) = (&s.offsets, &s.slopes);
         let mut next = f64::INFINITY;
         let mut next_top = top;
         for j in 0..m {
@@ -472,8 +483,8 @@ fn segment(
     out: &mut [f64],
     s: &mut Scratch,
 ) {
-    let m = s.a.len();
-    let (la, lb) = (&s.a, &s.b);
+    let m = s.offsets.len();
+    let (la, lb) = (&s.offsets, &s.slopes);
     // Hard-max part: ∫ ℓ_top φ = a (Φ(s1) − Φ(s0)) + b (φ(s0) − φ(s1)).
     let dcdf = std_normal_cdf(s1) - std_normal_cdf(s0);
     match quantity {
@@ -524,7 +535,7 @@ fn segment(
     } else {
         1.0
     };
-    let (p, e) = (&mut s.p, &mut s.e);
+    let (p, e) = (&mut s.probabilities, &mut s.exp_gaps);
     let edges = graded_edges(lo, hi, &[s0, s1], first, 1.0);
     for pair in edges.windows(2) {
         composite_legendre(pair[0], pair[1], 1.0, PANEL_ORDER, |t, wt| {

@@ -7,7 +7,7 @@
 //! ([`super::gaussian_softmax`]).
 
 use crate::simplex::gaussian_softmax::{GaussianSoftmax, Quantity};
-use crate::simplex::{inverse_logit_into, logit_into};
+use crate::simplex::{inverse_logit_into, logit_into, max_with_zero};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
@@ -15,6 +15,8 @@ use rand_distr::{Distribution, StandardNormal};
 
 /// Default upper bound on the number of integrand evaluations for m ≥ 3.
 pub const DEFAULT_NODE_BUDGET: usize = 1 << 18;
+/// Budget of the fast mode for planning ([`LogisticGaussian::for_planning`]).
+pub const PLANNING_NODE_BUDGET: usize = 1 << 12;
 
 /// A logistic-Gaussian LG(μ, Σ) over m-class probability vectors, with
 /// μ = E(lλ) ∈ R^{m−1} and Σ = Cov(lλ) positive definite.
@@ -98,6 +100,15 @@ impl LogisticGaussian {
         self
     }
 
+    /// The fast mode for planning, which evaluates H(λ) millions of times:
+    /// the quadrature budget drops to [`PLANNING_NODE_BUDGET`] evaluations.
+    /// Error of H (tested): m = 2 unchanged (< 1e-8, the line scheme is
+    /// cheap); m = 3 < 1e-5 for eigenvalues ≤ 3; m = 5 < 5e-6 for
+    /// eigenvalues ≤ 1 and < 1e-3 for eigenvalues ≤ 3.
+    pub fn for_planning(self) -> Self {
+        self.with_node_budget(PLANNING_NODE_BUDGET)
+    }
+
     /// Number of classes m.
     pub fn num_classes(&self) -> usize {
         self.mean.len() + 1
@@ -133,9 +144,13 @@ impl LogisticGaussian {
         self.ln_pdf(lambda).exp()
     }
 
-    /// ln N(lλ; μ, Σ), the Gaussian log-density of the logit.
+    /// ln N(lλ; μ, Σ), the Gaussian log-density of the logit (NaN for a
+    /// vector of the wrong length).
     pub fn ln_pdf_logit(&self, llambda: &[f64]) -> f64 {
         let d = self.mean.len();
+        if llambda.len() != d {
+            return f64::NAN;
+        }
         let r = DVector::from_iterator(d, llambda.iter().zip(&self.mean).map(|(a, b)| a - b));
         let w = self
             .chol_lower
@@ -160,7 +175,8 @@ impl LogisticGaussian {
         p
     }
 
-    /// H(lλ) = ½ ln((2πe)^{m−1} |Σ|), the entropy of the Gaussian logit.
+    /// H(lλ) = ½ ln((2πe)^{m−1} |Σ|), the entropy of the Gaussian logit, the
+    /// first term of (6.78).
     pub fn logit_entropy(&self) -> f64 {
         let d = self.mean.len() as f64;
         0.5 * (d * (2.0 * std::f64::consts::PI * std::f64::consts::E).ln() + self.ln_det)
@@ -208,7 +224,7 @@ impl LogisticGaussian {
     /// from `ln(1 + Σ e^{x_j}) ≥ max(0, max_j x_j)` and Jensen.
     pub fn entropy_upper_bound(&self) -> f64 {
         let m = self.num_classes() as f64;
-        let max_mean = self.mean.iter().fold(0.0_f64, |a, &b| a.max(b));
+        let max_mean = max_with_zero(&self.mean);
         self.logit_entropy() + self.mean.iter().sum::<f64>() - m * max_mean
     }
 
@@ -222,7 +238,7 @@ impl LogisticGaussian {
     /// and `E[y_j⁺] = √(Σ_jj / 2π)` for y_j ~ N(0, Σ_jj). Substitute into (6.86).
     pub fn entropy_lower_bound(&self) -> f64 {
         let m = self.num_classes() as f64;
-        let max_mean = self.mean.iter().fold(0.0_f64, |a, &b| a.max(b));
+        let max_mean = max_with_zero(&self.mean);
         let spread: f64 = (0..self.mean.len())
             .map(|i| (self.cov[(i, i)] / (2.0 * std::f64::consts::PI)).sqrt())
             .sum();
@@ -234,7 +250,8 @@ impl LogisticGaussian {
         self.moments().0
     }
 
-    /// E(λ) and Cov(λ) (m×m), by quadrature.
+    /// E(λ) and Cov(λ) (m×m) of LG(μ, Σ) (6.16), by quadrature: λ is the
+    /// inverse logit (6.79) of lλ ~ N(μ, Σ).
     pub fn moments(&self) -> (Vec<f64>, DMatrix<f64>) {
         let m = self.num_classes();
         let mut out = vec![0.0; Quantity::Moments.len(m)];
@@ -545,6 +562,45 @@ mod tests {
     }
 
     #[test]
+    fn planning_mode_error_is_as_stated() {
+        for (var, bound) in [(0.3, 5e-6), (1.0, 5e-6), (3.0, 1e-3)] {
+            let mean = vec![0.5, -0.2, 1.0, -1.5];
+            let cov = DMatrix::from_fn(4, 4, |i, j| if i == j { var } else { 0.2 * var });
+            let fast = LogisticGaussian::new(mean.clone(), cov.clone())
+                .expect("spd")
+                .for_planning();
+            let exact = fast.logit_entropy() + mean.iter().sum::<f64>()
+                - 5.0 * plain_tensor_reference(&mean, &cov, 30);
+            let h = fast.entropy();
+            assert!(
+                (h - exact).abs() < bound,
+                "m=5 var {var}: {h} vs {exact} ({:e})",
+                h - exact
+            );
+        }
+        for var in [1.0, 3.0] {
+            let fast = LogisticGaussian::from_rows(
+                vec![0.7, -0.4],
+                &[vec![var, 0.2 * var], vec![0.2 * var, 0.7 * var]],
+            )
+            .expect("spd")
+            .for_planning();
+            let exact = LogisticGaussian::from_rows(
+                vec![0.7, -0.4],
+                &[vec![var, 0.2 * var], vec![0.2 * var, 0.7 * var]],
+            )
+            .expect("spd");
+            let r = reference_2d(&exact)[0];
+            let h_exact = exact.logit_entropy() + 0.3 - 3.0 * r;
+            assert!(
+                (fast.entropy() - h_exact).abs() < 1e-5,
+                "m=3 var {var}: {:e}",
+                fast.entropy() - h_exact
+            );
+        }
+    }
+
+    #[test]
     fn moments_are_consistent_m4() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         let lg =
@@ -638,37 +694,26 @@ mod tests {
 }
 
 #[cfg(test)]
-mod accuracy_probe {
+mod slow_tests {
     use super::*;
 
+    /// The stated m = 5 accuracy at large variance: agreement with Monte
+    /// Carlo within 4 standard errors (the quadrature error is below the
+    /// Monte-Carlo resolution, not below 1e-6).
     #[test]
-    #[ignore = "prints an accuracy table; run with --ignored --nocapture"]
-    fn probe() {
+    #[ignore = "slow: 4·10⁶ Monte-Carlo samples per case; run with --ignored"]
+    fn entropy_m5_large_variance_agrees_with_monte_carlo() {
         for var in [10.0, 100.0] {
             let mean = vec![0.5, -0.2, 1.0, -1.5];
             let cov = DMatrix::from_fn(4, 4, |i, j| if i == j { var } else { 0.2 * var });
-            let lg = LogisticGaussian::new(mean, cov).unwrap();
+            let lg = LogisticGaussian::new(mean, cov).expect("spd");
             let (mc, se) = tests::mc_entropy(&lg, 4_000_000, 1);
-            println!(
-                "m=5 var={var}: {} H {} vs MC {mc} ± {se}",
-                lg.quadrature_scheme(),
-                lg.entropy()
+            let h = lg.entropy();
+            eprintln!(
+                "m=5 Σ={var}·(0.8 I + 0.2 11ᵀ): {} H {h} vs MC {mc} ± {se}",
+                lg.quadrature_scheme()
             );
-        }
-        for var in [0.3, 1.0, 3.0] {
-            for budget in [1usize << 10, 1 << 12, 1 << 14, DEFAULT_NODE_BUDGET] {
-                let mean = vec![0.5, -0.2, 1.0, -1.5];
-                let cov = DMatrix::from_fn(4, 4, |i, j| if i == j { var } else { 0.2 * var });
-                let lg = LogisticGaussian::new(mean.clone(), cov.clone())
-                    .unwrap()
-                    .with_node_budget(budget);
-                let r = tests::plain_tensor_reference(&mean, &cov, 30);
-                println!(
-                    "m=5 var={var} budget={budget}: {} err {:e}",
-                    lg.quadrature_scheme(),
-                    lg.expected_log_normaliser() - r
-                );
-            }
+            assert!((h - mc).abs() < 4.0 * se, "var {var}: {h} vs {mc} ± {se}");
         }
     }
 }

@@ -92,8 +92,12 @@ pub fn inverse_logit(llambda: &[f64]) -> Vec<f64> {
 
 /// [`inverse_logit`] into `out`, which must have length `llambda.len() + 1`.
 pub fn inverse_logit_into(llambda: &[f64], out: &mut [f64]) {
-    debug_assert_eq!(out.len(), llambda.len() + 1);
-    let max = llambda.iter().fold(0.0_f64, |a, &b| a.max(b));
+    assert_eq!(
+        out.len(),
+        llambda.len() + 1,
+        "inverse_logit_into: out needs m entries"
+    );
+    let max = max_with_zero(llambda);
     let mut sum = 0.0;
     for (o, &l) in out.iter_mut().zip(llambda) {
         *o = (l - max).exp();
@@ -105,10 +109,15 @@ pub fn inverse_logit_into(llambda: &[f64], out: &mut [f64]) {
     out.iter_mut().for_each(|o| *o /= sum);
 }
 
+/// `max(0, max_j x_j)`: the largest logit including the reference class's 0.
+pub(crate) fn max_with_zero(x: &[f64]) -> f64 {
+    x.iter().fold(0.0_f64, |a, &b| a.max(b))
+}
+
 /// `ln(1 + Σ_j e^{x_j})`, the log-normaliser of the inverse logit, computed
 /// without overflow (log-sum-exp with the implicit 0 of the reference class).
 pub fn log_normaliser(x: &[f64]) -> f64 {
-    let max = x.iter().fold(0.0_f64, |a, &b| a.max(b));
+    let max = max_with_zero(x);
     let sum: f64 = (-max).exp() + x.iter().map(|&v| (v - max).exp()).sum::<f64>();
     max + sum.ln()
 }
@@ -124,9 +133,17 @@ pub fn shannon_entropy(p: &[f64]) -> f64 {
 
 /// MSDE (6.102): `(1/m) Σ_i (λ_gt,i − E(λ_i))²`, with `λ_gt` the one-hot
 /// vector of `true_class`. 0 is ideal; the uniform vector scores `(m−1)/m²`.
-pub fn msde(true_class: usize, expected_lambda: &[f64]) -> f64 {
-    let m = expected_lambda.len() as f64;
-    expected_lambda
+/// Errors if `true_class` is not one of the m classes.
+pub fn msde(true_class: usize, expected_lambda: &[f64]) -> Result<f64> {
+    let m = expected_lambda.len();
+    if true_class >= m {
+        return Err(Error::invalid(
+            "true class",
+            format!("class {true_class} out of range for {m} classes"),
+        ));
+    }
+    let m = m as f64;
+    Ok(expected_lambda
         .iter()
         .enumerate()
         .map(|(i, &e)| {
@@ -134,7 +151,7 @@ pub fn msde(true_class: usize, expected_lambda: &[f64]) -> f64 {
             (gt - e).powi(2)
         })
         .sum::<f64>()
-        / m
+        / m)
 }
 
 #[cfg(test)]
@@ -188,9 +205,11 @@ mod tests {
         for m in 2..8 {
             let u = vec![1.0 / m as f64; m];
             let expected = (m as f64 - 1.0) / (m * m) as f64;
-            assert!((msde(0, &u) - expected).abs() < 1e-15);
+            assert!((msde(0, &u).unwrap() - expected).abs() < 1e-15);
         }
-        assert_eq!(msde(1, &[0.0, 1.0]), 0.0);
+        assert_eq!(msde(1, &[0.0, 1.0]).unwrap(), 0.0);
+        assert!((msde(0, &[0.25, 0.75]).unwrap() - 0.5625).abs() < 1e-15);
+        assert!(msde(2, &[0.5, 0.5]).is_err());
     }
 
     #[test]

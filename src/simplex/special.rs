@@ -110,7 +110,6 @@ pub fn trigamma(x: f64) -> f64 {
 /// x ← x − (ψ(x) − y)/ψ'(x) (a step that would leave x ≤ 0 halves x instead).
 /// Returns +∞ for y above ≈ 709.8 (the root exceeds `f64::MAX`) and 0 for y = −∞.
 pub fn inverse_digamma(y: f64) -> f64 {
-    const EULER_GAMMA: f64 = 0.577_215_664_901_532_9;
     if y.is_nan() {
         return f64::NAN;
     }
@@ -132,13 +131,14 @@ pub fn inverse_digamma(y: f64) -> f64 {
     x
 }
 
+/// The Euler–Mascheroni constant γ = −ψ(1).
+pub const EULER_GAMMA: f64 = 0.577_215_664_901_532_9;
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
     use std::f64::consts::{LN_2, PI};
-
-    const EULER_GAMMA: f64 = 0.577_215_664_901_532_9;
 
     fn close(a: f64, b: f64, rel: f64) -> bool {
         (a - b).abs() <= rel * b.abs().max(1.0)
