@@ -37,6 +37,22 @@ pub enum ClassifierModelSpec {
 pub const ANALYTIC_MODELS: [&str; 3] = ["sim-equal-cov", "sim-unequal-cov", "sim-mclass"];
 
 impl ClassifierModelSpec {
+    /// Builds the model and checks that it has `m` classes (the length of
+    /// the class list beside it); `field` names the spec in errors.
+    pub fn build_for(&self, m: usize, field: &str) -> Result<Box<dyn ClassifierUncertaintyModel>> {
+        let model = self.build()?;
+        if model.num_classes() != m {
+            return Err(Error::invalid(
+                field,
+                format!(
+                    "the model has {} classes, expected {m} (the length of the class list)",
+                    model.num_classes()
+                ),
+            ));
+        }
+        Ok(model)
+    }
+
     /// Builds the model this spec names.
     pub fn build(&self) -> Result<Box<dyn ClassifierUncertaintyModel>> {
         match self {

@@ -183,17 +183,9 @@ impl MeasurementHeader {
                 format!("duplicate class name {dup:?}"),
             ));
         }
+        // Learned models (kind "file") are checked where they are loaded.
         if let ClassifierModelSpec::Analytic { .. } = self.classifier_model {
-            let model = self.classifier_model.build()?;
-            if model.num_classes() != m {
-                return Err(Error::invalid(
-                    "classifier_model",
-                    format!(
-                        "the model has {} classes, expected {m} (the length of classes)",
-                        model.num_classes()
-                    ),
-                ));
-            }
+            self.classifier_model.build_for(m, "classifier_model")?;
         }
         check_sigmas(&self.noise.motion_sigmas, "noise.motion_sigmas")?;
         check_sigmas(&self.noise.geometric_sigmas, "noise.geometric_sigmas")?;

@@ -271,16 +271,8 @@ impl WorldConfig {
                 format!("needs at least 2 classes, got {m}"),
             ));
         }
-        let model = self.classifier_model.build()?;
-        if model.num_classes() != m {
-            return Err(Error::invalid(
-                "world.classifier_model",
-                format!(
-                    "the model has {} classes but world.classes lists {m}",
-                    model.num_classes()
-                ),
-            ));
-        }
+        self.classifier_model
+            .build_for(m, "world.classifier_model")?;
         if !(2..=MAX_CLOUD_SIZE).contains(&self.cloud_size) {
             return Err(Error::invalid(
                 "world.cloud_size",
