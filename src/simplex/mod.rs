@@ -105,7 +105,7 @@ pub fn inverse_logit_into(llambda: &[f64], out: &mut [f64]) {
     }
     let last = (-max).exp();
     sum += last;
-    *out.last_mut().expect("out has m >= 1 entries") = last;
+    out[llambda.len()] = last;
     out.iter_mut().for_each(|o| *o /= sum);
 }
 
