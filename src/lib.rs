@@ -16,8 +16,12 @@
 pub mod classifier_model;
 pub mod error;
 pub mod geometry;
+pub mod graph;
+pub mod infer;
 pub mod inspect;
+pub mod jlp;
 pub mod measurement_log;
+pub mod posterior_log;
 pub mod simplex;
 pub mod world;
 

@@ -30,6 +30,21 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Infer object classes (and poses) from a measurement log.
+    Infer {
+        /// Inference method (only `jlp` in this version).
+        #[arg(long, default_value = "jlp")]
+        method: String,
+        /// The measurement log (`*.measurements.jsonl`).
+        #[arg(long)]
+        log: PathBuf,
+        /// Output posterior log (default: beside the log, `*.posterior.jsonl`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print a per-object table at the end.
+        #[arg(long)]
+        summary: bool,
+    },
     /// Print a summary of a file eusbsp wrote, or why it is invalid.
     Inspect {
         /// The file (e.g. run.measurements.jsonl).
@@ -60,6 +75,35 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             });
             log.write(&out)?;
             println!("wrote {}\n{}", out.display(), log.summary());
+        }
+        Command::Infer {
+            method,
+            log,
+            out,
+            summary,
+        } => {
+            if method != "jlp" {
+                anyhow::bail!("unknown method {method:?}: this version infers with \"jlp\"");
+            }
+            let measurements = eusbsp::measurement_log::MeasurementLog::read(&log)?;
+            let posterior = eusbsp::infer::infer_jlp(&measurements, &Default::default())
+                .with_context(|| format!("JLP inference on {}", log.display()))?;
+            let out = out.unwrap_or_else(|| {
+                let name = log
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                let stem = name.strip_suffix(".measurements.jsonl").unwrap_or(&name);
+                log.with_file_name(format!("{stem}.posterior.jsonl"))
+            });
+            eusbsp::posterior_log::write(&out, &posterior)?;
+            println!("wrote {} ({} steps)", out.display(), posterior.len());
+            if summary {
+                print!(
+                    "{}",
+                    eusbsp::infer::summary_table(&measurements, &posterior)
+                );
+            }
         }
         Command::Inspect { file } => {
             println!("{}", eusbsp::inspect::inspect(&file)?);

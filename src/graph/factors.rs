@@ -1,0 +1,202 @@
+//! The geometric factors: priors on poses and vectors, and the relative-pose
+//! factor used both for odometry (x_{k−1}⁻¹ ∘ x_k) and for geometric
+//! measurements of objects (x⁻¹ ∘ x^o, DESIGN.md).
+
+use super::{Factor, Key, Linearized, Values};
+use crate::geometry::Pose2;
+use crate::{Error, Result};
+use nalgebra::{DMatrix, DVector, Matrix3};
+
+/// Whitening by independent sigmas: diag(1/σ).
+fn sqrt_information(sigmas: &[f64; 3]) -> Matrix3<f64> {
+    Matrix3::from_diagonal(&nalgebra::Vector3::new(
+        1.0 / sigmas[0],
+        1.0 / sigmas[1],
+        1.0 / sigmas[2],
+    ))
+}
+
+fn dense(m: &Matrix3<f64>) -> DMatrix<f64> {
+    DMatrix::from_fn(3, 3, |i, j| m[(i, j)])
+}
+
+/// A Gaussian prior on a pose: r = diag(1/σ)·(x ⊖ mean), yaw wrapped.
+pub struct PosePrior {
+    keys: [Key; 1],
+    mean: Pose2,
+    whitening: Matrix3<f64>,
+}
+
+impl PosePrior {
+    pub fn new(key: Key, mean: Pose2, sigmas: [f64; 3]) -> Self {
+        Self {
+            keys: [key],
+            mean,
+            whitening: sqrt_information(&sigmas),
+        }
+    }
+}
+
+impl Factor for PosePrior {
+    fn keys(&self) -> &[Key] {
+        &self.keys
+    }
+    fn linearize(&self, values: &Values) -> Result<Linearized> {
+        let x = values.pose(self.keys[0])?;
+        let e = nalgebra::Vector3::from(self.mean.local(&x));
+        Ok(Linearized {
+            residual: DVector::from_iterator(3, (self.whitening * e).iter().copied()),
+            jacobians: vec![dense(&self.whitening)],
+        })
+    }
+}
+
+/// A Gaussian prior N(mean, cov) on a vector: r = L⁻¹(x − mean), cov = L Lᵀ.
+pub struct VectorPrior {
+    keys: [Key; 1],
+    mean: DVector<f64>,
+    whitening: DMatrix<f64>,
+}
+
+impl VectorPrior {
+    /// Errors if `cov` is not positive definite or the sizes differ.
+    pub fn new(key: Key, mean: DVector<f64>, cov: DMatrix<f64>) -> Result<Self> {
+        if cov.nrows() != mean.len() || cov.ncols() != mean.len() {
+            return Err(Error::invalid(
+                "vector prior",
+                "covariance size differs from the mean's",
+            ));
+        }
+        let l = cov
+            .cholesky()
+            .ok_or_else(|| Error::invalid("vector prior", "covariance is not positive definite"))?
+            .l();
+        let whitening = l
+            .try_inverse()
+            .ok_or_else(|| Error::invalid("vector prior", "covariance is singular"))?;
+        Ok(Self {
+            keys: [key],
+            mean,
+            whitening,
+        })
+    }
+}
+
+impl Factor for VectorPrior {
+    fn keys(&self) -> &[Key] {
+        &self.keys
+    }
+    fn linearize(&self, values: &Values) -> Result<Linearized> {
+        let x = values.vector(self.keys[0])?;
+        Ok(Linearized {
+            residual: &self.whitening * (x - &self.mean),
+            jacobians: vec![self.whitening.clone()],
+        })
+    }
+}
+
+/// A relative-pose measurement z of b seen from a: r = diag(1/σ)·(a⁻¹∘b ⊖ z).
+pub struct RelativePose {
+    keys: [Key; 2],
+    measured: Pose2,
+    whitening: Matrix3<f64>,
+}
+
+impl RelativePose {
+    /// `from` sees `to` at `measured` (in `from`'s frame) with noise `sigmas`.
+    pub fn new(from: Key, to: Key, measured: Pose2, sigmas: [f64; 3]) -> Self {
+        Self {
+            keys: [from, to],
+            measured,
+            whitening: sqrt_information(&sigmas),
+        }
+    }
+}
+
+impl Factor for RelativePose {
+    fn keys(&self) -> &[Key] {
+        &self.keys
+    }
+    fn linearize(&self, values: &Values) -> Result<Linearized> {
+        let a = values.pose(self.keys[0])?;
+        let b = values.pose(self.keys[1])?;
+        let (rel, ja, jb) = a.between_with_jacobians(&b);
+        let e = nalgebra::Vector3::from(self.measured.local(&rel));
+        Ok(Linearized {
+            residual: DVector::from_iterator(3, (self.whitening * e).iter().copied()),
+            jacobians: vec![dense(&(self.whitening * ja)), dense(&(self.whitening * jb))],
+        })
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::graph::Value;
+    use proptest::prelude::*;
+
+    /// Central finite differences of a factor's residual w.r.t. each key.
+    pub(crate) fn numeric_jacobians(factor: &dyn Factor, values: &Values) -> Vec<DMatrix<f64>> {
+        const H: f64 = 1e-6;
+        factor
+            .keys()
+            .iter()
+            .map(|&k| {
+                let dim = values.get(k).unwrap().dim();
+                let r0 = factor.residual(values).unwrap();
+                let mut j = DMatrix::zeros(r0.len(), dim);
+                for i in 0..dim {
+                    let mut plus = values.clone();
+                    let mut minus = values.clone();
+                    let mut d = vec![0.0; dim];
+                    d[i] = H;
+                    if let Some(v) = plus.entries.get_mut(&k) {
+                        v.retract(&d);
+                    }
+                    d[i] = -H;
+                    if let Some(v) = minus.entries.get_mut(&k) {
+                        v.retract(&d);
+                    }
+                    let col = (factor.residual(&plus).unwrap() - factor.residual(&minus).unwrap())
+                        / (2.0 * H);
+                    j.set_column(i, &col);
+                }
+                j
+            })
+            .collect()
+    }
+
+    pub(crate) fn assert_jacobians(
+        factor: &dyn Factor,
+        values: &Values,
+    ) -> std::result::Result<(), TestCaseError> {
+        let lin = factor.linearize(values).unwrap();
+        for (a, n) in lin.jacobians.iter().zip(numeric_jacobians(factor, values)) {
+            let scale = a.abs().max().max(1.0);
+            prop_assert!(
+                (a - &n).abs().max() <= 1e-5 * scale,
+                "analytic {a} vs numeric {n}"
+            );
+        }
+        Ok(())
+    }
+
+    fn pose() -> impl Strategy<Value = Pose2> {
+        (-10.0f64..10.0, -10.0f64..10.0, -3.0f64..3.0).prop_map(|(x, y, t)| Pose2::new(x, y, t))
+    }
+
+    proptest! {
+        #[test]
+        fn jacobians_match_finite_differences(a in pose(), b in pose(), z in pose(), v in prop::collection::vec(-5.0f64..5.0, 2)) {
+            let mut values = Values::new();
+            values.insert(Key::Robot(0), Value::Pose(a));
+            values.insert(Key::Object(1), Value::Pose(b));
+            values.insert(Key::Llambda { object: 1, version: 0 }, Value::Vector(DVector::from_vec(v)));
+            assert_jacobians(&PosePrior::new(Key::Robot(0), z, [0.1, 0.2, 0.05]), &values)?;
+            assert_jacobians(&RelativePose::new(Key::Robot(0), Key::Object(1), z, [0.1, 0.2, 0.05]), &values)?;
+            let cov = DMatrix::from_row_slice(2, 2, &[2.0, 0.3, 0.3, 1.0]);
+            let prior = VectorPrior::new(Key::Llambda { object: 1, version: 0 }, DVector::from_vec(vec![0.5, -1.0]), cov).unwrap();
+            assert_jacobians(&prior, &values)?;
+        }
+    }
+}

@@ -1,0 +1,246 @@
+//! Inference from a measurement log. JLP (thesis Sec. 3.C): one factor graph
+//! over robot poses, object poses and a chain of l-λ nodes per object,
+//! linked by JLP factors (6.49); the smoothing form (6.50) — every l-λ node
+//! is kept — solved incrementally, step by step, warm-started from the last
+//! estimate.
+
+use crate::classifier_model::ClassifierUncertaintyModel;
+use crate::geometry::{relative_pose, Pose2, Viewpoint};
+use crate::graph::factors::{PosePrior, RelativePose, VectorPrior};
+use crate::graph::{FactorGraph, Key, Solver, Value, Values};
+use crate::jlp::{covariance_gap, JlpFactor};
+use crate::measurement_log::MeasurementLog;
+use crate::posterior_log::{ObjectPosterior, PosteriorStep, RobotPosterior};
+use crate::simplex::lg::LogisticGaussian;
+use crate::simplex::{logit_into, msde};
+use crate::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+/// Options of JLP inference.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JlpOptions {
+    /// ε of the JLP factor's covariance Φ Σ(lγ) Φᵀ + εI.
+    pub epsilon: f64,
+}
+
+impl Default for JlpOptions {
+    fn default() -> Self {
+        Self { epsilon: 1e-9 }
+    }
+}
+
+/// E(lγ) and the unbiased Σ(lγ) of a cloud's logits (DESIGN.md).
+pub fn cloud_statistics(cloud: &[Vec<f64>]) -> (DVector<f64>, DMatrix<f64>) {
+    let d = cloud.first().map_or(0, |p| p.len().saturating_sub(1));
+    let n = cloud.len() as f64;
+    let mut logits = Vec::with_capacity(cloud.len());
+    let mut buf = Vec::new();
+    for p in cloud {
+        logit_into(p, &mut buf);
+        logits.push(DVector::from_column_slice(&buf));
+    }
+    let mean = logits.iter().fold(DVector::zeros(d), |a, l| a + l) / n;
+    let mut cov = DMatrix::zeros(d, d);
+    for l in &logits {
+        let e = l - &mean;
+        cov += &e * e.transpose();
+    }
+    (mean, cov / (n - 1.0).max(1.0))
+}
+
+/// Runs JLP over the whole log and returns one posterior line per step.
+pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<PosteriorStep>> {
+    log.validate()?;
+    let header = &log.header;
+    let m = header.classes.len();
+    let model: Arc<dyn ClassifierUncertaintyModel> =
+        Arc::from(header.classifier_model.build_for(m, "classifier_model")?);
+    let truth: BTreeMap<u32, usize> = header
+        .ground_truth
+        .iter()
+        .flat_map(|g| g.objects.iter().map(|o| (o.id, o.class)))
+        .collect();
+    let mut graph = FactorGraph::new();
+    let mut values = Values::new();
+    let prior = &header.prior;
+    values.insert(Key::Robot(0), Value::Pose(Pose2::from(prior.robot.mean)));
+    graph.add(PosePrior::new(
+        Key::Robot(0),
+        Pose2::from(prior.robot.mean),
+        prior.robot.sigmas,
+    ));
+    for o in &prior.objects {
+        values.insert(Key::Object(o.id), Value::Pose(Pose2::from(o.mean)));
+        graph.add(PosePrior::new(
+            Key::Object(o.id),
+            Pose2::from(o.mean),
+            o.sigmas,
+        ));
+    }
+    let llambda0 = DVector::from_vec(prior.llambda.mean.clone());
+    let llambda0_cov = DMatrix::from_fn(m - 1, m - 1, |i, j| prior.llambda.cov[i][j]);
+    let mut latest: BTreeMap<u32, u32> = BTreeMap::new();
+    let mut solver = Solver::default();
+    let mut out = Vec::with_capacity(log.steps.len());
+    for step in &log.steps {
+        let started = std::time::Instant::now();
+        let k = step.step as u32;
+        let previous = values.pose(Key::Robot(k - 1))?;
+        let odometry = Pose2::from(step.odometry);
+        values.insert(Key::Robot(k), Value::Pose(previous.compose(&odometry)));
+        graph.add(RelativePose::new(
+            Key::Robot(k - 1),
+            Key::Robot(k),
+            odometry,
+            header.noise.motion_sigmas,
+        ));
+        let mut gap: f64 = 0.0;
+        for obs in &step.observations {
+            let object = Key::Object(obs.object);
+            graph.add(RelativePose::new(
+                Key::Robot(k),
+                object,
+                Pose2::from(obs.relative_pose),
+                header.noise.geometric_sigmas,
+            ));
+            let version = match latest.get(&obs.object) {
+                Some(v) => *v,
+                None => {
+                    let key = Key::Llambda {
+                        object: obs.object,
+                        version: 0,
+                    };
+                    values.insert(key, Value::Vector(llambda0.clone()));
+                    graph.add(VectorPrior::new(
+                        key,
+                        llambda0.clone(),
+                        llambda0_cov.clone(),
+                    )?);
+                    0
+                }
+            };
+            let (mean, cov) = cloud_statistics(&obs.gamma);
+            let keys = [
+                Key::Llambda {
+                    object: obs.object,
+                    version: version + 1,
+                },
+                Key::Llambda {
+                    object: obs.object,
+                    version,
+                },
+                Key::Robot(k),
+                object,
+            ];
+            let factor = JlpFactor::new(keys, mean, cov, model.clone(), options.epsilon);
+            // Initial guess: the previous l-λ plus the predicted increment.
+            let robot = values.pose(Key::Robot(k))?;
+            let vp =
+                Viewpoint::from_relative_pose(&relative_pose(&values.pose(object)?, &robot), 0.0);
+            let (increment, _) = factor.increment(&vp)?;
+            let guess = values.vector(keys[1])? + increment;
+            values.insert(keys[0], Value::Vector(guess));
+            gap = gap.max(covariance_gap(model.as_ref(), &vp)?);
+            graph.add(factor);
+            latest.insert(obs.object, version + 1);
+        }
+        solver.optimize(&graph, &mut values)?;
+        let mut keys = vec![Key::Robot(k)];
+        keys.extend(
+            latest
+                .iter()
+                .map(|(&object, &version)| Key::Llambda { object, version }),
+        );
+        let marginals = solver.marginals(&graph, &values, &keys)?;
+        let mut objects = Vec::with_capacity(latest.len());
+        for ((&id, &version), cov) in latest.iter().zip(&marginals[1..]) {
+            let mean = values
+                .vector(Key::Llambda {
+                    object: id,
+                    version,
+                })?
+                .clone();
+            let lg = LogisticGaussian::new(mean.iter().copied().collect(), cov.clone()).map_err(
+                |e| Error::invalid(format!("step {}: object {id}", step.step), e.to_string()),
+            )?;
+            let expected = lg.expected_lambda();
+            objects.push(ObjectPosterior {
+                id,
+                msde: truth.get(&id).map(|&c| msde(c, &expected)).transpose()?,
+                entropy: lg.entropy(),
+                expected_lambda: expected,
+                mean_llambda: Some(mean.iter().copied().collect()),
+                cov_llambda: Some(rows(cov)),
+                lambda_samples: None,
+            });
+        }
+        let robot = values.pose(Key::Robot(k))?;
+        out.push(PosteriorStep {
+            step: step.step,
+            method: "jlp".into(),
+            step_seconds: started.elapsed().as_secs_f64(),
+            robot: RobotPosterior {
+                mean: robot.to_array(),
+                cov: rows(&marginals[0]),
+            },
+            objects,
+            jlp_gap: Some(gap),
+        });
+    }
+    Ok(out)
+}
+
+fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| m.row(i).iter().copied().collect())
+        .collect()
+}
+
+/// A per-object table of the last step: true class, E(λ) of the true class,
+/// its σ (from Cov(λ) when available), H(λ) and MSDE.
+pub fn summary_table(log: &MeasurementLog, posterior: &[PosteriorStep]) -> String {
+    use std::fmt::Write;
+    let truth: BTreeMap<u32, usize> = log
+        .header
+        .ground_truth
+        .iter()
+        .flat_map(|g| g.objects.iter().map(|o| (o.id, o.class)))
+        .collect();
+    let mut s = String::new();
+    let Some(last) = posterior.last() else {
+        return "no steps\n".into();
+    };
+    let _ = writeln!(s, "step {} ({}):", last.step, last.method);
+    let _ = writeln!(
+        s,
+        "{:>6}  {:<16} {:>10} {:>8} {:>10} {:>8}",
+        "object", "true class", "E(λ_true)", "σ", "H(λ)", "MSDE"
+    );
+    for o in &last.objects {
+        let (class, e, sigma) = match truth.get(&o.id) {
+            Some(&c) => {
+                let sigma = match (&o.mean_llambda, &o.cov_llambda) {
+                    (Some(mean), Some(cov)) => LogisticGaussian::from_rows(mean.clone(), cov)
+                        .map(|lg| lg.moments().1[(c, c)].max(0.0).sqrt())
+                        .unwrap_or(f64::NAN),
+                    _ => f64::NAN,
+                };
+                (
+                    log.header.classes.get(c).cloned().unwrap_or_default(),
+                    o.expected_lambda[c],
+                    sigma,
+                )
+            }
+            None => ("?".into(), f64::NAN, f64::NAN),
+        };
+        let msde = o.msde.map_or("-".to_string(), |v| format!("{v:.4}"));
+        let _ = writeln!(
+            s,
+            "{:>6}  {:<16} {:>10.4} {:>8.4} {:>10.4} {:>8}",
+            o.id, class, e, sigma, o.entropy, msde
+        );
+    }
+    s
+}

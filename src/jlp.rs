@@ -1,0 +1,243 @@
+//! The Joint Lambda Pose (JLP) factor (thesis Sec. 3.C): under Lemma 6.3.1
+//! (equal class covariances) the log-likelihood-ratio vector of a semantic
+//! measurement is affine in the logit, lL = Φ lγ − φ/2 (6.45), so the
+//! posterior logit evolves as lλ_k = lλ_{k−1} + Φ lγ_k − φ/2 (6.48) and the
+//! classifier's cloud {lγ_k} enters as the Gaussian factor (6.49)
+//! N(lλ_k; lλ_{k−1} + Φ E(lγ_k) − φ/2, Φ Σ(lγ_k) Φᵀ + εI) over
+//! (lλ_k, lλ_{k−1}, x, x^o), Φ and φ depending on the viewpoint ψ of x_rel.
+
+use crate::classifier_model::ClassifierUncertaintyModel;
+use crate::geometry::{relative_pose, Pose2, Viewpoint};
+use crate::graph::{Factor, Key, Linearized, Values};
+use crate::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+use std::sync::Arc;
+
+/// Φ (6.46) and φ (6.47) of the classifier uncertainty model at a viewpoint:
+/// row i of Φ is h_iᵀΣ_i⁻¹ − h_{m−1}ᵀΣ_{m−1}⁻¹, φ_i = h_iᵀΣ_i⁻¹h_i − h_{m−1}ᵀΣ_{m−1}⁻¹h_{m−1}
+/// (the last class is the reference, DESIGN.md).
+pub fn phi(
+    model: &dyn ClassifierUncertaintyModel,
+    viewpoint: &Viewpoint,
+) -> Result<(DMatrix<f64>, DVector<f64>)> {
+    let m = model.num_classes();
+    let d = m - 1;
+    let mut rows = Vec::with_capacity(m);
+    let mut quad = Vec::with_capacity(m);
+    for c in 0..m {
+        let lik = model.likelihood(c, viewpoint)?;
+        let info = lik.cov.clone().try_inverse().ok_or_else(|| {
+            Error::invalid(
+                "classifier model",
+                format!("Σ_{c} is singular at ψ = {}", viewpoint.psi),
+            )
+        })?;
+        let row = &info * &lik.mean; // Σ_c⁻¹ h_c (Σ symmetric)
+        quad.push(lik.mean.dot(&row));
+        rows.push(row);
+    }
+    let big_phi = DMatrix::from_fn(d, d, |i, j| rows[i][j] - rows[d][j]);
+    let small_phi = DVector::from_fn(d, |i, _| quad[i] - quad[d]);
+    Ok((big_phi, small_phi))
+}
+
+/// The approximation monitor: max over class pairs of ‖Σ_i⁻¹ − Σ_j⁻¹‖_F at
+/// the viewpoint; 0 when Lemma 6.3.1 holds and JLP is exact.
+pub fn covariance_gap(
+    model: &dyn ClassifierUncertaintyModel,
+    viewpoint: &Viewpoint,
+) -> Result<f64> {
+    let m = model.num_classes();
+    let mut infos = Vec::with_capacity(m);
+    for c in 0..m {
+        let cov = model.likelihood(c, viewpoint)?.cov;
+        infos.push(
+            cov.try_inverse()
+                .ok_or_else(|| Error::invalid("classifier model", format!("Σ_{c} is singular")))?,
+        );
+    }
+    let mut gap: f64 = 0.0;
+    for i in 0..m {
+        for j in 0..i {
+            gap = gap.max((&infos[i] - &infos[j]).norm());
+        }
+    }
+    Ok(gap)
+}
+
+/// The JLP factor (6.49) over (lλ_k, lλ_{k−1}, x, x^o).
+///
+/// Residual r = L⁻¹ (lλ_k − lλ_{k−1} − Φ E(lγ) + φ/2) with L Lᵀ = Φ Σ(lγ) Φᵀ + εI,
+/// both Φ, φ and L depending on ψ(x^o⁻¹ ∘ x). The Jacobians w.r.t. the l-λ
+/// nodes are ±L⁻¹. W.r.t. the poses, r depends on them only through ψ:
+/// ∂r/∂pose = (∂r/∂ψ)(∂ψ/∂pose), where ∂r/∂ψ — which carries both the
+/// change of the mean and the change of the whitening L⁻¹(ψ) — is a central
+/// difference in ψ of the model (the model trait gives values, not
+/// derivatives), and ∂ψ/∂pose is analytic ([`Viewpoint::psi_jacobians`]).
+/// As in GTSAM, the ½ ln|Φ Σ Φᵀ + εI| term that a pose-dependent covariance
+/// adds to the negative log-likelihood is not part of the least-squares
+/// objective.
+pub struct JlpFactor {
+    keys: [Key; 4],
+    mean_logit_gamma: DVector<f64>,
+    cov_logit_gamma: DMatrix<f64>,
+    model: Arc<dyn ClassifierUncertaintyModel>,
+    epsilon: f64,
+}
+
+/// Step in ψ of the central difference of ∂r/∂ψ (radians).
+const PSI_STEP: f64 = 1e-6;
+
+impl JlpFactor {
+    /// `llambda`, `previous`, `robot`, `object` keys; the cloud's logit mean
+    /// and covariance; the model; the regulariser ε > 0.
+    pub fn new(
+        keys: [Key; 4],
+        mean_logit_gamma: DVector<f64>,
+        cov_logit_gamma: DMatrix<f64>,
+        model: Arc<dyn ClassifierUncertaintyModel>,
+        epsilon: f64,
+    ) -> Self {
+        Self {
+            keys,
+            mean_logit_gamma,
+            cov_logit_gamma,
+            model,
+            epsilon,
+        }
+    }
+
+    /// The predicted increment Φ E(lγ) − φ/2 and the Cholesky factor L of
+    /// its covariance at viewpoint ψ.
+    pub fn increment(&self, viewpoint: &Viewpoint) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        let (big_phi, small_phi) = phi(self.model.as_ref(), viewpoint)?;
+        let mean = &big_phi * &self.mean_logit_gamma - small_phi * 0.5;
+        let d = mean.len();
+        let cov = &big_phi * &self.cov_logit_gamma * big_phi.transpose()
+            + DMatrix::identity(d, d) * self.epsilon;
+        let l = cov
+            .cholesky()
+            .ok_or_else(|| {
+                Error::invalid("JLP factor", "Φ Σ(lγ) Φᵀ + εI is not positive definite")
+            })?
+            .l();
+        Ok((mean, l))
+    }
+
+    fn residual_at(
+        &self,
+        difference: &DVector<f64>,
+        viewpoint: &Viewpoint,
+    ) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        let (mean, l) = self.increment(viewpoint)?;
+        let r = l
+            .solve_lower_triangular(&(difference - mean))
+            .ok_or_else(|| Error::invalid("JLP factor", "singular whitening"))?;
+        Ok((r, l))
+    }
+
+    fn viewpoint(robot: &Pose2, object: &Pose2) -> Viewpoint {
+        Viewpoint::from_relative_pose(&relative_pose(object, robot), 0.0)
+    }
+}
+
+impl Factor for JlpFactor {
+    fn keys(&self) -> &[Key] {
+        &self.keys
+    }
+
+    fn linearize(&self, values: &Values) -> Result<Linearized> {
+        let current = values.vector(self.keys[0])?;
+        let previous = values.vector(self.keys[1])?;
+        let robot = values.pose(self.keys[2])?;
+        let object = values.pose(self.keys[3])?;
+        let difference = current - previous;
+        let vp = Self::viewpoint(&robot, &object);
+        let (r, l) = self.residual_at(&difference, &vp)?;
+        let d = r.len();
+        let l_inv = l
+            .solve_lower_triangular(&DMatrix::identity(d, d))
+            .ok_or_else(|| Error::invalid("JLP factor", "singular whitening"))?;
+        let shifted = |dpsi: f64| Viewpoint {
+            psi: vp.psi + dpsi,
+            theta: vp.theta,
+        };
+        let (r_plus, _) = self.residual_at(&difference, &shifted(PSI_STEP))?;
+        let (r_minus, _) = self.residual_at(&difference, &shifted(-PSI_STEP))?;
+        let dr_dpsi = (r_plus - r_minus) / (2.0 * PSI_STEP);
+        let (g_object, g_robot) = Viewpoint::psi_jacobians(&object, &robot);
+        let j_robot = DMatrix::from_fn(d, 3, |i, j| dr_dpsi[i] * g_robot[j]);
+        let j_object = DMatrix::from_fn(d, 3, |i, j| dr_dpsi[i] * g_object[j]);
+        Ok(Linearized {
+            residual: r,
+            jacobians: vec![l_inv.clone(), -l_inv, j_robot, j_object],
+        })
+    }
+
+    fn residual(&self, values: &Values) -> Result<DVector<f64>> {
+        let difference = values.vector(self.keys[0])? - values.vector(self.keys[1])?;
+        let vp = Self::viewpoint(&values.pose(self.keys[2])?, &values.pose(self.keys[3])?);
+        Ok(self.residual_at(&difference, &vp)?.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::classifier_model::{SimEqualCov, SimMClass, SimUnequalCov};
+    use crate::graph::factors::tests::assert_jacobians;
+    use crate::graph::Value;
+    use proptest::prelude::*;
+
+    #[test]
+    fn phi_is_the_log_likelihood_ratio() {
+        // With equal covariances, Φ lγ − φ/2 equals ln N(lγ; h_i, Σ) − ln N(lγ; h_{m−1}, Σ) (6.43)-(6.45).
+        let model = SimMClass::new(4).unwrap();
+        let vp = Viewpoint {
+            psi: 0.4,
+            theta: 0.0,
+        };
+        let (big, small) = phi(&model, &vp).unwrap();
+        let lgamma = DVector::from_vec(vec![0.3, -1.2, 0.8]);
+        let ln_n = |c: usize| {
+            let lik = model.likelihood(c, &vp).unwrap();
+            let e = &lgamma - &lik.mean;
+            let info = lik.cov.clone().try_inverse().unwrap();
+            -0.5 * (e.transpose() * &info * &e)[0] - 0.5 * lik.cov.determinant().ln()
+        };
+        let lhs = &big * &lgamma - &small * 0.5;
+        for i in 0..3 {
+            assert!((lhs[i] - (ln_n(i) - ln_n(3))).abs() < 1e-12, "{i}");
+        }
+        assert!(covariance_gap(&model, &vp).unwrap() < 1e-12);
+        assert!(
+            covariance_gap(
+                &SimUnequalCov,
+                &Viewpoint {
+                    psi: 0.0,
+                    theta: 0.0
+                }
+            )
+            .unwrap()
+                > 1.0
+        );
+    }
+
+    proptest! {
+        #[test]
+        fn jlp_jacobians_match_finite_differences(
+            rx in -5.0f64..5.0, ry in -5.0f64..5.0, rt in -3.0f64..3.0,
+            ox in 6.0f64..9.0, oy in -3.0f64..3.0, ot in -3.0f64..3.0,
+            l0 in -3.0f64..3.0, l1 in -3.0f64..3.0, g in -2.0f64..2.0,
+        ) {
+            let keys = [Key::Llambda { object: 1, version: 1 }, Key::Llambda { object: 1, version: 0 }, Key::Robot(1), Key::Object(1)];
+            let factor = JlpFactor::new(keys, DVector::from_element(1, g), DMatrix::from_element(1, 1, 0.3), Arc::new(SimEqualCov), 1e-6);
+            let mut values = Values::new();
+            values.insert(keys[0], Value::Vector(DVector::from_element(1, l0)));
+            values.insert(keys[1], Value::Vector(DVector::from_element(1, l1)));
+            values.insert(keys[2], Value::Pose(Pose2::new(rx, ry, rt)));
+            values.insert(keys[3], Value::Pose(Pose2::new(ox, oy, ot)));
+            assert_jacobians(&factor, &values)?;
+        }
+    }
+}
