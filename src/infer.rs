@@ -6,7 +6,7 @@
 
 use crate::classifier_model::ClassifierUncertaintyModel;
 use crate::geometry::{relative_pose, Pose2, Viewpoint};
-use crate::graph::factors::{PosePrior, RelativePose, VectorPrior};
+use crate::graph::factors::{GaussianPrior, PosePrior, RelativePose, VectorPrior};
 use crate::graph::{FactorGraph, Key, Solver, Value, Values};
 use crate::jlp::{covariance_gap, JlpFactor};
 use crate::measurement_log::MeasurementLog;
@@ -18,16 +18,30 @@ use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
+/// Which variables the belief keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BeliefForm {
+    /// (6.50): every robot pose and every l-λ node stays in the graph.
+    #[default]
+    Smoothing,
+    /// (6.51): only the latest l-λ of each object (and the current robot
+    /// pose, with all object poses) stays; after every step the older
+    /// nodes are marginalised into one dense Gaussian prior. Bounded cost
+    /// per step; the linearisation of what was marginalised is frozen.
+    Latest,
+}
+
 /// Options of JLP inference.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JlpOptions {
     /// ε of the JLP factor's covariance Φ Σ(lγ) Φᵀ + εI.
     pub epsilon: f64,
+    pub form: BeliefForm,
 }
 
 impl Default for JlpOptions {
     fn default() -> Self {
-        Self { epsilon: 1e-9 }
+        Self { epsilon: 1e-9, form: BeliefForm::Smoothing }
     }
 }
 
@@ -146,16 +160,34 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
             graph.add(factor);
             latest.insert(obs.object, version + 1);
         }
-        solver.optimize(&graph, &mut values)?;
+                solver.optimize(&graph, &mut values)?;
         let mut keys = vec![Key::Robot(k)];
-        keys.extend(
-            latest
-                .iter()
-                .map(|(&object, &version)| Key::Llambda { object, version }),
-        );
-        let marginals = solver.marginals(&graph, &values, &keys)?;
+        keys.extend(latest.iter().map(|(&object, &version)| Key::Llambda { object, version }));
+        if options.form == BeliefForm::Latest {
+            keys.extend(prior.objects.iter().map(|o| Key::Object(o.id)));
+        }
+        let joint = solver.joint_marginal(&graph, &values, &keys)?;
+        let mut marginals = Vec::with_capacity(keys.len());
+        let mut offset = 0;
+        for key in &keys {
+            let dim = values.get(*key)?.dim();
+            marginals.push(joint.view((offset, offset), (dim, dim)).into_owned());
+            offset += dim;
+        }
+        if options.form == BeliefForm::Latest {
+            // Marginalise everything else: the joint marginal of the kept
+            // variables becomes their prior (6.51).
+            let kept: Vec<Value> = keys.iter().map(|k| values.get(*k).cloned()).collect::<Result<_>>()?;
+            graph = FactorGraph::new();
+            graph.add(GaussianPrior::from_covariance(keys.clone(), kept.clone(), joint)?);
+            values = Values::new();
+            for (k, v) in keys.iter().zip(kept) {
+                values.insert(*k, v);
+            }
+            solver = Solver::default();
+        }
         let mut objects = Vec::with_capacity(latest.len());
-        for ((&id, &version), cov) in latest.iter().zip(&marginals[1..]) {
+        for ((&id, &version), cov) in latest.iter().zip(&marginals[1..1 + latest.len()]) {
             let mean = values
                 .vector(Key::Llambda {
                     object: id,

@@ -16,6 +16,12 @@ struct Cli {
     command: Command,
 }
 
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Form {
+    Smoothing,
+    Latest,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Simulate an experiment's world and write its measurement log.
@@ -44,6 +50,10 @@ enum Command {
         /// Print a per-object table at the end.
         #[arg(long)]
         summary: bool,
+        /// Keep every l-λ node and robot pose (smoothing, 6.50) or only the
+        /// latest, marginalising the rest after each step (latest, 6.51).
+        #[arg(long, value_enum, default_value_t = Form::Smoothing)]
+        form: Form,
     },
     /// Print a summary of a file eusbsp wrote, or why it is invalid.
     Inspect {
@@ -76,17 +86,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             log.write(&out)?;
             println!("wrote {}\n{}", out.display(), log.summary());
         }
-        Command::Infer {
-            method,
-            log,
-            out,
-            summary,
-        } => {
+                Command::Infer { method, log, out, summary, form } => {
             if method != "jlp" {
                 anyhow::bail!("unknown method {method:?}: this version infers with \"jlp\"");
             }
             let measurements = eusbsp::measurement_log::MeasurementLog::read(&log)?;
-            let posterior = eusbsp::infer::infer_jlp(&measurements, &Default::default())
+            let options = eusbsp::infer::JlpOptions {
+                form: match form {
+                    Form::Smoothing => eusbsp::infer::BeliefForm::Smoothing,
+                    Form::Latest => eusbsp::infer::BeliefForm::Latest,
+                },
+                ..Default::default()
+            };
+            let posterior = eusbsp::infer::infer_jlp(&measurements, &options)
                 .with_context(|| format!("JLP inference on {}", log.display()))?;
             let out = out.unwrap_or_else(|| {
                 let name = log

@@ -3,7 +3,7 @@
 
 use eusbsp::classifier_model::ClassifierUncertaintyModel;
 use eusbsp::geometry::{relative_pose, Pose2, Viewpoint};
-use eusbsp::infer::{cloud_statistics, infer_jlp, JlpOptions};
+use eusbsp::infer::{cloud_statistics, infer_jlp, BeliefForm, JlpOptions};
 use eusbsp::jlp::phi;
 use eusbsp::world::{simulate, ExperimentConfig, DEFAULT_EXPERIMENT};
 use nalgebra::{DMatrix, DVector};
@@ -39,10 +39,10 @@ fn nearly_known_poses(model: &str, m: usize) -> ExperimentConfig {
     ExperimentConfig::from_toml(&text, Path::new("known-poses.toml")).expect("valid config")
 }
 
-fn check_closed_form(model_spec: &str, m: usize) {
+fn check_closed_form(model_spec: &str, m: usize, form: BeliefForm) {
     let config = nearly_known_poses(model_spec, m);
     let log = simulate(&config, 5).unwrap();
-    let options = JlpOptions::default();
+    let options = JlpOptions { form, ..JlpOptions::default() };
     let posterior = infer_jlp(&log, &options).unwrap();
     let model = log.header.classifier_model.build().unwrap();
     let gt = log.header.ground_truth.clone().unwrap();
@@ -96,10 +96,32 @@ fn check_closed_form(model_spec: &str, m: usize) {
 
 #[test]
 fn jlp_matches_the_closed_form_with_known_poses_m2() {
-    check_closed_form("name = \"sim-equal-cov\"", 2);
+    check_closed_form("name = \"sim-equal-cov\"", 2, BeliefForm::Smoothing);
+    check_closed_form("name = \"sim-equal-cov\"", 2, BeliefForm::Latest);
 }
 
 #[test]
 fn jlp_matches_the_closed_form_with_known_poses_m3() {
-    check_closed_form("name = \"sim-mclass\", m = 3", 3);
+    check_closed_form("name = \"sim-mclass\", m = 3", 3, BeliefForm::Smoothing);
+    check_closed_form("name = \"sim-mclass\", m = 3", 3, BeliefForm::Latest);
+}
+
+#[test]
+fn latest_form_agrees_with_smoothing_under_pose_noise() {
+    let config = ExperimentConfig::embedded_default().unwrap();
+    let log = simulate(&config, 11).unwrap();
+    let smooth = infer_jlp(&log, &JlpOptions::default()).unwrap();
+    let latest = infer_jlp(&log, &JlpOptions { form: BeliefForm::Latest, ..JlpOptions::default() }).unwrap();
+    let (a, b) = (smooth.last().unwrap(), latest.last().unwrap());
+    let mut worst: f64 = 0.0;
+    for (x, y) in a.objects.iter().zip(&b.objects) {
+        assert_eq!(x.id, y.id);
+        for (p, q) in x.expected_lambda.iter().zip(&y.expected_lambda) {
+            worst = worst.max((p - q).abs());
+        }
+    }
+    eprintln!("largest |E(λ) smoothing − E(λ) latest| at the last step: {worst:e}");
+    // Filtering freezes old linearisation points; with this noise the
+    // class posteriors still agree closely.
+    assert!(worst < 1e-3, "{worst}");
 }

@@ -129,6 +129,65 @@ impl Factor for RelativePose {
     }
 }
 
+/// A dense Gaussian prior over several variables, r = U (x ⊖ x̂) with
+/// Λ = UᵀU: what marginalising variables out of a graph leaves on the
+/// variables that remain (the Schur complement, linearised at x̂).
+pub struct GaussianPrior {
+    keys: Vec<Key>,
+    mean: Vec<crate::graph::Value>,
+    sqrt_information: DMatrix<f64>,
+}
+
+impl GaussianPrior {
+    /// The prior N(x̂, Σ) on the stacked `keys` with means `mean` (their
+    /// current values) and joint covariance `cov`.
+    pub fn from_covariance(keys: Vec<Key>, mean: Vec<crate::graph::Value>, cov: DMatrix<f64>) -> Result<Self> {
+        let dim: usize = mean.iter().map(|v| v.dim()).sum();
+        if keys.len() != mean.len() || cov.nrows() != dim || cov.ncols() != dim {
+            return Err(Error::invalid("Gaussian prior", "keys, means and covariance disagree in size"));
+        }
+        // Σ = L Lᵀ ⇒ Λ = L⁻ᵀ L⁻¹, so U = L⁻¹ whitens: ‖L⁻¹ e‖² = eᵀ Λ e.
+        let l = cov
+            .cholesky()
+            .ok_or_else(|| Error::invalid("Gaussian prior", "joint covariance is not positive definite"))?
+            .l();
+        let sqrt_information = l
+            .solve_lower_triangular(&DMatrix::identity(dim, dim))
+            .ok_or_else(|| Error::invalid("Gaussian prior", "singular joint covariance"))?;
+        Ok(Self { keys, mean, sqrt_information })
+    }
+}
+
+impl Factor for GaussianPrior {
+    fn keys(&self) -> &[Key] {
+        &self.keys
+    }
+    fn residual(&self, values: &Values) -> Result<DVector<f64>> {
+        use crate::graph::Value;
+        let mut e = Vec::with_capacity(self.sqrt_information.nrows());
+        for (k, mean) in self.keys.iter().zip(&self.mean) {
+            match (mean, values.get(*k)?) {
+                (Value::Pose(m), Value::Pose(x)) => e.extend(m.local(x)),
+                (Value::Vector(m), Value::Vector(x)) => e.extend((x - m).iter()),
+                _ => return Err(Error::invalid("Gaussian prior", format!("{k} changed type"))),
+            }
+        }
+        Ok(&self.sqrt_information * DVector::from_vec(e))
+    }
+
+    fn linearize(&self, values: &Values) -> Result<Linearized> {
+        let residual = self.residual(values)?;
+        let mut jacobians = Vec::with_capacity(self.keys.len());
+        let mut offset = 0;
+        for mean in &self.mean {
+            let dim = mean.dim();
+            jacobians.push(self.sqrt_information.columns(offset, dim).into_owned());
+            offset += dim;
+        }
+        Ok(Linearized { residual, jacobians })
+    }
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;

@@ -170,6 +170,11 @@ pub struct SolverOptions {
     pub relative_tolerance: f64,
     /// Initial damping λ (relative to diag(H)).
     pub initial_lambda: f64,
+    /// Systems of at most this many unknowns are assembled and factorised
+    /// densely (nalgebra's Cholesky), larger ones sparsely (faer's sparse
+    /// Cholesky with its fill-reducing ordering): below a few hundred
+    /// unknowns the dense path is faster.
+    pub dense_limit: usize,
 }
 
 impl Default for SolverOptions {
@@ -178,6 +183,7 @@ impl Default for SolverOptions {
             max_iterations: 50,
             relative_tolerance: 1e-12,
             initial_lambda: 1e-9,
+            dense_limit: 200,
         }
     }
 }
@@ -188,7 +194,7 @@ pub struct SolveReport {
     pub iterations: usize,
     pub initial_error: f64,
     pub final_error: f64,
-    /// Whether the symbolic factorisation of the last solve was reused.
+    /// Whether the last factorisation reused a symbolic factorisation.
     pub reused_symbolic: bool,
 }
 
@@ -213,125 +219,166 @@ impl Ordering {
     }
 }
 
+/// The information matrix H = JᵀJ: dense, or its lower triangle by blocks.
+enum Information {
+    Dense(DMatrix<f64>),
+    /// (column offset, row offset) → block, row offset ≥ column offset.
+    Sparse(BTreeMap<(usize, usize), DMatrix<f64>>),
+}
+
+impl Information {
+    fn diagonal(&self, i: usize, ordering: &Ordering) -> f64 {
+        match self {
+            Information::Dense(h) => h[(i, i)],
+            Information::Sparse(blocks) => ordering
+                .keys
+                .iter()
+                .find(|(_, o, d)| (*o..o + d).contains(&i))
+                .and_then(|(_, o, _)| blocks.get(&(*o, *o)).map(|b| b[(i - o, i - o)]))
+                .unwrap_or(0.0),
+        }
+    }
+}
+
 /// The normal equations H δ = −g at a linearisation point.
 struct Normal {
-    h_lower: BTreeMap<(usize, usize), f64>,
-    g: Vec<f64>,
+    h: Information,
+    g: DVector<f64>,
     error: f64,
 }
 
-/// Levenberg–Marquardt on the sparse normal equations, warm-started from
-/// the values it is given. The symbolic Cholesky factorisation is kept and
-/// reused while the sparsity pattern does not change (between iterations,
-/// and between steps that add no variable or factor structure).
+/// A factorisation of H + λ·diag(H).
+enum Factorisation {
+    Dense(nalgebra::Cholesky<f64, nalgebra::Dyn>),
+    Sparse(faer::sparse::linalg::solvers::Llt<usize, f64>),
+}
+
+impl Factorisation {
+    /// Solves in place for the columns of `rhs`.
+    fn solve(&self, rhs: &mut DMatrix<f64>) {
+        match self {
+            Factorisation::Dense(c) => c.solve_mut(rhs),
+            Factorisation::Sparse(llt) => {
+                let mut m = faer::Mat::<f64>::from_fn(rhs.nrows(), rhs.ncols(), |i, j| rhs[(i, j)]);
+                llt.solve_in_place(m.as_mut());
+                for j in 0..rhs.ncols() {
+                    for i in 0..rhs.nrows() {
+                        rhs[(i, j)] = m[(i, j)];
+                    }
+                }
+            }
+        }
+    }
+}
+
+type SymbolicCache = (SymbolicSparseColMat<usize>, faer::sparse::linalg::solvers::SymbolicLlt<usize>);
+
+/// Levenberg–Marquardt on the normal equations, warm-started from the
+/// values it is given. For sparse systems the symbolic Cholesky
+/// factorisation is kept and reused while the sparsity pattern does not
+/// change (between iterations, for the marginals, and between steps that
+/// add no structure).
 #[derive(Default)]
 pub struct Solver {
     pub options: SolverOptions,
-    symbolic: Option<(
-        SymbolicSparseColMat<usize>,
-        faer::sparse::linalg::solvers::SymbolicLlt<usize>,
-    )>,
+    symbolic: Option<SymbolicCache>,
 }
 
 impl Solver {
     pub fn new(options: SolverOptions) -> Self {
-        Self {
-            options,
-            symbolic: None,
-        }
+        Self { options, symbolic: None }
     }
 
-    fn normal(graph: &FactorGraph, values: &Values, ordering: &Ordering) -> Result<Normal> {
-        let mut h_lower = BTreeMap::new();
-        let mut g = vec![0.0; ordering.dim];
+    fn normal(&self, graph: &FactorGraph, values: &Values, ordering: &Ordering) -> Result<Normal> {
+        let n = ordering.dim;
+        let dense = n <= self.options.dense_limit;
+        let mut h_dense = if dense { DMatrix::zeros(n, n) } else { DMatrix::zeros(0, 0) };
+        let mut blocks: BTreeMap<(usize, usize), DMatrix<f64>> = BTreeMap::new();
+        let mut g = DVector::zeros(n);
         let mut error = 0.0;
         for factor in &graph.factors {
             let lin = factor.linearize(values)?;
             if lin.residual.iter().any(|v| !v.is_finite()) {
-                return Err(Error::invalid(
-                    "factor graph",
-                    "a factor's residual is not finite",
-                ));
+                return Err(Error::invalid("factor graph", "a factor's residual is not finite"));
             }
             error += 0.5 * lin.residual.norm_squared();
             let keys = factor.keys();
             for (a, ja) in keys.iter().zip(&lin.jacobians) {
                 let oa = ordering.offsets[a];
-                let ga = ja.transpose() * &lin.residual;
-                for (i, v) in ga.iter().enumerate() {
-                    g[oa + i] += v;
-                }
+                let mut ga = g.rows_mut(oa, ja.ncols());
+                ga += ja.tr_mul(&lin.residual);
                 for (b, jb) in keys.iter().zip(&lin.jacobians) {
                     let ob = ordering.offsets[b];
-                    if ob > oa {
-                        continue;
-                    }
-                    let block = ja.transpose() * jb;
-                    for r in 0..block.nrows() {
-                        for c in 0..block.ncols() {
-                            let (row, col) = (oa + r, ob + c);
-                            if row >= col {
-                                *h_lower.entry((col, row)).or_insert(0.0) += block[(r, c)];
-                            }
-                        }
+                    if dense {
+                        let mut view = h_dense.view_mut((oa, ob), (ja.ncols(), jb.ncols()));
+                        view += ja.tr_mul(jb);
+                    } else if oa >= ob {
+                        let block = ja.tr_mul(jb);
+                        blocks
+                            .entry((ob, oa))
+                            .and_modify(|m| *m += &block)
+                            .or_insert(block);
                     }
                 }
             }
         }
-        Ok(Normal { h_lower, g, error })
+        let h = if dense { Information::Dense(h_dense) } else { Information::Sparse(blocks) };
+        Ok(Normal { h, g, error })
     }
 
-    /// Factorises H + λ·diag(H) (lower triangle), reusing the symbolic
-    /// factorisation when the pattern is unchanged.
-    fn factorise(
-        &mut self,
-        normal: &Normal,
-        lambda: f64,
-        ordering: &Ordering,
-        reused: &mut bool,
-    ) -> Result<faer::sparse::linalg::solvers::Llt<usize, f64>> {
+    /// Factorises H + λ·diag(H).
+    fn factorise(&mut self, normal: &Normal, lambda: f64, ordering: &Ordering, reused: &mut bool) -> Result<Factorisation> {
         let n = ordering.dim;
-        // BTreeMap keys are (col, row): column-major order.
-        let triplets: Vec<Triplet<usize, usize, f64>> = normal
-            .h_lower
-            .iter()
-            .map(|(&(col, row), &v)| {
-                let v = if row == col {
-                    v * (1.0 + lambda) + 1e-12 * lambda
-                } else {
-                    v
-                };
-                Triplet::new(row, col, v)
-            })
-            .collect();
-        let h = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets)
-            .map_err(|e| Error::invalid("factor graph", format!("cannot assemble H: {e:?}")))?;
-        let symbolic = match &self.symbolic {
-            Some((pattern, sym)) if pattern_equal(pattern, h.symbolic()) => {
-                *reused = true;
-                sym.clone()
-            }
-            _ => {
-                let sym =
-                    faer::sparse::linalg::solvers::SymbolicLlt::try_new(h.symbolic(), Side::Lower)
-                        .map_err(|e| {
-                            Error::invalid(
-                                "factor graph",
-                                format!("symbolic Cholesky failed: {e:?}"),
-                            )
-                        })?;
-                self.symbolic = Some((
-                    h.symbolic()
-                        .to_owned()
-                        .map_err(|e| Error::invalid("factor graph", format!("{e:?}")))?,
-                    sym.clone(),
-                ));
+        match &normal.h {
+            Information::Dense(h) => {
+                let mut damped = h.clone();
+                for i in 0..n {
+                    damped[(i, i)] *= 1.0 + lambda;
+                }
                 *reused = false;
-                sym
+                nalgebra::Cholesky::new(damped)
+                    .map(Factorisation::Dense)
+                    .ok_or_else(|| singular(normal, ordering))
             }
-        };
-        faer::sparse::linalg::solvers::Llt::try_new_with_symbolic(symbolic, h.as_ref(), Side::Lower)
-            .map_err(|_| singular(normal, ordering))
+            Information::Sparse(blocks) => {
+                // Blocks keyed (column offset, row offset): emit the lower triangle.
+                let mut triplets = Vec::new();
+                for (&(oc, or), block) in blocks {
+                    for c in 0..block.ncols() {
+                        for r in 0..block.nrows() {
+                            let (row, col) = (or + r, oc + c);
+                            if row < col {
+                                continue;
+                            }
+                            let v = if row == col { block[(r, c)] * (1.0 + lambda) } else { block[(r, c)] };
+                            triplets.push(Triplet::new(row, col, v));
+                        }
+                    }
+                }
+                let h = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets)
+                    .map_err(|e| Error::invalid("factor graph", format!("cannot assemble H: {e:?}")))?;
+                let symbolic = match &self.symbolic {
+                    Some((pattern, sym)) if pattern_equal(pattern, h.symbolic()) => {
+                        *reused = true;
+                        sym.clone()
+                    }
+                    _ => {
+                        let sym = faer::sparse::linalg::solvers::SymbolicLlt::try_new(h.symbolic(), Side::Lower)
+                            .map_err(|e| Error::invalid("factor graph", format!("symbolic Cholesky failed: {e:?}")))?;
+                        let pattern = h
+                            .symbolic()
+                            .to_owned()
+                            .map_err(|e| Error::invalid("factor graph", format!("{e:?}")))?;
+                        self.symbolic = Some((pattern, sym.clone()));
+                        *reused = false;
+                        sym
+                    }
+                };
+                faer::sparse::linalg::solvers::Llt::try_new_with_symbolic(symbolic, h.as_ref(), Side::Lower)
+                    .map(Factorisation::Sparse)
+                    .map_err(|_| singular(normal, ordering))
+            }
+        }
     }
 
     /// Minimises ½ Σ ‖r‖² over `values` (updated in place).
@@ -340,28 +387,24 @@ impl Solver {
         for factor in &graph.factors {
             for k in factor.keys() {
                 if !ordering.offsets.contains_key(k) {
-                    return Err(Error::invalid(
-                        "factor graph",
-                        format!("a factor refers to {k}, which has no value"),
-                    ));
+                    return Err(Error::invalid("factor graph", format!("a factor refers to {k}, which has no value")));
                 }
             }
         }
-        let mut normal = Self::normal(graph, values, &ordering)?;
+        let mut normal = self.normal(graph, values, &ordering)?;
         let initial_error = normal.error;
         let mut lambda = self.options.initial_lambda;
         let mut iterations = 0;
         let mut reused = false;
         while iterations < self.options.max_iterations {
             iterations += 1;
-            let llt = self.factorise(&normal, lambda, &ordering, &mut reused)?;
-            let mut rhs = faer::Mat::<f64>::from_fn(ordering.dim, 1, |i, _| -normal.g[i]);
-            llt.solve_in_place(rhs.as_mut());
+            let factorisation = self.factorise(&normal, lambda, &ordering, &mut reused)?;
+            let mut step = DMatrix::from_column_slice(ordering.dim, 1, (-&normal.g).as_slice());
+            factorisation.solve(&mut step);
             let mut candidate = values.clone();
             for (key, offset, dim) in &ordering.keys {
-                let delta: Vec<f64> = (0..*dim).map(|i| rhs[(offset + i, 0)]).collect();
                 if let Some(v) = candidate.entries.get_mut(key) {
-                    v.retract(&delta);
+                    v.retract(&step.as_slice()[*offset..offset + dim]);
                 }
             }
             let new_error = graph.error(&candidate)?;
@@ -369,7 +412,7 @@ impl Solver {
                 let decrease = normal.error - new_error;
                 *values = candidate;
                 let done = decrease <= self.options.relative_tolerance * normal.error.max(1e-300);
-                normal = Self::normal(graph, values, &ordering)?;
+                normal = self.normal(graph, values, &ordering)?;
                 lambda = (lambda * 0.1).max(1e-12);
                 if done {
                     break;
@@ -381,82 +424,125 @@ impl Solver {
                 }
             }
         }
-        Ok(SolveReport {
-            iterations,
-            initial_error,
-            final_error: normal.error,
-            reused_symbolic: reused,
-        })
+        Ok(SolveReport { iterations, initial_error, final_error: normal.error, reused_symbolic: reused })
     }
 
-    /// Marginal covariances of `keys` at `values`: the corresponding blocks
-    /// of H⁻¹, from solves against the needed unit columns only.
-    pub fn marginals(
-        &mut self,
-        graph: &FactorGraph,
-        values: &Values,
-        keys: &[Key],
-    ) -> Result<Vec<DMatrix<f64>>> {
+    /// Marginal covariances of `keys` at `values`: the diagonal blocks of
+    /// [`Self::joint_marginal`].
+    pub fn marginals(&mut self, graph: &FactorGraph, values: &Values, keys: &[Key]) -> Result<Vec<DMatrix<f64>>> {
+        let joint = self.joint_marginal(graph, values, keys)?;
+        let mut out = Vec::with_capacity(keys.len());
+        let mut offset = 0;
+        for k in keys {
+            let dim = values.get(*k)?.dim();
+            out.push(joint.view((offset, offset), (dim, dim)).into_owned());
+            offset += dim;
+        }
+        Ok(out)
+    }
+
+    /// The joint marginal covariance of `keys` (stacked in that order): the
+    /// block of H⁻¹ on their rows and columns, from solves against those
+    /// unit columns only — H itself is never inverted.
+    pub fn joint_marginal(&mut self, graph: &FactorGraph, values: &Values, keys: &[Key]) -> Result<DMatrix<f64>> {
         let ordering = Ordering::new(values);
-        let normal = Self::normal(graph, values, &ordering)?;
+        let normal = self.normal(graph, values, &ordering)?;
         let mut reused = false;
-        let llt = self.factorise(&normal, 0.0, &ordering, &mut reused)?;
-        let mut columns = Vec::new();
+        let factorisation = self.factorise(&normal, 0.0, &ordering, &mut reused)?;
+        let mut rows = Vec::new();
         for k in keys {
             let offset = *ordering
                 .offsets
                 .get(k)
                 .ok_or_else(|| Error::invalid("marginals", format!("no value for {k}")))?;
-            let dim = values.get(*k)?.dim();
-            columns.push((offset, dim));
+            rows.extend(offset..offset + values.get(*k)?.dim());
         }
-        let total: usize = columns.iter().map(|c| c.1).sum();
-        let mut rhs = faer::Mat::<f64>::zeros(ordering.dim, total);
-        let mut c = 0;
-        for &(offset, dim) in &columns {
-            for i in 0..dim {
-                rhs[(offset + i, c)] = 1.0;
-                c += 1;
-            }
+        let mut rhs = DMatrix::zeros(ordering.dim, rows.len());
+        for (c, &r) in rows.iter().enumerate() {
+            rhs[(r, c)] = 1.0;
         }
-        llt.solve_in_place(rhs.as_mut());
-        let mut out = Vec::new();
-        let mut c = 0;
-        for &(offset, dim) in &columns {
-            out.push(DMatrix::from_fn(dim, dim, |i, j| {
-                0.5 * (rhs[(offset + i, c + j)] + rhs[(offset + j, c + i)])
-            }));
-            c += dim;
-        }
-        Ok(out)
+        factorisation.solve(&mut rhs);
+        let joint = DMatrix::from_fn(rows.len(), rows.len(), |i, j| rhs[(rows[i], j)]);
+        Ok((&joint + joint.transpose()) * 0.5)
     }
 }
 
-fn pattern_equal(
-    a: &SymbolicSparseColMat<usize>,
-    b: faer::sparse::SymbolicSparseColMatRef<'_, usize>,
-) -> bool {
+fn pattern_equal(a: &SymbolicSparseColMat<usize>, b: faer::sparse::SymbolicSparseColMatRef<'_, usize>) -> bool {
     a.nrows() == b.nrows() && a.col_ptr() == b.col_ptr() && a.row_idx() == b.row_idx()
 }
 
 /// The error for a singular system, naming a variable with no information.
 fn singular(normal: &Normal, ordering: &Ordering) -> Error {
-    let weak = ordering.keys.iter().find(|(_, offset, dim)| {
-        (0..*dim).any(|i| {
-            normal
-                .h_lower
-                .get(&(offset + i, offset + i))
-                .is_none_or(|v| *v <= 1e-12)
-        })
-    });
+    let weak = ordering
+        .keys
+        .iter()
+        .find(|(_, offset, dim)| (0..*dim).any(|i| normal.h.diagonal(offset + i, ordering) <= 1e-12));
     match weak {
         Some((key, _, _)) => Error::invalid(
             "factor graph",
             format!("the system is numerically singular: {key} is not constrained by any factor"),
         ),
-        None => Error::invalid(
-            "factor graph",
-            "the system is numerically singular (not positive definite)",
-        ),
+        None => Error::invalid("factor graph", "the system is numerically singular (not positive definite)"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::factors::{PosePrior, RelativePose};
+    use super::*;
+
+    /// A chain of poses with odometry and a loop of relative measurements.
+    fn chain(n: u32) -> (FactorGraph, Values) {
+        let mut graph = FactorGraph::new();
+        let mut values = Values::new();
+        graph.add(PosePrior::new(Key::Robot(0), Pose2::new(0.0, 0.0, 0.0), [0.1, 0.1, 0.05]));
+        for k in 0..n {
+            values.insert(Key::Robot(k), Value::Pose(Pose2::new(k as f64 * 0.9, 0.1 * k as f64, 0.02 * k as f64)));
+            if k > 0 {
+                graph.add(RelativePose::new(Key::Robot(k - 1), Key::Robot(k), Pose2::new(1.0, 0.0, 0.05), [0.05, 0.05, 0.01]));
+            }
+        }
+        values.insert(Key::Object(1), Value::Pose(Pose2::new(3.0, 2.0, 0.0)));
+        for k in (0..n).step_by(3) {
+            graph.add(RelativePose::new(Key::Robot(k), Key::Object(1), Pose2::new(3.0 - k as f64, 2.0, -0.05 * k as f64), [0.2, 0.2, 0.05]));
+        }
+        (graph, values)
+    }
+
+    #[test]
+    fn dense_and_sparse_paths_agree() {
+        let (graph, values) = chain(40);
+        let mut dense = Solver::new(SolverOptions { dense_limit: 1000, ..SolverOptions::default() });
+        let mut sparse = Solver::new(SolverOptions { dense_limit: 0, ..SolverOptions::default() });
+        let (mut a, mut b) = (values.clone(), values.clone());
+        dense.optimize(&graph, &mut a).unwrap();
+        let report = sparse.optimize(&graph, &mut b).unwrap();
+        assert!(report.reused_symbolic, "iterations reuse the symbolic factorisation");
+        assert!(report.final_error < report.initial_error);
+        for k in a.keys() {
+            let (p, q) = (a.pose(k).unwrap(), b.pose(k).unwrap());
+            assert!(p.local(&q).iter().all(|v| v.abs() < 1e-9), "{k}: {p:?} vs {q:?}");
+        }
+        let keys = [Key::Robot(39), Key::Object(1)];
+        let ma = dense.joint_marginal(&graph, &a, &keys).unwrap();
+        let mb = sparse.joint_marginal(&graph, &b, &keys).unwrap();
+        assert!((&ma - &mb).abs().max() < 1e-9 * ma.abs().max());
+        // Against the dense inverse of H, computed independently.
+        let ordering = Ordering::new(&a);
+        let Information::Dense(h) = dense.normal(&graph, &a, &ordering).unwrap().h else { panic!("dense") };
+        let inv = h.try_inverse().unwrap();
+        let o = ordering.offsets[&Key::Robot(39)];
+        assert!((inv.view((o, o), (3, 3)) - ma.view((0, 0), (3, 3))).abs().max() < 1e-9);
+    }
+
+    #[test]
+    fn an_unconstrained_variable_is_reported() {
+        let (graph, mut values) = chain(5);
+        values.insert(Key::Object(7), Value::Pose(Pose2::default()));
+        for limit in [0, 1000] {
+            let mut solver = Solver::new(SolverOptions { dense_limit: limit, ..SolverOptions::default() });
+            let err = solver.optimize(&graph, &mut values.clone()).unwrap_err().to_string();
+            assert!(err.contains("pose of object 7") && err.contains("singular"), "{err}");
+        }
     }
 }
