@@ -37,11 +37,16 @@ pub struct JlpOptions {
     /// ε of the JLP factor's covariance Φ Σ(lγ) Φᵀ + εI.
     pub epsilon: f64,
     pub form: BeliefForm,
+    /// Quadrature budget of the reported E(λ) and H(λ) for m ≥ 3 (see
+    /// [`LogisticGaussian::with_node_budget`]). Reporting dominates the step
+    /// time for m = 5 at large l-λ variance, where the default LG budget
+    /// (2^18) is no more accurate than this one (both are budget-limited).
+    pub quadrature_budget: usize,
 }
 
 impl Default for JlpOptions {
     fn default() -> Self {
-        Self { epsilon: 1e-9, form: BeliefForm::Smoothing }
+        Self { epsilon: 1e-9, form: BeliefForm::Smoothing, quadrature_budget: 1 << 14 }
     }
 }
 
@@ -194,9 +199,9 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
                     version,
                 })?
                 .clone();
-            let lg = LogisticGaussian::new(mean.iter().copied().collect(), cov.clone()).map_err(
-                |e| Error::invalid(format!("step {}: object {id}", step.step), e.to_string()),
-            )?;
+                        let lg = LogisticGaussian::new(mean.iter().copied().collect(), cov.clone())
+                .map_err(|e| Error::invalid(format!("step {}: object {id}", step.step), e.to_string()))?
+                .with_node_budget(options.quadrature_budget);
             let expected = lg.expected_lambda();
             objects.push(ObjectPosterior {
                 id,

@@ -136,6 +136,8 @@ pub struct GaussianPrior {
     keys: Vec<Key>,
     mean: Vec<crate::graph::Value>,
     sqrt_information: DMatrix<f64>,
+    /// Λ = UᵀU, constant: the solver adds it directly.
+    information: DMatrix<f64>,
 }
 
 impl GaussianPrior {
@@ -154,7 +156,8 @@ impl GaussianPrior {
         let sqrt_information = l
             .solve_lower_triangular(&DMatrix::identity(dim, dim))
             .ok_or_else(|| Error::invalid("Gaussian prior", "singular joint covariance"))?;
-        Ok(Self { keys, mean, sqrt_information })
+        let information = sqrt_information.tr_mul(&sqrt_information);
+        Ok(Self { keys, mean, sqrt_information, information })
     }
 }
 
@@ -173,6 +176,14 @@ impl Factor for GaussianPrior {
             }
         }
         Ok(&self.sqrt_information * DVector::from_vec(e))
+    }
+
+    fn hessian(&self, values: &Values) -> Option<Result<crate::graph::Hessian>> {
+        Some(self.residual(values).map(|r| crate::graph::Hessian {
+            information: self.information.clone(),
+            gradient: self.sqrt_information.tr_mul(&r),
+            error: 0.5 * r.norm_squared(),
+        }))
     }
 
     fn linearize(&self, values: &Values) -> Result<Linearized> {
@@ -242,6 +253,25 @@ pub(crate) mod tests {
 
     fn pose() -> impl Strategy<Value = Pose2> {
         (-10.0f64..10.0, -10.0f64..10.0, -3.0f64..3.0).prop_map(|(x, y, t)| Pose2::new(x, y, t))
+    }
+
+    #[test]
+    fn gaussian_prior_hessian_is_its_jacobian_product() {
+        let keys = vec![Key::Robot(3), Key::Llambda { object: 2, version: 1 }];
+        let mean = vec![Value::Pose(Pose2::new(1.0, 2.0, 0.3)), Value::Vector(DVector::from_vec(vec![0.5, -0.5]))];
+        let cov = DMatrix::from_fn(5, 5, |i, j| if i == j { 1.0 + i as f64 } else { 0.2 });
+        let prior = GaussianPrior::from_covariance(keys.clone(), mean, cov.clone()).unwrap();
+        let mut values = Values::new();
+        values.insert(keys[0], Value::Pose(Pose2::new(1.3, 1.8, 0.1)));
+        values.insert(keys[1], Value::Vector(DVector::from_vec(vec![0.1, 0.2])));
+        let lin = prior.linearize(&values).unwrap();
+        let j = DMatrix::from_fn(5, 5, |r, c| if c < 3 { lin.jacobians[0][(r, c)] } else { lin.jacobians[1][(r, c - 3)] });
+        let h = prior.hessian(&values).unwrap().unwrap();
+        assert!((j.tr_mul(&j) - &h.information).abs().max() < 1e-12);
+        assert!((j.tr_mul(&lin.residual) - &h.gradient).abs().max() < 1e-12);
+        // Λ is the inverse of the covariance.
+        assert!((&h.information * &cov - DMatrix::identity(5, 5)).abs().max() < 1e-10);
+        assert_jacobians(&prior, &values).unwrap();
     }
 
     proptest! {

@@ -127,6 +127,20 @@ pub trait Factor: Send + Sync {
     fn residual(&self, values: &Values) -> Result<DVector<f64>> {
         Ok(self.linearize(values)?.residual)
     }
+    /// The factor's own contribution (JᵀJ, Jᵀr, ½‖r‖²) to the normal
+    /// equations, for factors that hold it directly (GTSAM's
+    /// HessianFactor); `None` lets the solver form it from [`Factor::linearize`].
+    fn hessian(&self, _values: &Values) -> Option<Result<Hessian>> {
+        None
+    }
+}
+
+/// A factor's contribution to the normal equations over its stacked keys.
+#[derive(Debug, Clone)]
+pub struct Hessian {
+    pub information: DMatrix<f64>,
+    pub gradient: DVector<f64>,
+    pub error: f64,
 }
 
 /// A set of factors.
@@ -296,29 +310,41 @@ impl Solver {
         let mut blocks: BTreeMap<(usize, usize), DMatrix<f64>> = BTreeMap::new();
         let mut g = DVector::zeros(n);
         let mut error = 0.0;
+        let mut add_block = |oa: usize, ob: usize, block: DMatrix<f64>| {
+            if dense {
+                let mut view = h_dense.view_mut((oa, ob), (block.nrows(), block.ncols()));
+                view += block;
+            } else if oa >= ob {
+                blocks.entry((ob, oa)).and_modify(|m| *m += &block).or_insert(block);
+            }
+        };
         for factor in &graph.factors {
+            let keys = factor.keys();
+            let offsets: Vec<usize> = keys.iter().map(|k| ordering.offsets[k]).collect();
+            if let Some(hessian) = factor.hessian(values) {
+                let hessian = hessian?;
+                error += hessian.error;
+                let dims: Vec<usize> = keys.iter().map(|k| values.get(*k).map(Value::dim)).collect::<Result<_>>()?;
+                let starts: Vec<usize> = dims.iter().scan(0, |s, d| { let o = *s; *s += d; Some(o) }).collect();
+                for (&oa, (&sa, &da)) in offsets.iter().zip(starts.iter().zip(&dims)) {
+                    let mut ga = g.rows_mut(oa, da);
+                    ga += hessian.gradient.rows(sa, da);
+                    for (&ob, (&sb, &db)) in offsets.iter().zip(starts.iter().zip(&dims)) {
+                        add_block(oa, ob, hessian.information.view((sa, sb), (da, db)).into_owned());
+                    }
+                }
+                continue;
+            }
             let lin = factor.linearize(values)?;
             if lin.residual.iter().any(|v| !v.is_finite()) {
                 return Err(Error::invalid("factor graph", "a factor's residual is not finite"));
             }
             error += 0.5 * lin.residual.norm_squared();
-            let keys = factor.keys();
-            for (a, ja) in keys.iter().zip(&lin.jacobians) {
-                let oa = ordering.offsets[a];
+            for (&oa, ja) in offsets.iter().zip(&lin.jacobians) {
                 let mut ga = g.rows_mut(oa, ja.ncols());
                 ga += ja.tr_mul(&lin.residual);
-                for (b, jb) in keys.iter().zip(&lin.jacobians) {
-                    let ob = ordering.offsets[b];
-                    if dense {
-                        let mut view = h_dense.view_mut((oa, ob), (ja.ncols(), jb.ncols()));
-                        view += ja.tr_mul(jb);
-                    } else if oa >= ob {
-                        let block = ja.tr_mul(jb);
-                        blocks
-                            .entry((ob, oa))
-                            .and_modify(|m| *m += &block)
-                            .or_insert(block);
-                    }
+                for (&ob, jb) in offsets.iter().zip(&lin.jacobians) {
+                    add_block(oa, ob, ja.tr_mul(jb));
                 }
             }
         }
