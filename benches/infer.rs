@@ -31,11 +31,17 @@ fn inference(c: &mut Criterion) {
     for m in [2usize, 5] {
         for objects in [5u32, 15, 50] {
             let log = simulate(&study(objects, m), 1).expect("simulate");
-            for (form, name) in [(BeliefForm::Latest, "latest"), (BeliefForm::Smoothing, "smoothing")] {
+            for (form, name) in [
+                (BeliefForm::Latest, "latest"),
+                (BeliefForm::Smoothing, "smoothing"),
+            ] {
                 if form == BeliefForm::Smoothing && objects == 50 {
                     continue;
                 }
-                let options = JlpOptions { form, ..JlpOptions::default() };
+                let options = JlpOptions {
+                    form,
+                    ..JlpOptions::default()
+                };
                 group.bench_with_input(
                     BenchmarkId::new(format!("{name}-m{m}"), objects),
                     &log,

@@ -46,7 +46,11 @@ pub struct JlpOptions {
 
 impl Default for JlpOptions {
     fn default() -> Self {
-        Self { epsilon: 1e-9, form: BeliefForm::Smoothing, quadrature_budget: 1 << 14 }
+        Self {
+            epsilon: 1e-9,
+            form: BeliefForm::Smoothing,
+            quadrature_budget: 1 << 14,
+        }
     }
 }
 
@@ -165,9 +169,13 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
             graph.add(factor);
             latest.insert(obs.object, version + 1);
         }
-                solver.optimize(&graph, &mut values)?;
+        solver.optimize(&graph, &mut values)?;
         let mut keys = vec![Key::Robot(k)];
-        keys.extend(latest.iter().map(|(&object, &version)| Key::Llambda { object, version }));
+        keys.extend(
+            latest
+                .iter()
+                .map(|(&object, &version)| Key::Llambda { object, version }),
+        );
         if options.form == BeliefForm::Latest {
             keys.extend(prior.objects.iter().map(|o| Key::Object(o.id)));
         }
@@ -182,9 +190,16 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
         if options.form == BeliefForm::Latest {
             // Marginalise everything else: the joint marginal of the kept
             // variables becomes their prior (6.51).
-            let kept: Vec<Value> = keys.iter().map(|k| values.get(*k).cloned()).collect::<Result<_>>()?;
+            let kept: Vec<Value> = keys
+                .iter()
+                .map(|k| values.get(*k).cloned())
+                .collect::<Result<_>>()?;
             graph = FactorGraph::new();
-            graph.add(GaussianPrior::from_covariance(keys.clone(), kept.clone(), joint)?);
+            graph.add(GaussianPrior::from_covariance(
+                keys.clone(),
+                kept.clone(),
+                joint,
+            )?);
             values = Values::new();
             for (k, v) in keys.iter().zip(kept) {
                 values.insert(*k, v);
@@ -199,8 +214,10 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
                     version,
                 })?
                 .clone();
-                        let lg = LogisticGaussian::new(mean.iter().copied().collect(), cov.clone())
-                .map_err(|e| Error::invalid(format!("step {}: object {id}", step.step), e.to_string()))?
+            let lg = LogisticGaussian::new(mean.iter().copied().collect(), cov.clone())
+                .map_err(|e| {
+                    Error::invalid(format!("step {}: object {id}", step.step), e.to_string())
+                })?
                 .with_node_budget(options.quadrature_budget);
             let expected = lg.expected_lambda();
             objects.push(ObjectPosterior {

@@ -1,4 +1,5 @@
-//! `eusbsp inspect`: recognise any file eusbsp writes and summarise it.
+//! `eusbsp inspect`: recognise a file eusbsp writes (measurement or
+//! posterior log) and summarise it.
 
 use crate::measurement_log::{MeasurementLog, FORMAT as MEASUREMENTS};
 use crate::{Error, Result};
@@ -38,6 +39,14 @@ pub fn inspect(path: &Path) -> Result<String> {
         (None, None) => Err(MeasurementLog::read(path)
             .err()
             .unwrap_or_else(|| not_eusbsp(path))),
+        (None, Some(v)) if v.get("step").is_some() && v.get("method").is_some() => {
+            let lines = crate::posterior_log::read(path)?;
+            Ok(format!(
+                "{}: posterior log\n{}",
+                path.display(),
+                crate::posterior_log::summary(&lines)
+            ))
+        }
         (None, Some(_)) => Err(not_eusbsp(path)),
     }
 }

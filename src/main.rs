@@ -86,7 +86,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             log.write(&out)?;
             println!("wrote {}\n{}", out.display(), log.summary());
         }
-                Command::Infer { method, log, out, summary, form } => {
+        Command::Infer {
+            method,
+            log,
+            out,
+            summary,
+            form,
+        } => {
             if method != "jlp" {
                 anyhow::bail!("unknown method {method:?}: this version infers with \"jlp\"");
             }

@@ -73,3 +73,65 @@ pub fn write(path: &Path, lines: &[PosteriorStep]) -> Result<()> {
     }
     result
 }
+
+/// Reads a posterior log; errors name the file and line.
+pub fn read(path: &Path) -> Result<Vec<PosteriorStep>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let step: PosteriorStep = serde_json::from_str(line).map_err(|e| Error::Line {
+            path: path.to_path_buf(),
+            line: i + 1,
+            message: format!("expected a posterior line (step, method, robot, objects): {e}"),
+        })?;
+        out.push(step);
+    }
+    if out.is_empty() {
+        return Err(Error::Line {
+            path: path.to_path_buf(),
+            line: 1,
+            message: "empty posterior log".into(),
+        });
+    }
+    Ok(out)
+}
+
+/// A summary for people: methods, steps, and each method's last line per object.
+pub fn summary(lines: &[PosteriorStep]) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let mut methods: Vec<&str> = lines.iter().map(|l| l.method.as_str()).collect();
+    methods.dedup();
+    methods.sort_unstable();
+    methods.dedup();
+    let _ = writeln!(s, "lines: {}, methods: {}", lines.len(), methods.join(", "));
+    for method in methods {
+        let of: Vec<&PosteriorStep> = lines.iter().filter(|l| l.method == method).collect();
+        let Some(last) = of.last() else { continue };
+        let mut times: Vec<f64> = of.iter().map(|l| l.step_seconds).collect();
+        times.sort_by(f64::total_cmp);
+        let _ = writeln!(
+            s,
+            "{method}: steps {}..{}, median step {:.3} ms; after step {}:",
+            of[0].step,
+            last.step,
+            1e3 * times[times.len() / 2],
+            last.step
+        );
+        for o in &last.objects {
+            let best = (0..o.expected_lambda.len())
+                .max_by(|&a, &b| o.expected_lambda[a].total_cmp(&o.expected_lambda[b]))
+                .unwrap_or(0);
+            let msde = o.msde.map_or("-".into(), |v| format!("{v:.4}"));
+            let _ = writeln!(
+                s,
+                "  object {}: most likely class {best} (E(λ) = {:.4}), H = {:.4}, MSDE {msde}",
+                o.id, o.expected_lambda[best], o.entropy
+            );
+        }
+    }
+    s
+}

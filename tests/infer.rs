@@ -42,7 +42,10 @@ fn nearly_known_poses(model: &str, m: usize) -> ExperimentConfig {
 fn check_closed_form(model_spec: &str, m: usize, form: BeliefForm) {
     let config = nearly_known_poses(model_spec, m);
     let log = simulate(&config, 5).unwrap();
-    let options = JlpOptions { form, ..JlpOptions::default() };
+    let options = JlpOptions {
+        form,
+        ..JlpOptions::default()
+    };
     let posterior = infer_jlp(&log, &options).unwrap();
     let model = log.header.classifier_model.build().unwrap();
     let gt = log.header.ground_truth.clone().unwrap();
@@ -111,7 +114,14 @@ fn latest_form_agrees_with_smoothing_under_pose_noise() {
     let config = ExperimentConfig::embedded_default().unwrap();
     let log = simulate(&config, 11).unwrap();
     let smooth = infer_jlp(&log, &JlpOptions::default()).unwrap();
-    let latest = infer_jlp(&log, &JlpOptions { form: BeliefForm::Latest, ..JlpOptions::default() }).unwrap();
+    let latest = infer_jlp(
+        &log,
+        &JlpOptions {
+            form: BeliefForm::Latest,
+            ..JlpOptions::default()
+        },
+    )
+    .unwrap();
     let (a, b) = (smooth.last().unwrap(), latest.last().unwrap());
     let mut worst: f64 = 0.0;
     for (x, y) in a.objects.iter().zip(&b.objects) {

@@ -61,6 +61,17 @@ fn five_object_log_is_valid_and_reproducible() {
     let o = eusbsp(&["inspect", a.to_str().unwrap()]);
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).contains("objects: 5"));
+
+    let p = dir.path().join("a.posterior.jsonl");
+    let o = eusbsp(&["infer", "--log", a.to_str().unwrap(), "--summary"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("MSDE"));
+    let o = eusbsp(&["inspect", p.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && text.contains("posterior log") && text.contains("object 3"),
+        "{text}"
+    );
 }
 
 #[test]

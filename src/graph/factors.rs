@@ -143,21 +143,38 @@ pub struct GaussianPrior {
 impl GaussianPrior {
     /// The prior N(x̂, Σ) on the stacked `keys` with means `mean` (their
     /// current values) and joint covariance `cov`.
-    pub fn from_covariance(keys: Vec<Key>, mean: Vec<crate::graph::Value>, cov: DMatrix<f64>) -> Result<Self> {
+    pub fn from_covariance(
+        keys: Vec<Key>,
+        mean: Vec<crate::graph::Value>,
+        cov: DMatrix<f64>,
+    ) -> Result<Self> {
         let dim: usize = mean.iter().map(|v| v.dim()).sum();
         if keys.len() != mean.len() || cov.nrows() != dim || cov.ncols() != dim {
-            return Err(Error::invalid("Gaussian prior", "keys, means and covariance disagree in size"));
+            return Err(Error::invalid(
+                "Gaussian prior",
+                "keys, means and covariance disagree in size",
+            ));
         }
         // Σ = L Lᵀ ⇒ Λ = L⁻ᵀ L⁻¹, so U = L⁻¹ whitens: ‖L⁻¹ e‖² = eᵀ Λ e.
         let l = cov
             .cholesky()
-            .ok_or_else(|| Error::invalid("Gaussian prior", "joint covariance is not positive definite"))?
+            .ok_or_else(|| {
+                Error::invalid(
+                    "Gaussian prior",
+                    "joint covariance is not positive definite",
+                )
+            })?
             .l();
         let sqrt_information = l
             .solve_lower_triangular(&DMatrix::identity(dim, dim))
             .ok_or_else(|| Error::invalid("Gaussian prior", "singular joint covariance"))?;
         let information = sqrt_information.tr_mul(&sqrt_information);
-        Ok(Self { keys, mean, sqrt_information, information })
+        Ok(Self {
+            keys,
+            mean,
+            sqrt_information,
+            information,
+        })
     }
 }
 
@@ -172,7 +189,12 @@ impl Factor for GaussianPrior {
             match (mean, values.get(*k)?) {
                 (Value::Pose(m), Value::Pose(x)) => e.extend(m.local(x)),
                 (Value::Vector(m), Value::Vector(x)) => e.extend((x - m).iter()),
-                _ => return Err(Error::invalid("Gaussian prior", format!("{k} changed type"))),
+                _ => {
+                    return Err(Error::invalid(
+                        "Gaussian prior",
+                        format!("{k} changed type"),
+                    ))
+                }
             }
         }
         Ok(&self.sqrt_information * DVector::from_vec(e))
@@ -195,7 +217,10 @@ impl Factor for GaussianPrior {
             jacobians.push(self.sqrt_information.columns(offset, dim).into_owned());
             offset += dim;
         }
-        Ok(Linearized { residual, jacobians })
+        Ok(Linearized {
+            residual,
+            jacobians,
+        })
     }
 }
 
@@ -257,20 +282,40 @@ pub(crate) mod tests {
 
     #[test]
     fn gaussian_prior_hessian_is_its_jacobian_product() {
-        let keys = vec![Key::Robot(3), Key::Llambda { object: 2, version: 1 }];
-        let mean = vec![Value::Pose(Pose2::new(1.0, 2.0, 0.3)), Value::Vector(DVector::from_vec(vec![0.5, -0.5]))];
+        let keys = vec![
+            Key::Robot(3),
+            Key::Llambda {
+                object: 2,
+                version: 1,
+            },
+        ];
+        let mean = vec![
+            Value::Pose(Pose2::new(1.0, 2.0, 0.3)),
+            Value::Vector(DVector::from_vec(vec![0.5, -0.5])),
+        ];
         let cov = DMatrix::from_fn(5, 5, |i, j| if i == j { 1.0 + i as f64 } else { 0.2 });
         let prior = GaussianPrior::from_covariance(keys.clone(), mean, cov.clone()).unwrap();
         let mut values = Values::new();
         values.insert(keys[0], Value::Pose(Pose2::new(1.3, 1.8, 0.1)));
         values.insert(keys[1], Value::Vector(DVector::from_vec(vec![0.1, 0.2])));
         let lin = prior.linearize(&values).unwrap();
-        let j = DMatrix::from_fn(5, 5, |r, c| if c < 3 { lin.jacobians[0][(r, c)] } else { lin.jacobians[1][(r, c - 3)] });
+        let j = DMatrix::from_fn(5, 5, |r, c| {
+            if c < 3 {
+                lin.jacobians[0][(r, c)]
+            } else {
+                lin.jacobians[1][(r, c - 3)]
+            }
+        });
         let h = prior.hessian(&values).unwrap().unwrap();
         assert!((j.tr_mul(&j) - &h.information).abs().max() < 1e-12);
         assert!((j.tr_mul(&lin.residual) - &h.gradient).abs().max() < 1e-12);
         // Λ is the inverse of the covariance.
-        assert!((&h.information * &cov - DMatrix::identity(5, 5)).abs().max() < 1e-10);
+        assert!(
+            (&h.information * &cov - DMatrix::identity(5, 5))
+                .abs()
+                .max()
+                < 1e-10
+        );
         assert_jacobians(&prior, &values).unwrap();
     }
 

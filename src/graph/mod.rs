@@ -285,7 +285,10 @@ impl Factorisation {
     }
 }
 
-type SymbolicCache = (SymbolicSparseColMat<usize>, faer::sparse::linalg::solvers::SymbolicLlt<usize>);
+type SymbolicCache = (
+    SymbolicSparseColMat<usize>,
+    faer::sparse::linalg::solvers::SymbolicLlt<usize>,
+);
 
 /// Levenberg–Marquardt on the normal equations, warm-started from the
 /// values it is given. For sparse systems the symbolic Cholesky
@@ -300,13 +303,20 @@ pub struct Solver {
 
 impl Solver {
     pub fn new(options: SolverOptions) -> Self {
-        Self { options, symbolic: None }
+        Self {
+            options,
+            symbolic: None,
+        }
     }
 
     fn normal(&self, graph: &FactorGraph, values: &Values, ordering: &Ordering) -> Result<Normal> {
         let n = ordering.dim;
         let dense = n <= self.options.dense_limit;
-        let mut h_dense = if dense { DMatrix::zeros(n, n) } else { DMatrix::zeros(0, 0) };
+        let mut h_dense = if dense {
+            DMatrix::zeros(n, n)
+        } else {
+            DMatrix::zeros(0, 0)
+        };
         let mut blocks: BTreeMap<(usize, usize), DMatrix<f64>> = BTreeMap::new();
         let mut g = DVector::zeros(n);
         let mut error = 0.0;
@@ -315,7 +325,10 @@ impl Solver {
                 let mut view = h_dense.view_mut((oa, ob), (block.nrows(), block.ncols()));
                 view += block;
             } else if oa >= ob {
-                blocks.entry((ob, oa)).and_modify(|m| *m += &block).or_insert(block);
+                blocks
+                    .entry((ob, oa))
+                    .and_modify(|m| *m += &block)
+                    .or_insert(block);
             }
         };
         for factor in &graph.factors {
@@ -324,20 +337,37 @@ impl Solver {
             if let Some(hessian) = factor.hessian(values) {
                 let hessian = hessian?;
                 error += hessian.error;
-                let dims: Vec<usize> = keys.iter().map(|k| values.get(*k).map(Value::dim)).collect::<Result<_>>()?;
-                let starts: Vec<usize> = dims.iter().scan(0, |s, d| { let o = *s; *s += d; Some(o) }).collect();
+                let dims: Vec<usize> = keys
+                    .iter()
+                    .map(|k| values.get(*k).map(Value::dim))
+                    .collect::<Result<_>>()?;
+                let starts: Vec<usize> = dims
+                    .iter()
+                    .scan(0, |s, d| {
+                        let o = *s;
+                        *s += d;
+                        Some(o)
+                    })
+                    .collect();
                 for (&oa, (&sa, &da)) in offsets.iter().zip(starts.iter().zip(&dims)) {
                     let mut ga = g.rows_mut(oa, da);
                     ga += hessian.gradient.rows(sa, da);
                     for (&ob, (&sb, &db)) in offsets.iter().zip(starts.iter().zip(&dims)) {
-                        add_block(oa, ob, hessian.information.view((sa, sb), (da, db)).into_owned());
+                        add_block(
+                            oa,
+                            ob,
+                            hessian.information.view((sa, sb), (da, db)).into_owned(),
+                        );
                     }
                 }
                 continue;
             }
             let lin = factor.linearize(values)?;
             if lin.residual.iter().any(|v| !v.is_finite()) {
-                return Err(Error::invalid("factor graph", "a factor's residual is not finite"));
+                return Err(Error::invalid(
+                    "factor graph",
+                    "a factor's residual is not finite",
+                ));
             }
             error += 0.5 * lin.residual.norm_squared();
             for (&oa, ja) in offsets.iter().zip(&lin.jacobians) {
@@ -348,12 +378,22 @@ impl Solver {
                 }
             }
         }
-        let h = if dense { Information::Dense(h_dense) } else { Information::Sparse(blocks) };
+        let h = if dense {
+            Information::Dense(h_dense)
+        } else {
+            Information::Sparse(blocks)
+        };
         Ok(Normal { h, g, error })
     }
 
     /// Factorises H + λ·diag(H).
-    fn factorise(&mut self, normal: &Normal, lambda: f64, ordering: &Ordering, reused: &mut bool) -> Result<Factorisation> {
+    fn factorise(
+        &mut self,
+        normal: &Normal,
+        lambda: f64,
+        ordering: &Ordering,
+        reused: &mut bool,
+    ) -> Result<Factorisation> {
         let n = ordering.dim;
         match &normal.h {
             Information::Dense(h) => {
@@ -376,21 +416,35 @@ impl Solver {
                             if row < col {
                                 continue;
                             }
-                            let v = if row == col { block[(r, c)] * (1.0 + lambda) } else { block[(r, c)] };
+                            let v = if row == col {
+                                block[(r, c)] * (1.0 + lambda)
+                            } else {
+                                block[(r, c)]
+                            };
                             triplets.push(Triplet::new(row, col, v));
                         }
                     }
                 }
                 let h = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &triplets)
-                    .map_err(|e| Error::invalid("factor graph", format!("cannot assemble H: {e:?}")))?;
+                    .map_err(|e| {
+                        Error::invalid("factor graph", format!("cannot assemble H: {e:?}"))
+                    })?;
                 let symbolic = match &self.symbolic {
                     Some((pattern, sym)) if pattern_equal(pattern, h.symbolic()) => {
                         *reused = true;
                         sym.clone()
                     }
                     _ => {
-                        let sym = faer::sparse::linalg::solvers::SymbolicLlt::try_new(h.symbolic(), Side::Lower)
-                            .map_err(|e| Error::invalid("factor graph", format!("symbolic Cholesky failed: {e:?}")))?;
+                        let sym = faer::sparse::linalg::solvers::SymbolicLlt::try_new(
+                            h.symbolic(),
+                            Side::Lower,
+                        )
+                        .map_err(|e| {
+                            Error::invalid(
+                                "factor graph",
+                                format!("symbolic Cholesky failed: {e:?}"),
+                            )
+                        })?;
                         let pattern = h
                             .symbolic()
                             .to_owned()
@@ -400,9 +454,13 @@ impl Solver {
                         sym
                     }
                 };
-                faer::sparse::linalg::solvers::Llt::try_new_with_symbolic(symbolic, h.as_ref(), Side::Lower)
-                    .map(Factorisation::Sparse)
-                    .map_err(|_| singular(normal, ordering))
+                faer::sparse::linalg::solvers::Llt::try_new_with_symbolic(
+                    symbolic,
+                    h.as_ref(),
+                    Side::Lower,
+                )
+                .map(Factorisation::Sparse)
+                .map_err(|_| singular(normal, ordering))
             }
         }
     }
@@ -413,7 +471,10 @@ impl Solver {
         for factor in &graph.factors {
             for k in factor.keys() {
                 if !ordering.offsets.contains_key(k) {
-                    return Err(Error::invalid("factor graph", format!("a factor refers to {k}, which has no value")));
+                    return Err(Error::invalid(
+                        "factor graph",
+                        format!("a factor refers to {k}, which has no value"),
+                    ));
                 }
             }
         }
@@ -450,12 +511,22 @@ impl Solver {
                 }
             }
         }
-        Ok(SolveReport { iterations, initial_error, final_error: normal.error, reused_symbolic: reused })
+        Ok(SolveReport {
+            iterations,
+            initial_error,
+            final_error: normal.error,
+            reused_symbolic: reused,
+        })
     }
 
     /// Marginal covariances of `keys` at `values`: the diagonal blocks of
     /// [`Self::joint_marginal`].
-    pub fn marginals(&mut self, graph: &FactorGraph, values: &Values, keys: &[Key]) -> Result<Vec<DMatrix<f64>>> {
+    pub fn marginals(
+        &mut self,
+        graph: &FactorGraph,
+        values: &Values,
+        keys: &[Key],
+    ) -> Result<Vec<DMatrix<f64>>> {
         let joint = self.joint_marginal(graph, values, keys)?;
         let mut out = Vec::with_capacity(keys.len());
         let mut offset = 0;
@@ -470,7 +541,12 @@ impl Solver {
     /// The joint marginal covariance of `keys` (stacked in that order): the
     /// block of H⁻¹ on their rows and columns, from solves against those
     /// unit columns only — H itself is never inverted.
-    pub fn joint_marginal(&mut self, graph: &FactorGraph, values: &Values, keys: &[Key]) -> Result<DMatrix<f64>> {
+    pub fn joint_marginal(
+        &mut self,
+        graph: &FactorGraph,
+        values: &Values,
+        keys: &[Key],
+    ) -> Result<DMatrix<f64>> {
         let ordering = Ordering::new(values);
         let normal = self.normal(graph, values, &ordering)?;
         let mut reused = false;
@@ -493,22 +569,27 @@ impl Solver {
     }
 }
 
-fn pattern_equal(a: &SymbolicSparseColMat<usize>, b: faer::sparse::SymbolicSparseColMatRef<'_, usize>) -> bool {
+fn pattern_equal(
+    a: &SymbolicSparseColMat<usize>,
+    b: faer::sparse::SymbolicSparseColMatRef<'_, usize>,
+) -> bool {
     a.nrows() == b.nrows() && a.col_ptr() == b.col_ptr() && a.row_idx() == b.row_idx()
 }
 
 /// The error for a singular system, naming a variable with no information.
 fn singular(normal: &Normal, ordering: &Ordering) -> Error {
-    let weak = ordering
-        .keys
-        .iter()
-        .find(|(_, offset, dim)| (0..*dim).any(|i| normal.h.diagonal(offset + i, ordering) <= 1e-12));
+    let weak = ordering.keys.iter().find(|(_, offset, dim)| {
+        (0..*dim).any(|i| normal.h.diagonal(offset + i, ordering) <= 1e-12)
+    });
     match weak {
         Some((key, _, _)) => Error::invalid(
             "factor graph",
             format!("the system is numerically singular: {key} is not constrained by any factor"),
         ),
-        None => Error::invalid("factor graph", "the system is numerically singular (not positive definite)"),
+        None => Error::invalid(
+            "factor graph",
+            "the system is numerically singular (not positive definite)",
+        ),
     }
 }
 
@@ -521,16 +602,33 @@ mod tests {
     fn chain(n: u32) -> (FactorGraph, Values) {
         let mut graph = FactorGraph::new();
         let mut values = Values::new();
-        graph.add(PosePrior::new(Key::Robot(0), Pose2::new(0.0, 0.0, 0.0), [0.1, 0.1, 0.05]));
+        graph.add(PosePrior::new(
+            Key::Robot(0),
+            Pose2::new(0.0, 0.0, 0.0),
+            [0.1, 0.1, 0.05],
+        ));
         for k in 0..n {
-            values.insert(Key::Robot(k), Value::Pose(Pose2::new(k as f64 * 0.9, 0.1 * k as f64, 0.02 * k as f64)));
+            values.insert(
+                Key::Robot(k),
+                Value::Pose(Pose2::new(k as f64 * 0.9, 0.1 * k as f64, 0.02 * k as f64)),
+            );
             if k > 0 {
-                graph.add(RelativePose::new(Key::Robot(k - 1), Key::Robot(k), Pose2::new(1.0, 0.0, 0.05), [0.05, 0.05, 0.01]));
+                graph.add(RelativePose::new(
+                    Key::Robot(k - 1),
+                    Key::Robot(k),
+                    Pose2::new(1.0, 0.0, 0.05),
+                    [0.05, 0.05, 0.01],
+                ));
             }
         }
         values.insert(Key::Object(1), Value::Pose(Pose2::new(3.0, 2.0, 0.0)));
         for k in (0..n).step_by(3) {
-            graph.add(RelativePose::new(Key::Robot(k), Key::Object(1), Pose2::new(3.0 - k as f64, 2.0, -0.05 * k as f64), [0.2, 0.2, 0.05]));
+            graph.add(RelativePose::new(
+                Key::Robot(k),
+                Key::Object(1),
+                Pose2::new(3.0 - k as f64, 2.0, -0.05 * k as f64),
+                [0.2, 0.2, 0.05],
+            ));
         }
         (graph, values)
     }
@@ -538,16 +636,28 @@ mod tests {
     #[test]
     fn dense_and_sparse_paths_agree() {
         let (graph, values) = chain(40);
-        let mut dense = Solver::new(SolverOptions { dense_limit: 1000, ..SolverOptions::default() });
-        let mut sparse = Solver::new(SolverOptions { dense_limit: 0, ..SolverOptions::default() });
+        let mut dense = Solver::new(SolverOptions {
+            dense_limit: 1000,
+            ..SolverOptions::default()
+        });
+        let mut sparse = Solver::new(SolverOptions {
+            dense_limit: 0,
+            ..SolverOptions::default()
+        });
         let (mut a, mut b) = (values.clone(), values.clone());
         dense.optimize(&graph, &mut a).unwrap();
         let report = sparse.optimize(&graph, &mut b).unwrap();
-        assert!(report.reused_symbolic, "iterations reuse the symbolic factorisation");
+        assert!(
+            report.reused_symbolic,
+            "iterations reuse the symbolic factorisation"
+        );
         assert!(report.final_error < report.initial_error);
         for k in a.keys() {
             let (p, q) = (a.pose(k).unwrap(), b.pose(k).unwrap());
-            assert!(p.local(&q).iter().all(|v| v.abs() < 1e-9), "{k}: {p:?} vs {q:?}");
+            assert!(
+                p.local(&q).iter().all(|v| v.abs() < 1e-9),
+                "{k}: {p:?} vs {q:?}"
+            );
         }
         let keys = [Key::Robot(39), Key::Object(1)];
         let ma = dense.joint_marginal(&graph, &a, &keys).unwrap();
@@ -555,10 +665,17 @@ mod tests {
         assert!((&ma - &mb).abs().max() < 1e-9 * ma.abs().max());
         // Against the dense inverse of H, computed independently.
         let ordering = Ordering::new(&a);
-        let Information::Dense(h) = dense.normal(&graph, &a, &ordering).unwrap().h else { panic!("dense") };
+        let Information::Dense(h) = dense.normal(&graph, &a, &ordering).unwrap().h else {
+            panic!("dense")
+        };
         let inv = h.try_inverse().unwrap();
         let o = ordering.offsets[&Key::Robot(39)];
-        assert!((inv.view((o, o), (3, 3)) - ma.view((0, 0), (3, 3))).abs().max() < 1e-9);
+        assert!(
+            (inv.view((o, o), (3, 3)) - ma.view((0, 0), (3, 3)))
+                .abs()
+                .max()
+                < 1e-9
+        );
     }
 
     #[test]
@@ -566,9 +683,18 @@ mod tests {
         let (graph, mut values) = chain(5);
         values.insert(Key::Object(7), Value::Pose(Pose2::default()));
         for limit in [0, 1000] {
-            let mut solver = Solver::new(SolverOptions { dense_limit: limit, ..SolverOptions::default() });
-            let err = solver.optimize(&graph, &mut values.clone()).unwrap_err().to_string();
-            assert!(err.contains("pose of object 7") && err.contains("singular"), "{err}");
+            let mut solver = Solver::new(SolverOptions {
+                dense_limit: limit,
+                ..SolverOptions::default()
+            });
+            let err = solver
+                .optimize(&graph, &mut values.clone())
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("pose of object 7") && err.contains("singular"),
+                "{err}"
+            );
         }
     }
 }
