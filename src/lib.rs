@@ -13,6 +13,7 @@
 //! - [`world`]: the simulated world and its experiment configs;
 //! - [`measurement_log`]: the measurement-log interchange format.
 
+mod atomic_file;
 pub mod classifier_model;
 pub mod error;
 pub mod geometry;

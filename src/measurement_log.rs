@@ -13,10 +13,9 @@ use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashSet};
 use std::fmt;
-use std::fs::{self, File};
-use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::fs::File;
+use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Value of the header's `format` field.
 pub const FORMAT: &str = "eusbsp-measurements";
@@ -348,34 +347,7 @@ impl MeasurementLog {
     /// so readers never see a half-written log. Creates missing parent folders.
     pub fn write(&self, path: &Path) -> Result<()> {
         self.validate()?;
-        static COUNTER: AtomicU64 = AtomicU64::new(0);
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => Path::new("."),
-        };
-        fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-        let name = path
-            .file_name()
-            .ok_or_else(|| Error::invalid("path", format!("{} names no file", path.display())))?;
-        let tmp = dir.join(format!(
-            ".{}.{}-{}.tmp",
-            name.to_string_lossy(),
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        let result = File::create(&tmp)
-            .and_then(|f| {
-                let mut w = BufWriter::new(f);
-                self.write_lines(&mut w)?;
-                w.into_inner().map_err(|e| e.into_error())?.sync_all()
-            })
-            .map_err(|e| Error::io(&tmp, e))
-            .and_then(|()| fs::rename(&tmp, path).map_err(|e| Error::io(path, e)));
-        if result.is_err() {
-            // Best effort: the temporary file is of no use to anyone.
-            let _ = fs::remove_file(&tmp);
-        }
-        result
+        crate::atomic_file::write_atomic(path, |w| self.write_lines(w))
     }
 
     /// Validates the log and writes it as JSON Lines to `w` (deterministic:

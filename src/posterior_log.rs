@@ -46,32 +46,13 @@ pub struct PosteriorStep {
 
 /// Writes the lines to `path` atomically (temporary file, then rename).
 pub fn write(path: &Path, lines: &[PosteriorStep]) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => std::path::PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp",
-        path.file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default()
-    ));
-    let result = (|| -> Result<()> {
-        let file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        let mut w = std::io::BufWriter::new(file);
+    crate::atomic_file::write_atomic(path, |w| {
         for line in lines {
-            serde_json::to_writer(&mut w, line)
-                .map_err(|e| Error::invalid("posterior", e.to_string()))?;
-            w.write_all(b"\n").map_err(|e| Error::io(&tmp, e))?;
+            serde_json::to_writer(&mut *w, line)?;
+            w.write_all(b"\n")?;
         }
-        w.flush().map_err(|e| Error::io(&tmp, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+        Ok(())
+    })
 }
 
 /// Reads a posterior log; errors name the file and line.
