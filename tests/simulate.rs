@@ -262,6 +262,35 @@ fn inspect_rejects_corrupted_copies() {
         !o.status.success() && err.contains("header.jsonl:1") && err.contains("column"),
         "{err}"
     );
+    // `infer` refuses a log whose model is unknown or disagrees with its classes, before solving.
+    for (name, from, to, needle) in [
+        (
+            "model",
+            "\"name\":\"sim-equal-cov\"",
+            "\"name\":\"sim-nope\"",
+            "unknown analytic model",
+        ),
+        (
+            "count",
+            "\"name\":\"sim-equal-cov\"",
+            "\"name\":\"sim-mclass\",\"m\":3",
+            "3 classes",
+        ),
+    ] {
+        let bad = corrupt(
+            &good,
+            dir.path(),
+            &format!("infer-{name}.jsonl"),
+            1,
+            |l: &str| l.replace(from, to),
+        );
+        let o = eusbsp(&["infer", "--log", bad.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(needle) && err.contains(":1:"),
+            "{name}: {err}"
+        );
+    }
     for (name, line, edit, needle) in cases {
         let bad = corrupt(&good, dir.path(), &format!("{name}.jsonl"), line, edit);
         let o = eusbsp(&["inspect", bad.to_str().unwrap()]);
