@@ -179,26 +179,20 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
         if options.form == BeliefForm::Latest {
             keys.extend(prior.objects.iter().map(|o| Key::Object(o.id)));
         }
-        let joint = solver.joint_marginal(&graph, &values, &keys)?;
-        let mut marginals = Vec::with_capacity(keys.len());
-        let mut offset = 0;
-        for key in &keys {
-            let dim = values.get(*key)?.dim();
-            marginals.push(joint.view((offset, offset), (dim, dim)).into_owned());
-            offset += dim;
-        }
         if options.form == BeliefForm::Latest {
-            // Marginalise everything else: the joint marginal of the kept
-            // variables becomes their prior (6.51).
+            // Marginalise the previous robot pose and the older l-λ nodes:
+            // the Schur complement on the kept variables becomes their
+            // prior (6.51), and the graph shrinks back to it.
+            let information = solver.marginal_information(&graph, &values, &keys)?;
             let kept: Vec<Value> = keys
                 .iter()
                 .map(|k| values.get(*k).cloned())
                 .collect::<Result<_>>()?;
             graph = FactorGraph::new();
-            graph.add(GaussianPrior::from_covariance(
+            graph.add(GaussianPrior::from_information(
                 keys.clone(),
                 kept.clone(),
-                joint,
+                information,
             )?);
             values = Values::new();
             for (k, v) in keys.iter().zip(kept) {
@@ -206,6 +200,7 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
             }
             solver = Solver::default();
         }
+        let marginals = solver.marginals(&graph, &values, &keys[..1 + latest.len()])?;
         let mut objects = Vec::with_capacity(latest.len());
         for ((&id, &version), cov) in latest.iter().zip(&marginals[1..1 + latest.len()]) {
             let mean = values

@@ -141,6 +141,36 @@ pub struct GaussianPrior {
 }
 
 impl GaussianPrior {
+    /// The prior with information Λ (= Σ⁻¹) on the stacked `keys` around
+    /// `mean`: with Λ = L Lᵀ, r = Lᵀ (x ⊖ x̂) and ‖r‖² = eᵀ Λ e.
+    pub fn from_information(
+        keys: Vec<Key>,
+        mean: Vec<crate::graph::Value>,
+        information: DMatrix<f64>,
+    ) -> Result<Self> {
+        let dim: usize = mean.iter().map(|v| v.dim()).sum();
+        if keys.len() != mean.len() || information.nrows() != dim || information.ncols() != dim {
+            return Err(Error::invalid(
+                "Gaussian prior",
+                "keys, means and information disagree in size",
+            ));
+        }
+        let sym = (&information + information.transpose()) * 0.5;
+        let l = sym
+            .clone()
+            .cholesky()
+            .ok_or_else(|| {
+                Error::invalid("Gaussian prior", "information is not positive definite")
+            })?
+            .l();
+        Ok(Self {
+            keys,
+            mean,
+            sqrt_information: l.transpose(),
+            information: sym,
+        })
+    }
+
     /// The prior N(x̂, Σ) on the stacked `keys` with means `mean` (their
     /// current values) and joint covariance `cov`.
     pub fn from_covariance(

@@ -310,8 +310,22 @@ impl Solver {
     }
 
     fn normal(&self, graph: &FactorGraph, values: &Values, ordering: &Ordering) -> Result<Normal> {
+        self.assemble(
+            graph,
+            values,
+            ordering,
+            ordering.dim <= self.options.dense_limit,
+        )
+    }
+
+    fn assemble(
+        &self,
+        graph: &FactorGraph,
+        values: &Values,
+        ordering: &Ordering,
+        dense: bool,
+    ) -> Result<Normal> {
         let n = ordering.dim;
-        let dense = n <= self.options.dense_limit;
         let mut h_dense = if dense {
             DMatrix::zeros(n, n)
         } else {
@@ -519,6 +533,45 @@ impl Solver {
         })
     }
 
+    /// The information of the marginal over `keep` (stacked in that order)
+    /// after every other variable is marginalised out, linearised at
+    /// `values`: the Schur complement Λ = H_kk − H_km H_mm⁻¹ H_mk. Cheap when
+    /// few variables are marginalised (H_mm is small).
+    pub fn marginal_information(
+        &self,
+        graph: &FactorGraph,
+        values: &Values,
+        keep: &[Key],
+    ) -> Result<DMatrix<f64>> {
+        let ordering = Ordering::new(values);
+        let normal = self.assemble(graph, values, &ordering, true)?;
+        let Information::Dense(h) = &normal.h else {
+            return Err(Error::invalid("marginalisation", "dense assembly expected"));
+        };
+        let mut kept = Vec::new();
+        for k in keep {
+            let offset = *ordering
+                .offsets
+                .get(k)
+                .ok_or_else(|| Error::invalid("marginalisation", format!("no value for {k}")))?;
+            kept.extend(offset..offset + values.get(*k)?.dim());
+        }
+        let is_kept: std::collections::HashSet<usize> = kept.iter().copied().collect();
+        let gone: Vec<usize> = (0..ordering.dim).filter(|i| !is_kept.contains(i)).collect();
+        let pick = |rows: &[usize], cols: &[usize]| {
+            DMatrix::from_fn(rows.len(), cols.len(), |i, j| h[(rows[i], cols[j])])
+        };
+        let h_kk = pick(&kept, &kept);
+        if gone.is_empty() {
+            return Ok(h_kk);
+        }
+        let h_km = pick(&kept, &gone);
+        let chol = nalgebra::Cholesky::new(pick(&gone, &gone))
+            .ok_or_else(|| singular(&normal, &ordering))?;
+        let x = chol.solve(&h_km.transpose());
+        Ok(h_kk - h_km * x)
+    }
+
     /// Marginal covariances of `keys` at `values`: the diagonal blocks of
     /// [`Self::joint_marginal`].
     pub fn marginals(
@@ -676,6 +729,17 @@ mod tests {
                 .max()
                 < 1e-9
         );
+    }
+
+    #[test]
+    fn schur_complement_is_the_inverse_of_the_joint_marginal() {
+        let (graph, mut values) = chain(12);
+        let mut solver = Solver::default();
+        solver.optimize(&graph, &mut values).unwrap();
+        let keep = [Key::Robot(11), Key::Object(1)];
+        let information = solver.marginal_information(&graph, &values, &keep).unwrap();
+        let cov = solver.joint_marginal(&graph, &values, &keep).unwrap();
+        assert!((&information * &cov - DMatrix::identity(6, 6)).abs().max() < 1e-8);
     }
 
     #[test]
