@@ -119,7 +119,6 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
             odometry,
             header.noise.motion_sigmas,
         ));
-        let mut gap: f64 = 0.0;
         for obs in &step.observations {
             let object = Key::Object(obs.object);
             graph.add(RelativePose::new(
@@ -157,19 +156,36 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
                 Key::Robot(k),
                 object,
             ];
-            let factor = JlpFactor::new(keys, mean, cov, model.clone(), options.epsilon);
+            let factor =
+                JlpFactor::new(keys, mean, cov, model.clone(), options.epsilon).map_err(|e| {
+                    Error::invalid(
+                        format!("step {}: object {}", step.step, obs.object),
+                        e.to_string(),
+                    )
+                })?;
             // Initial guess: the previous l-λ plus the predicted increment.
-            let robot = values.pose(Key::Robot(k))?;
-            let vp =
-                Viewpoint::from_relative_pose(&relative_pose(&values.pose(object)?, &robot), 0.0);
+            let robot_guess = values.pose(Key::Robot(k))?;
+            let vp = Viewpoint::from_relative_pose(
+                &relative_pose(&values.pose(object)?, &robot_guess),
+                0.0,
+            );
             let (increment, _) = factor.increment(&vp)?;
             let guess = values.vector(keys[1])? + increment;
             values.insert(keys[0], Value::Vector(guess));
-            gap = gap.max(covariance_gap(model.as_ref(), &vp)?);
             graph.add(factor);
             latest.insert(obs.object, version + 1);
         }
         solver.optimize(&graph, &mut values)?;
+        // The monitor, at the viewpoints of the estimate.
+        let robot = values.pose(Key::Robot(k))?;
+        let mut gap: f64 = 0.0;
+        for obs in &step.observations {
+            let vp = Viewpoint::from_relative_pose(
+                &relative_pose(&values.pose(Key::Object(obs.object))?, &robot),
+                0.0,
+            );
+            gap = gap.max(covariance_gap(model.as_ref(), &vp)?);
+        }
         let mut keys = vec![Key::Robot(k)];
         keys.extend(
             latest
@@ -178,16 +194,31 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
         );
         if options.form == BeliefForm::Latest {
             keys.extend(prior.objects.iter().map(|o| Key::Object(o.id)));
-        }
-        if options.form == BeliefForm::Latest {
             // Marginalise the previous robot pose and the older l-λ nodes:
             // the Schur complement on the kept variables becomes their
-            // prior (6.51), and the graph shrinks back to it.
-            let information = solver.marginal_information(&graph, &values, &keys)?;
-            let kept: Vec<Value> = keys
-                .iter()
-                .map(|k| values.get(*k).cloned())
-                .collect::<Result<_>>()?;
+            // prior (6.51), centred where the quadratic model puts the
+            // minimum (the estimate itself once the solve has converged),
+            // and the graph shrinks back to it.
+            let (information, gradient) = solver.marginal_information(&graph, &values, &keys)?;
+            let shift = information
+                .clone()
+                .cholesky()
+                .ok_or_else(|| {
+                    Error::invalid(
+                        format!("step {}", step.step),
+                        "marginal information is not positive definite",
+                    )
+                })?
+                .solve(&(-gradient));
+            let mut offset = 0;
+            let mut kept: Vec<Value> = Vec::with_capacity(keys.len());
+            for key in &keys {
+                let mut v = values.get(*key)?.clone();
+                let dim = v.dim();
+                v.retract(&shift.as_slice()[offset..offset + dim]);
+                offset += dim;
+                kept.push(v);
+            }
             graph = FactorGraph::new();
             graph.add(GaussianPrior::from_information(
                 keys.clone(),

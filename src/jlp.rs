@@ -90,21 +90,31 @@ const PSI_STEP: f64 = 1e-6;
 
 impl JlpFactor {
     /// `llambda`, `previous`, `robot`, `object` keys; the cloud's logit mean
-    /// and covariance; the model; the regulariser ε > 0.
+    /// and covariance (m − 1 entries); the model; the regulariser ε > 0.
     pub fn new(
         keys: [Key; 4],
         mean_logit_gamma: DVector<f64>,
         cov_logit_gamma: DMatrix<f64>,
         model: Arc<dyn ClassifierUncertaintyModel>,
         epsilon: f64,
-    ) -> Self {
-        Self {
+    ) -> Result<Self> {
+        let d = model.num_classes() - 1;
+        if mean_logit_gamma.len() != d
+            || cov_logit_gamma.nrows() != d
+            || cov_logit_gamma.ncols() != d
+        {
+            return Err(Error::invalid(
+                "JLP factor",
+                format!("the cloud's logit statistics must have {d} entries (m − 1 for the model's m classes)"),
+            ));
+        }
+        Ok(Self {
             keys,
             mean_logit_gamma,
             cov_logit_gamma,
             model,
             epsilon,
-        }
+        })
     }
 
     /// The predicted increment Φ E(lγ) − φ/2 and the Cholesky factor L of
@@ -159,7 +169,7 @@ impl Factor for JlpFactor {
             .solve_lower_triangular(&DMatrix::identity(d, d))
             .ok_or_else(|| Error::invalid("JLP factor", "singular whitening"))?;
         let shifted = |dpsi: f64| Viewpoint {
-            psi: vp.psi + dpsi,
+            psi: crate::geometry::wrap_angle(vp.psi + dpsi),
             theta: vp.theta,
         };
         let (r_plus, _) = self.residual_at(&difference, &shifted(PSI_STEP))?;
@@ -231,7 +241,7 @@ mod tests {
             l0 in -3.0f64..3.0, l1 in -3.0f64..3.0, g in -2.0f64..2.0,
         ) {
             let keys = [Key::Llambda { object: 1, version: 1 }, Key::Llambda { object: 1, version: 0 }, Key::Robot(1), Key::Object(1)];
-            let factor = JlpFactor::new(keys, DVector::from_element(1, g), DMatrix::from_element(1, 1, 0.3), Arc::new(SimEqualCov), 1e-6);
+            let factor = JlpFactor::new(keys, DVector::from_element(1, g), DMatrix::from_element(1, 1, 0.3), Arc::new(SimEqualCov), 1e-6).unwrap();
             let mut values = Values::new();
             values.insert(keys[0], Value::Vector(DVector::from_element(1, l0)));
             values.insert(keys[1], Value::Vector(DVector::from_element(1, l1)));

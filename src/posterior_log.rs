@@ -68,6 +68,17 @@ pub fn read(path: &Path) -> Result<Vec<PosteriorStep>> {
             line: i + 1,
             message: format!("expected a posterior line (step, method, robot, objects): {e}"),
         })?;
+        if let Some(o) = step.objects.iter().find(|o| o.expected_lambda.len() < 2) {
+            return Err(Error::Line {
+                path: path.to_path_buf(),
+                line: i + 1,
+                message: format!(
+                    "object {}: expected_lambda has {} entries, expected a probability vector of m ≥ 2",
+                    o.id,
+                    o.expected_lambda.len()
+                ),
+            });
+        }
         out.push(step);
     }
     if out.is_empty() {

@@ -2,7 +2,7 @@
 //! posterior is N(μ₀ + Σ_t (Φ_t E(lγ_t) − φ_t/2), Σ₀ + Σ_t (Φ_t Σ(lγ_t) Φ_tᵀ + εI)).
 
 use eusbsp::classifier_model::ClassifierUncertaintyModel;
-use eusbsp::geometry::{relative_pose, Pose2, Viewpoint};
+use eusbsp::geometry::{Pose2, Viewpoint};
 use eusbsp::infer::{cloud_statistics, infer_jlp, BeliefForm, JlpOptions};
 use eusbsp::jlp::phi;
 use eusbsp::world::{simulate, ExperimentConfig, DEFAULT_EXPERIMENT};
@@ -14,29 +14,58 @@ use std::path::Path;
 /// analytic model `model` and `m` classes.
 fn nearly_known_poses(model: &str, m: usize) -> ExperimentConfig {
     let classes: Vec<String> = (0..m).map(|c| format!("\"class-{c}\"")).collect();
-    let text = DEFAULT_EXPERIMENT
-        .replace(
+    let replacements = [
+        (
             "classes = [\"class-1\", \"class-2\"]",
-            &format!("classes = [{}]", classes.join(", ")),
-        )
-        .replace(
+            format!("classes = [{}]", classes.join(", ")),
+        ),
+        (
             "motion_sigmas = [0.05, 0.05, 0.01]",
-            "motion_sigmas = [1e-7, 1e-7, 1e-7]",
-        )
-        .replace(
+            "motion_sigmas = [1e-7, 1e-7, 1e-7]".into(),
+        ),
+        (
             "geometric_sigmas = [0.1, 0.1, 0.02]",
-            "geometric_sigmas = [1e-7, 1e-7, 1e-7]",
-        )
-        .replace(
+            "geometric_sigmas = [1e-7, 1e-7, 1e-7]".into(),
+        ),
+        (
             "robot_sigmas = [0.01, 0.01, 0.001]",
-            "robot_sigmas = [1e-7, 1e-7, 1e-7]",
-        )
-        .replace(
+            "robot_sigmas = [1e-7, 1e-7, 1e-7]".into(),
+        ),
+        (
             "object_sigmas = [1.0, 1.0, 0.1]",
-            "object_sigmas = [1e-7, 1e-7, 1e-7]",
-        )
-        .replace("name = \"sim-equal-cov\"", model);
+            "object_sigmas = [1e-7, 1e-7, 1e-7]".into(),
+        ),
+        ("name = \"sim-equal-cov\"", model.to_string()),
+    ];
+    let mut text = DEFAULT_EXPERIMENT.to_string();
+    for (from, to) in replacements {
+        assert!(text.contains(from), "the default study lacks {from:?}");
+        text = text.replace(from, &to);
+    }
     ExperimentConfig::from_toml(&text, Path::new("known-poses.toml")).expect("valid config")
+}
+
+/// ψ of the camera in the object frame, written out by hand: rotate the
+/// camera position into the object frame and take its bearing.
+fn psi_by_hand(object: [f64; 3], camera: [f64; 3]) -> f64 {
+    let (dx, dy) = (camera[0] - object[0], camera[1] - object[1]);
+    let (c, s) = (object[2].cos(), object[2].sin());
+    (-s * dx + c * dy).atan2(c * dx + s * dy)
+}
+
+/// Sample mean and unbiased covariance of the logits ln(γ_i / γ_{m−1}).
+fn logit_stats_by_hand(cloud: &[Vec<f64>]) -> (DVector<f64>, DMatrix<f64>) {
+    let m = cloud[0].len();
+    let logits: Vec<DVector<f64>> = cloud
+        .iter()
+        .map(|p| DVector::from_fn(m - 1, |i, _| (p[i] / p[m - 1]).ln()))
+        .collect();
+    let n = logits.len() as f64;
+    let mean = logits.iter().fold(DVector::zeros(m - 1), |a, l| a + l) / n;
+    let cov = logits.iter().fold(DMatrix::zeros(m - 1, m - 1), |a, l| {
+        a + (l - &mean) * (l - &mean).transpose()
+    }) / (n - 1.0);
+    (mean, cov)
 }
 
 fn check_closed_form(model_spec: &str, m: usize, form: BeliefForm) {
@@ -60,10 +89,17 @@ fn check_closed_form(model_spec: &str, m: usize, form: BeliefForm) {
     for step in &log.steps {
         let robot = Pose2::from(step.gt_robot.unwrap());
         for obs in &step.observations {
-            let vp =
-                Viewpoint::from_relative_pose(&relative_pose(&objects[&obs.object], &robot), 0.0);
+            let vp = Viewpoint {
+                psi: psi_by_hand(objects[&obs.object].to_array(), robot.to_array()),
+                theta: 0.0,
+            };
             let (big, small) = phi(model.as_ref() as &dyn ClassifierUncertaintyModel, &vp).unwrap();
-            let (e, s) = cloud_statistics(&obs.gamma);
+            let (e, s) = logit_stats_by_hand(&obs.gamma);
+            let (e2, s2) = cloud_statistics(&obs.gamma);
+            assert!(
+                (&e - e2).norm() < 1e-9 && (&s - s2).norm() < 1e-9,
+                "cloud statistics"
+            );
             let mu = mean
                 .entry(obs.object)
                 .or_insert_with(|| DVector::from_vec(log.header.prior.llambda.mean.clone()));
@@ -122,15 +158,37 @@ fn latest_form_agrees_with_smoothing_under_pose_noise() {
         },
     )
     .unwrap();
-    let (a, b) = (smooth.last().unwrap(), latest.last().unwrap());
     let mut worst: f64 = 0.0;
-    for (x, y) in a.objects.iter().zip(&b.objects) {
-        assert_eq!(x.id, y.id);
-        for (p, q) in x.expected_lambda.iter().zip(&y.expected_lambda) {
-            worst = worst.max((p - q).abs());
+    let mut worst_cov: f64 = 0.0;
+    for (a, b) in smooth.iter().zip(&latest) {
+        assert_eq!(a.step, b.step);
+        for (p, q) in a.robot.mean.iter().zip(&b.robot.mean) {
+            assert!(
+                (p - q).abs() < 1e-2,
+                "step {}: robot {:?} vs {:?}",
+                a.step,
+                a.robot.mean,
+                b.robot.mean
+            );
+        }
+        for (x, y) in a.objects.iter().zip(&b.objects) {
+            assert_eq!(x.id, y.id);
+            for (p, q) in x.expected_lambda.iter().zip(&y.expected_lambda) {
+                worst = worst.max((p - q).abs());
+            }
+            let (cx, cy) = (
+                x.cov_llambda.as_ref().unwrap(),
+                y.cov_llambda.as_ref().unwrap(),
+            );
+            worst_cov = worst_cov.max((cx[0][0] - cy[0][0]).abs() / cx[0][0]);
         }
     }
-    eprintln!("largest |E(λ) smoothing − E(λ) latest| at the last step: {worst:e}");
+    eprintln!("largest relative Cov(l-λ) difference over all steps: {worst_cov:e}");
+    // The forms differ only in linearisation points (the closed-form tests
+    // above hold both to 1e-6 with known poses); through ∂r/∂ψ the pose
+    // uncertainty moves Cov(l-λ) by about 1 %.
+    assert!(worst_cov < 3e-2, "{worst_cov}");
+    eprintln!("largest |E(λ) smoothing − E(λ) latest| over all steps: {worst:e}");
     // Filtering freezes old linearisation points; with this noise the
     // class posteriors still agree closely.
     assert!(worst < 1e-3, "{worst}");

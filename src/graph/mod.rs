@@ -55,7 +55,8 @@ impl Value {
         }
     }
 
-    fn retract(&mut self, delta: &[f64]) {
+    /// Moves the value by `delta` in its tangent space (additive; yaw wrapped).
+    pub fn retract(&mut self, delta: &[f64]) {
         match self {
             Value::Pose(p) => *p = p.retract(&[delta[0], delta[1], delta[2]]),
             Value::Vector(v) => v.iter_mut().zip(delta).for_each(|(a, d)| *a += d),
@@ -347,7 +348,17 @@ impl Solver {
         };
         for factor in &graph.factors {
             let keys = factor.keys();
-            let offsets: Vec<usize> = keys.iter().map(|k| ordering.offsets[k]).collect();
+            let offsets: Vec<usize> = keys
+                .iter()
+                .map(|k| {
+                    ordering.offsets.get(k).copied().ok_or_else(|| {
+                        Error::invalid(
+                            "factor graph",
+                            format!("a factor refers to {k}, which has no value"),
+                        )
+                    })
+                })
+                .collect::<Result<_>>()?;
             if let Some(hessian) = factor.hessian(values) {
                 let hessian = hessian?;
                 error += hessian.error;
@@ -499,7 +510,17 @@ impl Solver {
         let mut reused = false;
         while iterations < self.options.max_iterations {
             iterations += 1;
-            let factorisation = self.factorise(&normal, lambda, &ordering, &mut reused)?;
+            let factorisation = match self.factorise(&normal, lambda, &ordering, &mut reused) {
+                Ok(f) => f,
+                // Not positive definite at this damping: damp more, give up
+                // (with the error naming the weak variable) past 1e8.
+                Err(e) if lambda <= 1e8 => {
+                    let _ = e;
+                    lambda = (lambda * 10.0).max(1e-6);
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
             let mut step = DMatrix::from_column_slice(ordering.dim, 1, (-&normal.g).as_slice());
             factorisation.solve(&mut step);
             let mut candidate = values.clone();
@@ -508,7 +529,12 @@ impl Solver {
                     v.retract(&step.as_slice()[*offset..offset + dim]);
                 }
             }
-            let new_error = graph.error(&candidate)?;
+            // A trial point where a factor cannot be evaluated is a rejected step.
+            let new_error = graph
+                .error(&candidate)
+                .ok()
+                .filter(|e| e.is_finite())
+                .unwrap_or(f64::INFINITY);
             if new_error <= normal.error {
                 let decrease = normal.error - new_error;
                 *values = candidate;
@@ -537,12 +563,16 @@ impl Solver {
     /// after every other variable is marginalised out, linearised at
     /// `values`: the Schur complement Λ = H_kk − H_km H_mm⁻¹ H_mk. Cheap when
     /// few variables are marginalised (H_mm is small).
+    ///
+    /// Also returns the reduced gradient g̃ = g_k − H_km H_mm⁻¹ g_m, zero at
+    /// a converged estimate; −Λ⁻¹ g̃ is where the quadratic model puts the
+    /// minimum over the kept variables.
     pub fn marginal_information(
         &self,
         graph: &FactorGraph,
         values: &Values,
         keep: &[Key],
-    ) -> Result<DMatrix<f64>> {
+    ) -> Result<(DMatrix<f64>, DVector<f64>)> {
         let ordering = Ordering::new(values);
         let normal = self.assemble(graph, values, &ordering, true)?;
         let Information::Dense(h) = &normal.h else {
@@ -562,14 +592,17 @@ impl Solver {
             DMatrix::from_fn(rows.len(), cols.len(), |i, j| h[(rows[i], cols[j])])
         };
         let h_kk = pick(&kept, &kept);
+        let g_k = DVector::from_iterator(kept.len(), kept.iter().map(|&i| normal.g[i]));
         if gone.is_empty() {
-            return Ok(h_kk);
+            return Ok((h_kk, g_k));
         }
         let h_km = pick(&kept, &gone);
+        let g_m = DVector::from_iterator(gone.len(), gone.iter().map(|&i| normal.g[i]));
         let chol = nalgebra::Cholesky::new(pick(&gone, &gone))
             .ok_or_else(|| singular(&normal, &ordering))?;
         let x = chol.solve(&h_km.transpose());
-        Ok(h_kk - h_km * x)
+        let reduced = g_k - &h_km * chol.solve(&g_m);
+        Ok((h_kk - h_km * x, reduced))
     }
 
     /// Marginal covariances of `keys` at `values`: the diagonal blocks of
@@ -737,7 +770,8 @@ mod tests {
         let mut solver = Solver::default();
         solver.optimize(&graph, &mut values).unwrap();
         let keep = [Key::Robot(11), Key::Object(1)];
-        let information = solver.marginal_information(&graph, &values, &keep).unwrap();
+        let (information, gradient) = solver.marginal_information(&graph, &values, &keep).unwrap();
+        assert!(gradient.norm() < 1e-6, "converged: {gradient}");
         let cov = solver.joint_marginal(&graph, &values, &keep).unwrap();
         assert!((&information * &cov - DMatrix::identity(6, 6)).abs().max() < 1e-8);
     }
