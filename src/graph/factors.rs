@@ -16,6 +16,12 @@ fn sqrt_information(sigmas: &[f64; 3]) -> Matrix3<f64> {
     ))
 }
 
+/// diag(1/σ)·(actual ⊖ expected), the yaw difference wrapped.
+fn whitened_pose_error(whitening: &Matrix3<f64>, expected: &Pose2, actual: &Pose2) -> DVector<f64> {
+    let e = whitening * nalgebra::Vector3::from(expected.local(actual));
+    DVector::from_column_slice(e.as_slice())
+}
+
 fn dense(m: &Matrix3<f64>) -> DMatrix<f64> {
     DMatrix::from_fn(3, 3, |i, j| m[(i, j)])
 }
@@ -43,9 +49,8 @@ impl Factor for PosePrior {
     }
     fn linearize(&self, values: &Values) -> Result<Linearized> {
         let x = values.pose(self.keys[0])?;
-        let e = nalgebra::Vector3::from(self.mean.local(&x));
         Ok(Linearized {
-            residual: DVector::from_iterator(3, (self.whitening * e).iter().copied()),
+            residual: whitened_pose_error(&self.whitening, &self.mean, &x),
             jacobians: vec![dense(&self.whitening)],
         })
     }
@@ -121,9 +126,8 @@ impl Factor for RelativePose {
         let a = values.pose(self.keys[0])?;
         let b = values.pose(self.keys[1])?;
         let (rel, ja, jb) = a.between_with_jacobians(&b);
-        let e = nalgebra::Vector3::from(self.measured.local(&rel));
         Ok(Linearized {
-            residual: DVector::from_iterator(3, (self.whitening * e).iter().copied()),
+            residual: whitened_pose_error(&self.whitening, &self.measured, &rel),
             jacobians: vec![dense(&(self.whitening * ja)), dense(&(self.whitening * jb))],
         })
     }

@@ -27,6 +27,9 @@ pub const ALPHA_CAP: f64 = 1e12;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dirichlet {
     alpha: Vec<f64>,
+    /// The Gamma(α_i, 1) variates of [`Dirichlet::sample`] (shape α_i + 1
+    /// when α_i < 1), built once by [`Dirichlet::new`].
+    gammas: Vec<Gamma<f64>>,
 }
 
 /// Options of [`Dirichlet::fit_mle`].
@@ -82,7 +85,16 @@ impl Dirichlet {
                 format!("entry {i} is {a}, expected a finite number > 0"),
             ));
         }
-        Ok(Dirichlet { alpha })
+        let gammas = alpha
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| {
+                let shape = if a < 1.0 { a + 1.0 } else { a };
+                Gamma::new(shape, 1.0)
+                    .map_err(|e| Error::invalid("alpha", format!("entry {i}: {e}")))
+            })
+            .collect::<Result<_>>()?;
+        Ok(Dirichlet { alpha, gammas })
     }
 
     /// The parameters α.
@@ -157,10 +169,8 @@ impl Dirichlet {
         let mut out: Vec<f64> = self
             .alpha
             .iter()
-            .map(|&a| {
-                let shape = if a < 1.0 { a + 1.0 } else { a };
-                // `new` guarantees a finite shape > 0, the only failure of Gamma::new.
-                let gamma = Gamma::new(shape, 1.0).expect("alpha validated by Dirichlet::new");
+            .zip(&self.gammas)
+            .map(|(&a, gamma)| {
                 let ln_g = gamma.sample(rng).ln();
                 if a < 1.0 {
                     // 1 − U ∈ (0, 1]: ln is finite.
@@ -267,7 +277,7 @@ impl Dirichlet {
             }
         }
         Ok(DirichletFit {
-            dirichlet: Dirichlet { alpha },
+            dirichlet: Dirichlet::new(alpha)?,
             iterations,
             converged,
         })
