@@ -1,6 +1,14 @@
-//! JLP inference per step on simulated logs: 5, 15 and 50 objects, m = 2
-//! and m = 5, 40 steps, in both belief forms. Criterion times a whole run;
-//! the time per step is that divided by 40.
+//! JLP inference per step on simulated logs.
+//!
+//! `jlp_40_steps`: 5, 15 and 50 objects, m = 2 and m = 5, 40 steps, in both
+//! belief forms. The objects share one 43 m stretch, so the number seen per
+//! step grows with their count (about 1, 2.5 and 8). Criterion times a
+//! whole run; the time per step is that divided by 40.
+//!
+//! `jlp_growth`: the latest form along a corridor whose length grows with
+//! the number of objects at the density of the 5-object run (one object per
+//! 8.6 m, one step per metre), so each step sees a bounded number of them
+//! while the belief holds all of them. Throughput is in steps.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use eusbsp::infer::{infer_jlp, BeliefForm, JlpOptions};
@@ -8,6 +16,10 @@ use eusbsp::world::{simulate, ExperimentConfig};
 use std::path::Path;
 
 fn study(objects: u32, m: usize) -> ExperimentConfig {
+    corridor(objects, m, 43.0, 40)
+}
+
+fn corridor(objects: u32, m: usize, length: f64, steps: usize) -> ExperimentConfig {
     let classes: Vec<String> = (0..m).map(|c| format!("\"class-{c}\"")).collect();
     let model = if m == 2 {
         "{ kind = \"analytic\", name = \"sim-equal-cov\" }".to_string()
@@ -18,9 +30,10 @@ fn study(objects: u32, m: usize) -> ExperimentConfig {
         "name = \"bench\"\n[world]\nclasses = [{}]\nclassifier_model = {model}\ncloud_size = 10\n\
          noise = {{ motion_sigmas = [0.05, 0.05, 0.01], geometric_sigmas = [0.1, 0.1, 0.02] }}\n\
          prior = {{ robot_sigmas = [0.01, 0.01, 0.001], object_sigmas = [1.0, 1.0, 0.1] }}\n\
-         start = [-5.0, 0.0, 0.0]\ntrajectory = [\"forward*40\"]\n\
-         [world.random_objects]\ncount = {objects}\nx_range = [-3.0, 40.0]\ny_range = [-6.0, 6.0]\n",
-        classes.join(", ")
+         start = [-5.0, 0.0, 0.0]\ntrajectory = [\"forward*{steps}\"]\n\
+         [world.random_objects]\ncount = {objects}\nx_range = [-3.0, {end}]\ny_range = [-6.0, 6.0]\n",
+        classes.join(", "),
+        end = length - 3.0
     );
     ExperimentConfig::from_toml(&text, Path::new("bench.toml")).expect("valid bench config")
 }
@@ -53,5 +66,24 @@ fn inference(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, inference);
+fn growth(c: &mut Criterion) {
+    let mut group = c.benchmark_group("jlp_growth");
+    group.sample_size(10);
+    let options = JlpOptions {
+        form: BeliefForm::Latest,
+        ..JlpOptions::default()
+    };
+    for objects in [5u32, 15, 50, 100] {
+        let length = 8.6 * objects as f64;
+        let steps = length.round() as usize;
+        let log = simulate(&corridor(objects, 2, length, steps), 1).expect("simulate");
+        group.throughput(criterion::Throughput::Elements(steps as u64));
+        group.bench_with_input(BenchmarkId::new("latest-m2", objects), &log, |b, log| {
+            b.iter(|| infer_jlp(log, &options).expect("inference"))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, inference, growth);
 criterion_main!(benches);

@@ -1,12 +1,15 @@
-//! Inference from a measurement log. JLP (thesis Sec. 3.C): one factor graph
-//! over robot poses, object poses and a chain of l-λ nodes per object,
-//! linked by JLP factors (6.49); the smoothing form (6.50) — every l-λ node
-//! is kept — solved incrementally, step by step, warm-started from the last
-//! estimate.
+//! Inference from a measurement log. JLP (thesis Sec. 3.C): robot poses,
+//! object poses and a chain of l-λ nodes per object, linked by JLP factors
+//! (6.49), in one of two forms: the smoothing form (6.50), where every node
+//! is kept and the whole graph is re-solved each step from the last
+//! estimate, or the latest form (6.51), a Gaussian over the current robot
+//! pose, the object poses and each object's latest l-λ, each step
+//! re-solving only what it observes ([`GaussianBelief`]).
 
 use crate::classifier_model::ClassifierUncertaintyModel;
 use crate::geometry::{relative_pose, Pose2, Viewpoint};
-use crate::graph::factors::{GaussianPrior, PosePrior, RelativePose, VectorPrior};
+use crate::graph::belief::GaussianBelief;
+use crate::graph::factors::{GaussianPrior, RelativePose};
 use crate::graph::{FactorGraph, Key, Solver, Value, Values};
 use crate::jlp::{covariance_gap, JlpFactor};
 use crate::measurement_log::MeasurementLog;
@@ -26,8 +29,8 @@ pub enum BeliefForm {
     Smoothing,
     /// (6.51): only the latest l-λ of each object (and the current robot
     /// pose, with all object poses) stays; after every step the older
-    /// nodes are marginalised into one dense Gaussian prior. Bounded cost
-    /// per step; the linearisation of what was marginalised is frozen.
+    /// nodes are marginalised out. The step's solve is bounded by what it
+    /// observes; the linearisation of what was marginalised is frozen.
     Latest,
 }
 
@@ -73,6 +76,83 @@ pub fn cloud_statistics(cloud: &[Vec<f64>]) -> (DVector<f64>, DMatrix<f64>) {
     (mean, cov / (n - 1.0).max(1.0))
 }
 
+/// Where JLP keeps its belief: the two forms behind one interface, so the
+/// step loop below is written once.
+trait JlpBelief {
+    fn values(&self) -> &Values;
+    /// A variable with an independent Gaussian prior.
+    fn add_prior(&mut self, key: Key, value: Value, cov: &DMatrix<f64>) -> Result<()>;
+    /// One step: new factors and variables; `old` names what the latest
+    /// form marginalises (the previous robot pose and replaced l-λ nodes).
+    fn update(&mut self, factors: FactorGraph, new: Values, old: &[Key]) -> Result<()>;
+    /// Marginal covariances of `keys`.
+    fn marginals(&mut self, keys: &[Key]) -> Result<Vec<DMatrix<f64>>>;
+}
+
+/// (6.50): the whole graph, re-solved every step from the last estimate.
+#[derive(Default)]
+struct Smoothing {
+    graph: FactorGraph,
+    values: Values,
+    solver: Solver,
+}
+
+impl JlpBelief for Smoothing {
+    fn values(&self) -> &Values {
+        &self.values
+    }
+    fn add_prior(&mut self, key: Key, value: Value, cov: &DMatrix<f64>) -> Result<()> {
+        self.graph.add(GaussianPrior::from_covariance(
+            vec![key],
+            vec![value.clone()],
+            cov.clone(),
+        )?);
+        self.values.insert(key, value);
+        Ok(())
+    }
+    fn update(&mut self, factors: FactorGraph, new: Values, _old: &[Key]) -> Result<()> {
+        self.graph.extend(factors);
+        self.values.extend(new);
+        self.solver.optimize(&self.graph, &mut self.values)?;
+        Ok(())
+    }
+    fn marginals(&mut self, keys: &[Key]) -> Result<Vec<DMatrix<f64>>> {
+        self.solver.marginals(&self.graph, &self.values, keys)
+    }
+}
+
+/// (6.51): a Gaussian over the current robot pose, the object poses and
+/// the latest l-λ of each object, each step re-solving only what it
+/// observes ([`GaussianBelief`]).
+#[derive(Default)]
+struct Latest {
+    belief: GaussianBelief,
+    solver: Solver,
+}
+
+impl JlpBelief for Latest {
+    fn values(&self) -> &Values {
+        self.belief.values()
+    }
+    fn add_prior(&mut self, key: Key, value: Value, cov: &DMatrix<f64>) -> Result<()> {
+        self.belief.add_independent(key, value, cov)
+    }
+    fn update(&mut self, factors: FactorGraph, new: Values, old: &[Key]) -> Result<()> {
+        self.belief.update(factors, new, old, &mut self.solver)?;
+        Ok(())
+    }
+    fn marginals(&mut self, keys: &[Key]) -> Result<Vec<DMatrix<f64>>> {
+        keys.iter().map(|k| self.belief.marginal(*k)).collect()
+    }
+}
+
+fn pose_cov(sigmas: [f64; 3]) -> DMatrix<f64> {
+    DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+        3,
+        sigmas.iter().map(|s| s * s),
+    ))
+}
+
 /// Runs JLP over the whole log and returns one posterior line per step.
 pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<PosteriorStep>> {
     log.validate()?;
@@ -85,43 +165,47 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
         .iter()
         .flat_map(|g| g.objects.iter().map(|o| (o.id, o.class)))
         .collect();
-    let mut graph = FactorGraph::new();
-    let mut values = Values::new();
+    let mut belief: Box<dyn JlpBelief> = match options.form {
+        BeliefForm::Smoothing => Box::<Smoothing>::default(),
+        BeliefForm::Latest => Box::<Latest>::default(),
+    };
     let prior = &header.prior;
-    values.insert(Key::Robot(0), Value::Pose(Pose2::from(prior.robot.mean)));
-    graph.add(PosePrior::new(
+    belief.add_prior(
         Key::Robot(0),
-        Pose2::from(prior.robot.mean),
-        prior.robot.sigmas,
-    ));
+        Value::Pose(Pose2::from(prior.robot.mean)),
+        &pose_cov(prior.robot.sigmas),
+    )?;
     for o in &prior.objects {
-        values.insert(Key::Object(o.id), Value::Pose(Pose2::from(o.mean)));
-        graph.add(PosePrior::new(
+        belief.add_prior(
             Key::Object(o.id),
-            Pose2::from(o.mean),
-            o.sigmas,
-        ));
+            Value::Pose(Pose2::from(o.mean)),
+            &pose_cov(o.sigmas),
+        )?;
     }
     let llambda0 = DVector::from_vec(prior.llambda.mean.clone());
     let llambda0_cov = DMatrix::from_fn(m - 1, m - 1, |i, j| prior.llambda.cov[i][j]);
     let mut latest: BTreeMap<u32, u32> = BTreeMap::new();
-    let mut solver = Solver::default();
     let mut out = Vec::with_capacity(log.steps.len());
     for step in &log.steps {
         let started = std::time::Instant::now();
         let k = step.step as u32;
-        let previous = values.pose(Key::Robot(k - 1))?;
-        let odometry = Pose2::from(step.odometry);
-        values.insert(Key::Robot(k), Value::Pose(previous.compose(&odometry)));
-        graph.add(RelativePose::new(
+        let robot_guess = belief
+            .values()
+            .pose(Key::Robot(k - 1))?
+            .compose(&Pose2::from(step.odometry));
+        let mut factors = FactorGraph::new();
+        let mut new = Values::new();
+        let mut old = vec![Key::Robot(k - 1)];
+        new.insert(Key::Robot(k), Value::Pose(robot_guess));
+        factors.add(RelativePose::new(
             Key::Robot(k - 1),
             Key::Robot(k),
-            odometry,
+            Pose2::from(step.odometry),
             header.noise.motion_sigmas,
         ));
         for obs in &step.observations {
             let object = Key::Object(obs.object);
-            graph.add(RelativePose::new(
+            factors.add(RelativePose::new(
                 Key::Robot(k),
                 object,
                 Pose2::from(obs.relative_pose),
@@ -130,16 +214,14 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
             let version = match latest.get(&obs.object) {
                 Some(v) => *v,
                 None => {
-                    let key = Key::Llambda {
-                        object: obs.object,
-                        version: 0,
-                    };
-                    values.insert(key, Value::Vector(llambda0.clone()));
-                    graph.add(VectorPrior::new(
-                        key,
-                        llambda0.clone(),
-                        llambda0_cov.clone(),
-                    )?);
+                    belief.add_prior(
+                        Key::Llambda {
+                            object: obs.object,
+                            version: 0,
+                        },
+                        Value::Vector(llambda0.clone()),
+                        &llambda0_cov,
+                    )?;
                     0
                 }
             };
@@ -164,18 +246,21 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
                     )
                 })?;
             // Initial guess: the previous l-λ plus the predicted increment.
-            let robot_guess = values.pose(Key::Robot(k))?;
             let vp = Viewpoint::from_relative_pose(
-                &relative_pose(&values.pose(object)?, &robot_guess),
+                &relative_pose(&belief.values().pose(object)?, &robot_guess),
                 0.0,
             );
             let (increment, _) = factor.increment(&vp)?;
-            let guess = values.vector(keys[1])? + increment;
-            values.insert(keys[0], Value::Vector(guess));
-            graph.add(factor);
+            new.insert(
+                keys[0],
+                Value::Vector(belief.values().vector(keys[1])? + increment),
+            );
+            factors.add(factor);
+            old.push(keys[1]);
             latest.insert(obs.object, version + 1);
         }
-        solver.optimize(&graph, &mut values)?;
+        belief.update(factors, new, &old)?;
+        let values = belief.values();
         // The monitor, at the viewpoints of the estimate.
         let robot = values.pose(Key::Robot(k))?;
         let mut gap: f64 = 0.0;
@@ -192,54 +277,13 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
                 .iter()
                 .map(|(&object, &version)| Key::Llambda { object, version }),
         );
-        if options.form == BeliefForm::Latest {
-            keys.extend(prior.objects.iter().map(|o| Key::Object(o.id)));
-            // Marginalise the previous robot pose and the older l-λ nodes:
-            // the Schur complement on the kept variables becomes their
-            // prior (6.51), centred where the quadratic model puts the
-            // minimum (the estimate itself once the solve has converged),
-            // and the graph shrinks back to it.
-            let (information, gradient) = solver.marginal_information(&graph, &values, &keys)?;
-            let shift = information
-                .clone()
-                .cholesky()
-                .ok_or_else(|| {
-                    Error::invalid(
-                        format!("step {}", step.step),
-                        "marginal information is not positive definite",
-                    )
-                })?
-                .solve(&(-gradient));
-            let mut offset = 0;
-            let mut kept: Vec<Value> = Vec::with_capacity(keys.len());
-            for key in &keys {
-                let mut v = values.get(*key)?.clone();
-                let dim = v.dim();
-                v.retract(&shift.as_slice()[offset..offset + dim]);
-                offset += dim;
-                kept.push(v);
-            }
-            graph = FactorGraph::new();
-            graph.add(GaussianPrior::from_information(
-                keys.clone(),
-                kept.clone(),
-                information,
-            )?);
-            values = Values::new();
-            for (k, v) in keys.iter().zip(kept) {
-                values.insert(*k, v);
-            }
-            solver = Solver::default();
-        }
-        let marginals = solver.marginals(&graph, &values, &keys[..1 + latest.len()])?;
+        let means: Vec<DVector<f64>> = keys[1..]
+            .iter()
+            .map(|k| belief.values().vector(*k).cloned())
+            .collect::<Result<_>>()?;
+        let marginals = belief.marginals(&keys)?;
         let mut objects = Vec::with_capacity(latest.len());
-        for ((&id, &version), cov) in latest.iter().zip(&marginals[1..1 + latest.len()]) {
-            let mean = values
-                .vector(Key::Llambda {
-                    object: id,
-                    version,
-                })?
-                .clone();
+        for ((&id, mean), cov) in latest.keys().zip(means).zip(&marginals[1..]) {
             let lg = LogisticGaussian::new(mean.iter().copied().collect(), cov.clone())
                 .map_err(|e| {
                     Error::invalid(format!("step {}: object {id}", step.step), e.to_string())
@@ -256,13 +300,12 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
                 lambda_samples: None,
             });
         }
-        let robot = values.pose(Key::Robot(k))?;
         out.push(PosteriorStep {
             step: step.step,
             method: "jlp".into(),
             step_seconds: started.elapsed().as_secs_f64(),
             robot: RobotPosterior {
-                mean: robot.to_array(),
+                mean: belief.values().pose(Key::Robot(k))?.to_array(),
                 cov: rows(&marginals[0]),
             },
             objects,

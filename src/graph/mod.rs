@@ -8,6 +8,7 @@
 //! Variables are SE(2) poses, perturbed additively on (x, y, yaw) as
 //! [`Pose2::retract`] does, and vectors of R^d (the l-λ nodes).
 
+pub mod belief;
 pub mod factors;
 
 use crate::geometry::Pose2;
@@ -109,6 +110,11 @@ impl Values {
     pub fn keys(&self) -> impl Iterator<Item = Key> + '_ {
         self.entries.keys().copied()
     }
+
+    /// Inserts every value of `other` (replacing existing ones).
+    pub fn extend(&mut self, other: Values) {
+        self.entries.extend(other.entries);
+    }
 }
 
 /// A linearised factor: whitened residual r and ∂r/∂(each key).
@@ -161,6 +167,11 @@ impl FactorGraph {
 
     pub fn len(&self) -> usize {
         self.factors.len()
+    }
+
+    /// Moves every factor of `other` into this graph.
+    pub fn extend(&mut self, other: FactorGraph) {
+        self.factors.extend(other.factors);
     }
 
     pub fn is_empty(&self) -> bool {
@@ -242,6 +253,38 @@ enum Information {
 }
 
 impl Information {
+    /// Adds `block` at rows `oa`, columns `ob` (the sparse form keeps the
+    /// lower triangle only).
+    fn add(&mut self, oa: usize, ob: usize, block: nalgebra::DMatrixView<'_, f64>) {
+        match self {
+            Information::Dense(h) => {
+                let mut view = h.view_mut((oa, ob), (block.nrows(), block.ncols()));
+                view += block;
+            }
+            Information::Sparse(blocks) if oa >= ob => {
+                blocks
+                    .entry((ob, oa))
+                    .and_modify(|m| *m += block)
+                    .or_insert_with(|| block.into_owned());
+            }
+            Information::Sparse(_) => {}
+        }
+    }
+
+    /// Adds J_aᵀ J_b at rows `oa`, columns `ob`, in place where dense.
+    fn add_product(&mut self, oa: usize, ob: usize, ja: &DMatrix<f64>, jb: &DMatrix<f64>) {
+        match self {
+            Information::Dense(h) => h
+                .view_mut((oa, ob), (ja.ncols(), jb.ncols()))
+                .gemm_tr(1.0, ja, jb, 1.0),
+            Information::Sparse(_) if oa >= ob => {
+                let block = ja.tr_mul(jb);
+                self.add(oa, ob, block.as_view());
+            }
+            Information::Sparse(_) => {}
+        }
+    }
+
     fn diagonal(&self, i: usize, ordering: &Ordering) -> f64 {
         match self {
             Information::Dense(h) => h[(i, i)],
@@ -327,25 +370,13 @@ impl Solver {
         dense: bool,
     ) -> Result<Normal> {
         let n = ordering.dim;
-        let mut h_dense = if dense {
-            DMatrix::zeros(n, n)
+        let mut h = if dense {
+            Information::Dense(DMatrix::zeros(n, n))
         } else {
-            DMatrix::zeros(0, 0)
+            Information::Sparse(BTreeMap::new())
         };
-        let mut blocks: BTreeMap<(usize, usize), DMatrix<f64>> = BTreeMap::new();
         let mut g = DVector::zeros(n);
         let mut error = 0.0;
-        let mut add_block = |oa: usize, ob: usize, block: DMatrix<f64>| {
-            if dense {
-                let mut view = h_dense.view_mut((oa, ob), (block.nrows(), block.ncols()));
-                view += block;
-            } else if oa >= ob {
-                blocks
-                    .entry((ob, oa))
-                    .and_modify(|m| *m += &block)
-                    .or_insert(block);
-            }
-        };
         for factor in &graph.factors {
             let keys = factor.keys();
             let offsets: Vec<usize> = keys
@@ -378,11 +409,7 @@ impl Solver {
                     let mut ga = g.rows_mut(oa, da);
                     ga += hessian.gradient.rows(sa, da);
                     for (&ob, (&sb, &db)) in offsets.iter().zip(starts.iter().zip(&dims)) {
-                        add_block(
-                            oa,
-                            ob,
-                            hessian.information.view((sa, sb), (da, db)).into_owned(),
-                        );
+                        h.add(oa, ob, hessian.information.view((sa, sb), (da, db)));
                     }
                 }
                 continue;
@@ -396,18 +423,13 @@ impl Solver {
             }
             error += 0.5 * lin.residual.norm_squared();
             for (&oa, ja) in offsets.iter().zip(&lin.jacobians) {
-                let mut ga = g.rows_mut(oa, ja.ncols());
-                ga += ja.tr_mul(&lin.residual);
+                g.rows_mut(oa, ja.ncols())
+                    .gemv_tr(1.0, ja, &lin.residual, 1.0);
                 for (&ob, jb) in offsets.iter().zip(&lin.jacobians) {
-                    add_block(oa, ob, ja.tr_mul(jb));
+                    h.add_product(oa, ob, ja, jb);
                 }
             }
         }
-        let h = if dense {
-            Information::Dense(h_dense)
-        } else {
-            Information::Sparse(blocks)
-        };
         Ok(Normal { h, g, error })
     }
 
@@ -492,6 +514,29 @@ impl Solver {
 
     /// Minimises ½ Σ ‖r‖² over `values` (updated in place).
     pub fn optimize(&mut self, graph: &FactorGraph, values: &mut Values) -> Result<SolveReport> {
+        Ok(self.minimise(graph, values)?.0)
+    }
+
+    /// [`Self::optimize`], then the joint marginal covariance of `keys` at
+    /// the solution ([`Self::joint_marginal`]) from the normal equations
+    /// the last iteration already assembled.
+    pub fn optimize_with_marginal(
+        &mut self,
+        graph: &FactorGraph,
+        values: &mut Values,
+        keys: &[Key],
+    ) -> Result<(SolveReport, DMatrix<f64>)> {
+        let (report, normal, ordering) = self.minimise(graph, values)?;
+        let joint = self.marginal_of(&normal, &ordering, values, keys)?;
+        Ok((report, joint))
+    }
+
+    /// Levenberg–Marquardt; returns the normal equations at the solution.
+    fn minimise(
+        &mut self,
+        graph: &FactorGraph,
+        values: &mut Values,
+    ) -> Result<(SolveReport, Normal, Ordering)> {
         let ordering = Ordering::new(values);
         for factor in &graph.factors {
             for k in factor.keys() {
@@ -523,6 +568,8 @@ impl Solver {
             };
             let mut step = DMatrix::from_column_slice(ordering.dim, 1, (-&normal.g).as_slice());
             factorisation.solve(&mut step);
+            // −gᵀδ bounds the decrease the quadratic model predicts.
+            let predicted = -normal.g.dot(&step.column(0));
             let mut candidate = values.clone();
             for (key, offset, dim) in &ordering.keys {
                 if let Some(v) = candidate.entries.get_mut(key) {
@@ -536,9 +583,11 @@ impl Solver {
                 .filter(|e| e.is_finite())
                 .unwrap_or(f64::INFINITY);
             if new_error <= normal.error {
-                let decrease = normal.error - new_error;
+                let tolerance = self.options.relative_tolerance * normal.error.max(1e-300);
+                // Done when this step changed (or could change) the error
+                // by less than the tolerance: another would not move it.
+                let done = normal.error - new_error <= tolerance || predicted <= tolerance;
                 *values = candidate;
-                let done = decrease <= self.options.relative_tolerance * normal.error.max(1e-300);
                 normal = self.normal(graph, values, &ordering)?;
                 lambda = (lambda * 0.1).max(1e-12);
                 if done {
@@ -551,12 +600,13 @@ impl Solver {
                 }
             }
         }
-        Ok(SolveReport {
+        let report = SolveReport {
             iterations,
             initial_error,
             final_error: normal.error,
             reused_symbolic: reused,
-        })
+        };
+        Ok((report, normal, ordering))
     }
 
     /// The information of the marginal over `keep` (stacked in that order)
@@ -635,8 +685,18 @@ impl Solver {
     ) -> Result<DMatrix<f64>> {
         let ordering = Ordering::new(values);
         let normal = self.normal(graph, values, &ordering)?;
+        self.marginal_of(&normal, &ordering, values, keys)
+    }
+
+    fn marginal_of(
+        &mut self,
+        normal: &Normal,
+        ordering: &Ordering,
+        values: &Values,
+        keys: &[Key],
+    ) -> Result<DMatrix<f64>> {
         let mut reused = false;
-        let factorisation = self.factorise(&normal, 0.0, &ordering, &mut reused)?;
+        let factorisation = self.factorise(normal, 0.0, ordering, &mut reused)?;
         let mut rows = Vec::new();
         for k in keys {
             let offset = *ordering

@@ -1,0 +1,466 @@
+//! A joint Gaussian belief in covariance form over keyed variables, updated
+//! by local re-solves: the filtering counterpart of the smoothing
+//! [`Solver`](crate::graph::Solver).
+//!
+//! An update brings new factors and new variables. Only the variables those
+//! factors touch (the *involved* set a) are re-solved, with the belief's
+//! marginal N(x̂_a, P_aa) as their prior and the solver iterating to
+//! convergence, so every new factor is relinearised at the new estimate.
+//! Every other variable u depends on a through the belief's linear-Gaussian
+//! conditional p(u | a), which the new factors leave untouched; it is
+//! carried over exactly:
+//!
+//!   x̂_u ← x̂_u ⊕ K_u δ_a,   P ← P − K (P_aa − S_aa) Kᵀ,   K = P_{·a} P_aa⁻¹,
+//!
+//! with δ_a the move of a and S the local posterior covariance. This is the
+//! Schur-complement marginalisation of (6.51) done in the order that keeps
+//! the cost O(n²·|a|) per update (n the belief's dimension) instead of
+//! O(n³): the step's solve is bounded by what it observes, and only the
+//! rank-|a| correction touches the whole belief. Variables marginalised out
+//! are simply dropped, as in covariance form marginals are sub-blocks.
+
+use crate::graph::factors::GaussianPrior;
+use crate::graph::{FactorGraph, Key, SolveReport, Solver, Value, Values};
+use crate::{Error, Result};
+use nalgebra::DMatrix;
+use std::collections::HashMap;
+
+/// Mean and joint covariance of a set of variables, stacked in insertion
+/// order.
+#[derive(Debug, Clone, Default)]
+pub struct GaussianBelief {
+    values: Values,
+    /// (key, offset, dim) in stacking order.
+    layout: Vec<(Key, usize, usize)>,
+    index: HashMap<Key, usize>,
+    cov: DMatrix<f64>,
+}
+
+impl GaussianBelief {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The estimate.
+    pub fn values(&self) -> &Values {
+        &self.values
+    }
+
+    /// Total tangent dimension.
+    pub fn dim(&self) -> usize {
+        self.cov.nrows()
+    }
+
+    pub fn contains(&self, key: Key) -> bool {
+        self.index.contains_key(&key)
+    }
+
+    /// Adds a variable independent of all others, N(value, cov).
+    pub fn add_independent(&mut self, key: Key, value: Value, cov: &DMatrix<f64>) -> Result<()> {
+        let dim = value.dim();
+        if self.contains(key) {
+            return Err(Error::invalid("belief", format!("{key} is already in it")));
+        }
+        if cov.nrows() != dim || cov.ncols() != dim {
+            return Err(Error::invalid(
+                "belief",
+                format!("{key}: covariance is not {dim}×{dim}"),
+            ));
+        }
+        let n = self.dim();
+        let mut grown = DMatrix::zeros(n + dim, n + dim);
+        grown.view_mut((0, 0), (n, n)).copy_from(&self.cov);
+        grown.view_mut((n, n), (dim, dim)).copy_from(cov);
+        self.cov = grown;
+        self.index.insert(key, self.layout.len());
+        self.layout.push((key, n, dim));
+        self.values.insert(key, value);
+        Ok(())
+    }
+
+    fn rows_of(&self, keys: &[Key]) -> Result<Vec<usize>> {
+        let mut rows = Vec::new();
+        for k in keys {
+            let &i = self
+                .index
+                .get(k)
+                .ok_or_else(|| Error::invalid("belief", format!("{k} is not in the belief")))?;
+            let (_, offset, dim) = self.layout[i];
+            rows.extend(offset..offset + dim);
+        }
+        Ok(rows)
+    }
+
+    /// The joint marginal covariance of `keys`, stacked in that order (a
+    /// sub-block: no solve in covariance form).
+    pub fn joint_marginal(&self, keys: &[Key]) -> Result<DMatrix<f64>> {
+        let rows = self.rows_of(keys)?;
+        Ok(sub_block(&self.cov, &rows))
+    }
+
+    /// The marginal covariance of one variable.
+    pub fn marginal(&self, key: Key) -> Result<DMatrix<f64>> {
+        self.joint_marginal(&[key])
+    }
+
+    /// Adds `factors` over belief variables and the `new` ones, re-solves
+    /// the involved variables (see the module doc), then marginalises out
+    /// `marginalise`. The belief is unchanged if any part fails.
+    pub fn update(
+        &mut self,
+        mut factors: FactorGraph,
+        new: Values,
+        marginalise: &[Key],
+        solver: &mut Solver,
+    ) -> Result<SolveReport> {
+        // The involved variables, in stacking order.
+        let mut involved_flags = vec![false; self.layout.len()];
+        for factor in &factors.factors {
+            for k in factor.keys() {
+                match self.index.get(k) {
+                    Some(&i) => involved_flags[i] = true,
+                    None if new.contains(*k) => {}
+                    None => {
+                        return Err(Error::invalid(
+                            "belief",
+                            format!(
+                                "a factor refers to {k}, which is neither in the belief nor new"
+                            ),
+                        ))
+                    }
+                }
+            }
+        }
+        for k in new.keys() {
+            if self.contains(k) {
+                return Err(Error::invalid("belief", format!("{k} is already in it")));
+            }
+        }
+        let involved: Vec<Key> = self
+            .layout
+            .iter()
+            .zip(&involved_flags)
+            .filter(|(_, &f)| f)
+            .map(|((k, _, _), _)| *k)
+            .collect();
+        let a_rows = self.rows_of(&involved)?;
+        let p_aa = sub_block(&self.cov, &a_rows);
+        let mut local = new.clone();
+        let mut prior_mean = Vec::with_capacity(involved.len());
+        for k in &involved {
+            let v = self.values.get(*k)?.clone();
+            local.insert(*k, v.clone());
+            prior_mean.push(v);
+        }
+        if !involved.is_empty() {
+            factors.add(GaussianPrior::from_covariance(
+                involved.clone(),
+                prior_mean,
+                p_aa.clone(),
+            )?);
+        }
+        let new_keys: Vec<Key> = new.keys().collect();
+        let mut stacked = involved.clone();
+        stacked.extend(&new_keys);
+        let (report, s) = solver.optimize_with_marginal(&factors, &mut local, &stacked)?;
+        let na = a_rows.len();
+
+        // δ_a, and the gain K = P_{·a} P_aa⁻¹ over all rows of the belief.
+        let mut delta_a = Vec::with_capacity(na);
+        for k in &involved {
+            match (self.values.get(*k)?, local.get(*k)?) {
+                (Value::Pose(old), Value::Pose(now)) => delta_a.extend(old.local(now)),
+                (Value::Vector(old), Value::Vector(now)) => delta_a.extend((now - old).iter()),
+                _ => return Err(Error::invalid("belief", format!("{k} changed type"))),
+            }
+        }
+        let delta_a = nalgebra::DVector::from_vec(delta_a);
+        let n = self.dim();
+        let p_na = DMatrix::from_fn(n, na, |i, j| self.cov[(i, a_rows[j])]);
+        // P_aa⁻¹ explicitly: |a| is small, and every product with the n
+        // rows of the belief then runs as one matrix multiplication.
+        let p_aa_inv = p_aa
+            .clone()
+            .cholesky()
+            .ok_or_else(|| {
+                Error::invalid(
+                    "belief",
+                    "the marginal of the involved variables is not positive definite",
+                )
+            })?
+            .inverse();
+        let gain = &p_na * &p_aa_inv;
+        let moved = &gain * &delta_a;
+        let nn = s.nrows() - na;
+        let mut cov = DMatrix::zeros(n + nn, n + nn);
+        {
+            // P − K (P_aa − S_aa) Kᵀ, written as P − P_{·a} M P_{a·}.
+            let core = &p_aa_inv * (&p_aa - s.view((0, 0), (na, na))) * &p_aa_inv;
+            let mut old = cov.view_mut((0, 0), (n, n));
+            old.copy_from(&self.cov);
+            old.gemm(-1.0, &(&p_na * core), &p_na.transpose(), 1.0);
+        }
+        // The new variables: P_{·n} = K S_an, P_nn = S_nn.
+        let cross = &gain * s.view((0, na), (na, nn));
+        cov.view_mut((0, n), (n, nn)).copy_from(&cross);
+        cov.view_mut((n, 0), (nn, n)).copy_from(&cross.transpose());
+        cov.view_mut((n, n), (nn, nn))
+            .copy_from(&s.view((na, na), (nn, nn)));
+
+        let mut values = self.values.clone();
+        let mut layout = self.layout.clone();
+        for (key, offset, dim) in &self.layout {
+            if let Some(v) = values.entries.get_mut(key) {
+                v.retract(&moved.as_slice()[*offset..offset + dim]);
+            }
+        }
+        // The involved variables take the local solution itself (the same
+        // point up to rounding of ⊕ K δ).
+        for k in &involved {
+            values.insert(*k, local.get(*k)?.clone());
+        }
+        let mut offset = n;
+        for k in &new_keys {
+            let v = local.get(*k)?.clone();
+            layout.push((*k, offset, v.dim()));
+            offset += v.dim();
+            values.insert(*k, v);
+        }
+
+        // Marginalise: drop rows and columns.
+        let mut keep_rows = Vec::with_capacity(offset);
+        let mut kept_layout = Vec::with_capacity(layout.len());
+        let mut dropped = 0;
+        for (key, off, dim) in layout {
+            if marginalise.contains(&key) {
+                values.entries.remove(&key);
+                dropped += 1;
+                continue;
+            }
+            kept_layout.push((key, keep_rows.len(), dim));
+            keep_rows.extend(off..off + dim);
+        }
+        if dropped != marginalise.len() {
+            return Err(Error::invalid(
+                "belief",
+                "asked to marginalise a variable that is not in it",
+            ));
+        }
+        let kept = DMatrix::from_fn(keep_rows.len(), keep_rows.len(), |i, j| {
+            0.5 * (cov[(keep_rows[i], keep_rows[j])] + cov[(keep_rows[j], keep_rows[i])])
+        });
+        self.index = kept_layout
+            .iter()
+            .enumerate()
+            .map(|(i, (k, _, _))| (*k, i))
+            .collect();
+        self.layout = kept_layout;
+        self.values = values;
+        self.cov = kept;
+        Ok(report)
+    }
+}
+
+fn sub_block(cov: &DMatrix<f64>, rows: &[usize]) -> DMatrix<f64> {
+    DMatrix::from_fn(rows.len(), rows.len(), |i, j| cov[(rows[i], rows[j])])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Pose2;
+    use crate::graph::factors::{PosePrior, RelativePose};
+    use nalgebra::DVector;
+    use rand::{RngExt, SeedableRng};
+
+    fn vector(key: Key, values: &Values) -> DVector<f64> {
+        values.vector(key).unwrap().clone()
+    }
+
+    fn random_spd(n: usize, rng: &mut impl rand::Rng) -> DMatrix<f64> {
+        let a = DMatrix::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0));
+        &a * a.transpose() + DMatrix::identity(n, n) * 0.5
+    }
+
+    /// With linear factors filtering is exact: a chain of vector states,
+    /// each step marginalising the previous one, against one batch solve
+    /// of the whole graph and its joint marginal.
+    #[test]
+    fn filtering_matches_batch_on_a_linear_problem() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let state = |k: u32| Key::Robot(k);
+        let landmark = |j: u32| Key::Llambda {
+            object: j,
+            version: 0,
+        };
+        let vec2 = |rng: &mut rand::rngs::StdRng| {
+            Value::Vector(DVector::from_fn(2, |_, _| rng.random_range(-3.0..3.0)))
+        };
+        let mut belief = GaussianBelief::new();
+        let mut batch = FactorGraph::new();
+        let mut batch_values = Values::new();
+        let mut solver = Solver::default();
+        for key in [state(0), landmark(1), landmark(2), landmark(3)] {
+            let (mean, cov) = (vec2(&mut rng), random_spd(2, &mut rng));
+            belief.add_independent(key, mean.clone(), &cov).unwrap();
+            batch.add(GaussianPrior::from_covariance(vec![key], vec![mean.clone()], cov).unwrap());
+            batch_values.insert(key, mean);
+        }
+        for k in 1..=12u32 {
+            let mut factors = FactorGraph::new();
+            let mut pairs = vec![(state(k - 1), state(k))];
+            pairs.push((state(k), landmark(1 + k % 3)));
+            if k % 4 == 0 {
+                pairs.push((landmark(1), landmark(2)));
+            }
+            for (a, b) in pairs {
+                let mean = vec![vec2(&mut rng), vec2(&mut rng)];
+                let cov = random_spd(4, &mut rng);
+                for f in [&mut factors, &mut batch] {
+                    f.add(
+                        GaussianPrior::from_covariance(vec![a, b], mean.clone(), cov.clone())
+                            .unwrap(),
+                    );
+                }
+            }
+            let mut new = Values::new();
+            new.insert(state(k), vec2(&mut rng));
+            batch_values.insert(state(k), vec2(&mut rng));
+            belief
+                .update(factors, new, &[state(k - 1)], &mut solver)
+                .unwrap();
+        }
+        Solver::default()
+            .optimize(&batch, &mut batch_values)
+            .unwrap();
+        let kept = [state(12), landmark(1), landmark(2), landmark(3)];
+        let joint = Solver::default()
+            .joint_marginal(&batch, &batch_values, &kept)
+            .unwrap();
+        let filtered = belief.joint_marginal(&kept).unwrap();
+        assert!(
+            (&joint - &filtered).abs().max() < 1e-9 * joint.abs().max(),
+            "batch {joint} vs filtered {filtered}"
+        );
+        for key in kept {
+            let (a, b) = (vector(key, &batch_values), vector(key, belief.values()));
+            assert!(
+                (&a - &b).abs().max() < 1e-9 * a.abs().max().max(1.0),
+                "{key}: {a} vs {b}"
+            );
+        }
+        assert!(!belief.contains(state(11)));
+        assert_eq!(belief.dim(), 8);
+    }
+
+    /// Poses with noise-free measurements: batch and filter linearise at
+    /// the same (true) point, so even the nonlinear problem agrees.
+    #[test]
+    fn filtering_matches_batch_on_consistent_pose_measurements() {
+        let truth: Vec<Pose2> = (0..8)
+            .map(|k| Pose2::new(k as f64, 0.3 * (k as f64).sin(), 0.2 * k as f64))
+            .collect();
+        let landmark = Pose2::new(3.0, 4.0, 1.0);
+        let sigmas = [0.1, 0.2, 0.05];
+        let mut belief = GaussianBelief::new();
+        let mut batch = FactorGraph::new();
+        let mut batch_values = Values::new();
+        let prior_cov = DMatrix::from_diagonal(&DVector::from_vec(vec![0.01, 0.01, 0.001]));
+        belief
+            .add_independent(Key::Robot(0), Value::Pose(truth[0]), &prior_cov)
+            .unwrap();
+        batch.add(PosePrior::new(
+            Key::Robot(0),
+            truth[0],
+            [0.1, 0.1, 0.001f64.sqrt()],
+        ));
+        batch_values.insert(Key::Robot(0), Value::Pose(truth[0]));
+        let far = DMatrix::from_diagonal(&DVector::from_vec(vec![4.0, 4.0, 0.25]));
+        belief
+            .add_independent(Key::Object(1), Value::Pose(landmark), &far)
+            .unwrap();
+        batch.add(PosePrior::new(Key::Object(1), landmark, [2.0, 2.0, 0.5]));
+        batch_values.insert(Key::Object(1), Value::Pose(landmark));
+        let mut solver = Solver::default();
+        for k in 1..truth.len() as u32 {
+            let (a, b) = (truth[k as usize - 1], truth[k as usize]);
+            let odometry =
+                RelativePose::new(Key::Robot(k - 1), Key::Robot(k), a.between(&b), sigmas);
+            let seen =
+                RelativePose::new(Key::Robot(k), Key::Object(1), b.between(&landmark), sigmas);
+            let mut factors = FactorGraph::new();
+            factors.add(odometry);
+            factors.add(seen);
+            batch.add(RelativePose::new(
+                Key::Robot(k - 1),
+                Key::Robot(k),
+                a.between(&b),
+                sigmas,
+            ));
+            batch.add(RelativePose::new(
+                Key::Robot(k),
+                Key::Object(1),
+                b.between(&landmark),
+                sigmas,
+            ));
+            let mut new = Values::new();
+            // Start away from the truth: the local solve must converge.
+            new.insert(Key::Robot(k), Value::Pose(b.retract(&[0.2, -0.1, 0.05])));
+            batch_values.insert(Key::Robot(k), Value::Pose(b));
+            belief
+                .update(factors, new, &[Key::Robot(k - 1)], &mut solver)
+                .unwrap();
+        }
+        Solver::default()
+            .optimize(&batch, &mut batch_values)
+            .unwrap();
+        let last = Key::Robot(truth.len() as u32 - 1);
+        let kept = [last, Key::Object(1)];
+        let joint = Solver::default()
+            .joint_marginal(&batch, &batch_values, &kept)
+            .unwrap();
+        let filtered = belief.joint_marginal(&kept).unwrap();
+        assert!(
+            (&joint - &filtered).abs().max() < 1e-8 * joint.abs().max(),
+            "batch {joint} vs filtered {filtered}"
+        );
+        let d = belief
+            .values()
+            .pose(last)
+            .unwrap()
+            .local(&truth[truth.len() - 1]);
+        assert!(d.iter().all(|v| v.abs() < 1e-8), "{d:?}");
+    }
+
+    #[test]
+    fn a_failed_update_leaves_the_belief_unchanged() {
+        let mut belief = GaussianBelief::new();
+        let cov = DMatrix::identity(3, 3);
+        belief
+            .add_independent(Key::Robot(0), Value::Pose(Pose2::new(0.0, 0.0, 0.0)), &cov)
+            .unwrap();
+        let before = (
+            belief.values().clone(),
+            belief.joint_marginal(&[Key::Robot(0)]).unwrap(),
+        );
+        let mut factors = FactorGraph::new();
+        factors.add(RelativePose::new(
+            Key::Robot(0),
+            Key::Object(9),
+            Pose2::new(1.0, 0.0, 0.0),
+            [0.1, 0.1, 0.1],
+        ));
+        let err = belief
+            .update(factors, Values::new(), &[], &mut Solver::default())
+            .unwrap_err();
+        assert!(
+            err.to_string().contains("neither in the belief nor new"),
+            "{err}"
+        );
+        assert_eq!(belief.values(), &before.0);
+        assert_eq!(belief.joint_marginal(&[Key::Robot(0)]).unwrap(), before.1);
+        assert!(belief
+            .add_independent(Key::Robot(0), Value::Pose(Pose2::new(0.0, 0.0, 0.0)), &cov)
+            .is_err());
+    }
+}
