@@ -95,7 +95,9 @@ impl GaussianBelief {
     /// sub-block: no solve in covariance form).
     pub fn joint_marginal(&self, keys: &[Key]) -> Result<DMatrix<f64>> {
         let rows = self.rows_of(keys)?;
-        Ok(sub_block(&self.cov, &rows))
+        let block = sub_block(&self.cov, &rows);
+        // In-place updates keep P symmetric only up to rounding.
+        Ok((&block + block.transpose()) * 0.5)
     }
 
     /// The marginal covariance of one variable.
@@ -136,6 +138,12 @@ impl GaussianBelief {
                 return Err(Error::invalid("belief", format!("{k} is already in it")));
             }
         }
+        if let Some(k) = marginalise.iter().find(|k| !self.contains(**k)) {
+            return Err(Error::invalid(
+                "belief",
+                format!("cannot marginalise {k}: it is not in the belief"),
+            ));
+        }
         let involved: Vec<Key> = self
             .layout
             .iter()
@@ -144,7 +152,7 @@ impl GaussianBelief {
             .map(|((k, _, _), _)| *k)
             .collect();
         let a_rows = self.rows_of(&involved)?;
-        let p_aa = sub_block(&self.cov, &a_rows);
+        let p_aa = self.joint_marginal(&involved)?;
         let mut local = new.clone();
         let mut prior_mean = Vec::with_capacity(involved.len());
         for k in &involved {
@@ -192,71 +200,117 @@ impl GaussianBelief {
         let gain = &p_na * &p_aa_inv;
         let moved = &gain * &delta_a;
         let nn = s.nrows() - na;
-        let mut cov = DMatrix::zeros(n + nn, n + nn);
-        {
-            // P − K (P_aa − S_aa) Kᵀ, written as P − P_{·a} M P_{a·}.
-            let core = &p_aa_inv * (&p_aa - s.view((0, 0), (na, na))) * &p_aa_inv;
-            let mut old = cov.view_mut((0, 0), (n, n));
-            old.copy_from(&self.cov);
-            old.gemm(-1.0, &(&p_na * core), &p_na.transpose(), 1.0);
-        }
-        // The new variables: P_{·n} = K S_an, P_nn = S_nn.
+        let core = {
+            let m = &p_aa_inv * (&p_aa - s.view((0, 0), (na, na))) * &p_aa_inv;
+            (&m + m.transpose()) * 0.5
+        };
+        // P_{·n} = K S_an for the rows of the belief.
         let cross = &gain * s.view((0, na), (na, nn));
-        cov.view_mut((0, n), (n, nn)).copy_from(&cross);
-        cov.view_mut((n, 0), (nn, n)).copy_from(&cross.transpose());
-        cov.view_mut((n, n), (nn, nn))
-            .copy_from(&s.view((na, na), (nn, nn)));
+        let s_nn = s.view((na, na), (nn, nn));
 
-        let mut values = self.values.clone();
-        let mut layout = self.layout.clone();
+        // A new variable takes the slot of a marginalised one of its size
+        // where it can (the robot pose x_k that of x_{k−1}, a new l-λ that
+        // of the one it replaces), so the covariance is updated in place;
+        // the others are appended.
+        let mut free: Vec<(usize, usize)> = marginalise
+            .iter()
+            .filter_map(|k| {
+                self.index
+                    .get(k)
+                    .map(|&i| (self.layout[i].1, self.layout[i].2))
+            })
+            .collect();
+        let new_values: Vec<Value> = new_keys
+            .iter()
+            .map(|k| local.get(*k).cloned())
+            .collect::<Result<_>>()?;
+        let solved: Vec<Value> = involved
+            .iter()
+            .map(|k| local.get(*k).cloned())
+            .collect::<Result<_>>()?;
+        let dims: Vec<usize> = new_values.iter().map(Value::dim).collect();
+        let mut positions = Vec::with_capacity(new_keys.len());
+        let mut appended = 0;
+        for &dim in &dims {
+            match free.iter().position(|&(_, d)| d == dim) {
+                Some(i) => positions.push(free.swap_remove(i).0),
+                None => {
+                    positions.push(n + appended);
+                    appended += dim;
+                }
+            }
+        }
+        // Nothing below can fail: the belief changes from here on.
+        if appended > 0 {
+            let mut grown = DMatrix::zeros(n + appended, n + appended);
+            grown.view_mut((0, 0), (n, n)).copy_from(&self.cov);
+            self.cov = grown;
+        }
+        // P ← P − K (P_aa − S_aa) Kᵀ = P − P_{·a} M P_{a·}.
+        self.cov
+            .view_mut((0, 0), (n, n))
+            .gemm(-1.0, &(&p_na * core), &p_na.transpose(), 1.0);
+        let mut column = 0;
+        for (&pos, &dim) in positions.iter().zip(&dims) {
+            let block = cross.columns(column, dim);
+            self.cov.view_mut((0, pos), (n, dim)).copy_from(&block);
+            self.cov
+                .view_mut((pos, 0), (dim, n))
+                .copy_from(&block.transpose());
+            column += dim;
+        }
+        let mut row = 0;
+        for (&pi, &di) in positions.iter().zip(&dims) {
+            let mut col = 0;
+            for (&pj, &dj) in positions.iter().zip(&dims) {
+                self.cov
+                    .view_mut((pi, pj), (di, dj))
+                    .copy_from(&s_nn.view((row, col), (di, dj)));
+                col += dj;
+            }
+            row += di;
+        }
+
         for (key, offset, dim) in &self.layout {
-            if let Some(v) = values.entries.get_mut(key) {
+            if let Some(v) = self.values.entries.get_mut(key) {
                 v.retract(&moved.as_slice()[*offset..offset + dim]);
             }
         }
         // The involved variables take the local solution itself (the same
         // point up to rounding of ⊕ K δ).
-        for k in &involved {
-            values.insert(*k, local.get(*k)?.clone());
+        for (k, v) in involved.iter().zip(solved) {
+            self.values.insert(*k, v);
         }
-        let mut offset = n;
-        for k in &new_keys {
-            let v = local.get(*k)?.clone();
-            layout.push((*k, offset, v.dim()));
-            offset += v.dim();
-            values.insert(*k, v);
+        for k in marginalise {
+            self.values.entries.remove(k);
         }
-
-        // Marginalise: drop rows and columns.
-        let mut keep_rows = Vec::with_capacity(offset);
-        let mut kept_layout = Vec::with_capacity(layout.len());
-        let mut dropped = 0;
-        for (key, off, dim) in layout {
-            if marginalise.contains(&key) {
-                values.entries.remove(&key);
-                dropped += 1;
-                continue;
+        let mut layout: Vec<(Key, usize, usize)> = self
+            .layout
+            .iter()
+            .filter(|(k, _, _)| !marginalise.contains(k))
+            .copied()
+            .collect();
+        for ((k, &pos), v) in new_keys.iter().zip(&positions).zip(new_values) {
+            layout.push((*k, pos, v.dim()));
+            self.values.insert(*k, v);
+        }
+        layout.sort_by_key(|&(_, offset, _)| offset);
+        if !free.is_empty() {
+            // Slots left over: compact the covariance.
+            let rows: Vec<usize> = layout.iter().flat_map(|&(_, o, d)| o..o + d).collect();
+            self.cov = sub_block(&self.cov, &rows);
+            let mut offset = 0;
+            for entry in &mut layout {
+                entry.1 = offset;
+                offset += entry.2;
             }
-            kept_layout.push((key, keep_rows.len(), dim));
-            keep_rows.extend(off..off + dim);
         }
-        if dropped != marginalise.len() {
-            return Err(Error::invalid(
-                "belief",
-                "asked to marginalise a variable that is not in it",
-            ));
-        }
-        let kept = DMatrix::from_fn(keep_rows.len(), keep_rows.len(), |i, j| {
-            0.5 * (cov[(keep_rows[i], keep_rows[j])] + cov[(keep_rows[j], keep_rows[i])])
-        });
-        self.index = kept_layout
+        self.index = layout
             .iter()
             .enumerate()
             .map(|(i, (k, _, _))| (*k, i))
             .collect();
-        self.layout = kept_layout;
-        self.values = values;
-        self.cov = kept;
+        self.layout = layout;
         Ok(report)
     }
 }
@@ -309,9 +363,16 @@ mod tests {
         for k in 1..=12u32 {
             let mut factors = FactorGraph::new();
             let mut pairs = vec![(state(k - 1), state(k))];
-            pairs.push((state(k), landmark(1 + k % 3)));
+            // Landmark 3 is marginalised at step 9 and not seen after it;
+            // landmark 4 joins at step 6 (an appended variable).
+            if k < 9 || k % 3 != 2 {
+                pairs.push((state(k), landmark(1 + k % 3)));
+            }
             if k % 4 == 0 {
                 pairs.push((landmark(1), landmark(2)));
+            }
+            if k >= 6 {
+                pairs.push((landmark(4), state(k)));
             }
             for (a, b) in pairs {
                 let mean = vec![vec2(&mut rng), vec2(&mut rng)];
@@ -326,14 +387,20 @@ mod tests {
             let mut new = Values::new();
             new.insert(state(k), vec2(&mut rng));
             batch_values.insert(state(k), vec2(&mut rng));
-            belief
-                .update(factors, new, &[state(k - 1)], &mut solver)
-                .unwrap();
+            if k == 6 {
+                new.insert(landmark(4), vec2(&mut rng));
+                batch_values.insert(landmark(4), vec2(&mut rng));
+            }
+            let mut gone = vec![state(k - 1)];
+            if k == 9 {
+                gone.push(landmark(3));
+            }
+            belief.update(factors, new, &gone, &mut solver).unwrap();
         }
         Solver::default()
             .optimize(&batch, &mut batch_values)
             .unwrap();
-        let kept = [state(12), landmark(1), landmark(2), landmark(3)];
+        let kept = [state(12), landmark(1), landmark(2), landmark(4)];
         let joint = Solver::default()
             .joint_marginal(&batch, &batch_values, &kept)
             .unwrap();
@@ -349,7 +416,7 @@ mod tests {
                 "{key}: {a} vs {b}"
             );
         }
-        assert!(!belief.contains(state(11)));
+        assert!(!belief.contains(state(11)) && !belief.contains(landmark(3)));
         assert_eq!(belief.dim(), 8);
     }
 
@@ -457,6 +524,15 @@ mod tests {
             err.to_string().contains("neither in the belief nor new"),
             "{err}"
         );
+        let err = belief
+            .update(
+                FactorGraph::new(),
+                Values::new(),
+                &[Key::Robot(4)],
+                &mut Solver::default(),
+            )
+            .unwrap_err();
+        assert!(err.to_string().contains("cannot marginalise"), "{err}");
         assert_eq!(belief.values(), &before.0);
         assert_eq!(belief.joint_marginal(&[Key::Robot(0)]).unwrap(), before.1);
         assert!(belief
