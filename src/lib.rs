@@ -11,7 +11,13 @@
 //! - [`geometry`]: SE(2) poses, relative poses and viewpoints;
 //! - [`classifier_model`]: viewpoint-dependent classifier uncertainty models (6.15);
 //! - [`world`]: the simulated world and its experiment configs;
-//! - [`measurement_log`]: the measurement-log interchange format.
+//! - [`measurement_log`]: the measurement-log interchange format;
+//! - [`graph`]: the factor-graph engine (values, factors, solver) and the
+//!   covariance-form [`graph::belief::GaussianBelief`];
+//! - [`jlp`]: the JLP factor (6.49) and its approximation monitor;
+//! - [`infer`]: JLP inference over a measurement log, (6.50) and (6.51);
+//! - [`posterior_log`]: the posterior-log format;
+//! - [`plot`]: PNG line charts of the results.
 
 mod atomic_file;
 pub mod classifier_model;
@@ -22,6 +28,7 @@ pub mod infer;
 pub mod inspect;
 pub mod jlp;
 pub mod measurement_log;
+pub mod plot;
 pub mod posterior_log;
 pub mod simplex;
 pub mod world;

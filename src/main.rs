@@ -54,6 +54,9 @@ enum Command {
         /// latest, marginalising the rest after each step (latest, 6.51).
         #[arg(long, value_enum, default_value_t = Form::Smoothing)]
         form: Form,
+        /// Also draw the per-object MSDE and H(λ) curves into this PNG.
+        #[arg(long)]
+        plot: Option<PathBuf>,
     },
     /// Print a summary of a file eusbsp wrote, or why it is invalid.
     Inspect {
@@ -92,6 +95,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             summary,
             form,
+            plot,
         } => {
             if method != "jlp" {
                 anyhow::bail!("unknown method {method:?}: this version infers with \"jlp\"");
@@ -116,6 +120,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             });
             eusbsp::posterior_log::write(&out, &posterior)?;
             println!("wrote {} ({} steps)", out.display(), posterior.len());
+            if let Some(png) = plot {
+                let panels = eusbsp::plot::classification_curves(&posterior)?;
+                eusbsp::plot::write_png(&png, &panels)?;
+                println!("wrote {}", png.display());
+            }
             if summary {
                 print!(
                     "{}",

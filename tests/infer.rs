@@ -193,3 +193,38 @@ fn latest_form_agrees_with_smoothing_under_pose_noise() {
     // class posteriors still agree closely.
     assert!(worst < 1e-3, "{worst}");
 }
+
+/// The PNG of the per-object curves: decodable, the expected size, and the
+/// first object's curve drawn in its colour; a log without ground truth is
+/// refused with a reason.
+#[test]
+fn classification_curves_are_drawn_and_need_ground_truth() {
+    let log = simulate(&ExperimentConfig::embedded_default().unwrap(), 3).unwrap();
+    let posterior = infer_jlp(&log, &JlpOptions::default()).unwrap();
+    let panels = eusbsp::plot::classification_curves(&posterior).unwrap();
+    assert_eq!(panels[0].series.len(), 5);
+    let first_seen = posterior
+        .iter()
+        .find(|s| s.objects.iter().any(|o| o.id == 1))
+        .unwrap()
+        .step;
+    assert_eq!(panels[0].series[0].points[0].0, first_seen as f64);
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("curves.png");
+    eusbsp::plot::write_png(&png, &panels).unwrap();
+    let image = image::open(&png).unwrap().to_rgb8();
+    assert_eq!(image.dimensions(), (1000, 840));
+    let blue = image.pixels().filter(|p| p.0 == [31, 119, 180]).count();
+    assert!(blue > 200, "object 1's curve: {blue} pixels");
+    // Nothing but the PNG is left in the folder (written atomically).
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+
+    let mut no_truth = posterior.clone();
+    for step in &mut no_truth {
+        for o in &mut step.objects {
+            o.msde = None;
+        }
+    }
+    let err = eusbsp::plot::classification_curves(&no_truth).unwrap_err();
+    assert!(err.to_string().contains("no ground truth"), "{err}");
+}

@@ -63,9 +63,18 @@ fn five_object_log_is_valid_and_reproducible() {
     assert!(String::from_utf8_lossy(&o.stdout).contains("objects: 5"));
 
     let p = dir.path().join("a.posterior.jsonl");
-    let o = eusbsp(&["infer", "--log", a.to_str().unwrap(), "--summary"]);
+    let png = dir.path().join("a.png");
+    let o = eusbsp(&[
+        "infer",
+        "--log",
+        a.to_str().unwrap(),
+        "--summary",
+        "--plot",
+        png.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("MSDE"));
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
     let o = eusbsp(&["inspect", p.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(
