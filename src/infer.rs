@@ -11,6 +11,7 @@ use crate::geometry::{relative_pose, Pose2, Viewpoint};
 use crate::graph::belief::GaussianBelief;
 use crate::graph::factors::{GaussianPrior, RelativePose};
 use crate::graph::{FactorGraph, Key, Solver, Value, Values};
+use crate::hybrid::{HybridBelief, HybridOptions, SemanticObservation};
 use crate::jlp::{covariance_gap, JlpFactor};
 use crate::measurement_log::MeasurementLog;
 use crate::posterior_log::{ObjectPosterior, PosteriorStep, RobotPosterior};
@@ -153,18 +154,30 @@ fn pose_cov(sigmas: [f64; 3]) -> DMatrix<f64> {
     ))
 }
 
-/// Runs JLP over the whole log and returns one posterior line per step.
-pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<PosteriorStep>> {
+/// Validates the log; builds its classifier model; the true classes.
+fn setup(
+    log: &MeasurementLog,
+) -> Result<(Arc<dyn ClassifierUncertaintyModel>, BTreeMap<u32, usize>)> {
     log.validate()?;
     let header = &log.header;
-    let m = header.classes.len();
-    let model: Arc<dyn ClassifierUncertaintyModel> =
-        Arc::from(header.classifier_model.build_for(m, "classifier_model")?);
-    let truth: BTreeMap<u32, usize> = header
+    let model: Arc<dyn ClassifierUncertaintyModel> = Arc::from(
+        header
+            .classifier_model
+            .build_for(header.classes.len(), "classifier_model")?,
+    );
+    let truth = header
         .ground_truth
         .iter()
         .flat_map(|g| g.objects.iter().map(|o| (o.id, o.class)))
         .collect();
+    Ok((model, truth))
+}
+
+/// Runs JLP over the whole log and returns one posterior line per step.
+pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<PosteriorStep>> {
+    let (model, truth) = setup(log)?;
+    let header = &log.header;
+    let m = header.classes.len();
     let mut belief: Box<dyn JlpBelief> = match options.form {
         BeliefForm::Smoothing => Box::<Smoothing>::default(),
         BeliefForm::Latest => Box::<Latest>::default(),
@@ -298,6 +311,7 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
                 mean_llambda: Some(mean.iter().copied().collect()),
                 cov_llambda: Some(rows(cov)),
                 lambda_samples: None,
+                entropy_dirichlet: None,
             });
         }
         out.push(PosteriorStep {
@@ -366,4 +380,197 @@ pub fn summary_table(log: &MeasurementLog, posterior: &[PosteriorStep]) -> Strin
         );
     }
     s
+}
+
+/// The hybrid-belief methods (Sec. 3.A–B).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HybridMethod {
+    /// WEU fed the logit-space mean of each cloud (what a deterministic
+    /// forward pass approximates).
+    Weu,
+    /// WEU fed one member of each cloud, the same index `member` at every
+    /// step (one stochastic forward pass).
+    WeuSingle { member: usize },
+    /// Multi-Hybrid: `beliefs` hybrid beliefs, belief w fed member w of
+    /// every cloud; b[λ] is the set of their class marginals (6.28).
+    Mh { beliefs: usize },
+}
+
+impl HybridMethod {
+    /// The method's name in posterior logs and results.
+    pub fn name(&self) -> String {
+        match self {
+            HybridMethod::Weu => "weu".into(),
+            HybridMethod::WeuSingle { .. } => "weu-single".into(),
+            HybridMethod::Mh { beliefs } => format!("mh-{beliefs}"),
+        }
+    }
+}
+
+/// Floor on a class probability before a logit or a Dirichlet fit: pruning
+/// makes class marginals exactly 0 or 1.
+const FIT_FLOOR: f64 = 1e-12;
+
+/// H(λ) of a logistic-Gaussian and of a Dirichlet fitted to MH's particles.
+fn particle_entropies(particles: &[Vec<f64>]) -> Result<(f64, f64)> {
+    let floored: Vec<Vec<f64>> = particles
+        .iter()
+        .map(|p| {
+            let q: Vec<f64> = p.iter().map(|v| v.max(FIT_FLOOR)).collect();
+            let total: f64 = q.iter().sum();
+            q.into_iter().map(|v| v / total).collect()
+        })
+        .collect();
+    let (mean, mut cov) = cloud_statistics(&floored);
+    // Identical particles have no spread: a small ridge keeps the LG proper.
+    for i in 0..cov.nrows() {
+        cov[(i, i)] += 1e-9;
+    }
+    let lg = LogisticGaussian::new(mean.iter().copied().collect(), cov)?;
+    let dirichlet = crate::simplex::dirichlet::Dirichlet::fit_mle(
+        &floored,
+        &crate::simplex::dirichlet::FitOptions::default(),
+    )?;
+    Ok((lg.entropy(), dirichlet.dirichlet.entropy()))
+}
+
+/// Runs WEU or MH over the whole log; one posterior line per step.
+pub fn infer_hybrid(
+    log: &MeasurementLog,
+    method: HybridMethod,
+    options: &HybridOptions,
+) -> Result<Vec<PosteriorStep>> {
+    use rayon::prelude::*;
+    let (model, truth) = setup(log)?;
+    let header = &log.header;
+    let cloud_size = log
+        .steps
+        .iter()
+        .flat_map(|s| s.observations.first())
+        .map(|o| o.gamma.len())
+        .next()
+        .unwrap_or(0);
+    let beliefs = match method {
+        HybridMethod::Mh { beliefs } => beliefs,
+        _ => 1,
+    };
+    let needed = match method {
+        HybridMethod::Weu => 0,
+        HybridMethod::WeuSingle { member } => member + 1,
+        HybridMethod::Mh { beliefs } => beliefs,
+    };
+    if beliefs == 0 || (cloud_size > 0 && needed > cloud_size) {
+        return Err(Error::invalid(
+            "method",
+            format!(
+                "{} needs {} cloud members, the log's clouds have {cloud_size}",
+                method.name(),
+                needed.max(1)
+            ),
+        ));
+    }
+    let prior = &header.prior;
+    let class_prior = crate::simplex::inverse_logit(&prior.llambda.mean);
+    let objects: Vec<(u32, Pose2, DMatrix<f64>)> = prior
+        .objects
+        .iter()
+        .map(|o| (o.id, Pose2::from(o.mean), pose_cov(o.sigmas)))
+        .collect();
+    let initial = HybridBelief::new(
+        model.clone(),
+        &class_prior,
+        (Pose2::from(prior.robot.mean), pose_cov(prior.robot.sigmas)),
+        &objects,
+        *options,
+    )?;
+    let mut hybrids: Vec<(HybridBelief, Solver)> = (0..beliefs)
+        .map(|_| (initial.clone(), Solver::default()))
+        .collect();
+    let mut out = Vec::with_capacity(log.steps.len());
+    let mut buf = Vec::new();
+    for step in &log.steps {
+        let started = std::time::Instant::now();
+        // The logit vector each belief is fed, per observation.
+        let fed: Vec<Vec<SemanticObservation>> = (0..beliefs)
+            .map(|w| {
+                step.observations
+                    .iter()
+                    .map(|obs| {
+                        let llambda_gamma = match method {
+                            HybridMethod::Weu => cloud_statistics(&obs.gamma).0,
+                            HybridMethod::WeuSingle { member } => {
+                                logit_into(&obs.gamma[member], &mut buf);
+                                DVector::from_column_slice(&buf)
+                            }
+                            HybridMethod::Mh { .. } => {
+                                logit_into(&obs.gamma[w], &mut buf);
+                                DVector::from_column_slice(&buf)
+                            }
+                        };
+                        SemanticObservation {
+                            object: obs.object,
+                            relative_pose: Pose2::from(obs.relative_pose),
+                            llambda_gamma,
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let odometry = Pose2::from(step.odometry);
+        hybrids
+            .par_iter_mut()
+            .zip(&fed)
+            .map(|((hybrid, solver), observations)| {
+                hybrid.step(
+                    odometry,
+                    header.noise.motion_sigmas,
+                    header.noise.geometric_sigmas,
+                    observations,
+                    solver,
+                )
+            })
+            .collect::<Result<Vec<()>>>()
+            .map_err(|e| Error::invalid(format!("step {}", step.step), e.to_string()))?;
+        let mut objects = Vec::new();
+        for id in hybrids[0].0.observed() {
+            let particles: Vec<Vec<f64>> = hybrids
+                .iter()
+                .map(|(h, _)| h.class_marginal(id).unwrap_or_default())
+                .collect();
+            let m = header.classes.len();
+            let expected: Vec<f64> = (0..m)
+                .map(|c| particles.iter().map(|p| p[c]).sum::<f64>() / beliefs as f64)
+                .collect();
+            let (entropy, entropy_dirichlet, samples) = match method {
+                HybridMethod::Mh { .. } => {
+                    let (lg, dir) = particle_entropies(&particles)?;
+                    (lg, Some(dir), Some(particles))
+                }
+                _ => (crate::simplex::shannon_entropy(&expected), None, None),
+            };
+            objects.push(ObjectPosterior {
+                id,
+                msde: truth.get(&id).map(|&c| msde(c, &expected)).transpose()?,
+                entropy,
+                expected_lambda: expected,
+                mean_llambda: None,
+                cov_llambda: None,
+                lambda_samples: samples,
+                entropy_dirichlet,
+            });
+        }
+        let (robot, robot_cov) = hybrids[0].0.robot()?;
+        out.push(PosteriorStep {
+            step: step.step,
+            method: method.name(),
+            step_seconds: started.elapsed().as_secs_f64(),
+            robot: RobotPosterior {
+                mean: robot.to_array(),
+                cov: rows(&robot_cov),
+            },
+            objects,
+            jlp_gap: None,
+        });
+    }
+    Ok(out)
 }

@@ -88,6 +88,31 @@ pub struct JlpFactor {
 /// Step in ψ of the central difference of ∂r/∂ψ (radians).
 const PSI_STEP: f64 = 1e-6;
 
+/// ∂r/∂(robot pose) and ∂r/∂(object pose) of a residual that depends on the
+/// poses only through the viewpoint ψ of x_rel (the JLP and semantic
+/// factors): ∂r/∂ψ by a central difference of `residual` in ψ — a
+/// classifier model gives values, not derivatives — chained with the
+/// analytic ∂ψ/∂pose ([`Viewpoint::psi_jacobians`]).
+pub(crate) fn viewpoint_jacobians(
+    robot: &Pose2,
+    object: &Pose2,
+    viewpoint: &Viewpoint,
+    residual: impl Fn(&Viewpoint) -> Result<DVector<f64>>,
+) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    let shifted = |dpsi: f64| Viewpoint {
+        psi: crate::geometry::wrap_angle(viewpoint.psi + dpsi),
+        theta: viewpoint.theta,
+    };
+    let dr_dpsi =
+        (residual(&shifted(PSI_STEP))? - residual(&shifted(-PSI_STEP))?) / (2.0 * PSI_STEP);
+    let (g_object, g_robot) = Viewpoint::psi_jacobians(object, robot);
+    let d = dr_dpsi.len();
+    Ok((
+        DMatrix::from_fn(d, 3, |i, j| dr_dpsi[i] * g_robot[j]),
+        DMatrix::from_fn(d, 3, |i, j| dr_dpsi[i] * g_object[j]),
+    ))
+}
+
 impl JlpFactor {
     /// `llambda`, `previous`, `robot`, `object` keys; the cloud's logit mean
     /// and covariance (m − 1 entries); the model; the regulariser ε > 0.
@@ -168,16 +193,9 @@ impl Factor for JlpFactor {
         let l_inv = l
             .solve_lower_triangular(&DMatrix::identity(d, d))
             .ok_or_else(|| Error::invalid("JLP factor", "singular whitening"))?;
-        let shifted = |dpsi: f64| Viewpoint {
-            psi: crate::geometry::wrap_angle(vp.psi + dpsi),
-            theta: vp.theta,
-        };
-        let (r_plus, _) = self.residual_at(&difference, &shifted(PSI_STEP))?;
-        let (r_minus, _) = self.residual_at(&difference, &shifted(-PSI_STEP))?;
-        let dr_dpsi = (r_plus - r_minus) / (2.0 * PSI_STEP);
-        let (g_object, g_robot) = Viewpoint::psi_jacobians(&object, &robot);
-        let j_robot = DMatrix::from_fn(d, 3, |i, j| dr_dpsi[i] * g_robot[j]);
-        let j_object = DMatrix::from_fn(d, 3, |i, j| dr_dpsi[i] * g_object[j]);
+        let (j_robot, j_object) = viewpoint_jacobians(&robot, &object, &vp, |v| {
+            Ok(self.residual_at(&difference, v)?.0)
+        })?;
         Ok(Linearized {
             residual: r,
             jacobians: vec![l_inv.clone(), -l_inv, j_robot, j_object],

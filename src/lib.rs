@@ -15,7 +15,10 @@
 //! - [`graph`]: the factor-graph engine (values, factors, solver) and the
 //!   covariance-form [`graph::belief::GaussianBelief`];
 //! - [`jlp`]: the JLP factor (6.49) and its approximation monitor;
-//! - [`infer`]: JLP inference over a measurement log, (6.50) and (6.51);
+//! - [`hybrid`]: hybrid beliefs (class realizations with pose beliefs), the
+//!   core of WEU and MH;
+//! - [`infer`]: inference over a measurement log: JLP (6.50)/(6.51), WEU, MH;
+//! - [`study`]: studies — runs × methods, results as CSV and PNG;
 //! - [`posterior_log`]: the posterior-log format;
 //! - [`plot`]: PNG line charts of the results.
 
@@ -24,6 +27,7 @@ pub mod classifier_model;
 pub mod error;
 pub mod geometry;
 pub mod graph;
+pub mod hybrid;
 pub mod infer;
 pub mod inspect;
 pub mod jlp;
@@ -31,6 +35,7 @@ pub mod measurement_log;
 pub mod plot;
 pub mod posterior_log;
 pub mod simplex;
+pub mod study;
 pub mod world;
 
 pub use error::{Error, Result};

@@ -22,6 +22,18 @@ enum Form {
     Latest,
 }
 
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Method {
+    /// Joint Lambda Pose (Sec. 3.C).
+    Jlp,
+    /// Without epistemic uncertainty, fed the logit mean of each cloud.
+    Weu,
+    /// Without epistemic uncertainty, fed the first member of each cloud.
+    WeuSingle,
+    /// Multi-Hybrid (Sec. 3.B), one hybrid belief per cloud member.
+    Mh,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Simulate an experiment's world and write its measurement log.
@@ -36,11 +48,29 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Run a study: simulate its runs and infer with each of its methods;
+    /// writes CSV, PNG plots and logs to results/<study>/.
+    Run {
+        /// Study TOML (default: the embedded sim-inference-five-objects study).
+        study: Option<PathBuf>,
+        /// Number of runs (default: the study's).
+        #[arg(long)]
+        runs: Option<usize>,
+        /// Seed of the first run (default: the study's); run r uses seed + r.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Output folder (default: results/<study>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Infer object classes (and poses) from a measurement log.
     Infer {
-        /// Inference method (only `jlp` in this version).
-        #[arg(long, default_value = "jlp")]
-        method: String,
+        /// Inference method.
+        #[arg(long, value_enum, default_value_t = Method::Jlp)]
+        method: Method,
+        /// Number of hybrid beliefs of MH (at most the cloud size).
+        #[arg(long, default_value_t = 10)]
+        beliefs: usize,
         /// The measurement log (`*.measurements.jsonl`).
         #[arg(long)]
         log: PathBuf,
@@ -89,27 +119,57 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             log.write(&out)?;
             println!("wrote {}\n{}", out.display(), log.summary());
         }
+        Command::Run {
+            study,
+            runs,
+            seed,
+            out,
+        } => {
+            let experiment = match &study {
+                Some(path) => ExperimentConfig::load(path)?,
+                None => ExperimentConfig::embedded_default()?,
+            };
+            let overrides = eusbsp::study::StudyOverrides {
+                runs,
+                seed,
+                out,
+                progress: true,
+            };
+            let report = eusbsp::study::run_study(&experiment, &overrides)
+                .with_context(|| format!("running the study {}", experiment.name))?;
+            println!(
+                "{}: wrote {} files to {}",
+                experiment.name,
+                report.files.len(),
+                report.out.display()
+            );
+            print!("{}", eusbsp::study::final_table(&report));
+        }
         Command::Infer {
             method,
+            beliefs,
             log,
             out,
             summary,
             form,
             plot,
         } => {
-            if method != "jlp" {
-                anyhow::bail!("unknown method {method:?}: this version infers with \"jlp\"");
-            }
-            let measurements = eusbsp::measurement_log::MeasurementLog::read(&log)?;
-            let options = eusbsp::infer::JlpOptions {
-                form: match form {
-                    Form::Smoothing => eusbsp::infer::BeliefForm::Smoothing,
-                    Form::Latest => eusbsp::infer::BeliefForm::Latest,
+            use eusbsp::study::{FormSpec, MethodSpec};
+            let spec = match method {
+                Method::Jlp => MethodSpec::Jlp {
+                    form: match form {
+                        Form::Smoothing => FormSpec::Smoothing,
+                        Form::Latest => FormSpec::Latest,
+                    },
                 },
-                ..Default::default()
+                Method::Weu => MethodSpec::Weu,
+                Method::WeuSingle => MethodSpec::WeuSingle { member: 0 },
+                Method::Mh => MethodSpec::Mh { beliefs },
             };
-            let posterior = eusbsp::infer::infer_jlp(&measurements, &options)
-                .with_context(|| format!("JLP inference on {}", log.display()))?;
+            let measurements = eusbsp::measurement_log::MeasurementLog::read(&log)?;
+            let posterior = spec
+                .infer(&measurements, &Default::default())
+                .with_context(|| format!("{} inference on {}", spec.name(), log.display()))?;
             let out = out.unwrap_or_else(|| {
                 let name = log
                     .file_name()

@@ -28,6 +28,10 @@ pub struct ObjectPosterior {
     pub cov_llambda: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lambda_samples: Option<Vec<Vec<f64>>>,
+    /// MH only: H(λ) of a Dirichlet fitted to `lambda_samples` (`entropy`
+    /// is then that of a logistic-Gaussian fit).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub entropy_dirichlet: Option<f64>,
 }
 
 /// One line: a method's posterior after a step.

@@ -33,6 +33,9 @@ pub struct ExperimentConfig {
     #[serde(default)]
     pub description: String,
     pub world: WorldConfig,
+    /// Runs, seeds and methods of `eusbsp run` (defaults: one run, seed 1, JLP).
+    #[serde(default)]
+    pub study: crate::study::StudyConfig,
 }
 
 impl ExperimentConfig {

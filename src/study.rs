@@ -1,0 +1,516 @@
+//! Studies: an experiment's simulated world run for several seeds, with
+//! several inference methods side by side on the same measurement logs.
+//! Results go to `results/<study>/` (DESIGN.md): `<method>.csv` (one row per
+//! run and step), `summary.csv` (per method and step over the runs),
+//! `objects.csv` (one row per run, step, method and object), PNG plots and
+//! the posterior logs.
+
+use crate::atomic_file::write_atomic;
+use crate::hybrid::HybridOptions;
+use crate::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpOptions};
+use crate::measurement_log::MeasurementLog;
+use crate::posterior_log::PosteriorStep;
+use crate::world::{simulate, ExperimentConfig};
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The `[study]` table of an experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyConfig {
+    /// Number of runs; run r simulates with seed `seed + r`.
+    #[serde(default = "one")]
+    pub runs: usize,
+    #[serde(default = "one_u64")]
+    pub seed: u64,
+    #[serde(default = "default_methods")]
+    pub methods: Vec<MethodSpec>,
+    /// Pruning of the hybrid beliefs (WEU, MH).
+    #[serde(default)]
+    pub hybrid: HybridConfig,
+}
+
+fn one() -> usize {
+    1
+}
+fn one_u64() -> u64 {
+    1
+}
+fn default_methods() -> Vec<MethodSpec> {
+    vec![MethodSpec::Jlp {
+        form: FormSpec::Smoothing,
+    }]
+}
+
+impl Default for StudyConfig {
+    fn default() -> Self {
+        Self {
+            runs: 1,
+            seed: 1,
+            methods: default_methods(),
+            hybrid: HybridConfig::default(),
+        }
+    }
+}
+
+/// [`HybridOptions`] as configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HybridConfig {
+    pub prune_ratio: f64,
+    pub max_components: usize,
+    pub psi_nodes: usize,
+}
+
+impl Default for HybridConfig {
+    fn default() -> Self {
+        let o = HybridOptions::default();
+        Self {
+            prune_ratio: o.prune_ratio,
+            max_components: o.max_components,
+            psi_nodes: o.psi_nodes,
+        }
+    }
+}
+
+impl From<HybridConfig> for HybridOptions {
+    fn from(c: HybridConfig) -> Self {
+        HybridOptions {
+            prune_ratio: c.prune_ratio,
+            max_components: c.max_components,
+            psi_nodes: c.psi_nodes,
+        }
+    }
+}
+
+/// The JLP belief form, as configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FormSpec {
+    #[default]
+    Smoothing,
+    Latest,
+}
+
+/// One inference method of a study.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum MethodSpec {
+    Jlp {
+        #[serde(default)]
+        form: FormSpec,
+    },
+    Weu,
+    WeuSingle {
+        #[serde(default)]
+        member: usize,
+    },
+    Mh {
+        beliefs: usize,
+    },
+}
+
+impl MethodSpec {
+    /// The name in results and posterior logs.
+    pub fn name(&self) -> String {
+        match self {
+            MethodSpec::Jlp {
+                form: FormSpec::Smoothing,
+            } => "jlp".into(),
+            MethodSpec::Jlp {
+                form: FormSpec::Latest,
+            } => "jlp-latest".into(),
+            MethodSpec::Weu => HybridMethod::Weu.name(),
+            MethodSpec::WeuSingle { member } => HybridMethod::WeuSingle { member: *member }.name(),
+            MethodSpec::Mh { beliefs } => HybridMethod::Mh { beliefs: *beliefs }.name(),
+        }
+    }
+
+    /// Runs the method over a log.
+    pub fn infer(
+        &self,
+        log: &MeasurementLog,
+        hybrid: &HybridOptions,
+    ) -> Result<Vec<PosteriorStep>> {
+        let hybrid_method = match *self {
+            MethodSpec::Jlp { form } => {
+                let options = JlpOptions {
+                    form: match form {
+                        FormSpec::Smoothing => BeliefForm::Smoothing,
+                        FormSpec::Latest => BeliefForm::Latest,
+                    },
+                    ..JlpOptions::default()
+                };
+                let mut posterior = infer_jlp(log, &options)?;
+                let name = self.name();
+                for step in &mut posterior {
+                    step.method.clone_from(&name);
+                }
+                return Ok(posterior);
+            }
+            MethodSpec::Weu => HybridMethod::Weu,
+            MethodSpec::WeuSingle { member } => HybridMethod::WeuSingle { member },
+            MethodSpec::Mh { beliefs } => HybridMethod::Mh { beliefs },
+        };
+        infer_hybrid(log, hybrid_method, hybrid)
+    }
+}
+
+/// Overrides of a study's own settings.
+#[derive(Debug, Clone, Default)]
+pub struct StudyOverrides {
+    pub runs: Option<usize>,
+    pub seed: Option<u64>,
+    /// Default `results/<study>/`.
+    pub out: Option<PathBuf>,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+}
+
+/// One row of `summary.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SummaryRow {
+    pub method: String,
+    pub step: usize,
+    pub runs: usize,
+    pub msde_mean: f64,
+    pub msde_std: f64,
+    pub entropy_sum_mean: f64,
+    pub entropy_sum_std: f64,
+    pub step_seconds_median: f64,
+}
+
+/// What a study wrote.
+#[derive(Debug, Clone)]
+pub struct StudyReport {
+    pub out: PathBuf,
+    pub summary: Vec<SummaryRow>,
+    pub files: Vec<PathBuf>,
+}
+
+/// Per run and step of one method: the mean MSDE over the objects seen so
+/// far (NaN before the first), ΣH(λ), the step time and the robot pose.
+struct StepRow {
+    run: u64,
+    step: usize,
+    msde: f64,
+    entropy_sum: f64,
+    step_seconds: f64,
+    robot: [f64; 3],
+}
+
+fn step_row(run: u64, s: &PosteriorStep) -> StepRow {
+    let msdes: Vec<f64> = s.objects.iter().filter_map(|o| o.msde).collect();
+    StepRow {
+        run,
+        step: s.step,
+        msde: if msdes.is_empty() {
+            f64::NAN
+        } else {
+            msdes.iter().sum::<f64>() / msdes.len() as f64
+        },
+        entropy_sum: s.objects.iter().map(|o| o.entropy).sum(),
+        step_seconds: s.step_seconds,
+        robot: s.robot.mean,
+    }
+}
+
+fn mean_std(values: &[f64]) -> (f64, f64) {
+    let v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (mean, var.sqrt())
+}
+
+fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    match values.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => values[n / 2],
+        n => 0.5 * (values[n / 2 - 1] + values[n / 2]),
+    }
+}
+
+fn csv_number(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v}")
+    } else {
+        String::new()
+    }
+}
+
+fn write_csv(path: &Path, header: &str, rows: &[String]) -> Result<()> {
+    write_atomic(path, |w| {
+        writeln!(w, "{header}")?;
+        for r in rows {
+            writeln!(w, "{r}")?;
+        }
+        Ok(())
+    })
+}
+
+/// Runs the study: every run's log, every method on it, then the files.
+pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Result<StudyReport> {
+    let study = &config.study;
+    let runs = overrides.runs.unwrap_or(study.runs);
+    let seed = overrides.seed.unwrap_or(study.seed);
+    if runs == 0 {
+        return Err(Error::invalid("study.runs", "at least one run is needed"));
+    }
+    if study.methods.is_empty() {
+        return Err(Error::invalid("study.methods", "name at least one method"));
+    }
+    let out = overrides
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("results").join(&config.name));
+    let hybrid: HybridOptions = study.hybrid.into();
+    let bar = if overrides.progress {
+        indicatif::ProgressBar::new((runs * study.methods.len()) as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} runs×methods  {msg}  [{elapsed}<{eta}]",
+        )
+        .map_err(|e| Error::invalid("progress bar", e.to_string()))?,
+    );
+    let mut files = Vec::new();
+    let mut rows: BTreeMap<usize, Vec<StepRow>> = BTreeMap::new();
+    let mut object_rows = Vec::new();
+    for r in 0..runs as u64 {
+        let run_seed = seed + r;
+        let log = simulate(config, run_seed)?;
+        let path = out.join(format!("run-{run_seed}.measurements.jsonl"));
+        log.write(&path)?;
+        files.push(path);
+        let truth: BTreeMap<u32, usize> = log
+            .header
+            .ground_truth
+            .iter()
+            .flat_map(|g| g.objects.iter().map(|o| (o.id, o.class)))
+            .collect();
+        for (i, method) in study.methods.iter().enumerate() {
+            let name = method.name();
+            bar.set_message(format!("seed {run_seed}: {name}"));
+            let posterior = method.infer(&log, &hybrid).map_err(|e| {
+                Error::invalid(format!("run seed {run_seed}, method {name}"), e.to_string())
+            })?;
+            let path = out.join(format!("run-{run_seed}.{name}.posterior.jsonl"));
+            crate::posterior_log::write(&path, &posterior)?;
+            files.push(path);
+            if r == 0
+                && posterior
+                    .iter()
+                    .all(|s| s.objects.iter().all(|o| o.msde.is_some()))
+            {
+                let path = out.join(format!("objects-{name}-run-{run_seed}.png"));
+                crate::plot::write_png(&path, &crate::plot::classification_curves(&posterior)?)?;
+                files.push(path);
+            }
+            for s in &posterior {
+                for o in &s.objects {
+                    let class = truth.get(&o.id);
+                    object_rows.push(format!(
+                        "{run_seed},{},{name},{},{},{},{},{},{},{}",
+                        s.step,
+                        o.id,
+                        class.map_or(String::new(), |c| c.to_string()),
+                        class.map_or(String::new(), |&c| csv_number(o.expected_lambda[c])),
+                        o.msde.map_or(String::new(), csv_number),
+                        csv_number(o.entropy),
+                        o.entropy_dirichlet.map_or(String::new(), csv_number),
+                        s.jlp_gap.map_or(String::new(), csv_number),
+                    ));
+                }
+            }
+            rows.entry(i)
+                .or_default()
+                .extend(posterior.iter().map(|s| step_row(run_seed, s)));
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+
+    let mut summary = Vec::new();
+    for (i, method) in study.methods.iter().enumerate() {
+        let name = method.name();
+        let method_rows = &rows[&i];
+        let lines: Vec<String> = method_rows
+            .iter()
+            .map(|r| {
+                format!(
+                    "{},{},{name},,{},{},{},{},{},{}",
+                    r.run,
+                    r.step,
+                    csv_number(r.msde),
+                    csv_number(r.entropy_sum),
+                    r.step_seconds,
+                    r.robot[0],
+                    r.robot[1],
+                    r.robot[2]
+                )
+            })
+            .collect();
+        let path = out.join(format!("{name}.csv"));
+        write_csv(
+            &path,
+            "run,step,method,reward,msde,entropy_sum,step_seconds,robot_x,robot_y,robot_yaw",
+            &lines,
+        )?;
+        files.push(path);
+        let mut by_step: BTreeMap<usize, Vec<&StepRow>> = BTreeMap::new();
+        for r in method_rows {
+            by_step.entry(r.step).or_default().push(r);
+        }
+        for (step, rs) in by_step {
+            let (msde_mean, msde_std) = mean_std(&rs.iter().map(|r| r.msde).collect::<Vec<_>>());
+            let (entropy_sum_mean, entropy_sum_std) =
+                mean_std(&rs.iter().map(|r| r.entropy_sum).collect::<Vec<_>>());
+            summary.push(SummaryRow {
+                method: name.clone(),
+                step,
+                runs: rs.len(),
+                msde_mean,
+                msde_std,
+                entropy_sum_mean,
+                entropy_sum_std,
+                step_seconds_median: median(
+                    &mut rs.iter().map(|r| r.step_seconds).collect::<Vec<_>>(),
+                ),
+            });
+        }
+    }
+    let path = out.join("summary.csv");
+    write_csv(
+        &path,
+        "method,step,runs,msde_mean,msde_std,entropy_sum_mean,entropy_sum_std,reward_mean,reward_std,step_seconds_median",
+        &summary
+            .iter()
+            .map(|s| {
+                format!(
+                    "{},{},{},{},{},{},{},,,{}",
+                    s.method,
+                    s.step,
+                    s.runs,
+                    csv_number(s.msde_mean),
+                    csv_number(s.msde_std),
+                    csv_number(s.entropy_sum_mean),
+                    csv_number(s.entropy_sum_std),
+                    s.step_seconds_median
+                )
+            })
+            .collect::<Vec<_>>(),
+    )?;
+    files.push(path);
+    let path = out.join("objects.csv");
+    write_csv(
+        &path,
+        "run,step,method,object,true_class,expected_lambda_true,msde,entropy,entropy_dirichlet,jlp_gap",
+        &object_rows,
+    )?;
+    files.push(path);
+    let path = out.join("msde.png");
+    crate::plot::write_png(&path, &summary_plots(&config.name, &summary, runs))?;
+    files.push(path);
+    Ok(StudyReport {
+        out,
+        summary,
+        files,
+    })
+}
+
+/// Mean MSDE per step and median step time, one curve per method.
+fn summary_plots(study: &str, summary: &[SummaryRow], runs: usize) -> [crate::plot::LinePlot; 2] {
+    let mut msde: Vec<crate::plot::Series> = Vec::new();
+    let mut time: Vec<crate::plot::Series> = Vec::new();
+    for s in summary {
+        if msde.last().is_none_or(|l| l.label != s.method) {
+            for list in [&mut msde, &mut time] {
+                list.push(crate::plot::Series {
+                    label: s.method.clone(),
+                    points: Vec::new(),
+                });
+            }
+        }
+        if s.msde_mean.is_finite() {
+            if let Some(l) = msde.last_mut() {
+                l.points.push((s.step as f64, s.msde_mean));
+            }
+        }
+        if let Some(l) = time.last_mut() {
+            l.points.push((s.step as f64, s.step_seconds_median * 1e3));
+        }
+    }
+    let ceiling = msde
+        .iter()
+        .flat_map(|s| s.points.iter())
+        .fold(0.3f64, |a, p| a.max(p.1 * 1.05));
+    [
+        crate::plot::LinePlot {
+            title: format!("{study}: MSDE, mean over objects seen and {runs} run(s)"),
+            x_label: "step".into(),
+            y_label: "MSDE".into(),
+            series: msde,
+            y_range: Some((0.0, ceiling)),
+        },
+        crate::plot::LinePlot {
+            title: format!("{study}: time per step (median over runs)"),
+            x_label: "step".into(),
+            y_label: "ms".into(),
+            series: time,
+            y_range: None,
+        },
+    ]
+}
+
+/// The final step of every method: MSDE mean ± σ over runs, ΣH(λ), and the
+/// median step time over all steps.
+pub fn final_table(report: &StudyReport) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<14} {:>6} {:>20} {:>14} {:>14}",
+        "method", "runs", "final MSDE (±σ)", "final ΣH(λ)", "step (ms)"
+    );
+    let mut methods: Vec<&str> = Vec::new();
+    for r in &report.summary {
+        if !methods.contains(&r.method.as_str()) {
+            methods.push(&r.method);
+        }
+    }
+    for m in methods {
+        let rows: Vec<&SummaryRow> = report.summary.iter().filter(|r| r.method == m).collect();
+        let Some(last) = rows.last() else { continue };
+        let time = median(
+            &mut rows
+                .iter()
+                .map(|r| r.step_seconds_median)
+                .collect::<Vec<_>>(),
+        );
+        let _ = writeln!(
+            s,
+            "{:<14} {:>6} {:>11.4} ± {:<6.4} {:>14.3} {:>14.3}",
+            m,
+            last.runs,
+            last.msde_mean,
+            last.msde_std,
+            last.entropy_sum_mean,
+            time * 1e3
+        );
+    }
+    s
+}
