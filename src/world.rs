@@ -616,10 +616,10 @@ mod tests {
                 "name = \"../escape\"",
                 "name \"../escape\"",
             ),
-            ("cloud_size = 10", "cloud_size = 1", "world.cloud_size"),
+            ("cloud_size = 100\n", "cloud_size = 1\n", "world.cloud_size"),
             (
-                "cloud_size = 10",
-                "cloud_size = 100000000",
+                "cloud_size = 100\n",
+                "cloud_size = 100000000\n",
                 "world.cloud_size",
             ),
             (

@@ -228,3 +228,103 @@ fn classification_curves_are_drawn_and_need_ground_truth() {
     let err = eusbsp::plot::classification_curves(&no_truth).unwrap_err();
     assert!(err.to_string().contains("no ground truth"), "{err}");
 }
+
+/// With (nearly) known poses, MH's particle λ_w is the per-w Bayes update
+/// (6.22) P(c | lγ_{1:t,w}) ∝ P(c) Π_t N(lγ_{t,w}; h_c(ψ_t), Σ_c(ψ_t)),
+/// computed here directly (m = 2, scalar normals written out).
+#[test]
+fn mh_particles_are_the_per_member_bayes_update_with_known_poses() {
+    use eusbsp::hybrid::HybridOptions;
+    use eusbsp::infer::{infer_hybrid, HybridMethod};
+    let log = simulate(&nearly_known_poses("name = \"sim-equal-cov\"", 2), 8).unwrap();
+    let options = HybridOptions {
+        prune_ratio: 0.0,
+        ..HybridOptions::default()
+    };
+    let beliefs = 4;
+    let posterior = infer_hybrid(&log, HybridMethod::Mh { beliefs }, &options).unwrap();
+    let model = log.header.classifier_model.build().unwrap();
+    let objects: BTreeMap<u32, Pose2> = log
+        .header
+        .ground_truth
+        .as_ref()
+        .unwrap()
+        .objects
+        .iter()
+        .map(|o| (o.id, Pose2::from(o.pose)))
+        .collect();
+    // ln P(c | ...) per (object, w), from the uniform prior.
+    let mut ln_post: BTreeMap<(u32, usize), [f64; 2]> = BTreeMap::new();
+    for step in &log.steps {
+        let robot = Pose2::from(step.gt_robot.unwrap());
+        for obs in &step.observations {
+            let vp = Viewpoint {
+                psi: psi_by_hand(objects[&obs.object].to_array(), robot.to_array()),
+                theta: 0.0,
+            };
+            for w in 0..beliefs {
+                let g = &obs.gamma[w];
+                let x = (g[0] / g[1]).ln();
+                let entry = ln_post.entry((obs.object, w)).or_insert([0.0; 2]);
+                for (c, e) in entry.iter_mut().enumerate() {
+                    let lik = model.likelihood(c, &vp).unwrap();
+                    let (h, var) = (lik.mean[0], lik.cov[(0, 0)]);
+                    *e += -0.5 * (x - h).powi(2) / var
+                        - 0.5 * (2.0 * std::f64::consts::PI * var).ln();
+                }
+            }
+        }
+    }
+    let last = posterior.last().unwrap();
+    assert_eq!(last.method, "mh-4");
+    assert_eq!(last.objects.len(), 5);
+    let mut worst: f64 = 0.0;
+    for o in &last.objects {
+        let samples = o.lambda_samples.as_ref().unwrap();
+        assert_eq!(samples.len(), beliefs);
+        for (w, particle) in samples.iter().enumerate() {
+            let [a, b] = ln_post[&(o.id, w)];
+            let p0 = 1.0 / (1.0 + (b - a).exp());
+            worst = worst.max((particle[0] - p0).abs());
+        }
+        let mean0 = samples.iter().map(|p| p[0]).sum::<f64>() / beliefs as f64;
+        assert!((o.expected_lambda[0] - mean0).abs() < 1e-12);
+        assert!(o.entropy.is_finite() && o.entropy_dirichlet.is_some());
+    }
+    assert!(worst < 1e-6, "largest particle error {worst:e}");
+}
+
+/// WEU's two inputs: the logit mean of each cloud, or its first member.
+#[test]
+fn weu_variants_report_the_shannon_entropy_of_the_class_marginal() {
+    use eusbsp::hybrid::HybridOptions;
+    use eusbsp::infer::{infer_hybrid, HybridMethod};
+    let log = simulate(&ExperimentConfig::embedded_default().unwrap(), 2).unwrap();
+    for method in [HybridMethod::Weu, HybridMethod::WeuSingle { member: 0 }] {
+        let posterior = infer_hybrid(&log, method, &HybridOptions::default()).unwrap();
+        assert_eq!(posterior.len(), log.steps.len());
+        for o in &posterior.last().unwrap().objects {
+            let h: f64 = -o
+                .expected_lambda
+                .iter()
+                .filter(|p| **p > 0.0)
+                .map(|p| p * p.ln())
+                .sum::<f64>();
+            assert!(
+                (o.entropy - h).abs() < 1e-12,
+                "{}: {} vs {h}",
+                method.name(),
+                o.entropy
+            );
+            assert!((o.expected_lambda.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        }
+    }
+    // More members than the clouds hold: refused, saying why.
+    let err = infer_hybrid(
+        &log,
+        HybridMethod::Mh { beliefs: 1000 },
+        &HybridOptions::default(),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("cloud members"), "{err}");
+}

@@ -51,7 +51,7 @@ fn five_object_log_is_valid_and_reproducible() {
 
     let log = MeasurementLog::read(&a).expect("the reader accepts the simulator's log");
     assert_eq!(log.steps.len(), 20);
-    assert_eq!(log.cloud_size(), Some(10));
+    assert_eq!(log.cloud_size(), Some(100));
     let summary = log.summary();
     assert_eq!(summary.objects.len(), 5);
     assert!(

@@ -1,0 +1,166 @@
+//! Studies: files, formats, aggregation and reproducibility of `eusbsp run`.
+
+use eusbsp::study::{run_study, StudyOverrides};
+use eusbsp::world::{ExperimentConfig, DEFAULT_EXPERIMENT};
+use std::path::Path;
+
+/// The five-object study, shortened, with three methods and two runs.
+fn small_study() -> ExperimentConfig {
+    let mut text = DEFAULT_EXPERIMENT.to_string();
+    text = text.replace(
+        "trajectory = [\"forward*20\"]",
+        "trajectory = [\"forward*10\"]",
+    );
+    let start = text.find("[study]").expect("the default has a study");
+    text.truncate(start);
+    text.push_str(
+        "[study]\nruns = 2\nseed = 4\nmethods = [{ kind = \"jlp\", form = \"latest\" }, { kind = \"weu\" }, { kind = \"mh\", beliefs = 3 }]\n",
+    );
+    ExperimentConfig::from_toml(&text, Path::new("small.toml")).unwrap()
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Drops the step_seconds column (the only one that may differ between runs).
+fn without_times(csv: &str, column: usize) -> Vec<String> {
+    csv.lines()
+        .map(|l| {
+            let mut f: Vec<&str> = l.split(',').collect();
+            f.remove(column);
+            f.join(",")
+        })
+        .collect()
+}
+
+#[test]
+fn a_study_writes_its_results_and_reproduces_them() {
+    let config = small_study();
+    let dir = tempfile::tempdir().unwrap();
+    let overrides = |out: &Path| StudyOverrides {
+        out: Some(out.to_path_buf()),
+        ..StudyOverrides::default()
+    };
+    let a = run_study(&config, &overrides(&dir.path().join("a"))).unwrap();
+    let b = run_study(&config, &overrides(&dir.path().join("b"))).unwrap();
+    for name in ["jlp-latest.csv", "weu.csv", "mh-3.csv"] {
+        let text = read(&a.out.join(name));
+        let mut lines = text.lines();
+        assert_eq!(
+            lines.next().unwrap(),
+            "run,step,method,reward,msde,entropy_sum,step_seconds,robot_x,robot_y,robot_yaw"
+        );
+        assert_eq!(lines.count(), 2 * 10, "{name}: one row per run and step");
+        assert_eq!(
+            without_times(&text, 6),
+            without_times(&read(&b.out.join(name)), 6)
+        );
+    }
+    for name in [
+        "summary.csv",
+        "objects.csv",
+        "msde.png",
+        "objects-weu-run-4.png",
+        "run-5.measurements.jsonl",
+        "run-5.mh-3.posterior.jsonl",
+    ] {
+        assert!(a.out.join(name).is_file(), "{name} missing");
+    }
+    assert_eq!(
+        read(&a.out.join("objects.csv")),
+        read(&b.out.join("objects.csv"))
+    );
+
+    // summary.csv: the mean and σ over the two runs of the per-run rows.
+    let weu = read(&a.out.join("weu.csv"));
+    let msde_at = |run: &str, step: &str| -> f64 {
+        weu.lines()
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .find(|f| f[0] == run && f[1] == step)
+            .unwrap()[4]
+            .parse()
+            .unwrap()
+    };
+    let (x, y) = (msde_at("4", "10"), msde_at("5", "10"));
+    let row = a
+        .summary
+        .iter()
+        .find(|r| r.method == "weu" && r.step == 10)
+        .unwrap();
+    assert_eq!(row.runs, 2);
+    assert!((row.msde_mean - (x + y) / 2.0).abs() < 1e-12);
+    assert!((row.msde_std - (x - y).abs() / 2f64.sqrt()).abs() < 1e-12);
+    let table = eusbsp::study::final_table(&a);
+    assert!(
+        table.contains("mh-3") && table.contains("jlp-latest"),
+        "{table}"
+    );
+
+    // --runs and --seed override the study's own.
+    let c = run_study(
+        &config,
+        &StudyOverrides {
+            runs: Some(1),
+            seed: Some(9),
+            ..overrides(&dir.path().join("c"))
+        },
+    )
+    .unwrap();
+    assert_eq!(read(&c.out.join("weu.csv")).lines().count(), 1 + 10);
+    assert!(c.out.join("run-9.measurements.jsonl").is_file());
+}
+
+#[test]
+fn bad_study_settings_are_refused_with_the_field() {
+    let base = DEFAULT_EXPERIMENT.to_string();
+    let start = base.find("[study]").unwrap();
+    for (study, needle) in [
+        ("[study]\nmethods = [{ kind = \"magic\" }]\n", "magic"),
+        ("[study]\nmethods = [{ kind = \"mh\" }]\n", "beliefs"),
+        ("[study]\nrunz = 3\n", "runz"),
+    ] {
+        let text = format!("{}{study}", &base[..start]);
+        let err = ExperimentConfig::from_toml(&text, Path::new("bad.toml")).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("bad.toml") && msg.contains(needle), "{msg}");
+    }
+    let text = format!("{}[study]\nruns = 0\n", &base[..start]);
+    let config = ExperimentConfig::from_toml(&text, Path::new("zero.toml")).unwrap();
+    let err = run_study(&config, &StudyOverrides::default()).unwrap_err();
+    assert!(err.to_string().contains("study.runs"), "{err}");
+}
+
+#[test]
+fn eusbsp_run_drives_a_study_from_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("small.toml");
+    let mut text = DEFAULT_EXPERIMENT.to_string();
+    let start = text.find("[study]").unwrap();
+    text.truncate(start);
+    text = text.replace(
+        "trajectory = [\"forward*20\"]",
+        "trajectory = [\"forward*6\"]",
+    );
+    text.push_str("[study]\nruns = 3\nmethods = [{ kind = \"jlp\" }, { kind = \"weu-single\" }]\n");
+    std::fs::write(&study, text).unwrap();
+    let out = dir.path().join("results");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+        .args([
+            "run",
+            study.to_str().unwrap(),
+            "--runs",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        stdout.contains("weu-single") && stdout.contains("final MSDE"),
+        "{stdout}"
+    );
+    assert_eq!(read(&out.join("jlp.csv")).lines().count(), 1 + 2 * 6);
+}
