@@ -5,13 +5,18 @@
 //! step grows with their count (about 1, 2.5 and 8). Criterion times a
 //! whole run; the time per step is that divided by 40.
 //!
+//! `methods`: JLP (latest form) beside WEU and MH(10) on the same logs (5
+//! and 15 objects, m = 2 and m = 5, 40 steps), for the ratios of their
+//! per-step costs.
+//!
 //! `jlp_growth`: the latest form along a corridor whose length grows with
 //! the number of objects at the density of the 5-object run (one object per
 //! 8.6 m, one step per metre), so each step sees a bounded number of them
 //! while the belief holds all of them. Throughput is in steps.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use eusbsp::infer::{infer_jlp, BeliefForm, JlpOptions};
+use eusbsp::hybrid::HybridOptions;
+use eusbsp::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpOptions};
 use eusbsp::world::{simulate, ExperimentConfig};
 use std::path::Path;
 
@@ -85,5 +90,30 @@ fn growth(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, inference, growth);
+fn methods(c: &mut Criterion) {
+    let mut group = c.benchmark_group("methods_40_steps");
+    group.sample_size(10);
+    let jlp = JlpOptions {
+        form: BeliefForm::Latest,
+        ..JlpOptions::default()
+    };
+    let hybrid = HybridOptions::default();
+    for m in [2usize, 5] {
+        for objects in [5u32, 15] {
+            let log = simulate(&study(objects, m), 1).expect("simulate");
+            let id = |name: &str| BenchmarkId::new(format!("{name}-m{m}"), objects);
+            group.bench_with_input(id("jlp-latest"), &log, |b, log| {
+                b.iter(|| infer_jlp(log, &jlp).expect("inference"))
+            });
+            for method in [HybridMethod::Weu, HybridMethod::Mh { beliefs: 10 }] {
+                group.bench_with_input(id(&method.name()), &log, |b, log| {
+                    b.iter(|| infer_hybrid(log, method, &hybrid).expect("inference"))
+                });
+            }
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, inference, growth, methods);
 criterion_main!(benches);

@@ -53,8 +53,8 @@ pub struct HybridOptions {
 impl Default for HybridOptions {
     fn default() -> Self {
         Self {
-            prune_ratio: 1e-6,
-            max_components: 1024,
+            prune_ratio: 1e-3,
+            max_components: 256,
             psi_nodes: 16,
         }
     }
@@ -257,7 +257,6 @@ impl HybridBelief {
         motion_sigmas: [f64; 3],
         geometric_sigmas: [f64; 3],
         observations: &[SemanticObservation],
-        solver: &mut Solver,
     ) -> Result<()> {
         let k = self.step + 1;
         let (x_prev, x_now) = (Key::Robot(k - 1), Key::Robot(k));
@@ -278,57 +277,63 @@ impl HybridBelief {
             }
             self.components = split;
         }
-        let mut updated = Vec::with_capacity(self.components.len());
-        for mut component in std::mem::take(&mut self.components) {
-            // Class-independent part: motion and geometric measurements.
-            let previous = component.belief.values().pose(x_prev)?;
-            let mut factors = FactorGraph::new();
-            factors.add(RelativePose::new(x_prev, x_now, odometry, motion_sigmas));
-            for obs in observations {
-                factors.add(RelativePose::new(
-                    x_now,
-                    Key::Object(obs.object),
-                    obs.relative_pose,
-                    geometric_sigmas,
-                ));
-            }
-            let mut new = Values::new();
-            new.insert(x_now, Value::Pose(previous.compose(&odometry)));
-            component.belief.update(factors, new, &[x_prev], solver)?;
-            // Weight update (6.23) on the propagated marginal, then the
-            // semantic factors condition the poses on the class realization.
-            let mut semantic = FactorGraph::new();
-            let robot = component.belief.values().pose(x_now)?;
-            for obs in observations {
-                let key = Key::Object(obs.object);
-                let class = component.classes[&obs.object];
-                let object = component.belief.values().pose(key)?;
-                let joint = component.belief.joint_marginal(&[x_now, key])?;
-                let (psi, variance) = psi_marginal(&robot, &object, &joint);
-                component.ln_weight += ln_semantic_evidence(
-                    self.model.as_ref(),
-                    class,
-                    &obs.llambda_gamma,
-                    psi,
-                    variance,
-                    self.options.psi_nodes,
-                )?;
-                semantic.add(SemanticFactor::new(
-                    x_now,
-                    key,
-                    obs.llambda_gamma.clone(),
-                    class,
-                    self.model.clone(),
-                ));
-            }
-            if !observations.is_empty() {
-                component
-                    .belief
-                    .update(semantic, Values::new(), &[], solver)?;
-            }
-            updated.push(component);
-        }
-        self.components = updated;
+        // Components are independent given the step's data: update them in
+        // parallel, each with its own solver.
+        use rayon::prelude::*;
+        let model = &self.model;
+        let options = &self.options;
+        self.components
+            .par_iter_mut()
+            .try_for_each(|component| -> Result<()> {
+                let solver = &mut Solver::default();
+                // Class-independent part: motion and geometric measurements.
+                let previous = component.belief.values().pose(x_prev)?;
+                let mut factors = FactorGraph::new();
+                factors.add(RelativePose::new(x_prev, x_now, odometry, motion_sigmas));
+                for obs in observations {
+                    factors.add(RelativePose::new(
+                        x_now,
+                        Key::Object(obs.object),
+                        obs.relative_pose,
+                        geometric_sigmas,
+                    ));
+                }
+                let mut new = Values::new();
+                new.insert(x_now, Value::Pose(previous.compose(&odometry)));
+                component.belief.update(factors, new, &[x_prev], solver)?;
+                // Weight update (6.23) on the propagated marginal, then the
+                // semantic factors condition the poses on the class realization.
+                let mut semantic = FactorGraph::new();
+                let robot = component.belief.values().pose(x_now)?;
+                for obs in observations {
+                    let key = Key::Object(obs.object);
+                    let class = component.classes[&obs.object];
+                    let object = component.belief.values().pose(key)?;
+                    let joint = component.belief.joint_marginal(&[x_now, key])?;
+                    let (psi, variance) = psi_marginal(&robot, &object, &joint);
+                    component.ln_weight += ln_semantic_evidence(
+                        model.as_ref(),
+                        class,
+                        &obs.llambda_gamma,
+                        psi,
+                        variance,
+                        options.psi_nodes,
+                    )?;
+                    semantic.add(SemanticFactor::new(
+                        x_now,
+                        key,
+                        obs.llambda_gamma.clone(),
+                        class,
+                        model.clone(),
+                    ));
+                }
+                if !observations.is_empty() {
+                    component
+                        .belief
+                        .update(semantic, Values::new(), &[], solver)?;
+                }
+                Ok(())
+            })?;
         self.normalise_and_prune(k)?;
         self.step = k;
         Ok(())
@@ -470,7 +475,6 @@ mod tests {
         let mut belief = two_object_belief(model.clone(), &prior, options);
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         let mut ln_posterior = [prior.map(f64::ln), prior.map(f64::ln)];
-        let mut solver = Solver::default();
         for step in 0..6 {
             let mut observations = Vec::new();
             for object in [1u32, 2] {
@@ -499,7 +503,6 @@ mod tests {
                     [0.05, 0.05, 0.01],
                     [0.1, 0.1, 0.02],
                     &observations,
-                    &mut solver,
                 )
                 .unwrap();
             for object in [1u32, 2] {
@@ -580,7 +583,6 @@ mod tests {
             ..HybridOptions::default()
         };
         let mut belief = two_object_belief(model, &[1.0, 1.0, 1.0], options);
-        let mut solver = Solver::default();
         let still = Pose2::new(0.0, 0.0, 0.0);
         let sig = [0.05, 0.05, 0.01];
         belief
@@ -592,7 +594,6 @@ mod tests {
                     observe(1, DVector::from_row_slice(&[1.0, -0.5])),
                     observe(2, DVector::from_row_slice(&[-0.8, -0.8])),
                 ],
-                &mut solver,
             )
             .unwrap();
         assert_eq!(belief.num_components(), 1);
@@ -604,7 +605,6 @@ mod tests {
                 sig,
                 sig,
                 &[observe(1, DVector::from_row_slice(&[1e300, 0.0]))],
-                &mut solver,
             )
             .err()
             .unwrap();

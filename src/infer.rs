@@ -483,9 +483,7 @@ pub fn infer_hybrid(
         &objects,
         *options,
     )?;
-    let mut hybrids: Vec<(HybridBelief, Solver)> = (0..beliefs)
-        .map(|_| (initial.clone(), Solver::default()))
-        .collect();
+    let mut hybrids: Vec<HybridBelief> = vec![initial; beliefs];
     let mut out = Vec::with_capacity(log.steps.len());
     let mut buf = Vec::new();
     for step in &log.steps {
@@ -520,22 +518,21 @@ pub fn infer_hybrid(
         hybrids
             .par_iter_mut()
             .zip(&fed)
-            .map(|((hybrid, solver), observations)| {
+            .map(|(hybrid, observations)| {
                 hybrid.step(
                     odometry,
                     header.noise.motion_sigmas,
                     header.noise.geometric_sigmas,
                     observations,
-                    solver,
                 )
             })
             .collect::<Result<Vec<()>>>()
             .map_err(|e| Error::invalid(format!("step {}", step.step), e.to_string()))?;
         let mut objects = Vec::new();
-        for id in hybrids[0].0.observed() {
+        for id in hybrids[0].observed() {
             let particles: Vec<Vec<f64>> = hybrids
                 .iter()
-                .map(|(h, _)| h.class_marginal(id).unwrap_or_default())
+                .map(|h| h.class_marginal(id).unwrap_or_default())
                 .collect();
             let m = header.classes.len();
             let expected: Vec<f64> = (0..m)
@@ -559,7 +556,7 @@ pub fn infer_hybrid(
                 entropy_dirichlet,
             });
         }
-        let (robot, robot_cov) = hybrids[0].0.robot()?;
+        let (robot, robot_cov) = hybrids[0].robot()?;
         out.push(PosteriorStep {
             step: step.step,
             method: method.name(),
