@@ -165,11 +165,7 @@ fn setup(
             .classifier_model
             .build_for(header.classes.len(), "classifier_model")?,
     );
-    let truth = header
-        .ground_truth
-        .iter()
-        .flat_map(|g| g.objects.iter().map(|o| (o.id, o.class)))
-        .collect();
+    let truth = header.true_classes();
     Ok((model, truth))
 }
 
@@ -339,12 +335,7 @@ fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
 /// its σ (from Cov(λ) when available), H(λ) and MSDE.
 pub fn summary_table(log: &MeasurementLog, posterior: &[PosteriorStep]) -> String {
     use std::fmt::Write;
-    let truth: BTreeMap<u32, usize> = log
-        .header
-        .ground_truth
-        .iter()
-        .flat_map(|g| g.objects.iter().map(|o| (o.id, o.class)))
-        .collect();
+    let truth = log.header.true_classes();
     let mut s = String::new();
     let Some(last) = posterior.last() else {
         return "no steps\n".into();

@@ -157,6 +157,14 @@ struct HeaderProbe {
 }
 
 impl MeasurementHeader {
+    /// The ground-truth class of every object, when the log has it.
+    pub fn true_classes(&self) -> std::collections::BTreeMap<u32, usize> {
+        self.ground_truth
+            .iter()
+            .flat_map(|g| g.objects.iter().map(|o| (o.id, o.class)))
+            .collect()
+    }
+
     /// Checks format, version, classes, noise, priors and ground truth.
     pub fn validate(&self) -> Result<()> {
         if self.format != FORMAT {

@@ -296,12 +296,7 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
         let path = out.join(format!("run-{run_seed}.measurements.jsonl"));
         log.write(&path)?;
         files.push(path);
-        let truth: BTreeMap<u32, usize> = log
-            .header
-            .ground_truth
-            .iter()
-            .flat_map(|g| g.objects.iter().map(|o| (o.id, o.class)))
-            .collect();
+        let truth = log.header.true_classes();
         for (i, method) in study.methods.iter().enumerate() {
             let name = method.name();
             bar.set_message(format!("seed {run_seed}: {name}"));
