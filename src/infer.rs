@@ -13,7 +13,7 @@ use crate::graph::factors::{GaussianPrior, RelativePose};
 use crate::graph::{FactorGraph, Key, Solver, Value, Values};
 use crate::hybrid::{HybridBelief, HybridOptions, SemanticObservation};
 use crate::jlp::{covariance_gap, JlpFactor};
-use crate::measurement_log::MeasurementLog;
+use crate::measurement_log::{MeasurementHeader, MeasurementLog, Step};
 use crate::posterior_log::{ObjectPosterior, PosteriorStep, RobotPosterior};
 use crate::simplex::lg::LogisticGaussian;
 use crate::simplex::{logit_into, msde};
@@ -88,6 +88,10 @@ trait JlpBelief {
     fn update(&mut self, factors: FactorGraph, new: Values, old: &[Key]) -> Result<()>;
     /// Marginal covariances of `keys`.
     fn marginals(&mut self, keys: &[Key]) -> Result<Vec<DMatrix<f64>>>;
+    /// The covariance-form belief of the latest form.
+    fn gaussian(&self) -> Option<&GaussianBelief> {
+        None
+    }
 }
 
 /// (6.50): the whole graph, re-solved every step from the last estimate.
@@ -145,6 +149,9 @@ impl JlpBelief for Latest {
     fn marginals(&mut self, keys: &[Key]) -> Result<Vec<DMatrix<f64>>> {
         keys.iter().map(|k| self.belief.marginal(*k)).collect()
     }
+    fn gaussian(&self) -> Option<&GaussianBelief> {
+        Some(&self.belief)
+    }
 }
 
 fn pose_cov(sigmas: [f64; 3]) -> DMatrix<f64> {
@@ -169,36 +176,82 @@ fn setup(
     Ok((model, truth))
 }
 
-/// Runs JLP over the whole log and returns one posterior line per step.
-pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<PosteriorStep>> {
-    let (model, truth) = setup(log)?;
-    let header = &log.header;
-    let m = header.classes.len();
-    let mut belief: Box<dyn JlpBelief> = match options.form {
-        BeliefForm::Smoothing => Box::<Smoothing>::default(),
-        BeliefForm::Latest => Box::<Latest>::default(),
-    };
-    let prior = &header.prior;
-    belief.add_prior(
-        Key::Robot(0),
-        Value::Pose(Pose2::from(prior.robot.mean)),
-        &pose_cov(prior.robot.sigmas),
-    )?;
-    for o in &prior.objects {
+/// JLP inference one step at a time (the closed loop of planning feeds it
+/// as it goes; [`infer_jlp`] runs a whole log).
+pub struct JlpInference {
+    model: Arc<dyn ClassifierUncertaintyModel>,
+    truth: BTreeMap<u32, usize>,
+    options: JlpOptions,
+    noise: crate::measurement_log::Noise,
+    belief: Box<dyn JlpBelief>,
+    /// Version of each seen object's latest l-λ node.
+    latest: BTreeMap<u32, u32>,
+    llambda0: DVector<f64>,
+    llambda0_cov: DMatrix<f64>,
+}
+
+impl JlpInference {
+    /// The belief before the first step: the header's priors.
+    pub fn new(header: &MeasurementHeader, options: &JlpOptions) -> Result<Self> {
+        let m = header.classes.len();
+        let model: Arc<dyn ClassifierUncertaintyModel> =
+            Arc::from(header.classifier_model.build_for(m, "classifier_model")?);
+        let mut belief: Box<dyn JlpBelief> = match options.form {
+            BeliefForm::Smoothing => Box::<Smoothing>::default(),
+            BeliefForm::Latest => Box::<Latest>::default(),
+        };
+        let prior = &header.prior;
         belief.add_prior(
-            Key::Object(o.id),
-            Value::Pose(Pose2::from(o.mean)),
-            &pose_cov(o.sigmas),
+            Key::Robot(0),
+            Value::Pose(Pose2::from(prior.robot.mean)),
+            &pose_cov(prior.robot.sigmas),
         )?;
+        for o in &prior.objects {
+            belief.add_prior(
+                Key::Object(o.id),
+                Value::Pose(Pose2::from(o.mean)),
+                &pose_cov(o.sigmas),
+            )?;
+        }
+        Ok(Self {
+            model,
+            truth: header.true_classes(),
+            options: *options,
+            noise: header.noise.clone(),
+            belief,
+            latest: BTreeMap::new(),
+            llambda0: DVector::from_vec(prior.llambda.mean.clone()),
+            llambda0_cov: DMatrix::from_fn(m - 1, m - 1, |i, j| prior.llambda.cov[i][j]),
+        })
     }
-    let llambda0 = DVector::from_vec(prior.llambda.mean.clone());
-    let llambda0_cov = DMatrix::from_fn(m - 1, m - 1, |i, j| prior.llambda.cov[i][j]);
-    let mut latest: BTreeMap<u32, u32> = BTreeMap::new();
-    let mut out = Vec::with_capacity(log.steps.len());
-    for step in &log.steps {
+
+    /// The latest-form belief and each seen object's latest l-λ key, for
+    /// planning; `None` in the smoothing form.
+    pub fn latest_belief(&self) -> Option<(&GaussianBelief, BTreeMap<u32, Key>)> {
+        let keys = self
+            .latest
+            .iter()
+            .map(|(&object, &version)| (object, Key::Llambda { object, version }))
+            .collect();
+        self.belief.gaussian().map(|g| (g, keys))
+    }
+
+    /// The classifier uncertainty model of the log.
+    pub fn model(&self) -> &Arc<dyn ClassifierUncertaintyModel> {
+        &self.model
+    }
+
+    /// The prior N(l-λ₀) of an object not yet seen.
+    pub fn llambda_prior(&self) -> (&DVector<f64>, &DMatrix<f64>) {
+        (&self.llambda0, &self.llambda0_cov)
+    }
+
+    /// Consumes one step; returns its posterior line.
+    pub fn step(&mut self, step: &Step) -> Result<PosteriorStep> {
         let started = std::time::Instant::now();
         let k = step.step as u32;
-        let robot_guess = belief
+        let robot_guess = self
+            .belief
             .values()
             .pose(Key::Robot(k - 1))?
             .compose(&Pose2::from(step.odometry));
@@ -210,7 +263,7 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
             Key::Robot(k - 1),
             Key::Robot(k),
             Pose2::from(step.odometry),
-            header.noise.motion_sigmas,
+            self.noise.motion_sigmas,
         ));
         for obs in &step.observations {
             let object = Key::Object(obs.object);
@@ -218,18 +271,18 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
                 Key::Robot(k),
                 object,
                 Pose2::from(obs.relative_pose),
-                header.noise.geometric_sigmas,
+                self.noise.geometric_sigmas,
             ));
-            let version = match latest.get(&obs.object) {
+            let version = match self.latest.get(&obs.object) {
                 Some(v) => *v,
                 None => {
-                    belief.add_prior(
+                    self.belief.add_prior(
                         Key::Llambda {
                             object: obs.object,
                             version: 0,
                         },
-                        Value::Vector(llambda0.clone()),
-                        &llambda0_cov,
+                        Value::Vector(self.llambda0.clone()),
+                        &self.llambda0_cov,
                     )?;
                     0
                 }
@@ -247,8 +300,8 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
                 Key::Robot(k),
                 object,
             ];
-            let factor =
-                JlpFactor::new(keys, mean, cov, model.clone(), options.epsilon).map_err(|e| {
+            let factor = JlpFactor::new(keys, mean, cov, self.model.clone(), self.options.epsilon)
+                .map_err(|e| {
                     Error::invalid(
                         format!("step {}: object {}", step.step, obs.object),
                         e.to_string(),
@@ -256,20 +309,20 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
                 })?;
             // Initial guess: the previous l-λ plus the predicted increment.
             let vp = Viewpoint::from_relative_pose(
-                &relative_pose(&belief.values().pose(object)?, &robot_guess),
+                &relative_pose(&self.belief.values().pose(object)?, &robot_guess),
                 0.0,
             );
             let (increment, _) = factor.increment(&vp)?;
             new.insert(
                 keys[0],
-                Value::Vector(belief.values().vector(keys[1])? + increment),
+                Value::Vector(self.belief.values().vector(keys[1])? + increment),
             );
             factors.add(factor);
             old.push(keys[1]);
-            latest.insert(obs.object, version + 1);
+            self.latest.insert(obs.object, version + 1);
         }
-        belief.update(factors, new, &old)?;
-        let values = belief.values();
+        self.belief.update(factors, new, &old)?;
+        let values = self.belief.values();
         // The monitor, at the viewpoints of the estimate.
         let robot = values.pose(Key::Robot(k))?;
         let mut gap: f64 = 0.0;
@@ -278,30 +331,34 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
                 &relative_pose(&values.pose(Key::Object(obs.object))?, &robot),
                 0.0,
             );
-            gap = gap.max(covariance_gap(model.as_ref(), &vp)?);
+            gap = gap.max(covariance_gap(self.model.as_ref(), &vp)?);
         }
         let mut keys = vec![Key::Robot(k)];
         keys.extend(
-            latest
+            self.latest
                 .iter()
                 .map(|(&object, &version)| Key::Llambda { object, version }),
         );
         let means: Vec<DVector<f64>> = keys[1..]
             .iter()
-            .map(|k| belief.values().vector(*k).cloned())
+            .map(|k| self.belief.values().vector(*k).cloned())
             .collect::<Result<_>>()?;
-        let marginals = belief.marginals(&keys)?;
-        let mut objects = Vec::with_capacity(latest.len());
-        for ((&id, mean), cov) in latest.keys().zip(means).zip(&marginals[1..]) {
+        let marginals = self.belief.marginals(&keys)?;
+        let mut objects = Vec::with_capacity(self.latest.len());
+        for ((&id, mean), cov) in self.latest.keys().zip(means).zip(&marginals[1..]) {
             let lg = LogisticGaussian::new(mean.iter().copied().collect(), cov.clone())
                 .map_err(|e| {
                     Error::invalid(format!("step {}: object {id}", step.step), e.to_string())
                 })?
-                .with_node_budget(options.quadrature_budget);
+                .with_node_budget(self.options.quadrature_budget);
             let expected = lg.expected_lambda();
             objects.push(ObjectPosterior {
                 id,
-                msde: truth.get(&id).map(|&c| msde(c, &expected)).transpose()?,
+                msde: self
+                    .truth
+                    .get(&id)
+                    .map(|&c| msde(c, &expected))
+                    .transpose()?,
                 entropy: lg.entropy(),
                 expected_lambda: expected,
                 mean_llambda: Some(mean.iter().copied().collect()),
@@ -310,19 +367,25 @@ pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<Poste
                 entropy_dirichlet: None,
             });
         }
-        out.push(PosteriorStep {
+        Ok(PosteriorStep {
             step: step.step,
             method: "jlp".into(),
             step_seconds: started.elapsed().as_secs_f64(),
             robot: RobotPosterior {
-                mean: belief.values().pose(Key::Robot(k))?.to_array(),
+                mean: self.belief.values().pose(Key::Robot(k))?.to_array(),
                 cov: rows(&marginals[0]),
             },
             objects,
             jlp_gap: Some(gap),
-        });
+        })
     }
-    Ok(out)
+}
+
+/// Runs JLP over the whole log and returns one posterior line per step.
+pub fn infer_jlp(log: &MeasurementLog, options: &JlpOptions) -> Result<Vec<PosteriorStep>> {
+    log.validate()?;
+    let mut inference = JlpInference::new(&log.header, options)?;
+    log.steps.iter().map(|s| inference.step(s)).collect()
 }
 
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {

@@ -515,63 +515,113 @@ fn perturb(pose: &Pose2, sigmas: &[f64; 3], rng: &mut dyn Rng) -> Pose2 {
     Pose2::new(pose.x + n[0], pose.y + n[1], wrap_angle(pose.yaw + n[2]))
 }
 
+/// A simulated run driven one action at a time (planning picks them; a
+/// fixed trajectory is [`simulate`]). One seeded RNG draws everything.
+pub struct Simulation {
+    world: World,
+    config: WorldConfig,
+    rng: rand::rngs::StdRng,
+    header: MeasurementHeader,
+    robot: Pose2,
+    step: usize,
+}
+
+impl Simulation {
+    /// Builds the world and the log header (priors drawn from the seed).
+    pub fn new(config: &ExperimentConfig, seed: u64) -> Result<Self> {
+        let w = &config.world;
+        w.validate()?;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let world = World::build(w, &mut rng)?;
+        let prior_objects = world
+            .objects
+            .iter()
+            .map(|o| ObjectPrior {
+                id: o.id,
+                mean: perturb(&o.pose, &w.prior.object_sigmas, &mut rng).to_array(),
+                sigmas: w.prior.object_sigmas,
+            })
+            .collect();
+        let header = MeasurementHeader {
+            format: FORMAT.to_string(),
+            version: VERSION,
+            classes: w.classes.clone(),
+            classifier_model: world.model.spec(),
+            noise: w.noise.clone(),
+            prior: Prior {
+                robot: PosePrior {
+                    mean: Pose2::from(w.start).to_array(),
+                    sigmas: w.prior.robot_sigmas,
+                },
+                objects: prior_objects,
+                llambda: w.llambda_prior(),
+            },
+            ground_truth: Some(GroundTruth {
+                objects: world
+                    .objects
+                    .iter()
+                    .map(|o| GroundTruthObject {
+                        id: o.id,
+                        pose: o.pose.to_array(),
+                        class: o.class,
+                    })
+                    .collect(),
+            }),
+        };
+        Ok(Self {
+            world,
+            config: w.clone(),
+            rng,
+            header,
+            robot: Pose2::from(w.start),
+            step: 0,
+        })
+    }
+
+    /// The log header: classes, model, noise, priors, ground truth.
+    pub fn header(&self) -> &MeasurementHeader {
+        &self.header
+    }
+
+    /// The true robot pose.
+    pub fn robot(&self) -> Pose2 {
+        self.robot
+    }
+
+    /// The world's action set.
+    pub fn actions(&self) -> &MotionPrimitives {
+        &self.config.actions
+    }
+
+    /// Moves the true robot by `action`; returns the step's noisy odometry
+    /// and observations.
+    pub fn step(&mut self, action: &str) -> Result<Step> {
+        let motion = self.config.actions.motion(action)?;
+        self.robot = self.robot.compose(&motion);
+        let odometry = perturb(&motion, &self.config.noise.motion_sigmas, &mut self.rng);
+        let observations = self.world.observe(&self.robot, &mut self.rng)?;
+        self.step += 1;
+        Ok(Step {
+            step: self.step,
+            odometry: odometry.to_array(),
+            gt_robot: Some(self.robot.to_array()),
+            observations,
+        })
+    }
+}
+
 /// Simulates the experiment's trajectory with one seeded RNG and returns
 /// its measurement log. The same config and seed give the same log.
 pub fn simulate(config: &ExperimentConfig, seed: u64) -> Result<MeasurementLog> {
-    let w = &config.world;
-    w.validate()?;
-    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let world = World::build(w, &mut rng)?;
-    let prior_objects = world
-        .objects
-        .iter()
-        .map(|o| ObjectPrior {
-            id: o.id,
-            mean: perturb(&o.pose, &w.prior.object_sigmas, &mut rng).to_array(),
-            sigmas: w.prior.object_sigmas,
-        })
-        .collect();
-    let header = MeasurementHeader {
-        format: FORMAT.to_string(),
-        version: VERSION,
-        classes: w.classes.clone(),
-        classifier_model: world.model.spec(),
-        noise: w.noise.clone(),
-        prior: Prior {
-            robot: PosePrior {
-                mean: Pose2::from(w.start).to_array(),
-                sigmas: w.prior.robot_sigmas,
-            },
-            objects: prior_objects,
-            llambda: w.llambda_prior(),
-        },
-        ground_truth: Some(GroundTruth {
-            objects: world
-                .objects
-                .iter()
-                .map(|o| GroundTruthObject {
-                    id: o.id,
-                    pose: o.pose.to_array(),
-                    class: o.class,
-                })
-                .collect(),
-        }),
-    };
-    let mut robot = Pose2::from(w.start);
+    let mut sim = Simulation::new(config, seed)?;
     let mut steps = Vec::new();
-    for (k, action) in expand_trajectory(&w.trajectory)?.iter().enumerate() {
-        let motion = w.actions.motion(action)?;
-        robot = robot.compose(&motion);
-        let odometry = perturb(&motion, &w.noise.motion_sigmas, &mut rng);
-        let observations = world.observe(&robot, &mut rng)?;
-        steps.push(Step {
-            step: k + 1,
-            odometry: odometry.to_array(),
-            gt_robot: Some(robot.to_array()),
-            observations,
-        });
+    for action in expand_trajectory(&config.world.trajectory)? {
+        steps.push(sim.step(&action)?);
     }
-    let log = MeasurementLog { header, steps };
+    let log = MeasurementLog {
+        header: sim.header,
+        steps,
+    };
     log.validate()?;
     Ok(log)
 }
