@@ -32,6 +32,7 @@ pub mod infer;
 pub mod inspect;
 pub mod jlp;
 pub mod measurement_log;
+pub mod planning;
 pub mod plot;
 pub mod posterior_log;
 pub mod simplex;

@@ -6,16 +6,19 @@
 //! the posterior logs.
 
 use crate::atomic_file::write_atomic;
+use crate::geometry::Pose2;
 use crate::hybrid::HybridOptions;
-use crate::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpOptions};
+use crate::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpInference, JlpOptions};
 use crate::measurement_log::MeasurementLog;
+use crate::planning::{decide, JlpContext, JlpPrediction, Planner, PlanningBelief, RewardSpec};
 use crate::posterior_log::PosteriorStep;
-use crate::world::{simulate, ExperimentConfig};
+use crate::world::{simulate, ActionSet, ExperimentConfig, Simulation};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// The `[study]` table of an experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -31,6 +34,25 @@ pub struct StudyConfig {
     /// Pruning of the hybrid beliefs (WEU, MH).
     #[serde(default)]
     pub hybrid: HybridConfig,
+    /// Closed-loop steps T of the planning methods.
+    #[serde(default = "default_steps")]
+    pub steps: usize,
+    /// R_max of R1 (6.108).
+    #[serde(default = "default_r_max")]
+    pub r_max: f64,
+    /// The planner of planning methods that name none.
+    #[serde(default = "default_planner")]
+    pub planner: Planner,
+}
+
+fn default_steps() -> usize {
+    20
+}
+fn default_r_max() -> f64 {
+    500.0
+}
+fn default_planner() -> Planner {
+    Planner::Myopic { samples: 5 }
 }
 
 fn one() -> usize {
@@ -52,6 +74,9 @@ impl Default for StudyConfig {
             seed: 1,
             methods: default_methods(),
             hybrid: HybridConfig::default(),
+            steps: default_steps(),
+            r_max: default_r_max(),
+            planner: default_planner(),
         }
     }
 }
@@ -111,9 +136,28 @@ pub enum MethodSpec {
     Mh {
         beliefs: usize,
     },
+    /// JLP-BSP: the robot moves by the planner's choices, JLP (latest form)
+    /// infers, the planner predicts with JLP (Alg. 6.3).
+    JlpBsp {
+        reward: RewardSpec,
+        #[serde(default)]
+        planner: Option<Planner>,
+    },
+}
+
+fn reward_name(r: RewardSpec) -> &'static str {
+    match r {
+        RewardSpec::R1 => "r1",
+        RewardSpec::R2 => "r2",
+    }
 }
 
 impl MethodSpec {
+    /// Whether the method chooses the robot's actions (closed loop).
+    pub fn plans(&self) -> bool {
+        matches!(self, MethodSpec::JlpBsp { .. })
+    }
+
     /// The name in results and posterior logs.
     pub fn name(&self) -> String {
         match self {
@@ -126,6 +170,7 @@ impl MethodSpec {
             MethodSpec::Weu => HybridMethod::Weu.name(),
             MethodSpec::WeuSingle { member } => HybridMethod::WeuSingle { member: *member }.name(),
             MethodSpec::Mh { beliefs } => HybridMethod::Mh { beliefs: *beliefs }.name(),
+            MethodSpec::JlpBsp { reward, .. } => format!("jlp-bsp-{}", reward_name(*reward)),
         }
     }
 
@@ -154,6 +199,15 @@ impl MethodSpec {
             MethodSpec::Weu => HybridMethod::Weu,
             MethodSpec::WeuSingle { member } => HybridMethod::WeuSingle { member },
             MethodSpec::Mh { beliefs } => HybridMethod::Mh { beliefs },
+            MethodSpec::JlpBsp { .. } => {
+                return Err(Error::invalid(
+                    "method",
+                    format!(
+                        "{} plans its own path: it runs in a study (eusbsp run), not on a log",
+                        self.name()
+                    ),
+                ))
+            }
         };
         infer_hybrid(log, hybrid_method, hybrid)
     }
@@ -180,6 +234,8 @@ pub struct SummaryRow {
     pub msde_std: f64,
     pub entropy_sum_mean: f64,
     pub entropy_sum_std: f64,
+    pub reward_mean: f64,
+    pub reward_std: f64,
     pub step_seconds_median: f64,
 }
 
@@ -196,6 +252,8 @@ pub struct StudyReport {
 struct StepRow {
     run: u64,
     step: usize,
+    /// The planner's reward of the belief after the step (planning methods).
+    reward: Option<f64>,
     msde: f64,
     entropy_sum: f64,
     step_seconds: f64,
@@ -207,6 +265,7 @@ fn step_row(run: u64, s: &PosteriorStep) -> StepRow {
     StepRow {
         run,
         step: s.step,
+        reward: None,
         msde: if msdes.is_empty() {
             f64::NAN
         } else {
@@ -260,6 +319,103 @@ fn write_csv(path: &Path, header: &str, rows: &[String]) -> Result<()> {
     })
 }
 
+/// A closed-loop run of a planning method: its own measurement log (the
+/// path it chose), its posterior, and the reward of the belief after each
+/// step.
+pub struct ClosedLoop {
+    pub log: MeasurementLog,
+    pub posterior: Vec<PosteriorStep>,
+    pub rewards: Vec<f64>,
+    pub actions: Vec<String>,
+}
+
+/// Drives the simulated robot with `method`'s planner for `study.steps`
+/// steps; planning draws from its own RNG, seeded from `seed`.
+pub fn closed_loop(
+    config: &ExperimentConfig,
+    method: &MethodSpec,
+    seed: u64,
+) -> Result<ClosedLoop> {
+    use rand::SeedableRng;
+    let study = &config.study;
+    let MethodSpec::JlpBsp { reward, planner } = *method else {
+        return Err(Error::invalid(
+            "method",
+            format!("{} does not plan", method.name()),
+        ));
+    };
+    let planner = planner.unwrap_or(study.planner);
+    let reward = reward.build(study.r_max);
+    let mut sim = Simulation::new(config, seed)?;
+    let header = sim.header().clone();
+    let options = JlpOptions {
+        form: BeliefForm::Latest,
+        ..JlpOptions::default()
+    };
+    let mut inference = JlpInference::new(&header, &options)?;
+    let (llambda0, llambda0_cov) = inference.llambda_prior();
+    let context = Arc::new(JlpContext {
+        model: inference.model().clone(),
+        camera: config.world.camera,
+        motion_sigmas: header.noise.motion_sigmas,
+        geometric_sigmas: header.noise.geometric_sigmas,
+        llambda0: llambda0.clone(),
+        llambda0_cov: llambda0_cov.clone(),
+        epsilon: options.epsilon,
+        iterations: 1,
+    });
+    let objects: Vec<u32> = header.prior.objects.iter().map(|o| o.id).collect();
+    let names = sim.actions().names();
+    let motions: Vec<Pose2> = names
+        .iter()
+        .map(|n| sim.actions().motion(n))
+        .collect::<Result<_>>()?;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
+    let name = method.name();
+    let mut out = ClosedLoop {
+        log: MeasurementLog {
+            header,
+            steps: Vec::new(),
+        },
+        posterior: Vec::new(),
+        rewards: Vec::new(),
+        actions: Vec::new(),
+    };
+    let prediction = |inference: &JlpInference, step: u32| -> Result<JlpPrediction> {
+        let (belief, llambda) = inference
+            .latest_belief()
+            .ok_or_else(|| Error::invalid("planning", "JLP-BSP needs the latest form"))?;
+        Ok(JlpPrediction {
+            belief: belief.clone(),
+            llambda,
+            step,
+            objects: objects.clone(),
+            context: context.clone(),
+        })
+    };
+    for t in 0..study.steps as u32 {
+        let started = std::time::Instant::now();
+        let decision = decide(
+            &prediction(&inference, t)?,
+            &motions,
+            reward.as_ref(),
+            &planner,
+            &mut rng,
+        )?;
+        let action = &names[decision.action];
+        let step = sim.step(action)?;
+        let mut posterior = inference.step(&step)?;
+        posterior.step_seconds = started.elapsed().as_secs_f64();
+        posterior.method.clone_from(&name);
+        out.rewards
+            .push(reward.reward(&prediction(&inference, t + 1)?.class_posteriors()?));
+        out.actions.push(action.clone());
+        out.log.steps.push(step);
+        out.posterior.push(posterior);
+    }
+    Ok(out)
+}
+
 /// Runs the study: every run's log, every method on it, then the files.
 pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Result<StudyReport> {
     let study = &config.study;
@@ -277,7 +433,7 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
         .unwrap_or_else(|| PathBuf::from("results").join(&config.name));
     let hybrid: HybridOptions = study.hybrid.into();
     let bar = if overrides.progress {
-        indicatif::ProgressBar::new((runs * study.methods.len()) as u64)
+        indicatif::ProgressBar::new(runs.saturating_mul(study.methods.len()) as u64)
     } else {
         indicatif::ProgressBar::hidden()
     };
@@ -291,7 +447,7 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
     let mut rows: BTreeMap<usize, Vec<StepRow>> = BTreeMap::new();
     let mut object_rows = Vec::new();
     for r in 0..runs as u64 {
-        let run_seed = seed + r;
+        let run_seed = seed.wrapping_add(r);
         let log = simulate(config, run_seed)?;
         let path = out.join(format!("run-{run_seed}.measurements.jsonl"));
         log.write(&path)?;
@@ -300,9 +456,18 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
         for (i, method) in study.methods.iter().enumerate() {
             let name = method.name();
             bar.set_message(format!("seed {run_seed}: {name}"));
-            let posterior = method.infer(&log, &hybrid).map_err(|e| {
+            let context = |e: Error| {
                 Error::invalid(format!("run seed {run_seed}, method {name}"), e.to_string())
-            })?;
+            };
+            let (posterior, rewards) = if method.plans() {
+                let run = closed_loop(config, method, run_seed).map_err(context)?;
+                let path = out.join(format!("run-{run_seed}.{name}.measurements.jsonl"));
+                run.log.write(&path)?;
+                files.push(path);
+                (run.posterior, Some(run.rewards))
+            } else {
+                (method.infer(&log, &hybrid).map_err(context)?, None)
+            };
             let path = out.join(format!("run-{run_seed}.{name}.posterior.jsonl"));
             crate::posterior_log::write(&path, &posterior)?;
             files.push(path);
@@ -333,7 +498,11 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
             }
             rows.entry(i)
                 .or_default()
-                .extend(posterior.iter().map(|s| step_row(run_seed, s)));
+                .extend(posterior.iter().enumerate().map(|(t, s)| {
+                    let mut row = step_row(run_seed, s);
+                    row.reward = rewards.as_ref().and_then(|r| r.get(t).copied());
+                    row
+                }));
             bar.inc(1);
         }
     }
@@ -347,9 +516,10 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
             .iter()
             .map(|r| {
                 format!(
-                    "{},{},{name},,{},{},{},{},{},{}",
+                    "{},{},{name},{},{},{},{},{},{},{}",
                     r.run,
                     r.step,
+                    r.reward.map_or(String::new(), csv_number),
                     csv_number(r.msde),
                     csv_number(r.entropy_sum),
                     r.step_seconds,
@@ -374,6 +544,11 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
             let (msde_mean, msde_std) = mean_std(&rs.iter().map(|r| r.msde).collect::<Vec<_>>());
             let (entropy_sum_mean, entropy_sum_std) =
                 mean_std(&rs.iter().map(|r| r.entropy_sum).collect::<Vec<_>>());
+            let (reward_mean, reward_std) = mean_std(
+                &rs.iter()
+                    .map(|r| r.reward.unwrap_or(f64::NAN))
+                    .collect::<Vec<_>>(),
+            );
             summary.push(SummaryRow {
                 method: name.clone(),
                 step,
@@ -382,6 +557,8 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
                 msde_std,
                 entropy_sum_mean,
                 entropy_sum_std,
+                reward_mean,
+                reward_std,
                 step_seconds_median: median(
                     &mut rs.iter().map(|r| r.step_seconds).collect::<Vec<_>>(),
                 ),
@@ -396,14 +573,16 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
             .iter()
             .map(|s| {
                 format!(
-                    "{},{},{},{},{},{},{},,,{}",
+                    "{},{},{},{},{},{},{},{},{},{}",
                     s.method,
                     s.step,
                     s.runs,
                     csv_number(s.msde_mean),
                     csv_number(s.msde_std),
                     csv_number(s.entropy_sum_mean),
-                    csv_number(s.entropy_sum_std),
+                                        csv_number(s.entropy_sum_std),
+                    csv_number(s.reward_mean),
+                    csv_number(s.reward_std),
                     s.step_seconds_median
                 )
             })

@@ -125,6 +125,16 @@ pub struct CameraConfig {
     pub field_of_view_deg: f64,
 }
 
+impl CameraConfig {
+    /// Whether a camera at `robot` sees `object`: within range and within
+    /// the field of view around the heading.
+    pub fn sees(&self, robot: &Pose2, object: &Pose2) -> bool {
+        let rel = robot.between(object);
+        rel.x.hypot(rel.y) <= self.range
+            && bearing([rel.x, rel.y]).abs() <= 0.5 * self.field_of_view_deg.to_radians()
+    }
+}
+
 impl Default for CameraConfig {
     fn default() -> Self {
         Self {
@@ -474,10 +484,7 @@ impl World {
     /// Whether the camera at `robot` sees `object`: within range and within
     /// the field of view around the heading.
     pub fn sees(&self, robot: &Pose2, object: &Pose2) -> bool {
-        let rel = robot.between(object);
-        let range = rel.x.hypot(rel.y);
-        range <= self.camera.range
-            && bearing([rel.x, rel.y]).abs() <= 0.5 * self.camera.field_of_view_deg.to_radians()
+        self.camera.sees(robot, object)
     }
 
     /// The observations taken at the true pose `robot`: for every visible

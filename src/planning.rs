@@ -1,0 +1,550 @@
+//! Belief space planning (thesis Sec. 6.4): for a candidate action the
+//! robot predicts its future measurements from the classifier uncertainty
+//! model and the belief, predicts the future belief, and scores it with a
+//! reward over the objects' class posteriors.
+//!
+//! - [`PlanningBelief`]: what a method's belief must offer a planner —
+//!   sampled prediction of the next belief under a motion, and the class
+//!   posteriors a reward reads. [`JlpPrediction`] implements it for JLP
+//!   (Alg. 6.3) on the latest-form Gaussian, with linearised updates.
+//! - [`Reward`]: R1 (6.108) and R2 (6.109); users can add their own.
+//! - [`Planner`]: exhaustive myopic search and Monte-Carlo tree search (UCT,
+//!   horizon L, N_s sampled measurement sets per action node, a budget of
+//!   simulations), maximising the expected cumulative reward (Alg. 6.2/6.4).
+
+use crate::classifier_model::ClassifierUncertaintyModel;
+use crate::geometry::{relative_pose, Pose2, Viewpoint};
+use crate::graph::belief::GaussianBelief;
+use crate::graph::factors::RelativePose;
+use crate::graph::{FactorGraph, Key, Solver, SolverOptions, Value, Values};
+use crate::jlp::JlpFactor;
+use crate::simplex::lg::LogisticGaussian;
+use crate::simplex::{inverse_logit, shannon_entropy};
+use crate::world::CameraConfig;
+use crate::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, RngExt};
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+/// An object's class posterior as a reward sees it.
+pub trait ClassPosterior {
+    /// E(λ).
+    fn expected_lambda(&self) -> Vec<f64>;
+    /// H(λ): the differential entropy of b[λ] (Lemma 6.4.1 for a
+    /// logistic-Gaussian), or the Shannon entropy of a categorical belief,
+    /// which has no spread over λ.
+    fn entropy(&self) -> f64;
+}
+
+impl ClassPosterior for LogisticGaussian {
+    fn expected_lambda(&self) -> Vec<f64> {
+        LogisticGaussian::expected_lambda(self)
+    }
+    fn entropy(&self) -> f64 {
+        LogisticGaussian::entropy(self)
+    }
+}
+
+/// A class posterior without epistemic spread (WEU): the class marginal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Categorical(pub Vec<f64>);
+
+impl ClassPosterior for Categorical {
+    fn expected_lambda(&self) -> Vec<f64> {
+        self.0.clone()
+    }
+    fn entropy(&self) -> f64 {
+        shannon_entropy(&self.0)
+    }
+}
+
+/// A reward over the class posteriors of the objects seen so far.
+pub trait Reward: Send + Sync {
+    fn name(&self) -> String;
+    fn reward(&self, objects: &[Box<dyn ClassPosterior>]) -> f64;
+}
+
+/// R1 (6.108): Σ_o min(−H(λ^o), R_max).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct R1 {
+    pub r_max: f64,
+}
+
+impl Reward for R1 {
+    fn name(&self) -> String {
+        "r1".into()
+    }
+    fn reward(&self, objects: &[Box<dyn ClassPosterior>]) -> f64 {
+        objects.iter().map(|o| (-o.entropy()).min(self.r_max)).sum()
+    }
+}
+
+/// R2 (6.109): −Σ_o H(E(λ^o)), the Shannon entropy of the expected class
+/// vector.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct R2;
+
+impl Reward for R2 {
+    fn name(&self) -> String {
+        "r2".into()
+    }
+    fn reward(&self, objects: &[Box<dyn ClassPosterior>]) -> f64 {
+        objects
+            .iter()
+            .map(|o| -shannon_entropy(&o.expected_lambda()))
+            .sum()
+    }
+}
+
+/// A reward named in a config.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RewardSpec {
+    R1,
+    R2,
+}
+
+impl RewardSpec {
+    pub fn build(self, r_max: f64) -> Box<dyn Reward> {
+        match self {
+            RewardSpec::R1 => Box::new(R1 { r_max }),
+            RewardSpec::R2 => Box::new(R2),
+        }
+    }
+}
+
+/// A belief a planner can roll forward.
+pub trait PlanningBelief: Sized + Send + Sync {
+    /// The belief after `motion` with measurements sampled from the belief
+    /// itself and the classifier uncertainty model.
+    fn predict(&self, motion: &Pose2, rng: &mut dyn Rng) -> Result<Self>;
+    /// The class posteriors of the objects seen so far.
+    fn class_posteriors(&self) -> Result<Vec<Box<dyn ClassPosterior>>>;
+}
+
+/// What JLP prediction needs besides the belief.
+pub struct JlpContext {
+    pub model: Arc<dyn ClassifierUncertaintyModel>,
+    pub camera: CameraConfig,
+    pub motion_sigmas: [f64; 3],
+    pub geometric_sigmas: [f64; 3],
+    pub llambda0: DVector<f64>,
+    pub llambda0_cov: DMatrix<f64>,
+    pub epsilon: f64,
+    /// Gauss–Newton iterations of a predicted update (1: linearised).
+    pub iterations: usize,
+}
+
+/// JLP's belief for planning (Alg. 6.3): the latest-form Gaussian over the
+/// robot pose x_k, the object poses and each seen object's latest l-λ.
+#[derive(Clone)]
+pub struct JlpPrediction {
+    pub belief: GaussianBelief,
+    /// Each seen object's latest l-λ key.
+    pub llambda: BTreeMap<u32, Key>,
+    /// The index k of the current robot pose.
+    pub step: u32,
+    /// The object ids of the belief's object poses.
+    pub objects: Vec<u32>,
+    pub context: Arc<JlpContext>,
+}
+
+fn sample_normal(cov: &DMatrix<f64>, rng: &mut dyn Rng) -> Result<DVector<f64>> {
+    let l = cov
+        .clone()
+        .cholesky()
+        .ok_or_else(|| Error::invalid("planning", "a marginal is not positive definite"))?
+        .l();
+    let z = DVector::from_fn(cov.nrows(), |_, _| StandardNormal.sample(&mut *rng));
+    Ok(l * z)
+}
+
+fn noisy(pose: &Pose2, sigmas: &[f64; 3], rng: &mut dyn Rng) -> Pose2 {
+    let mut d = [0.0; 3];
+    for (v, s) in d.iter_mut().zip(sigmas) {
+        let z: f64 = StandardNormal.sample(&mut *rng);
+        *v = s * z;
+    }
+    pose.retract(&d)
+}
+
+impl JlpPrediction {
+    /// One draw of the world from the belief: the robot pose, every object
+    /// pose (jointly), and the class of each object from Cat(E(λ^o)) (6.74)
+    /// — drawn as c ~ Cat(softmax(l-λ)) with l-λ sampled from its marginal,
+    /// which has the same law.
+    fn sample_world(&self, rng: &mut dyn Rng) -> Result<(Pose2, Vec<Pose2>, Vec<usize>)> {
+        let robot = Key::Robot(self.step);
+        let mut keys = vec![robot];
+        keys.extend(self.objects.iter().map(|&o| Key::Object(o)));
+        let joint = self.belief.joint_marginal(&keys)?;
+        let d = sample_normal(&joint, rng)?;
+        let values = self.belief.values();
+        let x = values.pose(robot)?.retract(&[d[0], d[1], d[2]]);
+        let mut poses = Vec::with_capacity(self.objects.len());
+        let mut classes = Vec::with_capacity(self.objects.len());
+        for (i, &o) in self.objects.iter().enumerate() {
+            let s = 3 + 3 * i;
+            poses.push(
+                values
+                    .pose(Key::Object(o))?
+                    .retract(&[d[s], d[s + 1], d[s + 2]]),
+            );
+            let (mean, cov) = match self.llambda.get(&o) {
+                Some(&k) => (values.vector(k)?.clone(), self.belief.marginal(k)?),
+                None => (
+                    self.context.llambda0.clone(),
+                    self.context.llambda0_cov.clone(),
+                ),
+            };
+            let ll = mean + sample_normal(&cov, rng)?;
+            let lambda = inverse_logit(ll.as_slice());
+            let u: f64 = rng.random();
+            let mut acc = 0.0;
+            let mut class = lambda.len() - 1;
+            for (c, p) in lambda.iter().enumerate() {
+                acc += p;
+                if u < acc {
+                    class = c;
+                    break;
+                }
+            }
+            classes.push(class);
+        }
+        Ok((x, poses, classes))
+    }
+}
+
+impl PlanningBelief for JlpPrediction {
+    fn predict(&self, motion: &Pose2, rng: &mut dyn Rng) -> Result<Self> {
+        let ctx = &self.context;
+        let (x, poses, classes) = self.sample_world(rng)?;
+        let moved = x.compose(&noisy(motion, &ctx.motion_sigmas, rng));
+        let (k0, k1) = (Key::Robot(self.step), Key::Robot(self.step + 1));
+        let mut next = self.clone();
+        let mut factors = FactorGraph::new();
+        let mut new = Values::new();
+        let mut old = vec![k0];
+        let guess = self.belief.values().pose(k0)?.compose(motion);
+        new.insert(k1, Value::Pose(guess));
+        factors.add(RelativePose::new(k0, k1, *motion, ctx.motion_sigmas));
+        for ((&o, pose), &class) in self.objects.iter().zip(&poses).zip(&classes) {
+            if !ctx.camera.sees(&moved, pose) {
+                continue;
+            }
+            let z = noisy(&moved.between(pose), &ctx.geometric_sigmas, rng);
+            factors.add(RelativePose::new(
+                k1,
+                Key::Object(o),
+                z,
+                ctx.geometric_sigmas,
+            ));
+            // The predicted cloud statistics: h_c and Σ_c at the viewpoint.
+            let vp = Viewpoint::from_relative_pose(&relative_pose(pose, &moved), 0.0);
+            let lik = ctx.model.likelihood(class, &vp)?;
+            let previous = match next.llambda.get(&o) {
+                Some(&k) => k,
+                None => {
+                    let k = Key::Llambda {
+                        object: o,
+                        version: 0,
+                    };
+                    next.belief.add_independent(
+                        k,
+                        Value::Vector(ctx.llambda0.clone()),
+                        &ctx.llambda0_cov,
+                    )?;
+                    k
+                }
+            };
+            let Key::Llambda { version, .. } = previous else {
+                return Err(Error::invalid("planning", "an l-λ key is expected"));
+            };
+            let current = Key::Llambda {
+                object: o,
+                version: version + 1,
+            };
+            let factor = JlpFactor::new(
+                [current, previous, k1, Key::Object(o)],
+                lik.mean,
+                lik.cov,
+                ctx.model.clone(),
+                ctx.epsilon,
+            )?;
+            let vp_guess = Viewpoint::from_relative_pose(
+                &relative_pose(&self.belief.values().pose(Key::Object(o))?, &guess),
+                0.0,
+            );
+            let (increment, _) = factor.increment(&vp_guess)?;
+            new.insert(
+                current,
+                Value::Vector(next.belief.values().vector(previous)? + increment),
+            );
+            factors.add(factor);
+            old.push(previous);
+            next.llambda.insert(o, current);
+        }
+        let mut solver = Solver::new(SolverOptions {
+            max_iterations: ctx.iterations.max(1),
+            ..SolverOptions::default()
+        });
+        next.belief.update(factors, new, &old, &mut solver)?;
+        next.step += 1;
+        Ok(next)
+    }
+
+    fn class_posteriors(&self) -> Result<Vec<Box<dyn ClassPosterior>>> {
+        let values = self.belief.values();
+        self.llambda
+            .values()
+            .map(|&k| {
+                let mean = values.vector(k)?.iter().copied().collect();
+                let lg = LogisticGaussian::new(mean, self.belief.marginal(k)?)?.for_planning();
+                Ok(Box::new(lg) as Box<dyn ClassPosterior>)
+            })
+            .collect()
+    }
+}
+
+/// A planner as configured.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Planner {
+    /// Every action once, `samples` predicted measurement sets each.
+    Myopic {
+        #[serde(default = "default_samples")]
+        samples: usize,
+    },
+    /// UCT over action sequences of length `horizon`.
+    Mcts {
+        #[serde(default = "default_horizon")]
+        horizon: usize,
+        /// N_s: sampled measurement sets per action node.
+        #[serde(default = "default_samples")]
+        samples: usize,
+        /// Simulations (root-to-horizon rollouts) per decision.
+        #[serde(default = "default_simulations")]
+        simulations: usize,
+        /// UCT constant, on returns normalised to [0, 1].
+        #[serde(default = "default_exploration")]
+        exploration: f64,
+    },
+}
+
+fn default_samples() -> usize {
+    5
+}
+fn default_horizon() -> usize {
+    10
+}
+fn default_simulations() -> usize {
+    1000
+}
+fn default_exploration() -> f64 {
+    std::f64::consts::SQRT_2
+}
+
+/// A decision: the chosen action and the value estimated for each.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decision {
+    pub action: usize,
+    /// Expected cumulative reward per action (NaN where never tried).
+    pub values: Vec<f64>,
+}
+
+/// Picks the action of `actions` (name, motion) that maximises the expected
+/// cumulative reward from `belief`.
+pub fn decide<B: PlanningBelief>(
+    belief: &B,
+    actions: &[Pose2],
+    reward: &dyn Reward,
+    planner: &Planner,
+    rng: &mut dyn Rng,
+) -> Result<Decision> {
+    if actions.is_empty() {
+        return Err(Error::invalid("planning", "the action set is empty"));
+    }
+    match *planner {
+        Planner::Myopic { samples } => {
+            let mut values = Vec::with_capacity(actions.len());
+            for motion in actions {
+                let mut total = 0.0;
+                for _ in 0..samples.max(1) {
+                    let next = belief.predict(motion, rng)?;
+                    total += reward.reward(&next.class_posteriors()?);
+                }
+                values.push(total / samples.max(1) as f64);
+            }
+            Ok(Decision {
+                action: argmax(&values),
+                values,
+            })
+        }
+        Planner::Mcts {
+            horizon,
+            samples,
+            simulations,
+            exploration,
+        } => {
+            let mut tree = Tree {
+                actions,
+                reward,
+                horizon: horizon.max(1),
+                samples: samples.max(1),
+                exploration,
+                low: f64::INFINITY,
+                high: f64::NEG_INFINITY,
+            };
+            let mut root = Node::new(actions.len());
+            for _ in 0..simulations.max(1) {
+                tree.simulate(&mut root, belief, 0, rng)?;
+            }
+            let values: Vec<f64> = root
+                .children
+                .iter()
+                .map(|a| {
+                    if a.visits == 0 {
+                        f64::NAN
+                    } else {
+                        a.total / a.visits as f64
+                    }
+                })
+                .collect();
+            Ok(Decision {
+                action: argmax(&values),
+                values,
+            })
+        }
+    }
+}
+
+/// Index of the largest finite value (the first on ties).
+fn argmax(values: &[f64]) -> usize {
+    let mut best = 0;
+    for (i, v) in values.iter().enumerate() {
+        if v.is_finite() && (!values[best].is_finite() || *v > values[best]) {
+            best = i;
+        }
+    }
+    best
+}
+
+struct Node<B> {
+    visits: u32,
+    children: Vec<ActionNode<B>>,
+}
+
+struct ActionNode<B> {
+    visits: u32,
+    total: f64,
+    /// (reward of the step, belief after it, its subtree).
+    outcomes: Vec<(f64, B, Node<B>)>,
+}
+
+impl<B> Node<B> {
+    fn new(actions: usize) -> Self {
+        Self {
+            visits: 0,
+            children: (0..actions)
+                .map(|_| ActionNode {
+                    visits: 0,
+                    total: 0.0,
+                    outcomes: Vec::new(),
+                })
+                .collect(),
+        }
+    }
+}
+
+struct Tree<'a> {
+    actions: &'a [Pose2],
+    reward: &'a dyn Reward,
+    horizon: usize,
+    samples: usize,
+    exploration: f64,
+    /// Range of the returns seen, to normalise UCT's exploitation term.
+    low: f64,
+    high: f64,
+}
+
+impl Tree<'_> {
+    /// One simulation from `node` (holding `belief`) at `depth`; returns
+    /// the cumulative reward to the horizon.
+    fn simulate<B: PlanningBelief>(
+        &mut self,
+        node: &mut Node<B>,
+        belief: &B,
+        depth: usize,
+        rng: &mut dyn Rng,
+    ) -> Result<f64> {
+        if depth >= self.horizon {
+            return Ok(0.0);
+        }
+        let a = self.select(node);
+        let value = if node.children[a].outcomes.len() < self.samples {
+            let next = belief.predict(&self.actions[a], rng)?;
+            let r = self.reward.reward(&next.class_posteriors()?);
+            let rest = self.rollout(&next, depth + 1, rng)?;
+            node.children[a]
+                .outcomes
+                .push((r, next, Node::new(self.actions.len())));
+            r + rest
+        } else {
+            let i = rng.random_range(0..node.children[a].outcomes.len());
+            let (r, next, child) = &mut node.children[a].outcomes[i];
+            let r = *r;
+            r + self.simulate(child, next, depth + 1, rng)?
+        };
+        node.visits += 1;
+        node.children[a].visits += 1;
+        node.children[a].total += value;
+        self.low = self.low.min(value);
+        self.high = self.high.max(value);
+        Ok(value)
+    }
+
+    /// UCT: an untried action first, else the largest normalised mean
+    /// plus c·√(ln N / n_a).
+    fn select<B>(&self, node: &Node<B>) -> usize {
+        if let Some(a) = node.children.iter().position(|c| c.visits == 0) {
+            return a;
+        }
+        let span = (self.high - self.low).max(1e-12);
+        let ln_n = (node.visits.max(1) as f64).ln();
+        let score = |c: &ActionNode<B>| {
+            let mean = (c.total / c.visits as f64 - self.low) / span;
+            mean + self.exploration * (ln_n / c.visits as f64).sqrt()
+        };
+        let mut best = 0;
+        for (i, c) in node.children.iter().enumerate() {
+            if score(c) > score(&node.children[best]) {
+                best = i;
+            }
+        }
+        best
+    }
+
+    /// Random actions to the horizon, summing the predicted rewards.
+    fn rollout<B: PlanningBelief>(
+        &self,
+        belief: &B,
+        depth: usize,
+        rng: &mut dyn Rng,
+    ) -> Result<f64> {
+        let mut total = 0.0;
+        let mut current: Option<B> = None;
+        for _ in depth..self.horizon {
+            let a = rng.random_range(0..self.actions.len());
+            let next = current
+                .as_ref()
+                .unwrap_or(belief)
+                .predict(&self.actions[a], rng)?;
+            total += self.reward.reward(&next.class_posteriors()?);
+            current = Some(next);
+        }
+        Ok(total)
+    }
+}
