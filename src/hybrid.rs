@@ -15,12 +15,16 @@
 //! scalar ψ(x_rel), so the 6-D integral is E[f(ψ)] under the law of ψ;
 //! linearising ψ (ψ ~ N(ψ̂, J P Jᵀ)) leaves a 1-D integral, computed by
 //! Gauss–Hermite quadrature ([`HybridOptions::psi_nodes`] nodes) instead of
-//! the thesis' sampling. The only approximation is the linearisation of ψ
-//! over the pose uncertainty (checked against dense sampling in the tests);
+//! the thesis' sampling (checked against dense sampling in the tests). The
+//! geometric measurements weigh the components too, by the Laplace
+//! evidence of their update ([`crate::graph::belief::Update`]), since the
+//! components' pose beliefs differ. Approximations besides linearising ψ:
 //! objects seen at the same step are integrated each over its own marginal
-//! (the correlation of their ψ's through the robot position is dropped).
+//! (the correlation of their ψ's through the robot position is dropped),
+//! and, as everywhere in the least-squares engine, the ½ ln|Σ_c(ψ)| term of
+//! the semantic factor is left out of the pose estimate.
 //!
-//! Pruning: after every step, components whose weight is below
+//! Pruning: after every weight update, components whose weight is below
 //! `prune_ratio` times the largest are dropped, and at most
 //! `max_components` of the heaviest are kept; the best component always
 //! survives, so the belief is never empty. Classes of objects not yet
@@ -179,6 +183,41 @@ pub fn psi_marginal(robot: &Pose2, object: &Pose2, joint: &DMatrix<f64>) -> (f64
     (vp.psi, (j.transpose() * joint * &j)[(0, 0)])
 }
 
+/// Normalises the weights, drops components lighter than `prune_ratio` ×
+/// the heaviest, keeps at most `max_components` (the heaviest first, never
+/// none); an all-zero update is an error naming the step.
+fn normalise_and_prune(
+    components: &mut Vec<Component>,
+    options: &HybridOptions,
+    step: u32,
+) -> Result<()> {
+    let ln_weights: Vec<f64> = components.iter().map(|c| c.ln_weight).collect();
+    let total = log_sum_exp(&ln_weights);
+    if !total.is_finite() {
+        return Err(Error::invalid(
+            format!("step {step}"),
+            "every component of the hybrid belief has zero (or undefined) weight: \
+             the observations are impossible under every class realization",
+        ));
+    }
+    for c in components.iter_mut() {
+        c.ln_weight -= total;
+    }
+    components.sort_by(|a, b| b.ln_weight.total_cmp(&a.ln_weight));
+    let floor = components[0].ln_weight + options.prune_ratio.max(0.0).ln();
+    let keep = components
+        .iter()
+        .take_while(|c| c.ln_weight >= floor)
+        .count()
+        .clamp(1, options.max_components.max(1));
+    components.truncate(keep);
+    let total = log_sum_exp(&components.iter().map(|c| c.ln_weight).collect::<Vec<_>>());
+    for c in components.iter_mut() {
+        c.ln_weight -= total;
+    }
+    Ok(())
+}
+
 /// One observation as a hybrid belief consumes it.
 #[derive(Debug, Clone)]
 pub struct SemanticObservation {
@@ -248,9 +287,14 @@ impl HybridBelief {
         self.components.len()
     }
 
-    /// One time step: motion, then per observation the geometric factor,
-    /// the class split of newly seen objects, the weight update and the
-    /// semantic factor; then normalisation and pruning.
+    /// One time step, on a copy that replaces the belief only on success:
+    /// (a) motion and geometric measurements, the class-independent
+    /// factors, each component weighted by their Laplace evidence (the
+    /// components' pose beliefs differ through their semantic factors);
+    /// (b) per observation, the class split of a newly seen object, the
+    /// weight update (6.23) and pruning — one object at a time, so a step
+    /// that sees many new objects never holds more than m × the cap; (c) the
+    /// semantic factors.
     pub fn step(
         &mut self,
         odometry: Pose2,
@@ -258,35 +302,18 @@ impl HybridBelief {
         geometric_sigmas: [f64; 3],
         observations: &[SemanticObservation],
     ) -> Result<()> {
+        use rayon::prelude::*;
         let k = self.step + 1;
         let (x_prev, x_now) = (Key::Robot(k - 1), Key::Robot(k));
         let m = self.model.num_classes();
-        // Split over the classes of objects seen for the first time.
-        for obs in observations {
-            if self.components[0].classes.contains_key(&obs.object) {
-                continue;
-            }
-            let mut split = Vec::with_capacity(self.components.len() * m);
-            for component in &self.components {
-                for c in 0..m {
-                    let mut child = component.clone();
-                    child.ln_weight += self.ln_class_prior[c];
-                    child.classes.insert(obs.object, c);
-                    split.push(child);
-                }
-            }
-            self.components = split;
-        }
-        // Components are independent given the step's data: update them in
-        // parallel, each with its own solver.
-        use rayon::prelude::*;
         let model = &self.model;
         let options = &self.options;
-        self.components
+        let mut components = self.components.clone();
+        // (a) Components are independent given the step's data: update them
+        // in parallel, each with its own solver.
+        components
             .par_iter_mut()
             .try_for_each(|component| -> Result<()> {
-                let solver = &mut Solver::default();
-                // Class-independent part: motion and geometric measurements.
                 let previous = component.belief.values().pose(x_prev)?;
                 let mut factors = FactorGraph::new();
                 factors.add(RelativePose::new(x_prev, x_now, odometry, motion_sigmas));
@@ -300,78 +327,76 @@ impl HybridBelief {
                 }
                 let mut new = Values::new();
                 new.insert(x_now, Value::Pose(previous.compose(&odometry)));
-                component.belief.update(factors, new, &[x_prev], solver)?;
-                // Weight update (6.23) on the propagated marginal, then the
-                // semantic factors condition the poses on the class realization.
-                let mut semantic = FactorGraph::new();
-                let robot = component.belief.values().pose(x_now)?;
-                for obs in observations {
+                let update =
+                    component
+                        .belief
+                        .update(factors, new, &[x_prev], &mut Solver::default())?;
+                component.ln_weight += update.ln_evidence;
+                Ok(())
+            })?;
+        normalise_and_prune(&mut components, options, k)?;
+        // (b) Split, weigh by the semantic evidence on the propagated
+        // marginal, prune.
+        for obs in observations {
+            if !components[0].classes.contains_key(&obs.object) {
+                let mut split = Vec::with_capacity(components.len() * m);
+                for component in &components {
+                    for c in 0..m {
+                        let mut child = component.clone();
+                        child.ln_weight += self.ln_class_prior[c];
+                        child.classes.insert(obs.object, c);
+                        split.push(child);
+                    }
+                }
+                components = split;
+            }
+            components
+                .par_iter_mut()
+                .try_for_each(|component| -> Result<()> {
                     let key = Key::Object(obs.object);
-                    let class = component.classes[&obs.object];
-                    let object = component.belief.values().pose(key)?;
+                    let values = component.belief.values();
+                    let (robot, object) = (values.pose(x_now)?, values.pose(key)?);
                     let joint = component.belief.joint_marginal(&[x_now, key])?;
                     let (psi, variance) = psi_marginal(&robot, &object, &joint);
                     component.ln_weight += ln_semantic_evidence(
                         model.as_ref(),
-                        class,
+                        component.classes[&obs.object],
                         &obs.llambda_gamma,
                         psi,
                         variance,
                         options.psi_nodes,
                     )?;
-                    semantic.add(SemanticFactor::new(
-                        x_now,
-                        key,
-                        obs.llambda_gamma.clone(),
-                        class,
-                        model.clone(),
-                    ));
-                }
-                if !observations.is_empty() {
-                    component
-                        .belief
-                        .update(semantic, Values::new(), &[], solver)?;
-                }
-                Ok(())
-            })?;
-        self.normalise_and_prune(k)?;
+                    Ok(())
+                })?;
+            normalise_and_prune(&mut components, options, k)?;
+        }
+        // (c) The semantic factors condition each component's poses on its
+        // class realization.
+        if !observations.is_empty() {
+            components
+                .par_iter_mut()
+                .try_for_each(|component| -> Result<()> {
+                    let mut semantic = FactorGraph::new();
+                    for obs in observations {
+                        semantic.add(SemanticFactor::new(
+                            x_now,
+                            Key::Object(obs.object),
+                            obs.llambda_gamma.clone(),
+                            component.classes[&obs.object],
+                            model.clone(),
+                        ));
+                    }
+                    component.belief.update(
+                        semantic,
+                        Values::new(),
+                        &[],
+                        &mut Solver::default(),
+                    )?;
+                    Ok(())
+                })?;
+        }
+        self.components = components;
         self.step = k;
-        Ok(())
-    }
-
-    fn normalise_and_prune(&mut self, step: u32) -> Result<()> {
-        let ln_weights: Vec<f64> = self.components.iter().map(|c| c.ln_weight).collect();
-        let total = log_sum_exp(&ln_weights);
-        if !total.is_finite() {
-            return Err(Error::invalid(
-                format!("step {step}"),
-                "every component of the hybrid belief has zero (or undefined) weight: \
-                 the observations are impossible under every class realization",
-            ));
-        }
-        for c in &mut self.components {
-            c.ln_weight -= total;
-        }
-        self.components
-            .sort_by(|a, b| b.ln_weight.total_cmp(&a.ln_weight));
-        let floor = self.components[0].ln_weight + self.options.prune_ratio.max(0.0).ln();
-        let keep = self
-            .components
-            .iter()
-            .take_while(|c| c.ln_weight >= floor)
-            .count()
-            .clamp(1, self.options.max_components.max(1));
-        self.components.truncate(keep);
-        let total = log_sum_exp(
-            &self
-                .components
-                .iter()
-                .map(|c| c.ln_weight)
-                .collect::<Vec<_>>(),
-        );
-        for c in &mut self.components {
-            c.ln_weight -= total;
-        }
         Ok(())
     }
 
@@ -382,7 +407,9 @@ impl HybridBelief {
         for c in &self.components {
             p[*c.classes.get(&object)?] += c.ln_weight.exp();
         }
-        Some(p)
+        // Renormalised so rounding never leaves the simplex.
+        let total: f64 = p.iter().sum();
+        Some(p.into_iter().map(|v| v / total).collect())
     }
 
     /// The objects observed so far.

@@ -455,7 +455,8 @@ impl HybridMethod {
     pub fn name(&self) -> String {
         match self {
             HybridMethod::Weu => "weu".into(),
-            HybridMethod::WeuSingle { .. } => "weu-single".into(),
+            HybridMethod::WeuSingle { member: 0 } => "weu-single".into(),
+            HybridMethod::WeuSingle { member } => format!("weu-single-{member}"),
             HybridMethod::Mh { beliefs } => format!("mh-{beliefs}"),
         }
     }
@@ -466,6 +467,9 @@ impl HybridMethod {
 const FIT_FLOOR: f64 = 1e-12;
 
 /// H(λ) of a logistic-Gaussian and of a Dirichlet fitted to MH's particles.
+/// When the particles agree (pruning makes that common), both fits are
+/// degenerate: H then reflects [`FIT_FLOOR`] and the small ridge, not data —
+/// very negative values mean "no spread" rather than a precise number.
 fn particle_entropies(particles: &[Vec<f64>]) -> Result<(f64, f64)> {
     let floored: Vec<Vec<f64>> = particles
         .iter()
@@ -524,7 +528,9 @@ pub fn infer_hybrid(
         ));
     }
     let prior = &header.prior;
-    let class_prior = crate::simplex::inverse_logit(&prior.llambda.mean);
+    // P(c) = E(λ) under the l-λ₀ prior, as JLP starts from.
+    let class_prior = LogisticGaussian::from_rows(prior.llambda.mean.clone(), &prior.llambda.cov)?
+        .expected_lambda();
     let objects: Vec<(u32, Pose2, DMatrix<f64>)> = prior
         .objects
         .iter()

@@ -143,6 +143,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 report.files.len(),
                 report.out.display()
             );
+            for w in &report.warnings {
+                eprintln!("warning: {w}");
+            }
             print!("{}", eusbsp::study::final_table(&report));
         }
         Command::Infer {

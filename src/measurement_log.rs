@@ -290,6 +290,7 @@ impl StepChecker {
         if let Some(gt) = &step.gt_robot {
             check_finite(gt, &format!("step {k}: gt_robot"))?;
         }
+        let mut observed = HashSet::new();
         for (i, obs) in step.observations.iter().enumerate() {
             let id = obs.object;
             let at = format!("step {k}: observations[{i}] (object {id})");
@@ -297,6 +298,13 @@ impl StepChecker {
                 return Err(Error::invalid(
                     format!("{at}.object"),
                     format!("unknown object id {id}, expected one of prior.objects"),
+                ));
+            }
+            // One detection per object and step: each is one l-λ update.
+            if !observed.insert(id) {
+                return Err(Error::invalid(
+                    format!("{at}.object"),
+                    "the object is observed twice in this step; merge its detections",
                 ));
             }
             check_finite(&obs.relative_pose, &format!("{at}.relative_pose"))?;

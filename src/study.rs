@@ -245,6 +245,22 @@ pub struct StudyReport {
     pub out: PathBuf,
     pub summary: Vec<SummaryRow>,
     pub files: Vec<PathBuf>,
+    /// What could not be written without failing the study (plots when no
+    /// font is found); the CSV files and logs are always written.
+    pub warnings: Vec<String>,
+}
+
+/// Plots are for people: a missing font must not lose a study's results.
+fn plot_or_warn(
+    path: &Path,
+    panels: &[crate::plot::LinePlot],
+    files: &mut Vec<PathBuf>,
+    warnings: &mut Vec<String>,
+) {
+    match crate::plot::write_png(path, panels) {
+        Ok(()) => files.push(path.to_path_buf()),
+        Err(e) => warnings.push(format!("{} not written: {e}", path.display())),
+    }
 }
 
 /// Per run and step of one method: the mean MSDE over the objects seen so
@@ -427,6 +443,18 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
     if study.methods.is_empty() {
         return Err(Error::invalid("study.methods", "name at least one method"));
     }
+    let mut names = std::collections::HashSet::new();
+    for (i, m) in study.methods.iter().enumerate() {
+        if !names.insert(m.name()) {
+            return Err(Error::invalid(
+                format!("study.methods[{i}]"),
+                format!(
+                    "{} is listed twice (its results would overwrite each other)",
+                    m.name()
+                ),
+            ));
+        }
+    }
     let out = overrides
         .out
         .clone()
@@ -444,6 +472,7 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
         .map_err(|e| Error::invalid("progress bar", e.to_string()))?,
     );
     let mut files = Vec::new();
+    let mut warnings = Vec::new();
     let mut rows: BTreeMap<usize, Vec<StepRow>> = BTreeMap::new();
     let mut object_rows = Vec::new();
     for r in 0..runs as u64 {
@@ -477,8 +506,8 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
                     .all(|s| s.objects.iter().all(|o| o.msde.is_some()))
             {
                 let path = out.join(format!("objects-{name}-run-{run_seed}.png"));
-                crate::plot::write_png(&path, &crate::plot::classification_curves(&posterior)?)?;
-                files.push(path);
+                let panels = crate::plot::classification_curves(&posterior)?;
+                plot_or_warn(&path, &panels, &mut files, &mut warnings);
             }
             for s in &posterior {
                 for o in &s.objects {
@@ -597,11 +626,12 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
     )?;
     files.push(path);
     let path = out.join("msde.png");
-    crate::plot::write_png(&path, &summary_plots(&config.name, &summary, runs))?;
-    files.push(path);
+    let panels = summary_plots(&config.name, &summary, runs);
+    plot_or_warn(&path, &panels, &mut files, &mut warnings);
     Ok(StudyReport {
         out,
         summary,
+        warnings,
         files,
     })
 }

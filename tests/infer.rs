@@ -292,31 +292,74 @@ fn mh_particles_are_the_per_member_bayes_update_with_known_poses() {
         assert!(o.entropy.is_finite() && o.entropy_dirichlet.is_some());
     }
     assert!(worst < 1e-6, "largest particle error {worst:e}");
+
+    // WEU-single is MH's belief 0; WEU is the same update fed each cloud's
+    // mean logit.
+    let single = infer_hybrid(&log, HybridMethod::WeuSingle { member: 0 }, &options).unwrap();
+    let weu = infer_hybrid(&log, HybridMethod::Weu, &options).unwrap();
+    let mut ln_weu: BTreeMap<u32, [f64; 2]> = BTreeMap::new();
+    for step in &log.steps {
+        let robot = Pose2::from(step.gt_robot.unwrap());
+        for obs in &step.observations {
+            let vp = Viewpoint {
+                psi: psi_by_hand(objects[&obs.object].to_array(), robot.to_array()),
+                theta: 0.0,
+            };
+            let x =
+                obs.gamma.iter().map(|g| (g[0] / g[1]).ln()).sum::<f64>() / obs.gamma.len() as f64;
+            let entry = ln_weu.entry(obs.object).or_insert([0.0; 2]);
+            for (c, e) in entry.iter_mut().enumerate() {
+                let lik = model.likelihood(c, &vp).unwrap();
+                let (h, var) = (lik.mean[0], lik.cov[(0, 0)]);
+                *e += -0.5 * (x - h).powi(2) / var - 0.5 * var.ln();
+            }
+        }
+    }
+    let (single, weu) = (single.last().unwrap(), weu.last().unwrap());
+    assert_eq!(
+        (single.method.as_str(), weu.method.as_str()),
+        ("weu-single", "weu")
+    );
+    for ((s, w), o) in single.objects.iter().zip(&weu.objects).zip(&last.objects) {
+        let particle = &o.lambda_samples.as_ref().unwrap()[0];
+        assert!(
+            (s.expected_lambda[0] - particle[0]).abs() < 1e-9,
+            "object {}",
+            o.id
+        );
+        let [a, b] = ln_weu[&w.id];
+        let p0 = 1.0 / (1.0 + (b - a).exp());
+        assert!(
+            (w.expected_lambda[0] - p0).abs() < 1e-6,
+            "object {}: {} vs {p0}",
+            w.id,
+            w.expected_lambda[0]
+        );
+        let h = -w
+            .expected_lambda
+            .iter()
+            .filter(|p| **p > 0.0)
+            .map(|p| p * p.ln())
+            .sum::<f64>();
+        assert!((w.entropy - h).abs() < 1e-12);
+    }
 }
 
-/// WEU's two inputs: the logit mean of each cloud, or its first member.
+/// WEU on a noisy run: class marginals are probability vectors; MH with
+/// more beliefs than cloud members is refused.
 #[test]
-fn weu_variants_report_the_shannon_entropy_of_the_class_marginal() {
+fn weu_runs_under_pose_noise_and_mh_needs_enough_members() {
     use eusbsp::hybrid::HybridOptions;
     use eusbsp::infer::{infer_hybrid, HybridMethod};
     let log = simulate(&ExperimentConfig::embedded_default().unwrap(), 2).unwrap();
-    for method in [HybridMethod::Weu, HybridMethod::WeuSingle { member: 0 }] {
+    for method in [HybridMethod::Weu, HybridMethod::WeuSingle { member: 3 }] {
         let posterior = infer_hybrid(&log, method, &HybridOptions::default()).unwrap();
         assert_eq!(posterior.len(), log.steps.len());
-        for o in &posterior.last().unwrap().objects {
-            let h: f64 = -o
-                .expected_lambda
-                .iter()
-                .filter(|p| **p > 0.0)
-                .map(|p| p * p.ln())
-                .sum::<f64>();
-            assert!(
-                (o.entropy - h).abs() < 1e-12,
-                "{}: {} vs {h}",
-                method.name(),
-                o.entropy
-            );
-            assert!((o.expected_lambda.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        for step in &posterior {
+            for o in &step.objects {
+                assert!((o.expected_lambda.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+                assert!(o.expected_lambda.iter().all(|p| (0.0..=1.0).contains(p)));
+            }
         }
     }
     // More members than the clouds hold: refused, saying why.

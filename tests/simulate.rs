@@ -256,6 +256,18 @@ fn inspect_rejects_corrupted_copies() {
             "unknown object",
         ),
         (
+            "twice",
+            3,
+            Box::new(|l: &str| {
+                // Repeat the step's first observation.
+                let start = l.find("[{\"object\"").unwrap() + 1;
+                let end = l[start..].find("]]}").unwrap() + start + 3;
+                let first = l[start..end].to_string();
+                format!("{}{},{}", &l[..start], first, &l[start..])
+            }),
+            "observed twice",
+        ),
+        (
             "non-finite",
             3,
             Box::new(|l: &str| l.replacen("\"odometry\":[", "\"odometry\":[1e999,", 1)),

@@ -91,6 +91,7 @@ fn a_study_writes_its_results_and_reproduces_them() {
     assert_eq!(row.runs, 2);
     assert!((row.msde_mean - (x + y) / 2.0).abs() < 1e-12);
     assert!((row.msde_std - (x - y).abs() / 2f64.sqrt()).abs() < 1e-12);
+    assert!(a.warnings.is_empty(), "{:?}", a.warnings);
     let table = eusbsp::study::final_table(&a);
     assert!(
         table.contains("mh-3") && table.contains("jlp-latest"),
@@ -125,6 +126,13 @@ fn bad_study_settings_are_refused_with_the_field() {
         let msg = err.to_string();
         assert!(msg.contains("bad.toml") && msg.contains(needle), "{msg}");
     }
+    let text = format!(
+        "{}[study]\nmethods = [{{ kind = \"weu\" }}, {{ kind = \"weu\" }}]\n",
+        &base[..start]
+    );
+    let config = ExperimentConfig::from_toml(&text, Path::new("twice.toml")).unwrap();
+    let err = run_study(&config, &StudyOverrides::default()).unwrap_err();
+    assert!(err.to_string().contains("study.methods[1]"), "{err}");
     let text = format!("{}[study]\nruns = 0\n", &base[..start]);
     let config = ExperimentConfig::from_toml(&text, Path::new("zero.toml")).unwrap();
     let err = run_study(&config, &StudyOverrides::default()).unwrap_err();
@@ -163,4 +171,26 @@ fn eusbsp_run_drives_a_study_from_the_command_line() {
         "{stdout}"
     );
     assert_eq!(read(&out.join("jlp.csv")).lines().count(), 1 + 2 * 6);
+
+    // Without a font the plots are skipped with a warning; the results stay.
+    let bare = dir.path().join("no-font");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+        .args([
+            "run",
+            study.to_str().unwrap(),
+            "--runs",
+            "1",
+            "--out",
+            bare.to_str().unwrap(),
+        ])
+        .env("EUSBSP_FONT", dir.path().join("missing.ttf"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("warning") && stderr.contains("EUSBSP_FONT"),
+        "{stderr}"
+    );
+    assert!(bare.join("summary.csv").is_file() && !bare.join("msde.png").exists());
 }

@@ -25,6 +25,19 @@ use crate::{Error, Result};
 use nalgebra::DMatrix;
 use std::collections::HashMap;
 
+/// What an update did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Update {
+    pub report: SolveReport,
+    /// The Laplace approximation of ln p(new measurements | belief): −E* +
+    /// ½ ln|S| − ½ ln|P_aa| with E* the minimised ½Σ‖r‖² (prior included)
+    /// and S the local posterior covariance — exact for linear-Gaussian
+    /// factors, up to a constant fixed by the new factors' noise models
+    /// and the number of new variables (so it compares beliefs fed the same
+    /// factors, e.g. the components of a hybrid belief).
+    pub ln_evidence: f64,
+}
+
 /// Mean and joint covariance of a set of variables, stacked in insertion
 /// order.
 #[derive(Debug, Clone, Default)]
@@ -114,7 +127,7 @@ impl GaussianBelief {
         new: Values,
         marginalise: &[Key],
         solver: &mut Solver,
-    ) -> Result<SolveReport> {
+    ) -> Result<Update> {
         // The involved variables, in stacking order.
         let mut involved_flags = vec![false; self.layout.len()];
         for factor in &factors.factors {
@@ -137,6 +150,16 @@ impl GaussianBelief {
             if self.contains(k) {
                 return Err(Error::invalid("belief", format!("{k} is already in it")));
             }
+        }
+        if let Some((_, k)) = marginalise
+            .iter()
+            .enumerate()
+            .find(|(i, k)| marginalise[..*i].contains(k))
+        {
+            return Err(Error::invalid(
+                "belief",
+                format!("{k} is listed twice to be marginalised"),
+            ));
         }
         if let Some(k) = marginalise.iter().find(|k| !self.contains(**k)) {
             return Err(Error::invalid(
@@ -187,16 +210,21 @@ impl GaussianBelief {
         let p_na = DMatrix::from_fn(n, na, |i, j| self.cov[(i, a_rows[j])]);
         // P_aa⁻¹ explicitly: |a| is small, and every product with the n
         // rows of the belief then runs as one matrix multiplication.
-        let p_aa_inv = p_aa
+        let not_pd =
+            |what: &str| Error::invalid("belief", format!("{what} is not positive definite"));
+        let p_aa_chol = p_aa
             .clone()
             .cholesky()
-            .ok_or_else(|| {
-                Error::invalid(
-                    "belief",
-                    "the marginal of the involved variables is not positive definite",
-                )
-            })?
-            .inverse();
+            .ok_or_else(|| not_pd("the marginal of the involved variables"))?;
+        let p_aa_inv = p_aa_chol.inverse();
+        let ln_det = |c: &nalgebra::Cholesky<f64, nalgebra::Dyn>| -> f64 {
+            2.0 * c.l_dirty().diagonal().iter().map(|v| v.ln()).sum::<f64>()
+        };
+        let s_chol = s
+            .clone()
+            .cholesky()
+            .ok_or_else(|| not_pd("the local posterior covariance"))?;
+        let ln_evidence = -report.final_error + 0.5 * (ln_det(&s_chol) - ln_det(&p_aa_chol));
         let gain = &p_na * &p_aa_inv;
         let moved = &gain * &delta_a;
         let nn = s.nrows() - na;
@@ -311,7 +339,10 @@ impl GaussianBelief {
             .map(|(i, (k, _, _))| (*k, i))
             .collect();
         self.layout = layout;
-        Ok(report)
+        Ok(Update {
+            report,
+            ln_evidence,
+        })
     }
 }
 
@@ -499,6 +530,56 @@ mod tests {
         assert!(d.iter().all(|v| v.abs() < 1e-8), "{d:?}");
     }
 
+    /// The Laplace evidence of a linear-Gaussian update is exact:
+    /// differences between priors equal those of ln N(z; μ, P + R).
+    #[test]
+    fn update_evidence_is_the_marginal_likelihood_for_linear_factors() {
+        let key = Key::Robot(0);
+        let z = DVector::from_row_slice(&[0.7, -0.2]);
+        let r = DMatrix::from_row_slice(2, 2, &[0.3, 0.05, 0.05, 0.2]);
+        let exact = |mu: &DVector<f64>, p: &DMatrix<f64>| {
+            let c = p + &r;
+            let e = &z - mu;
+            let q = (e.transpose() * c.clone().try_inverse().unwrap() * &e)[(0, 0)];
+            -0.5 * (q + c.determinant().ln())
+        };
+        let mut got = Vec::new();
+        let mut want = Vec::new();
+        for (mu, p) in [
+            (
+                DVector::from_row_slice(&[0.0, 0.0]),
+                DMatrix::identity(2, 2),
+            ),
+            (
+                DVector::from_row_slice(&[1.5, 0.4]),
+                DMatrix::from_row_slice(2, 2, &[0.5, -0.1, -0.1, 2.0]),
+            ),
+        ] {
+            let mut belief = GaussianBelief::new();
+            belief
+                .add_independent(key, Value::Vector(mu.clone()), &p)
+                .unwrap();
+            let mut factors = FactorGraph::new();
+            factors.add(
+                GaussianPrior::from_covariance(
+                    vec![key],
+                    vec![Value::Vector(z.clone())],
+                    r.clone(),
+                )
+                .unwrap(),
+            );
+            let update = belief
+                .update(factors, Values::new(), &[], &mut Solver::default())
+                .unwrap();
+            got.push(update.ln_evidence);
+            want.push(exact(&mu, &p));
+        }
+        assert!(
+            ((got[0] - got[1]) - (want[0] - want[1])).abs() < 1e-10,
+            "{got:?} vs {want:?}"
+        );
+    }
+
     #[test]
     fn a_failed_update_leaves_the_belief_unchanged() {
         let mut belief = GaussianBelief::new();
@@ -533,7 +614,30 @@ mod tests {
             )
             .unwrap_err();
         assert!(err.to_string().contains("cannot marginalise"), "{err}");
+        // A solve that fails (a non-finite measurement) changes nothing.
+        let mut factors = FactorGraph::new();
+        factors.add(RelativePose::new(
+            Key::Robot(0),
+            Key::Robot(1),
+            Pose2::new(f64::NAN, 0.0, 0.0),
+            [0.1, 0.1, 0.1],
+        ));
+        let mut new = Values::new();
+        new.insert(Key::Robot(1), Value::Pose(Pose2::new(1.0, 0.0, 0.0)));
+        assert!(belief
+            .update(factors, new, &[Key::Robot(0)], &mut Solver::default())
+            .is_err());
+        let err = belief
+            .update(
+                FactorGraph::new(),
+                Values::new(),
+                &[Key::Robot(0), Key::Robot(0)],
+                &mut Solver::default(),
+            )
+            .unwrap_err();
+        assert!(err.to_string().contains("twice"), "{err}");
         assert_eq!(belief.values(), &before.0);
+        assert_eq!(belief.dim(), 3);
         assert_eq!(belief.joint_marginal(&[Key::Robot(0)]).unwrap(), before.1);
         assert!(belief
             .add_independent(Key::Robot(0), Value::Pose(Pose2::new(0.0, 0.0, 0.0)), &cov)
