@@ -161,21 +161,6 @@ fn pose_cov(sigmas: [f64; 3]) -> DMatrix<f64> {
     ))
 }
 
-/// Validates the log; builds its classifier model; the true classes.
-fn setup(
-    log: &MeasurementLog,
-) -> Result<(Arc<dyn ClassifierUncertaintyModel>, BTreeMap<u32, usize>)> {
-    log.validate()?;
-    let header = &log.header;
-    let model: Arc<dyn ClassifierUncertaintyModel> = Arc::from(
-        header
-            .classifier_model
-            .build_for(header.classes.len(), "classifier_model")?,
-    );
-    let truth = header.true_classes();
-    Ok((model, truth))
-}
-
 /// JLP inference one step at a time (the closed loop of planning feeds it
 /// as it goes; [`infer_jlp`] runs a whole log).
 pub struct JlpInference {
@@ -492,64 +477,93 @@ fn particle_entropies(particles: &[Vec<f64>]) -> Result<(f64, f64)> {
     Ok((lg.entropy(), dirichlet.dirichlet.entropy()))
 }
 
-/// Runs WEU or MH over the whole log; one posterior line per step.
-pub fn infer_hybrid(
-    log: &MeasurementLog,
+/// WEU or MH inference one step at a time.
+pub struct HybridInference {
     method: HybridMethod,
-    options: &HybridOptions,
-) -> Result<Vec<PosteriorStep>> {
-    use rayon::prelude::*;
-    let (model, truth) = setup(log)?;
-    let header = &log.header;
-    let cloud_size = log
-        .steps
-        .iter()
-        .flat_map(|s| s.observations.first())
-        .map(|o| o.gamma.len())
-        .next()
-        .unwrap_or(0);
-    let beliefs = match method {
-        HybridMethod::Mh { beliefs } => beliefs,
-        _ => 1,
-    };
-    let needed = match method {
-        HybridMethod::Weu => 0,
-        HybridMethod::WeuSingle { member } => member + 1,
-        HybridMethod::Mh { beliefs } => beliefs,
-    };
-    if beliefs == 0 || (cloud_size > 0 && needed > cloud_size) {
-        return Err(Error::invalid(
-            "method",
-            format!(
-                "{} needs {} cloud members, the log's clouds have {cloud_size}",
-                method.name(),
-                needed.max(1)
-            ),
-        ));
+    truth: BTreeMap<u32, usize>,
+    noise: crate::measurement_log::Noise,
+    m: usize,
+    /// One hybrid belief (WEU) or one per weight realization (MH).
+    beliefs: Vec<HybridBelief>,
+}
+
+impl HybridInference {
+    /// The beliefs before the first step: the header's priors, with the
+    /// class prior P(c) = E(λ) under l-λ₀ (as JLP starts from).
+    pub fn new(
+        header: &MeasurementHeader,
+        method: HybridMethod,
+        options: &HybridOptions,
+    ) -> Result<Self> {
+        let m = header.classes.len();
+        let model: Arc<dyn ClassifierUncertaintyModel> =
+            Arc::from(header.classifier_model.build_for(m, "classifier_model")?);
+        let beliefs = match method {
+            HybridMethod::Mh { beliefs } => beliefs,
+            _ => 1,
+        };
+        if beliefs == 0 {
+            return Err(Error::invalid("method", "MH needs at least one belief"));
+        }
+        let prior = &header.prior;
+        let class_prior =
+            LogisticGaussian::from_rows(prior.llambda.mean.clone(), &prior.llambda.cov)?
+                .expected_lambda();
+        let objects: Vec<(u32, Pose2, DMatrix<f64>)> = prior
+            .objects
+            .iter()
+            .map(|o| (o.id, Pose2::from(o.mean), pose_cov(o.sigmas)))
+            .collect();
+        let initial = HybridBelief::new(
+            model,
+            &class_prior,
+            (Pose2::from(prior.robot.mean), pose_cov(prior.robot.sigmas)),
+            &objects,
+            *options,
+        )?;
+        Ok(Self {
+            method,
+            truth: header.true_classes(),
+            noise: header.noise.clone(),
+            m,
+            beliefs: vec![initial; beliefs],
+        })
     }
-    let prior = &header.prior;
-    // P(c) = E(λ) under the l-λ₀ prior, as JLP starts from.
-    let class_prior = LogisticGaussian::from_rows(prior.llambda.mean.clone(), &prior.llambda.cov)?
-        .expected_lambda();
-    let objects: Vec<(u32, Pose2, DMatrix<f64>)> = prior
-        .objects
-        .iter()
-        .map(|o| (o.id, Pose2::from(o.mean), pose_cov(o.sigmas)))
-        .collect();
-    let initial = HybridBelief::new(
-        model.clone(),
-        &class_prior,
-        (Pose2::from(prior.robot.mean), pose_cov(prior.robot.sigmas)),
-        &objects,
-        *options,
-    )?;
-    let mut hybrids: Vec<HybridBelief> = vec![initial; beliefs];
-    let mut out = Vec::with_capacity(log.steps.len());
-    let mut buf = Vec::new();
-    for step in &log.steps {
+
+    /// The hybrid beliefs (one for WEU, |W| for MH).
+    pub fn beliefs(&self) -> &[HybridBelief] {
+        &self.beliefs
+    }
+
+    /// Cloud members the method reads: none for WEU (the mean), member + 1
+    /// for WEU-single, |W| for MH.
+    pub fn members_needed(&self) -> usize {
+        match self.method {
+            HybridMethod::Weu => 0,
+            HybridMethod::WeuSingle { member } => member + 1,
+            HybridMethod::Mh { beliefs } => beliefs,
+        }
+    }
+
+    /// Consumes one step; returns its posterior line.
+    pub fn step(&mut self, step: &Step) -> Result<PosteriorStep> {
+        use rayon::prelude::*;
         let started = std::time::Instant::now();
+        let method = self.method;
+        let needed = self.members_needed();
+        if let Some(obs) = step.observations.iter().find(|o| o.gamma.len() < needed) {
+            return Err(Error::invalid(
+                format!("step {}: object {}", step.step, obs.object),
+                format!(
+                    "{} needs {needed} cloud members, the cloud has {}",
+                    method.name(),
+                    obs.gamma.len()
+                ),
+            ));
+        }
+        let mut buf = Vec::new();
         // The logit vector each belief is fed, per observation.
-        let fed: Vec<Vec<SemanticObservation>> = (0..beliefs)
+        let fed: Vec<Vec<SemanticObservation>> = (0..self.beliefs.len())
             .map(|w| {
                 step.observations
                     .iter()
@@ -575,28 +589,29 @@ pub fn infer_hybrid(
             })
             .collect();
         let odometry = Pose2::from(step.odometry);
-        hybrids
+        let noise = &self.noise;
+        self.beliefs
             .par_iter_mut()
             .zip(&fed)
             .map(|(hybrid, observations)| {
                 hybrid.step(
                     odometry,
-                    header.noise.motion_sigmas,
-                    header.noise.geometric_sigmas,
+                    noise.motion_sigmas,
+                    noise.geometric_sigmas,
                     observations,
                 )
             })
             .collect::<Result<Vec<()>>>()
             .map_err(|e| Error::invalid(format!("step {}", step.step), e.to_string()))?;
         let mut objects = Vec::new();
-        for id in hybrids[0].observed() {
-            let particles: Vec<Vec<f64>> = hybrids
+        for id in self.beliefs[0].observed() {
+            let particles: Vec<Vec<f64>> = self
+                .beliefs
                 .iter()
                 .map(|h| h.class_marginal(id).unwrap_or_default())
                 .collect();
-            let m = header.classes.len();
-            let expected: Vec<f64> = (0..m)
-                .map(|c| particles.iter().map(|p| p[c]).sum::<f64>() / beliefs as f64)
+            let expected: Vec<f64> = (0..self.m)
+                .map(|c| particles.iter().map(|p| p[c]).sum::<f64>() / particles.len() as f64)
                 .collect();
             let (entropy, entropy_dirichlet, samples) = match method {
                 HybridMethod::Mh { .. } => {
@@ -607,7 +622,11 @@ pub fn infer_hybrid(
             };
             objects.push(ObjectPosterior {
                 id,
-                msde: truth.get(&id).map(|&c| msde(c, &expected)).transpose()?,
+                msde: self
+                    .truth
+                    .get(&id)
+                    .map(|&c| msde(c, &expected))
+                    .transpose()?,
                 entropy,
                 expected_lambda: expected,
                 mean_llambda: None,
@@ -616,8 +635,8 @@ pub fn infer_hybrid(
                 entropy_dirichlet,
             });
         }
-        let (robot, robot_cov) = hybrids[0].robot()?;
-        out.push(PosteriorStep {
+        let (robot, robot_cov) = self.beliefs[0].robot()?;
+        Ok(PosteriorStep {
             step: step.step,
             method: method.name(),
             step_seconds: started.elapsed().as_secs_f64(),
@@ -627,7 +646,28 @@ pub fn infer_hybrid(
             },
             objects,
             jlp_gap: None,
-        });
+        })
     }
-    Ok(out)
+}
+
+/// Runs WEU or MH over the whole log; one posterior line per step.
+pub fn infer_hybrid(
+    log: &MeasurementLog,
+    method: HybridMethod,
+    options: &HybridOptions,
+) -> Result<Vec<PosteriorStep>> {
+    log.validate()?;
+    let mut inference = HybridInference::new(&log.header, method, options)?;
+    let cloud_size = log.cloud_size().unwrap_or(0);
+    if cloud_size > 0 && inference.members_needed() > cloud_size {
+        return Err(Error::invalid(
+            "method",
+            format!(
+                "{} needs {} cloud members, the log's clouds have {cloud_size}",
+                method.name(),
+                inference.members_needed()
+            ),
+        ));
+    }
+    log.steps.iter().map(|s| inference.step(s)).collect()
 }
