@@ -412,6 +412,34 @@ impl HybridBelief {
         Some(p.into_iter().map(|v| v / total).collect())
     }
 
+    /// The index k of the current robot pose x_k.
+    pub fn step_index(&self) -> u32 {
+        self.step
+    }
+
+    /// P(c), the class prior of a newly seen object.
+    pub fn class_prior(&self) -> Vec<f64> {
+        self.ln_class_prior.iter().map(|v| v.exp()).collect()
+    }
+
+    /// A component drawn by weight: its class realization and pose belief.
+    pub fn sample_component(
+        &self,
+        rng: &mut dyn rand::Rng,
+    ) -> (&BTreeMap<u32, usize>, &GaussianBelief) {
+        use rand::RngExt;
+        let u: f64 = rng.random();
+        let mut acc = 0.0;
+        for c in &self.components {
+            acc += c.ln_weight.exp();
+            if u < acc {
+                return (&c.classes, &c.belief);
+            }
+        }
+        let last = &self.components[self.components.len() - 1];
+        (&last.classes, &last.belief)
+    }
+
     /// The objects observed so far.
     pub fn observed(&self) -> Vec<u32> {
         self.components[0].classes.keys().copied().collect()

@@ -455,7 +455,7 @@ const FIT_FLOOR: f64 = 1e-12;
 /// When the particles agree (pruning makes that common), both fits are
 /// degenerate: H then reflects [`FIT_FLOOR`] and the small ridge, not data —
 /// very negative values mean "no spread" rather than a precise number.
-fn particle_entropies(particles: &[Vec<f64>]) -> Result<(f64, f64)> {
+pub(crate) fn particle_entropies(particles: &[Vec<f64>]) -> Result<(f64, f64)> {
     let floored: Vec<Vec<f64>> = particles
         .iter()
         .map(|p| {

@@ -121,7 +121,8 @@ pub trait PlanningBelief: Sized + Send + Sync {
     /// The belief after `motion` with measurements sampled from the belief
     /// itself and the classifier uncertainty model.
     fn predict(&self, motion: &Pose2, rng: &mut dyn Rng) -> Result<Self>;
-    /// The class posteriors of the objects seen so far.
+    /// The class posteriors of every object of the map, the objects not
+    /// seen yet at their prior: a reward must not gain by looking away.
     fn class_posteriors(&self) -> Result<Vec<Box<dyn ClassPosterior>>>;
 }
 
@@ -201,17 +202,7 @@ impl JlpPrediction {
                 ),
             };
             let ll = mean + sample_normal(&cov, rng)?;
-            let lambda = inverse_logit(ll.as_slice());
-            let u: f64 = rng.random();
-            let mut acc = 0.0;
-            let mut class = lambda.len() - 1;
-            for (c, p) in lambda.iter().enumerate() {
-                acc += p;
-                if u < acc {
-                    class = c;
-                    break;
-                }
-            }
+            let class = sample_categorical(&inverse_logit(ll.as_slice()), rng);
             classes.push(class);
         }
         Ok((x, poses, classes))
@@ -298,15 +289,163 @@ impl PlanningBelief for JlpPrediction {
 
     fn class_posteriors(&self) -> Result<Vec<Box<dyn ClassPosterior>>> {
         let values = self.belief.values();
-        self.llambda
-            .values()
-            .map(|&k| {
-                let mean = values.vector(k)?.iter().copied().collect();
-                let lg = LogisticGaussian::new(mean, self.belief.marginal(k)?)?.for_planning();
-                Ok(Box::new(lg) as Box<dyn ClassPosterior>)
+        let prior = || {
+            LogisticGaussian::new(
+                self.context.llambda0.iter().copied().collect(),
+                self.context.llambda0_cov.clone(),
+            )
+        };
+        self.objects
+            .iter()
+            .map(|o| {
+                let lg = match self.llambda.get(o) {
+                    Some(&k) => LogisticGaussian::new(
+                        values.vector(k)?.iter().copied().collect(),
+                        self.belief.marginal(k)?,
+                    )?,
+                    None => prior()?,
+                };
+                Ok(Box::new(lg.for_planning()) as Box<dyn ClassPosterior>)
             })
             .collect()
     }
+}
+
+/// What hybrid-belief prediction needs besides the beliefs.
+pub struct HybridContext {
+    pub model: Arc<dyn ClassifierUncertaintyModel>,
+    /// The prior N(l-λ₀) that scores objects not seen yet: MH's particles
+    /// of an unseen object all sit at the class prior, whose fit would have
+    /// no spread at all.
+    pub llambda0: DVector<f64>,
+    pub llambda0_cov: DMatrix<f64>,
+    pub camera: CameraConfig,
+    pub motion_sigmas: [f64; 3],
+    pub geometric_sigmas: [f64; 3],
+}
+
+/// WEU's (one belief) or MH's (|W| beliefs) belief for planning (Alg. 6.1):
+/// a sampled belief w, component C, poses and classes give each visible
+/// object a predicted vector lγ ~ N(h_c(x_rel), Σ_c(x_rel)) per belief —
+/// a single vector for WEU, a predicted cloud of |W| for MH, belief w fed
+/// member w.
+#[derive(Clone)]
+pub struct HybridPrediction {
+    pub beliefs: Vec<crate::hybrid::HybridBelief>,
+    pub objects: Vec<u32>,
+    pub context: Arc<HybridContext>,
+}
+
+/// MH's class posterior: the particles λ_w; H(λ) from a logistic-Gaussian
+/// fit of them.
+pub struct Particles(pub Vec<Vec<f64>>);
+
+impl ClassPosterior for Particles {
+    fn expected_lambda(&self) -> Vec<f64> {
+        let m = self.0.first().map_or(0, Vec::len);
+        let n = self.0.len().max(1) as f64;
+        (0..m)
+            .map(|c| self.0.iter().map(|p| p[c]).sum::<f64>() / n)
+            .collect()
+    }
+    fn entropy(&self) -> f64 {
+        crate::infer::particle_entropies(&self.0)
+            .map(|(lg, _)| lg)
+            .unwrap_or(f64::NAN)
+    }
+}
+
+impl PlanningBelief for HybridPrediction {
+    fn predict(&self, motion: &Pose2, rng: &mut dyn Rng) -> Result<Self> {
+        use crate::hybrid::SemanticObservation;
+        let ctx = &self.context;
+        let w = rng.random_range(0..self.beliefs.len());
+        let hybrid = &self.beliefs[w];
+        let (classes, belief) = hybrid.sample_component(rng);
+        let robot = Key::Robot(hybrid.step_index());
+        let mut keys = vec![robot];
+        keys.extend(self.objects.iter().map(|&o| Key::Object(o)));
+        let d = sample_normal(&belief.joint_marginal(&keys)?, rng)?;
+        let values = belief.values();
+        let x = values.pose(robot)?.retract(&[d[0], d[1], d[2]]);
+        let moved = x.compose(&noisy(motion, &ctx.motion_sigmas, rng));
+        let prior = hybrid.class_prior();
+        let mut fed: Vec<Vec<SemanticObservation>> = vec![Vec::new(); self.beliefs.len()];
+        for (i, &o) in self.objects.iter().enumerate() {
+            let s = 3 + 3 * i;
+            let pose = values
+                .pose(Key::Object(o))?
+                .retract(&[d[s], d[s + 1], d[s + 2]]);
+            if !ctx.camera.sees(&moved, &pose) {
+                continue;
+            }
+            let class = match classes.get(&o) {
+                Some(&c) => c,
+                None => sample_categorical(&prior, rng),
+            };
+            let z = noisy(&moved.between(&pose), &ctx.geometric_sigmas, rng);
+            let vp = Viewpoint::from_relative_pose(&relative_pose(&pose, &moved), 0.0);
+            let lik = ctx.model.likelihood(class, &vp)?;
+            for observations in fed.iter_mut() {
+                observations.push(SemanticObservation {
+                    object: o,
+                    relative_pose: z,
+                    llambda_gamma: &lik.mean + sample_normal(&lik.cov, rng)?,
+                });
+            }
+        }
+        let mut next = self.clone();
+        for (belief, observations) in next.beliefs.iter_mut().zip(&fed) {
+            belief.step(
+                *motion,
+                ctx.motion_sigmas,
+                ctx.geometric_sigmas,
+                observations,
+            )?;
+        }
+        Ok(next)
+    }
+
+    fn class_posteriors(&self) -> Result<Vec<Box<dyn ClassPosterior>>> {
+        self.objects
+            .iter()
+            .map(|&o| {
+                let particles: Vec<Vec<f64>> = self
+                    .beliefs
+                    .iter()
+                    .filter_map(|b| b.class_marginal(o))
+                    .collect();
+                Ok(match particles.len() {
+                    0 if self.beliefs.len() == 1 => {
+                        Box::new(Categorical(self.beliefs[0].class_prior()))
+                            as Box<dyn ClassPosterior>
+                    }
+                    0 => Box::new(
+                        LogisticGaussian::new(
+                            self.context.llambda0.iter().copied().collect(),
+                            self.context.llambda0_cov.clone(),
+                        )?
+                        .for_planning(),
+                    ),
+                    1 => Box::new(Categorical(particles[0].clone())),
+                    _ => Box::new(Particles(particles)),
+                })
+            })
+            .collect()
+    }
+}
+
+/// A draw from Cat(p).
+fn sample_categorical(p: &[f64], rng: &mut dyn Rng) -> usize {
+    let u: f64 = rng.random();
+    let mut acc = 0.0;
+    for (c, v) in p.iter().enumerate() {
+        acc += v;
+        if u < acc {
+            return c;
+        }
+    }
+    p.len() - 1
 }
 
 /// A planner as configured.

@@ -18,6 +18,27 @@ use std::sync::OnceLock;
 pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
+    /// Markers only, no line (e.g. object positions on a map).
+    pub markers_only: bool,
+}
+
+impl Series {
+    /// A curve through `points`.
+    pub fn line(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
+        Self {
+            label: label.into(),
+            points,
+            markers_only: false,
+        }
+    }
+
+    /// Markers at `points`.
+    pub fn markers(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
+        Self {
+            markers_only: true,
+            ..Self::line(label, points)
+        }
+    }
 }
 
 /// A line chart.
@@ -151,19 +172,26 @@ fn draw(
         .map_err(plot_error)?;
     for (i, series) in plot.series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()].stroke_width(2);
-        chart
-            .draw_series(LineSeries::new(series.points.iter().copied(), colour))
-            .map_err(plot_error)?
-            .label(&series.label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour));
-        chart
+        let radius = if series.markers_only { 6 } else { 3 };
+        let markers = chart
             .draw_series(
                 series
                     .points
                     .iter()
-                    .map(|&p| Circle::new(p, 3, colour.filled())),
+                    .map(|&p| Circle::new(p, radius, colour.filled())),
             )
             .map_err(plot_error)?;
+        if series.markers_only {
+            markers
+                .label(&series.label)
+                .legend(move |(x, y)| Circle::new((x + 9, y), 5, colour.filled()));
+        } else {
+            chart
+                .draw_series(LineSeries::new(series.points.iter().copied(), colour))
+                .map_err(plot_error)?
+                .label(&series.label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour));
+        }
     }
     chart
         .configure_series_labels()
@@ -205,10 +233,7 @@ pub fn classification_curves(posterior: &[PosteriorStep]) -> Result<[LinePlot; 2
     let series = |curves: std::collections::BTreeMap<u32, Vec<(f64, f64)>>| {
         curves
             .into_iter()
-            .map(|(id, points)| Series {
-                label: format!("object {id}"),
-                points,
-            })
+            .map(|(id, points)| Series::line(format!("object {id}"), points))
             .collect()
     };
     Ok([

@@ -10,7 +10,10 @@ use crate::geometry::Pose2;
 use crate::hybrid::HybridOptions;
 use crate::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpInference, JlpOptions};
 use crate::measurement_log::MeasurementLog;
-use crate::planning::{decide, JlpContext, JlpPrediction, Planner, PlanningBelief, RewardSpec};
+use crate::planning::{
+    decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, PlanningBelief,
+    RewardSpec,
+};
 use crate::posterior_log::PosteriorStep;
 use crate::world::{simulate, ActionSet, ExperimentConfig, Simulation};
 use crate::{Error, Result};
@@ -143,6 +146,25 @@ pub enum MethodSpec {
         #[serde(default)]
         planner: Option<Planner>,
     },
+    /// MH-BSP: MH inference with `beliefs` hybrid beliefs, planning with
+    /// predicted clouds (Alg. 6.1).
+    MhBsp {
+        reward: RewardSpec,
+        #[serde(default = "default_mh_beliefs")]
+        beliefs: usize,
+        #[serde(default)]
+        planner: Option<Planner>,
+    },
+    /// WEU planning over R2 (R1 needs epistemic uncertainty, which WEU
+    /// does not model).
+    WeuBsp {
+        #[serde(default)]
+        planner: Option<Planner>,
+    },
+}
+
+fn default_mh_beliefs() -> usize {
+    10
 }
 
 fn reward_name(r: RewardSpec) -> &'static str {
@@ -155,7 +177,10 @@ fn reward_name(r: RewardSpec) -> &'static str {
 impl MethodSpec {
     /// Whether the method chooses the robot's actions (closed loop).
     pub fn plans(&self) -> bool {
-        matches!(self, MethodSpec::JlpBsp { .. })
+        matches!(
+            self,
+            MethodSpec::JlpBsp { .. } | MethodSpec::MhBsp { .. } | MethodSpec::WeuBsp { .. }
+        )
     }
 
     /// The name in results and posterior logs.
@@ -171,6 +196,8 @@ impl MethodSpec {
             MethodSpec::WeuSingle { member } => HybridMethod::WeuSingle { member: *member }.name(),
             MethodSpec::Mh { beliefs } => HybridMethod::Mh { beliefs: *beliefs }.name(),
             MethodSpec::JlpBsp { reward, .. } => format!("jlp-bsp-{}", reward_name(*reward)),
+            MethodSpec::MhBsp { reward, .. } => format!("mh-bsp-{}", reward_name(*reward)),
+            MethodSpec::WeuBsp { .. } => "weu-r2".into(),
         }
     }
 
@@ -199,7 +226,7 @@ impl MethodSpec {
             MethodSpec::Weu => HybridMethod::Weu,
             MethodSpec::WeuSingle { member } => HybridMethod::WeuSingle { member },
             MethodSpec::Mh { beliefs } => HybridMethod::Mh { beliefs },
-            MethodSpec::JlpBsp { .. } => {
+            MethodSpec::JlpBsp { .. } | MethodSpec::MhBsp { .. } | MethodSpec::WeuBsp { .. } => {
                 return Err(Error::invalid(
                     "method",
                     format!(
@@ -345,6 +372,62 @@ pub struct ClosedLoop {
     pub actions: Vec<String>,
 }
 
+/// An inference a closed loop can plan with.
+trait LoopInference {
+    type Belief: PlanningBelief;
+    /// The current belief, as the planner rolls it forward.
+    fn planning_belief(&self) -> Result<Self::Belief>;
+    fn step(&mut self, step: &crate::measurement_log::Step) -> Result<PosteriorStep>;
+}
+
+struct JlpLoop {
+    inference: JlpInference,
+    context: Arc<JlpContext>,
+    objects: Vec<u32>,
+    step: u32,
+}
+
+impl LoopInference for JlpLoop {
+    type Belief = JlpPrediction;
+    fn planning_belief(&self) -> Result<JlpPrediction> {
+        let (belief, llambda) = self
+            .inference
+            .latest_belief()
+            .ok_or_else(|| Error::invalid("planning", "JLP-BSP needs the latest form"))?;
+        Ok(JlpPrediction {
+            belief: belief.clone(),
+            llambda,
+            step: self.step,
+            objects: self.objects.clone(),
+            context: self.context.clone(),
+        })
+    }
+    fn step(&mut self, step: &crate::measurement_log::Step) -> Result<PosteriorStep> {
+        self.step += 1;
+        self.inference.step(step)
+    }
+}
+
+struct HybridLoop {
+    inference: crate::infer::HybridInference,
+    context: Arc<HybridContext>,
+    objects: Vec<u32>,
+}
+
+impl LoopInference for HybridLoop {
+    type Belief = HybridPrediction;
+    fn planning_belief(&self) -> Result<HybridPrediction> {
+        Ok(HybridPrediction {
+            beliefs: self.inference.beliefs().to_vec(),
+            objects: self.objects.clone(),
+            context: self.context.clone(),
+        })
+    }
+    fn step(&mut self, step: &crate::measurement_log::Step) -> Result<PosteriorStep> {
+        self.inference.step(step)
+    }
+}
+
 /// Drives the simulated robot with `method`'s planner for `study.steps`
 /// steps; planning draws from its own RNG, seeded from `seed`.
 pub fn closed_loop(
@@ -352,79 +435,144 @@ pub fn closed_loop(
     method: &MethodSpec,
     seed: u64,
 ) -> Result<ClosedLoop> {
-    use rand::SeedableRng;
     let study = &config.study;
-    let MethodSpec::JlpBsp { reward, planner } = *method else {
-        return Err(Error::invalid(
-            "method",
-            format!("{} does not plan", method.name()),
-        ));
+    let (reward, planner) = match *method {
+        MethodSpec::JlpBsp { reward, planner }
+        | MethodSpec::MhBsp {
+            reward, planner, ..
+        } => (reward, planner),
+        MethodSpec::WeuBsp { planner } => (RewardSpec::R2, planner),
+        _ => {
+            return Err(Error::invalid(
+                "method",
+                format!("{} does not plan", method.name()),
+            ))
+        }
     };
     let planner = planner.unwrap_or(study.planner);
     let reward = reward.build(study.r_max);
-    let mut sim = Simulation::new(config, seed)?;
+    let sim = Simulation::new(config, seed)?;
     let header = sim.header().clone();
-    let options = JlpOptions {
-        form: BeliefForm::Latest,
-        ..JlpOptions::default()
-    };
-    let mut inference = JlpInference::new(&header, &options)?;
-    let (llambda0, llambda0_cov) = inference.llambda_prior();
-    let context = Arc::new(JlpContext {
-        model: inference.model().clone(),
-        camera: config.world.camera,
-        motion_sigmas: header.noise.motion_sigmas,
-        geometric_sigmas: header.noise.geometric_sigmas,
-        llambda0: llambda0.clone(),
-        llambda0_cov: llambda0_cov.clone(),
-        epsilon: options.epsilon,
-        iterations: 1,
-    });
     let objects: Vec<u32> = header.prior.objects.iter().map(|o| o.id).collect();
+    let model: Arc<dyn crate::classifier_model::ClassifierUncertaintyModel> = Arc::from(
+        header
+            .classifier_model
+            .build_for(header.classes.len(), "classifier_model")?,
+    );
+    let name = method.name();
+    match *method {
+        MethodSpec::JlpBsp { .. } => {
+            let options = JlpOptions {
+                form: BeliefForm::Latest,
+                ..JlpOptions::default()
+            };
+            let inference = JlpInference::new(&header, &options)?;
+            let (llambda0, llambda0_cov) = inference.llambda_prior();
+            let context = Arc::new(JlpContext {
+                model,
+                camera: config.world.camera,
+                motion_sigmas: header.noise.motion_sigmas,
+                geometric_sigmas: header.noise.geometric_sigmas,
+                llambda0: llambda0.clone(),
+                llambda0_cov: llambda0_cov.clone(),
+                epsilon: options.epsilon,
+                iterations: 1,
+            });
+            let inference = JlpLoop {
+                inference,
+                context,
+                objects,
+                step: 0,
+            };
+            drive(
+                sim,
+                inference,
+                study.steps,
+                reward.as_ref(),
+                &planner,
+                seed,
+                &name,
+            )
+        }
+        _ => {
+            let hybrid_method = match *method {
+                MethodSpec::MhBsp { beliefs, .. } => HybridMethod::Mh { beliefs },
+                _ => HybridMethod::Weu,
+            };
+            let inference =
+                crate::infer::HybridInference::new(&header, hybrid_method, &study.hybrid.into())?;
+            let llambda0 = nalgebra::DVector::from_vec(header.prior.llambda.mean.clone());
+            let d = llambda0.len();
+            let llambda0_cov =
+                nalgebra::DMatrix::from_fn(d, d, |i, j| header.prior.llambda.cov[i][j]);
+            let context = Arc::new(HybridContext {
+                model,
+                llambda0,
+                llambda0_cov,
+                camera: config.world.camera,
+                motion_sigmas: header.noise.motion_sigmas,
+                geometric_sigmas: header.noise.geometric_sigmas,
+            });
+            let inference = HybridLoop {
+                inference,
+                context,
+                objects,
+            };
+            drive(
+                sim,
+                inference,
+                study.steps,
+                reward.as_ref(),
+                &planner,
+                seed,
+                &name,
+            )
+        }
+    }
+}
+
+/// The loop itself: plan, move, measure, infer, score.
+fn drive<I: LoopInference>(
+    mut sim: Simulation,
+    mut inference: I,
+    steps: usize,
+    reward: &dyn crate::planning::Reward,
+    planner: &Planner,
+    seed: u64,
+    name: &str,
+) -> Result<ClosedLoop> {
+    use rand::SeedableRng;
     let names = sim.actions().names();
     let motions: Vec<Pose2> = names
         .iter()
         .map(|n| sim.actions().motion(n))
         .collect::<Result<_>>()?;
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
-    let name = method.name();
     let mut out = ClosedLoop {
         log: MeasurementLog {
-            header,
+            header: sim.header().clone(),
             steps: Vec::new(),
         },
         posterior: Vec::new(),
         rewards: Vec::new(),
         actions: Vec::new(),
     };
-    let prediction = |inference: &JlpInference, step: u32| -> Result<JlpPrediction> {
-        let (belief, llambda) = inference
-            .latest_belief()
-            .ok_or_else(|| Error::invalid("planning", "JLP-BSP needs the latest form"))?;
-        Ok(JlpPrediction {
-            belief: belief.clone(),
-            llambda,
-            step,
-            objects: objects.clone(),
-            context: context.clone(),
-        })
-    };
-    for t in 0..study.steps as u32 {
+    for _ in 0..steps {
         let started = std::time::Instant::now();
         let decision = decide(
-            &prediction(&inference, t)?,
+            &inference.planning_belief()?,
             &motions,
-            reward.as_ref(),
-            &planner,
+            reward,
+            planner,
             &mut rng,
         )?;
         let action = &names[decision.action];
         let step = sim.step(action)?;
         let mut posterior = inference.step(&step)?;
         posterior.step_seconds = started.elapsed().as_secs_f64();
-        posterior.method.clone_from(&name);
+        posterior.method = name.to_string();
         out.rewards
-            .push(reward.reward(&prediction(&inference, t + 1)?.class_posteriors()?));
+            .push(reward.reward(&inference.planning_belief()?.class_posteriors()?));
         out.actions.push(action.clone());
         out.log.steps.push(step);
         out.posterior.push(posterior);
@@ -473,6 +621,7 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
     );
     let mut files = Vec::new();
     let mut warnings = Vec::new();
+    let mut paths = Vec::new();
     let mut rows: BTreeMap<usize, Vec<StepRow>> = BTreeMap::new();
     let mut object_rows = Vec::new();
     for r in 0..runs as u64 {
@@ -493,6 +642,17 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
                 let path = out.join(format!("run-{run_seed}.{name}.measurements.jsonl"));
                 run.log.write(&path)?;
                 files.push(path);
+                if r == 0 {
+                    let start = Pose2::from(run.log.header.prior.robot.mean);
+                    let mut path = vec![(start.x, start.y)];
+                    path.extend(
+                        run.log
+                            .steps
+                            .iter()
+                            .filter_map(|s| s.gt_robot.map(|p| (p[0], p[1]))),
+                    );
+                    paths.push(crate::plot::Series::line(name.clone(), path));
+                }
                 (run.posterior, Some(run.rewards))
             } else {
                 (method.infer(&log, &hybrid).map_err(context)?, None)
@@ -536,6 +696,37 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
         }
     }
     bar.finish_and_clear();
+    if !paths.is_empty() {
+        let sim = Simulation::new(config, seed)?;
+        let poses: Vec<Pose2> = sim
+            .header()
+            .ground_truth
+            .iter()
+            .flat_map(|g| g.objects.iter().map(|o| Pose2::from(o.pose)))
+            .collect();
+        paths.push(crate::plot::Series::markers(
+            "objects",
+            poses.iter().map(|p| (p.x, p.y)).collect(),
+        ));
+        // 2 m along each object's front: the direction ψ = 0, where the
+        // simulation models classify best with the least uncertainty.
+        paths.push(crate::plot::Series::markers(
+            "ψ = 0 (front)",
+            poses
+                .iter()
+                .map(|p| (p.x + 2.0 * p.yaw.cos(), p.y + 2.0 * p.yaw.sin()))
+                .collect(),
+        ));
+        let plot = crate::plot::LinePlot {
+            title: format!("{}: true trajectories, run seed {seed}", config.name),
+            x_label: "x (m)".into(),
+            y_label: "y (m)".into(),
+            series: paths,
+            y_range: None,
+        };
+        let path = out.join(format!("trajectories-run-{seed}.png"));
+        plot_or_warn(&path, &[plot], &mut files, &mut warnings);
+    }
 
     let mut summary = Vec::new();
     for (i, method) in study.methods.iter().enumerate() {
@@ -643,10 +834,7 @@ fn summary_plots(study: &str, summary: &[SummaryRow], runs: usize) -> [crate::pl
     for s in summary {
         if msde.last().is_none_or(|l| l.label != s.method) {
             for list in [&mut msde, &mut time] {
-                list.push(crate::plot::Series {
-                    label: s.method.clone(),
-                    points: Vec::new(),
-                });
+                list.push(crate::plot::Series::line(s.method.clone(), Vec::new()));
             }
         }
         if s.msde_mean.is_finite() {
