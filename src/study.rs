@@ -476,7 +476,7 @@ pub fn closed_loop(
                 llambda0: llambda0.clone(),
                 llambda0_cov: llambda0_cov.clone(),
                 epsilon: options.epsilon,
-                iterations: 1,
+                iterations: 2,
             });
             let inference = JlpLoop {
                 inference,
