@@ -451,27 +451,38 @@ impl HybridMethod {
 /// makes class marginals exactly 0 or 1.
 const FIT_FLOOR: f64 = 1e-12;
 
-/// H(λ) of a logistic-Gaussian and of a Dirichlet fitted to MH's particles.
-/// When the particles agree (pruning makes that common), both fits are
-/// degenerate: H then reflects [`FIT_FLOOR`] and the small ridge, not data —
-/// very negative values mean "no spread" rather than a precise number.
-pub(crate) fn particle_entropies(particles: &[Vec<f64>]) -> Result<(f64, f64)> {
-    let floored: Vec<Vec<f64>> = particles
+/// MH's particles floored at [`FIT_FLOOR`] and renormalised.
+fn floored(particles: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    particles
         .iter()
         .map(|p| {
             let q: Vec<f64> = p.iter().map(|v| v.max(FIT_FLOOR)).collect();
             let total: f64 = q.iter().sum();
             q.into_iter().map(|v| v / total).collect()
         })
-        .collect();
-    let (mean, mut cov) = cloud_statistics(&floored);
+        .collect()
+}
+
+/// The logistic-Gaussian fitted to MH's particles (logit mean and
+/// covariance). When the particles agree (pruning makes that common) the
+/// fit is degenerate: its entropy then reflects [`FIT_FLOOR`] and the small
+/// ridge, not data — very negative values mean "no spread" rather than a
+/// precise number.
+pub(crate) fn particle_lg_fit(particles: &[Vec<f64>]) -> Result<LogisticGaussian> {
+    let (mean, mut cov) = cloud_statistics(&floored(particles));
     // Identical particles have no spread: a small ridge keeps the LG proper.
     for i in 0..cov.nrows() {
         cov[(i, i)] += 1e-9;
     }
-    let lg = LogisticGaussian::new(mean.iter().copied().collect(), cov)?;
+    LogisticGaussian::new(mean.iter().copied().collect(), cov)
+}
+
+/// H(λ) of a logistic-Gaussian and of a Dirichlet fitted to MH's particles
+/// (both degenerate when the particles agree, see [`particle_lg_fit`]).
+fn particle_entropies(particles: &[Vec<f64>]) -> Result<(f64, f64)> {
+    let lg = particle_lg_fit(particles)?;
     let dirichlet = crate::simplex::dirichlet::Dirichlet::fit_mle(
-        &floored,
+        &floored(particles),
         &crate::simplex::dirichlet::FitOptions::default(),
     )?;
     Ok((lg.entropy(), dirichlet.dirichlet.entropy()))

@@ -51,7 +51,7 @@ enum Command {
     /// Run a study: simulate its runs and infer with each of its methods;
     /// writes CSV, PNG plots and logs to results/<study>/.
     Run {
-        /// Study TOML (default: the embedded sim-inference-five-objects study).
+        /// Study TOML (default: the embedded sim-planning-multi-object study).
         study: Option<PathBuf>,
         /// Number of runs (default: the study's).
         #[arg(long)]
@@ -127,7 +127,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let experiment = match &study {
                 Some(path) => ExperimentConfig::load(path)?,
-                None => ExperimentConfig::embedded_default()?,
+                None => ExperimentConfig::embedded_study()?,
             };
             let overrides = eusbsp::study::StudyOverrides {
                 runs,

@@ -351,8 +351,8 @@ impl ClassPosterior for Particles {
             .collect()
     }
     fn entropy(&self) -> f64 {
-        crate::infer::particle_entropies(&self.0)
-            .map(|(lg, _)| lg)
+        crate::infer::particle_lg_fit(&self.0)
+            .map(|lg| lg.for_planning().entropy())
             .unwrap_or(f64::NAN)
     }
 }

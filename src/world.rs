@@ -24,6 +24,10 @@ use std::path::Path;
 /// without any file.
 pub const DEFAULT_EXPERIMENT: &str = include_str!("../experiments/sim-inference-five-objects.toml");
 
+/// The embedded default study of `eusbsp run`: planning among nine objects
+/// with three overlapping low-uncertainty zones (JLP-BSP against WEU).
+pub const DEFAULT_STUDY: &str = include_str!("../experiments/sim-planning-multi-object.toml");
+
 /// An experiment file: its name and world. Other top-level tables (methods,
 /// runs, …) belong to later stages and are ignored here.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -79,6 +83,14 @@ impl ExperimentConfig {
         Self::from_toml(
             DEFAULT_EXPERIMENT,
             Path::new("<embedded sim-inference-five-objects.toml>"),
+        )
+    }
+
+    /// The embedded default of `eusbsp run` ([`DEFAULT_STUDY`]).
+    pub fn embedded_study() -> Result<Self> {
+        Self::from_toml(
+            DEFAULT_STUDY,
+            Path::new("<embedded sim-planning-multi-object.toml>"),
         )
     }
 }

@@ -194,3 +194,64 @@ fn eusbsp_run_drives_a_study_from_the_command_line() {
     );
     assert!(bare.join("summary.csv").is_file() && !bare.join("msde.png").exists());
 }
+
+/// A short closed-loop planning study: every planning method moves the
+/// robot by its own choices, writes its own log with the reward column, and
+/// the embedded default study parses.
+#[test]
+fn planning_methods_drive_their_own_runs() {
+    let mut text = eusbsp::world::DEFAULT_STUDY.to_string();
+    let start = text.find("[study]").unwrap();
+    text.truncate(start);
+    text.push_str(
+        "[study]\nsteps = 4\nr_max = 5.0\nplanner = { kind = \"myopic\", samples = 2 }\nmethods = [\n  { kind = \"jlp-bsp\", reward = \"r1\" },\n  { kind = \"jlp-bsp\", reward = \"r2\", planner = { kind = \"mcts\", horizon = 3, samples = 2, simulations = 20 } },\n  { kind = \"mh-bsp\", reward = \"r1\", beliefs = 3 },\n  { kind = \"weu-bsp\" },\n  { kind = \"jlp\" },\n]\n",
+    );
+    let config = ExperimentConfig::from_toml(&text, Path::new("plan.toml")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let run = |out: &str| {
+        run_study(
+            &config,
+            &StudyOverrides {
+                out: Some(dir.path().join(out)),
+                ..StudyOverrides::default()
+            },
+        )
+        .unwrap()
+    };
+    let (a, b) = (run("a"), run("b"));
+    for name in ["jlp-bsp-r1", "jlp-bsp-r2", "mh-bsp-r1", "weu-r2"] {
+        let text = read(&a.out.join(format!("{name}.csv")));
+        let rows: Vec<Vec<&str>> = text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').collect())
+            .collect();
+        assert_eq!(rows.len(), 4, "{name}: one row per planned step");
+        assert!(
+            rows.iter().all(|r| r[3].parse::<f64>().is_ok()),
+            "{name}: reward column"
+        );
+        let log = eusbsp::measurement_log::MeasurementLog::read(
+            &a.out.join(format!("run-1.{name}.measurements.jsonl")),
+        )
+        .unwrap();
+        assert_eq!(log.steps.len(), 4);
+        // Same seed, same choices: the runs reproduce (step times aside).
+        assert_eq!(
+            without_times(&text, 6),
+            without_times(&read(&b.out.join(format!("{name}.csv"))), 6)
+        );
+    }
+    // The inference-only method follows the study's fixed trajectory.
+    assert_eq!(read(&a.out.join("jlp.csv")).lines().count(), 1 + 20);
+    assert!(a.out.join("trajectories-run-1.png").is_file());
+    let on_a_log = config.study.methods[0].infer(
+        &eusbsp::world::simulate(&config, 1).unwrap(),
+        &Default::default(),
+    );
+    assert!(on_a_log
+        .unwrap_err()
+        .to_string()
+        .contains("plans its own path"));
+    ExperimentConfig::embedded_study().unwrap();
+}
