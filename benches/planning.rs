@@ -1,0 +1,130 @@
+//! Time per planning decision from a belief 6 steps into the five-object
+//! study (5 objects, motion primitives of 5 actions): JLP-BSP with MCTS of
+//! horizon L = 10 at 1 000 and 10 000 simulations (each simulation rolls
+//! out to depth 10), m = 2 and m = 5, over R1; WEU (R2) and MH-BSP (10
+//! beliefs, R1) at 1 000. One decision per iteration.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use eusbsp::infer::{BeliefForm, HybridInference, HybridMethod, JlpInference, JlpOptions};
+use eusbsp::planning::{
+    decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, RewardSpec,
+};
+use eusbsp::world::{simulate, ActionSet, ExperimentConfig, MotionPrimitives, DEFAULT_EXPERIMENT};
+use rand::SeedableRng;
+use std::path::Path;
+use std::sync::Arc;
+
+fn study(m: usize) -> ExperimentConfig {
+    let mut text = DEFAULT_EXPERIMENT.replace("cloud_size = 100", "cloud_size = 10");
+    if m != 2 {
+        let classes: Vec<String> = (0..m).map(|c| format!("\"class-{c}\"")).collect();
+        text = text
+            .replace(
+                "classes = [\"class-1\", \"class-2\"]",
+                &format!("classes = [{}]", classes.join(", ")),
+            )
+            .replace(
+                "name = \"sim-equal-cov\"",
+                &format!("name = \"sim-mclass\", m = {m}"),
+            );
+    }
+    ExperimentConfig::from_toml(&text, Path::new("bench.toml")).expect("valid bench config")
+}
+
+fn mcts(simulations: usize) -> Planner {
+    Planner::Mcts {
+        horizon: 10,
+        samples: 3,
+        simulations,
+        exploration: std::f64::consts::SQRT_2,
+    }
+}
+
+fn planning(c: &mut Criterion) {
+    let mut group = c.benchmark_group("decision");
+    group.sample_size(10);
+    let actions = MotionPrimitives::default();
+    let motions: Vec<_> = actions
+        .names()
+        .iter()
+        .map(|n| actions.motion(n).expect("primitive"))
+        .collect();
+    for m in [2usize, 5] {
+        let config = study(m);
+        let log = simulate(&config, 3).expect("simulate");
+        let objects: Vec<u32> = log.header.prior.objects.iter().map(|o| o.id).collect();
+        let options = JlpOptions {
+            form: BeliefForm::Latest,
+            ..JlpOptions::default()
+        };
+        let mut jlp = JlpInference::new(&log.header, &options).expect("jlp");
+        for step in &log.steps[..6] {
+            jlp.step(step).expect("step");
+        }
+        let (llambda0, llambda0_cov) = jlp.llambda_prior();
+        let context = Arc::new(JlpContext {
+            model: jlp.model().clone(),
+            camera: config.world.camera,
+            motion_sigmas: log.header.noise.motion_sigmas,
+            geometric_sigmas: log.header.noise.geometric_sigmas,
+            llambda0: llambda0.clone(),
+            llambda0_cov: llambda0_cov.clone(),
+            epsilon: options.epsilon,
+            iterations: 2,
+        });
+        let (belief, llambda) = jlp.latest_belief().expect("latest form");
+        let root = JlpPrediction {
+            belief: belief.clone(),
+            llambda,
+            step: 6,
+            objects: objects.clone(),
+            context,
+        };
+        let r1 = RewardSpec::R1.build(500.0);
+        let budgets: &[usize] = if m == 2 { &[1000, 10_000] } else { &[1000] };
+        for &simulations in budgets {
+            group.bench_with_input(
+                BenchmarkId::new(format!("jlp-bsp-r1-m{m}"), simulations),
+                &simulations,
+                |b, &n| {
+                    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+                    b.iter(|| decide(&root, &motions, r1.as_ref(), &mcts(n), &mut rng).expect("decide"))
+                },
+            );
+        }
+        if m != 2 {
+            continue;
+        }
+        for (method, reward, name) in [
+            (HybridMethod::Weu, RewardSpec::R2, "weu-r2"),
+            (HybridMethod::Mh { beliefs: 10 }, RewardSpec::R1, "mh-bsp-r1"),
+        ] {
+            let mut hybrid =
+                HybridInference::new(&log.header, method, &Default::default()).expect("hybrid");
+            for step in &log.steps[..6] {
+                hybrid.step(step).expect("step");
+            }
+            let root = HybridPrediction {
+                beliefs: hybrid.beliefs().to_vec(),
+                objects: objects.clone(),
+                context: Arc::new(HybridContext {
+                    model: jlp.model().clone(),
+                    llambda0: llambda0.clone(),
+                    llambda0_cov: llambda0_cov.clone(),
+                    camera: config.world.camera,
+                    motion_sigmas: log.header.noise.motion_sigmas,
+                    geometric_sigmas: log.header.noise.geometric_sigmas,
+                }),
+            };
+            let reward = reward.build(500.0);
+            group.bench_with_input(BenchmarkId::new(format!("{name}-m{m}"), 1000), &1000, |b, &n| {
+                let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+                b.iter(|| decide(&root, &motions, reward.as_ref(), &mcts(n), &mut rng).expect("decide"))
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, planning);
+criterion_main!(benches);
