@@ -88,7 +88,9 @@ fn planning(c: &mut Criterion) {
                 &simulations,
                 |b, &n| {
                     let mut rng = rand::rngs::StdRng::seed_from_u64(1);
-                    b.iter(|| decide(&root, &motions, r1.as_ref(), &mcts(n), &mut rng).expect("decide"))
+                    b.iter(|| {
+                        decide(&root, &motions, r1.as_ref(), &mcts(n), &mut rng).expect("decide")
+                    })
                 },
             );
         }
@@ -97,7 +99,11 @@ fn planning(c: &mut Criterion) {
         }
         for (method, reward, name) in [
             (HybridMethod::Weu, RewardSpec::R2, "weu-r2"),
-            (HybridMethod::Mh { beliefs: 10 }, RewardSpec::R1, "mh-bsp-r1"),
+            (
+                HybridMethod::Mh { beliefs: 10 },
+                RewardSpec::R1,
+                "mh-bsp-r1",
+            ),
         ] {
             let mut hybrid =
                 HybridInference::new(&log.header, method, &Default::default()).expect("hybrid");
@@ -117,10 +123,17 @@ fn planning(c: &mut Criterion) {
                 }),
             };
             let reward = reward.build(500.0);
-            group.bench_with_input(BenchmarkId::new(format!("{name}-m{m}"), 1000), &1000, |b, &n| {
-                let mut rng = rand::rngs::StdRng::seed_from_u64(1);
-                b.iter(|| decide(&root, &motions, reward.as_ref(), &mcts(n), &mut rng).expect("decide"))
-            });
+            group.bench_with_input(
+                BenchmarkId::new(format!("{name}-m{m}"), 1000),
+                &1000,
+                |b, &n| {
+                    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+                    b.iter(|| {
+                        decide(&root, &motions, reward.as_ref(), &mcts(n), &mut rng)
+                            .expect("decide")
+                    })
+                },
+            );
         }
     }
     group.finish();

@@ -124,6 +124,12 @@ pub trait PlanningBelief: Sized + Send + Sync {
     /// The class posteriors of every object of the map, the objects not
     /// seen yet at their prior: a reward must not gain by looking away.
     fn class_posteriors(&self) -> Result<Vec<Box<dyn ClassPosterior>>>;
+    /// The motions available from this belief, when they depend on where
+    /// it is (the moves of an image-graph node, for AVD); `None`: the
+    /// planner's whole action set (the simulation's motion primitives).
+    fn available_actions(&self) -> Option<Vec<Pose2>> {
+        None
+    }
 }
 
 /// What JLP prediction needs besides the belief.
@@ -496,8 +502,9 @@ pub struct Decision {
     pub values: Vec<f64>,
 }
 
-/// Picks the action of `actions` (name, motion) that maximises the expected
-/// cumulative reward from `belief`.
+/// Picks the action that maximises the expected cumulative reward from
+/// `belief`: an index into the belief's available actions, or into
+/// `actions` when the belief has none of its own.
 pub fn decide<B: PlanningBelief>(
     belief: &B,
     actions: &[Pose2],
@@ -505,6 +512,8 @@ pub fn decide<B: PlanningBelief>(
     planner: &Planner,
     rng: &mut dyn Rng,
 ) -> Result<Decision> {
+    let own = belief.available_actions();
+    let actions: &[Pose2] = own.as_deref().unwrap_or(actions);
     if actions.is_empty() {
         return Err(Error::invalid("planning", "the action set is empty"));
     }
@@ -531,7 +540,7 @@ pub fn decide<B: PlanningBelief>(
             exploration,
         } => {
             let mut tree = Tree {
-                actions,
+                default: actions,
                 reward,
                 horizon: horizon.max(1),
                 samples: samples.max(1),
@@ -539,7 +548,7 @@ pub fn decide<B: PlanningBelief>(
                 low: f64::INFINITY,
                 high: f64::NEG_INFINITY,
             };
-            let mut root = Node::new(actions.len());
+            let mut root = Node::new(actions.to_vec());
             for _ in 0..simulations.max(1) {
                 tree.simulate(&mut root, belief, 0, rng)?;
             }
@@ -575,6 +584,8 @@ fn argmax(values: &[f64]) -> usize {
 
 struct Node<B> {
     visits: u32,
+    /// The motions available at this node, one child each.
+    actions: Vec<Pose2>,
     children: Vec<ActionNode<B>>,
 }
 
@@ -586,22 +597,25 @@ struct ActionNode<B> {
 }
 
 impl<B> Node<B> {
-    fn new(actions: usize) -> Self {
+    fn new(actions: Vec<Pose2>) -> Self {
         Self {
             visits: 0,
-            children: (0..actions)
+            children: actions
+                .iter()
                 .map(|_| ActionNode {
                     visits: 0,
                     total: 0.0,
                     outcomes: Vec::new(),
                 })
                 .collect(),
+            actions,
         }
     }
 }
 
 struct Tree<'a> {
-    actions: &'a [Pose2],
+    /// The action set of beliefs without their own.
+    default: &'a [Pose2],
     reward: &'a dyn Reward,
     horizon: usize,
     samples: usize,
@@ -612,6 +626,12 @@ struct Tree<'a> {
 }
 
 impl Tree<'_> {
+    fn actions_of<B: PlanningBelief>(&self, belief: &B) -> Vec<Pose2> {
+        belief
+            .available_actions()
+            .unwrap_or_else(|| self.default.to_vec())
+    }
+
     /// One simulation from `node` (holding `belief`) at `depth`; returns
     /// the cumulative reward to the horizon.
     fn simulate<B: PlanningBelief>(
@@ -621,17 +641,16 @@ impl Tree<'_> {
         depth: usize,
         rng: &mut dyn Rng,
     ) -> Result<f64> {
-        if depth >= self.horizon {
+        if depth >= self.horizon || node.actions.is_empty() {
             return Ok(0.0);
         }
         let a = self.select(node);
         let value = if node.children[a].outcomes.len() < self.samples {
-            let next = belief.predict(&self.actions[a], rng)?;
+            let next = belief.predict(&node.actions[a], rng)?;
             let r = self.reward.reward(&next.class_posteriors()?);
             let rest = self.rollout(&next, depth + 1, rng)?;
-            node.children[a]
-                .outcomes
-                .push((r, next, Node::new(self.actions.len())));
+            let child = Node::new(self.actions_of(&next));
+            node.children[a].outcomes.push((r, next, child));
             r + rest
         } else {
             let i = rng.random_range(0..node.children[a].outcomes.len());
@@ -678,11 +697,13 @@ impl Tree<'_> {
         let mut total = 0.0;
         let mut current: Option<B> = None;
         for _ in depth..self.horizon {
-            let a = rng.random_range(0..self.actions.len());
-            let next = current
-                .as_ref()
-                .unwrap_or(belief)
-                .predict(&self.actions[a], rng)?;
+            let from = current.as_ref().unwrap_or(belief);
+            let actions = self.actions_of(from);
+            if actions.is_empty() {
+                break;
+            }
+            let a = rng.random_range(0..actions.len());
+            let next = from.predict(&actions[a], rng)?;
             total += self.reward.reward(&next.class_posteriors()?);
             current = Some(next);
         }
@@ -971,5 +992,48 @@ mod tests {
             0
         );
         assert!(decide(&root, &[], &ToyReward, &myopic, &mut rng).is_err());
+    }
+
+    /// A belief with its own moves (as on an image graph): only action 2
+    /// exists at the root, so the planner's set is ignored there.
+    #[derive(Clone)]
+    struct OnGraph(Toy);
+    impl PlanningBelief for OnGraph {
+        fn predict(&self, motion: &Pose2, rng: &mut dyn Rng) -> Result<Self> {
+            Ok(OnGraph(self.0.predict(motion, rng)?))
+        }
+        fn class_posteriors(&self) -> Result<Vec<Box<dyn ClassPosterior>>> {
+            self.0.class_posteriors()
+        }
+        fn available_actions(&self) -> Option<Vec<Pose2>> {
+            self.0
+                .history
+                .is_empty()
+                .then(|| vec![Pose2::new(2.0, 0.0, 0.0)])
+        }
+    }
+
+    #[test]
+    fn beliefs_may_bring_their_own_actions() {
+        let actions: Vec<Pose2> = (0..3).map(|a| Pose2::new(a as f64, 0.0, 0.0)).collect();
+        let root = OnGraph(Toy {
+            history: Vec::new(),
+            last: 0.0,
+        });
+        let mut rng = rand::rngs::StdRng::seed_from_u64(2);
+        let mcts = Planner::Mcts {
+            horizon: 3,
+            samples: 1,
+            simulations: 200,
+            exploration: 1.0,
+        };
+        let d = decide(&root, &actions, &ToyReward, &mcts, &mut rng).unwrap();
+        assert_eq!((d.action, d.values.len()), (0, 1));
+        // After the forced first move 2, the best continuation earns 0.5 + 0.3.
+        assert!(
+            (d.values[0] - (0.3 + 0.5 + 0.3)).abs() < 0.15,
+            "{:?}",
+            d.values
+        );
     }
 }

@@ -20,6 +20,8 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     /// Markers only, no line (e.g. object positions on a map).
     pub markers_only: bool,
+    /// Vertical error bars: ± this at each point.
+    pub errors: Option<Vec<f64>>,
 }
 
 impl Series {
@@ -29,6 +31,7 @@ impl Series {
             label: label.into(),
             points,
             markers_only: false,
+            errors: None,
         }
     }
 
@@ -173,6 +176,15 @@ fn draw(
     for (i, series) in plot.series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()].stroke_width(2);
         let radius = if series.markers_only { 6 } else { 3 };
+        if let Some(errors) = &series.errors {
+            chart
+                .draw_series(
+                    series.points.iter().zip(errors).map(|(&(x, y), &e)| {
+                        PathElement::new(vec![(x, y - e), (x, y + e)], colour)
+                    }),
+                )
+                .map_err(plot_error)?;
+        }
         let markers = chart
             .draw_series(
                 series

@@ -622,6 +622,8 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
     let mut files = Vec::new();
     let mut warnings = Vec::new();
     let mut paths = Vec::new();
+    let mut finals: Vec<(String, PosteriorStep)> = Vec::new();
+    let mut first_truth = BTreeMap::new();
     let mut rows: BTreeMap<usize, Vec<StepRow>> = BTreeMap::new();
     let mut object_rows = Vec::new();
     for r in 0..runs as u64 {
@@ -657,6 +659,12 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
             } else {
                 (method.infer(&log, &hybrid).map_err(context)?, None)
             };
+            if r == 0 {
+                if let Some(last) = posterior.last() {
+                    finals.push((name.clone(), last.clone()));
+                }
+                first_truth.clone_from(&truth);
+            }
             let path = out.join(format!("run-{run_seed}.{name}.posterior.jsonl"));
             crate::posterior_log::write(&path, &posterior)?;
             files.push(path);
@@ -819,6 +827,11 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
     let path = out.join("msde.png");
     let panels = summary_plots(&config.name, &summary, runs);
     plot_or_warn(&path, &panels, &mut files, &mut warnings);
+    if !first_truth.is_empty() {
+        let path = out.join(format!("final-probabilities-run-{seed}.png"));
+        let panel = final_probabilities(&config.name, &finals, &first_truth);
+        plot_or_warn(&path, &[panel], &mut files, &mut warnings);
+    }
     Ok(StudyReport {
         out,
         summary,
@@ -828,14 +841,18 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
 }
 
 /// Mean MSDE per step and median step time, one curve per method.
-fn summary_plots(study: &str, summary: &[SummaryRow], runs: usize) -> [crate::plot::LinePlot; 2] {
+fn summary_plots(study: &str, summary: &[SummaryRow], runs: usize) -> [crate::plot::LinePlot; 3] {
     let mut msde: Vec<crate::plot::Series> = Vec::new();
+    let mut entropy: Vec<crate::plot::Series> = Vec::new();
     let mut time: Vec<crate::plot::Series> = Vec::new();
     for s in summary {
         if msde.last().is_none_or(|l| l.label != s.method) {
-            for list in [&mut msde, &mut time] {
+            for list in [&mut msde, &mut entropy, &mut time] {
                 list.push(crate::plot::Series::line(s.method.clone(), Vec::new()));
             }
+        }
+        if let Some(l) = entropy.last_mut() {
+            l.points.push((s.step as f64, s.entropy_sum_mean));
         }
         if s.msde_mean.is_finite() {
             if let Some(l) = msde.last_mut() {
@@ -859,6 +876,13 @@ fn summary_plots(study: &str, summary: &[SummaryRow], runs: usize) -> [crate::pl
             y_range: Some((0.0, ceiling)),
         },
         crate::plot::LinePlot {
+            title: format!("{study}: ΣH(λ), mean over runs (WEU: Shannon entropy of E(λ))"),
+            x_label: "step".into(),
+            y_label: "ΣH(λ)".into(),
+            series: entropy,
+            y_range: None,
+        },
+        crate::plot::LinePlot {
             title: format!("{study}: time per step (median over runs)"),
             x_label: "step".into(),
             y_label: "ms".into(),
@@ -866,6 +890,56 @@ fn summary_plots(study: &str, summary: &[SummaryRow], runs: usize) -> [crate::pl
             y_range: None,
         },
     ]
+}
+
+/// σ of λ_c at a posterior line: from Cov(λ) of JLP's logistic-Gaussian,
+/// the spread of MH's particles, 0 for WEU (no epistemic model).
+fn lambda_sigma(o: &crate::posterior_log::ObjectPosterior, c: usize) -> f64 {
+    if let (Some(mean), Some(cov)) = (&o.mean_llambda, &o.cov_llambda) {
+        return crate::simplex::lg::LogisticGaussian::from_rows(mean.clone(), cov)
+            .map(|lg| lg.moments().1[(c, c)].max(0.0).sqrt())
+            .unwrap_or(f64::NAN);
+    }
+    match &o.lambda_samples {
+        Some(p) if p.len() > 1 => mean_std(&p.iter().map(|v| v[c]).collect::<Vec<_>>()).1,
+        _ => 0.0,
+    }
+}
+
+/// E(λ) of each object's true class at the last step, ± σ, one series per
+/// method (offset along x so they do not overlap).
+fn final_probabilities(
+    study: &str,
+    finals: &[(String, PosteriorStep)],
+    truth: &BTreeMap<u32, usize>,
+) -> crate::plot::LinePlot {
+    let n = finals.len().max(1) as f64;
+    let series = finals
+        .iter()
+        .enumerate()
+        .map(|(i, (name, last))| {
+            let offset = (i as f64 - (n - 1.0) / 2.0) * 0.6 / n;
+            let mut points = Vec::new();
+            let mut errors = Vec::new();
+            for o in &last.objects {
+                if let Some(&c) = truth.get(&o.id) {
+                    points.push((o.id as f64 + offset, o.expected_lambda[c]));
+                    errors.push(lambda_sigma(o, c));
+                }
+            }
+            crate::plot::Series {
+                errors: Some(errors),
+                ..crate::plot::Series::markers(name.clone(), points)
+            }
+        })
+        .collect();
+    crate::plot::LinePlot {
+        title: format!("{study}: E(λ) of the true class ± σ at the last step (first run)"),
+        x_label: "object".into(),
+        y_label: "E(λ_true)".into(),
+        series,
+        y_range: Some((0.0, 1.05)),
+    }
 }
 
 /// The final step of every method: MSDE mean ± σ over runs, ΣH(λ), and the

@@ -245,6 +245,7 @@ fn planning_methods_drive_their_own_runs() {
     // The inference-only method follows the study's fixed trajectory.
     assert_eq!(read(&a.out.join("jlp.csv")).lines().count(), 1 + 20);
     assert!(a.out.join("trajectories-run-1.png").is_file());
+    assert!(a.out.join("final-probabilities-run-1.png").is_file());
     let on_a_log = config.study.methods[0].infer(
         &eusbsp::world::simulate(&config, 1).unwrap(),
         &Default::default(),
