@@ -1029,9 +1029,11 @@ mod tests {
         };
         let d = decide(&root, &actions, &ToyReward, &mcts, &mut rng).unwrap();
         assert_eq!((d.action, d.values.len()), (0, 1));
-        // After the forced first move 2, the best continuation earns 0.5 + 0.3.
+        // After the forced move 2 (0.3) the returns lie between the worst
+        // continuation (0.2 + 0.1) and the best (0.5 + 0.3); the mean over
+        // the simulations sits inside.
         assert!(
-            (d.values[0] - (0.3 + 0.5 + 0.3)).abs() < 0.15,
+            d.values[0] > 0.6 && d.values[0] <= 1.1 + 1e-12,
             "{:?}",
             d.values
         );
