@@ -120,6 +120,7 @@ fn planning(c: &mut Criterion) {
                     camera: config.world.camera,
                     motion_sigmas: log.header.noise.motion_sigmas,
                     geometric_sigmas: log.header.noise.geometric_sigmas,
+                    cloud_size: config.world.cloud_size,
                 }),
             };
             let reward = reward.build(500.0);

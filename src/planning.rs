@@ -78,7 +78,18 @@ impl Reward for R1 {
         "r1".into()
     }
     fn reward(&self, objects: &[Box<dyn ClassPosterior>]) -> f64 {
-        objects.iter().map(|o| (-o.entropy()).min(self.r_max)).sum()
+        // NaN stays NaN (f64::min would return R_max for it).
+        objects
+            .iter()
+            .map(|o| {
+                let v = -o.entropy();
+                if v.is_nan() {
+                    v
+                } else {
+                    v.min(self.r_max)
+                }
+            })
+            .sum()
     }
 }
 
@@ -330,13 +341,16 @@ pub struct HybridContext {
     pub camera: CameraConfig,
     pub motion_sigmas: [f64; 3],
     pub geometric_sigmas: [f64; 3],
+    /// |W|: WEU is fed the logit mean of a cloud of |W| draws, whose law
+    /// under the model is N(h_c, Σ_c/|W|); MH's beliefs each get one draw.
+    pub cloud_size: usize,
 }
 
 /// WEU's (one belief) or MH's (|W| beliefs) belief for planning (Alg. 6.1):
 /// a sampled belief w, component C, poses and classes give each visible
-/// object a predicted vector lγ ~ N(h_c(x_rel), Σ_c(x_rel)) per belief —
-/// a single vector for WEU, a predicted cloud of |W| for MH, belief w fed
-/// member w.
+/// object a predicted vector per belief — for MH a predicted cloud of |W|
+/// draws lγ ~ N(h_c(x_rel), Σ_c(x_rel)), belief w fed member w; for WEU
+/// the law of the cloud's logit mean it is fed, N(h_c, Σ_c/|W|).
 #[derive(Clone)]
 pub struct HybridPrediction {
     pub beliefs: Vec<crate::hybrid::HybridBelief>,
@@ -394,11 +408,16 @@ impl PlanningBelief for HybridPrediction {
             let z = noisy(&moved.between(&pose), &ctx.geometric_sigmas, rng);
             let vp = Viewpoint::from_relative_pose(&relative_pose(&pose, &moved), 0.0);
             let lik = ctx.model.likelihood(class, &vp)?;
+            let spread = if fed.len() == 1 {
+                lik.cov / ctx.cloud_size.max(1) as f64
+            } else {
+                lik.cov
+            };
             for observations in fed.iter_mut() {
                 observations.push(SemanticObservation {
                     object: o,
                     relative_pose: z,
-                    llambda_gamma: &lik.mean + sample_normal(&lik.cov, rng)?,
+                    llambda_gamma: &lik.mean + sample_normal(&spread, rng)?,
                 });
             }
         }
@@ -513,18 +532,18 @@ pub fn decide<B: PlanningBelief>(
     rng: &mut dyn Rng,
 ) -> Result<Decision> {
     let own = belief.available_actions();
-    let actions: &[Pose2] = own.as_deref().unwrap_or(actions);
-    if actions.is_empty() {
+    let root_actions: &[Pose2] = own.as_deref().unwrap_or(actions);
+    if root_actions.is_empty() {
         return Err(Error::invalid("planning", "the action set is empty"));
     }
     match *planner {
         Planner::Myopic { samples } => {
-            let mut values = Vec::with_capacity(actions.len());
-            for motion in actions {
+            let mut values = Vec::with_capacity(root_actions.len());
+            for motion in root_actions {
                 let mut total = 0.0;
                 for _ in 0..samples.max(1) {
                     let next = belief.predict(motion, rng)?;
-                    total += reward.reward(&next.class_posteriors()?);
+                    total += finite_reward(reward, &next)?;
                 }
                 values.push(total / samples.max(1) as f64);
             }
@@ -545,10 +564,9 @@ pub fn decide<B: PlanningBelief>(
                 horizon: horizon.max(1),
                 samples: samples.max(1),
                 exploration,
-                low: f64::INFINITY,
-                high: f64::NEG_INFINITY,
+                ranges: vec![(f64::INFINITY, f64::NEG_INFINITY); horizon.max(1)],
             };
-            let mut root = Node::new(actions.to_vec());
+            let mut root = Node::new(root_actions.to_vec());
             for _ in 0..simulations.max(1) {
                 tree.simulate(&mut root, belief, 0, rng)?;
             }
@@ -568,6 +586,20 @@ pub fn decide<B: PlanningBelief>(
                 values,
             })
         }
+    }
+}
+
+/// The reward of a predicted belief; an error if it is not finite (a
+/// failed fit or entropy would otherwise steer the search).
+fn finite_reward<B: PlanningBelief>(reward: &dyn Reward, belief: &B) -> Result<f64> {
+    let r = reward.reward(&belief.class_posteriors()?);
+    if r.is_finite() {
+        Ok(r)
+    } else {
+        Err(Error::invalid(
+            "planning",
+            format!("the reward {} of a predicted belief is {r}", reward.name()),
+        ))
     }
 }
 
@@ -620,9 +652,9 @@ struct Tree<'a> {
     horizon: usize,
     samples: usize,
     exploration: f64,
-    /// Range of the returns seen, to normalise UCT's exploitation term.
-    low: f64,
-    high: f64,
+    /// Range of the returns seen at each depth, to normalise UCT's
+    /// exploitation term (returns from depth d span L − d steps).
+    ranges: Vec<(f64, f64)>,
 }
 
 impl Tree<'_> {
@@ -644,10 +676,10 @@ impl Tree<'_> {
         if depth >= self.horizon || node.actions.is_empty() {
             return Ok(0.0);
         }
-        let a = self.select(node);
+        let a = self.select(node, depth);
         let value = if node.children[a].outcomes.len() < self.samples {
             let next = belief.predict(&node.actions[a], rng)?;
-            let r = self.reward.reward(&next.class_posteriors()?);
+            let r = finite_reward(self.reward, &next)?;
             let rest = self.rollout(&next, depth + 1, rng)?;
             let child = Node::new(self.actions_of(&next));
             node.children[a].outcomes.push((r, next, child));
@@ -661,21 +693,22 @@ impl Tree<'_> {
         node.visits += 1;
         node.children[a].visits += 1;
         node.children[a].total += value;
-        self.low = self.low.min(value);
-        self.high = self.high.max(value);
+        let range = &mut self.ranges[depth];
+        *range = (range.0.min(value), range.1.max(value));
         Ok(value)
     }
 
     /// UCT: an untried action first, else the largest normalised mean
     /// plus c·√(ln N / n_a).
-    fn select<B>(&self, node: &Node<B>) -> usize {
+    fn select<B>(&self, node: &Node<B>, depth: usize) -> usize {
         if let Some(a) = node.children.iter().position(|c| c.visits == 0) {
             return a;
         }
-        let span = (self.high - self.low).max(1e-12);
+        let (low, high) = self.ranges[depth];
+        let span = (high - low).max(1e-12);
         let ln_n = (node.visits.max(1) as f64).ln();
         let score = |c: &ActionNode<B>| {
-            let mean = (c.total / c.visits as f64 - self.low) / span;
+            let mean = (c.total / c.visits as f64 - low) / span;
             mean + self.exploration * (ln_n / c.visits as f64).sqrt()
         };
         let mut best = 0;
@@ -704,7 +737,7 @@ impl Tree<'_> {
             }
             let a = rng.random_range(0..actions.len());
             let next = from.predict(&actions[a], rng)?;
-            total += self.reward.reward(&next.class_posteriors()?);
+            total += finite_reward(self.reward, &next)?;
             current = Some(next);
         }
         Ok(total)
@@ -857,6 +890,43 @@ mod tests {
         }
     }
 
+    /// Sampled worlds follow the belief: object i's sampled pose averages
+    /// to the mean of `Key::Object(objects[i])` (the joint sample is
+    /// stacked robot first, then the objects in order).
+    #[test]
+    fn sampled_worlds_follow_the_belief() {
+        let state = jlp_state(2);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+        let n = 4000;
+        let mut sums = vec![[0.0; 2]; state.objects.len()];
+        let mut robot = [0.0; 2];
+        for _ in 0..n {
+            let (x, poses, _) = state.sample_world(&mut rng).unwrap();
+            robot[0] += x.x / n as f64;
+            robot[1] += x.y / n as f64;
+            for (s, p) in sums.iter_mut().zip(&poses) {
+                s[0] += p.x / n as f64;
+                s[1] += p.y / n as f64;
+            }
+        }
+        let values = state.belief.values();
+        let check = |key: Key, got: [f64; 2]| {
+            let mean = values.pose(key).unwrap();
+            let cov = state.belief.marginal(key).unwrap();
+            for (i, m) in [mean.x, mean.y].iter().enumerate() {
+                let se = (cov[(i, i)] / n as f64).sqrt();
+                assert!(
+                    (got[i] - m).abs() < 5.0 * se + 1e-12,
+                    "{key}: {got:?} vs {mean:?}"
+                );
+            }
+        };
+        check(Key::Robot(state.step), robot);
+        for (o, s) in state.objects.iter().zip(&sums) {
+            check(Key::Object(*o), *s);
+        }
+    }
+
     /// The predicted update with one and two Gauss–Newton iterations
     /// against the converged re-solve of the same sampled measurements (20
     /// cases, 6 steps into the five-object study, object poses still
@@ -997,10 +1067,17 @@ mod tests {
     /// A belief with its own moves (as on an image graph): only action 2
     /// exists at the root, so the planner's set is ignored there.
     #[derive(Clone)]
-    struct OnGraph(Toy);
+    struct OnGraph(
+        Toy,
+        Arc<std::sync::Mutex<std::collections::BTreeSet<Vec<usize>>>>,
+    );
     impl PlanningBelief for OnGraph {
         fn predict(&self, motion: &Pose2, rng: &mut dyn Rng) -> Result<Self> {
-            Ok(OnGraph(self.0.predict(motion, rng)?))
+            let next = self.0.predict(motion, rng)?;
+            if let Ok(mut seen) = self.1.lock() {
+                seen.insert(next.history.clone());
+            }
+            Ok(OnGraph(next, self.1.clone()))
         }
         fn class_posteriors(&self) -> Result<Vec<Box<dyn ClassPosterior>>> {
             self.0.class_posteriors()
@@ -1016,10 +1093,14 @@ mod tests {
     #[test]
     fn beliefs_may_bring_their_own_actions() {
         let actions: Vec<Pose2> = (0..3).map(|a| Pose2::new(a as f64, 0.0, 0.0)).collect();
-        let root = OnGraph(Toy {
-            history: Vec::new(),
-            last: 0.0,
-        });
+        let seen = Arc::new(std::sync::Mutex::new(std::collections::BTreeSet::new()));
+        let root = OnGraph(
+            Toy {
+                history: Vec::new(),
+                last: 0.0,
+            },
+            seen.clone(),
+        );
         let mut rng = rand::rngs::StdRng::seed_from_u64(2);
         let mcts = Planner::Mcts {
             horizon: 3,
@@ -1037,5 +1118,14 @@ mod tests {
             "{:?}",
             d.values
         );
+        // Below the root, the planner's whole set is used again.
+        let seen = seen.lock().unwrap();
+        for a in 0..3 {
+            assert!(
+                seen.contains(&vec![2, a]),
+                "depth-1 action {a} never tried: {seen:?}"
+            );
+        }
+        assert!(seen.iter().all(|h| h[0] == 2));
     }
 }

@@ -70,6 +70,90 @@ fn default_methods() -> Vec<MethodSpec> {
     }]
 }
 
+impl StudyConfig {
+    /// Checks every number a user sets, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: String, what: &str| Err(Error::invalid(field, what.to_string()));
+        if self.runs == 0 {
+            return bad("study.runs".into(), "at least one run is needed");
+        }
+        if self.steps == 0 && self.methods.iter().any(MethodSpec::plans) {
+            return bad(
+                "study.steps".into(),
+                "planning methods need at least one step",
+            );
+        }
+        if !(self.r_max.is_finite() && self.r_max > 0.0) {
+            return bad("study.r_max".into(), "expected a finite number > 0");
+        }
+        let h = &self.hybrid;
+        if !(0.0..=1.0).contains(&h.prune_ratio) {
+            return bad(
+                "study.hybrid.prune_ratio".into(),
+                "expected a number in [0, 1]",
+            );
+        }
+        if h.max_components == 0 {
+            return bad("study.hybrid.max_components".into(), "expected at least 1");
+        }
+        if !(1..=crate::simplex::quadrature::MAX_ORDER).contains(&h.psi_nodes) {
+            return bad(
+                "study.hybrid.psi_nodes".into(),
+                &format!("expected 1 to {}", crate::simplex::quadrature::MAX_ORDER),
+            );
+        }
+        let mut planners = vec![("study.planner".to_string(), self.planner)];
+        for (i, m) in self.methods.iter().enumerate() {
+            match *m {
+                MethodSpec::JlpBsp {
+                    planner: Some(p), ..
+                }
+                | MethodSpec::MhBsp {
+                    planner: Some(p), ..
+                }
+                | MethodSpec::WeuBsp { planner: Some(p) } => {
+                    planners.push((format!("study.methods[{i}].planner"), p))
+                }
+                MethodSpec::Mh { beliefs: 0 } | MethodSpec::MhBsp { beliefs: 0, .. } => {
+                    return bad(format!("study.methods[{i}].beliefs"), "expected at least 1");
+                }
+                _ => {}
+            }
+        }
+        for (field, planner) in planners {
+            match planner {
+                Planner::Myopic { samples: 0 } => {
+                    return bad(format!("{field}.samples"), "expected at least 1")
+                }
+                Planner::Mcts {
+                    horizon,
+                    samples,
+                    simulations,
+                    exploration,
+                } => {
+                    for (name, v) in [
+                        ("horizon", horizon),
+                        ("samples", samples),
+                        ("simulations", simulations),
+                    ] {
+                        if v == 0 {
+                            return bad(format!("{field}.{name}"), "expected at least 1");
+                        }
+                    }
+                    if !(exploration.is_finite() && exploration >= 0.0) {
+                        return bad(
+                            format!("{field}.exploration"),
+                            "expected a finite number ≥ 0",
+                        );
+                    }
+                }
+                Planner::Myopic { .. } => {}
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for StudyConfig {
     fn default() -> Self {
         Self {
@@ -505,8 +589,22 @@ pub fn closed_loop(
             let d = llambda0.len();
             let llambda0_cov =
                 nalgebra::DMatrix::from_fn(d, d, |i, j| header.prior.llambda.cov[i][j]);
+            if let HybridMethod::Mh { beliefs } = hybrid_method {
+                if beliefs == 0 || beliefs > config.world.cloud_size {
+                    return Err(Error::invalid(
+                        "study.methods",
+                        format!(
+                            "{} has beliefs = {beliefs}: it needs 1 ≤ beliefs ≤ world.cloud_size ({}); \
+                             lower beliefs or raise cloud_size",
+                            method.name(),
+                            config.world.cloud_size
+                        ),
+                    ));
+                }
+            }
             let context = Arc::new(HybridContext {
                 model,
+                cloud_size: config.world.cloud_size,
                 llambda0,
                 llambda0_cov,
                 camera: config.world.camera,
@@ -586,7 +684,7 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
     let runs = overrides.runs.unwrap_or(study.runs);
     let seed = overrides.seed.unwrap_or(study.seed);
     if runs == 0 {
-        return Err(Error::invalid("study.runs", "at least one run is needed"));
+        return Err(Error::invalid("--runs", "at least one run is needed"));
     }
     if study.methods.is_empty() {
         return Err(Error::invalid("study.methods", "name at least one method"));

@@ -69,6 +69,10 @@ impl ExperimentConfig {
             path: origin.to_path_buf(),
             message: e.to_string(),
         })?;
+        config.study.validate().map_err(|e| Error::File {
+            path: origin.to_path_buf(),
+            message: e.to_string(),
+        })?;
         Ok(config)
     }
 

@@ -133,10 +133,48 @@ fn bad_study_settings_are_refused_with_the_field() {
     let config = ExperimentConfig::from_toml(&text, Path::new("twice.toml")).unwrap();
     let err = run_study(&config, &StudyOverrides::default()).unwrap_err();
     assert!(err.to_string().contains("study.methods[1]"), "{err}");
-    let text = format!("{}[study]\nruns = 0\n", &base[..start]);
-    let config = ExperimentConfig::from_toml(&text, Path::new("zero.toml")).unwrap();
-    let err = run_study(&config, &StudyOverrides::default()).unwrap_err();
-    assert!(err.to_string().contains("study.runs"), "{err}");
+    for (study, field) in [
+        ("runs = 0", "study.runs"),
+        (
+            "steps = 0\nmethods = [{ kind = \"jlp-bsp\", reward = \"r1\" }]",
+            "study.steps",
+        ),
+        ("r_max = nan", "study.r_max"),
+        (
+            "planner = { kind = \"mcts\", simulations = 0 }",
+            "study.planner.simulations",
+        ),
+        (
+            "planner = { kind = \"mcts\", exploration = -1.0 }",
+            "study.planner.exploration",
+        ),
+        (
+            "methods = [{ kind = \"weu-bsp\", planner = { kind = \"myopic\", samples = 0 } }]",
+            "study.methods[0].planner.samples",
+        ),
+        (
+            "methods = [{ kind = \"mh-bsp\", reward = \"r1\", beliefs = 0 }]",
+            "study.methods[0].beliefs",
+        ),
+        ("hybrid = { prune_ratio = 2.0 }", "study.hybrid.prune_ratio"),
+    ] {
+        let text = format!("{}[study]\n{study}\n", &base[..start]);
+        let err = ExperimentConfig::from_toml(&text, Path::new("bad.toml")).unwrap_err();
+        assert!(err.to_string().contains(field), "{field}: {err}");
+    }
+    // More MH beliefs than cloud members: refused before planning, saying what to change.
+    let text = format!(
+        "{}[study]\nsteps = 1\nmethods = [{{ kind = \"mh-bsp\", reward = \"r1\", beliefs = 500 }}]\n",
+        &base[..start]
+    );
+    let config = ExperimentConfig::from_toml(&text, Path::new("mh.toml")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let overrides = StudyOverrides {
+        out: Some(dir.path().to_path_buf()),
+        ..StudyOverrides::default()
+    };
+    let err = run_study(&config, &overrides).unwrap_err();
+    assert!(err.to_string().contains("world.cloud_size"), "{err}");
 }
 
 #[test]
