@@ -657,13 +657,16 @@ fn drive<I: LoopInference>(
     };
     for _ in 0..steps {
         let started = std::time::Instant::now();
-        let decision = decide(
-            &inference.planning_belief()?,
-            &motions,
-            reward,
-            planner,
-            &mut rng,
-        )?;
+        let belief = inference.planning_belief()?;
+        // The simulator moves by its named primitives; a belief with moves
+        // of its own (an image graph) needs a world that names them.
+        if belief.available_actions().is_some() {
+            return Err(Error::invalid(
+                "planning",
+                "this belief brings its own actions, which the simulated world cannot execute",
+            ));
+        }
+        let decision = decide(&belief, &motions, reward, planner, &mut rng)?;
         let action = &names[decision.action];
         let step = sim.step(action)?;
         let mut posterior = inference.step(&step)?;
