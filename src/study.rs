@@ -280,7 +280,17 @@ impl MethodSpec {
             MethodSpec::WeuSingle { member } => HybridMethod::WeuSingle { member: *member }.name(),
             MethodSpec::Mh { beliefs } => HybridMethod::Mh { beliefs: *beliefs }.name(),
             MethodSpec::JlpBsp { reward, .. } => format!("jlp-bsp-{}", reward_name(*reward)),
-            MethodSpec::MhBsp { reward, .. } => format!("mh-bsp-{}", reward_name(*reward)),
+            // The thesis' 10 beliefs keep the plain name; others say how many.
+            MethodSpec::MhBsp {
+                reward,
+                beliefs: 10,
+                ..
+            } => format!("mh-bsp-{}", reward_name(*reward)),
+            MethodSpec::MhBsp {
+                reward, beliefs, ..
+            } => {
+                format!("mh-bsp-{beliefs}-{}", reward_name(*reward))
+            }
             MethodSpec::WeuBsp { .. } => "weu-r2".into(),
         }
     }

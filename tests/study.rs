@@ -257,7 +257,7 @@ fn planning_methods_drive_their_own_runs() {
         .unwrap()
     };
     let (a, b) = (run("a"), run("b"));
-    for name in ["jlp-bsp-r1", "jlp-bsp-r2", "mh-bsp-r1", "weu-r2"] {
+    for name in ["jlp-bsp-r1", "jlp-bsp-r2", "mh-bsp-3-r1", "weu-r2"] {
         let text = read(&a.out.join(format!("{name}.csv")));
         let rows: Vec<Vec<&str>> = text
             .lines()
