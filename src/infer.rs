@@ -161,6 +161,11 @@ fn pose_cov(sigmas: [f64; 3]) -> DMatrix<f64> {
     ))
 }
 
+/// MSDE (6.102) of an object whose true class is known.
+fn msde_of(truth: &BTreeMap<u32, usize>, id: u32, expected: &[f64]) -> Result<Option<f64>> {
+    truth.get(&id).map(|&c| msde(c, expected)).transpose()
+}
+
 /// JLP inference one step at a time (the closed loop of planning feeds it
 /// as it goes; [`infer_jlp`] runs a whole log).
 pub struct JlpInference {
@@ -339,11 +344,7 @@ impl JlpInference {
             let expected = lg.expected_lambda();
             objects.push(ObjectPosterior {
                 id,
-                msde: self
-                    .truth
-                    .get(&id)
-                    .map(|&c| msde(c, &expected))
-                    .transpose()?,
+                msde: msde_of(&self.truth, id, &expected)?,
                 entropy: lg.entropy(),
                 expected_lambda: expected,
                 mean_llambda: Some(mean.iter().copied().collect()),
@@ -633,11 +634,7 @@ impl HybridInference {
             };
             objects.push(ObjectPosterior {
                 id,
-                msde: self
-                    .truth
-                    .get(&id)
-                    .map(|&c| msde(c, &expected))
-                    .transpose()?,
+                msde: msde_of(&self.truth, id, &expected)?,
                 entropy,
                 expected_lambda: expected,
                 mean_llambda: None,

@@ -553,7 +553,13 @@ pub fn closed_loop(
             .classifier_model
             .build_for(header.classes.len(), "classifier_model")?,
     );
-    let name = method.name();
+    let settings = LoopSettings {
+        steps: study.steps,
+        reward: reward.as_ref(),
+        planner,
+        seed,
+        name: method.name(),
+    };
     match *method {
         MethodSpec::JlpBsp { .. } => {
             let options = JlpOptions {
@@ -578,15 +584,7 @@ pub fn closed_loop(
                 objects,
                 step: 0,
             };
-            drive(
-                sim,
-                inference,
-                study.steps,
-                reward.as_ref(),
-                &planner,
-                seed,
-                &name,
-            )
+            drive(sim, inference, &settings)
         }
         _ => {
             let hybrid_method = match *method {
@@ -626,30 +624,34 @@ pub fn closed_loop(
                 context,
                 objects,
             };
-            drive(
-                sim,
-                inference,
-                study.steps,
-                reward.as_ref(),
-                &planner,
-                seed,
-                &name,
-            )
+            drive(sim, inference, &settings)
         }
     }
 }
 
 /// The loop itself: plan, move, measure, infer, score.
+/// What a closed loop runs with, whichever the inference.
+struct LoopSettings<'a> {
+    steps: usize,
+    reward: &'a dyn crate::planning::Reward,
+    planner: Planner,
+    seed: u64,
+    name: String,
+}
+
 fn drive<I: LoopInference>(
     mut sim: Simulation,
     mut inference: I,
-    steps: usize,
-    reward: &dyn crate::planning::Reward,
-    planner: &Planner,
-    seed: u64,
-    name: &str,
+    settings: &LoopSettings<'_>,
 ) -> Result<ClosedLoop> {
     use rand::SeedableRng;
+    let LoopSettings {
+        steps,
+        reward,
+        ref planner,
+        seed,
+        ref name,
+    } = *settings;
     let names = sim.actions().names();
     let motions: Vec<Pose2> = names
         .iter()
