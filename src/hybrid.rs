@@ -455,6 +455,8 @@ impl HybridBelief {
 
 #[cfg(test)]
 mod tests {
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
     use super::*;
     use crate::classifier_model::{ClassifierModelSpec, LogitLikelihood, SimEqualCov};
     use rand::{RngExt, SeedableRng};
@@ -490,7 +492,7 @@ mod tests {
         model: Arc<dyn ClassifierUncertaintyModel>,
         prior: &[f64],
         options: HybridOptions,
-    ) -> HybridBelief {
+    ) -> Result<HybridBelief> {
         let objects = [
             (1, Pose2::new(5.0, 2.0, 0.5), pose_cov([0.5, 0.5, 0.1])),
             (2, Pose2::new(6.0, -2.0, -0.5), pose_cov([0.5, 0.5, 0.1])),
@@ -502,7 +504,6 @@ mod tests {
             &objects,
             options,
         )
-        .unwrap()
     }
 
     fn observe(object: u32, llambda_gamma: DVector<f64>) -> SemanticObservation {
@@ -520,14 +521,14 @@ mod tests {
     /// With a viewpoint-independent model the weights are exact: the class
     /// marginal is the naive-Bayes posterior P(c) Π_t N(lγ_t; h_c, Σ_c).
     #[test]
-    fn class_marginal_is_naive_bayes_for_a_viewpoint_independent_model() {
+    fn class_marginal_is_naive_bayes_for_a_viewpoint_independent_model() -> TestResult {
         let model: Arc<dyn ClassifierUncertaintyModel> = Arc::new(Constant);
         let prior = [0.5, 0.3, 0.2];
         let options = HybridOptions {
             prune_ratio: 0.0,
             ..HybridOptions::default()
         };
-        let mut belief = two_object_belief(model.clone(), &prior, options);
+        let mut belief = two_object_belief(model.clone(), &prior, options)?;
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         let mut ln_posterior = [prior.map(f64::ln), prior.map(f64::ln)];
         for step in 0..6 {
@@ -538,28 +539,23 @@ mod tests {
                 }
                 let lg = DVector::from_fn(2, |_, _| rng.random_range(-2.0..2.0));
                 for c in 0..3 {
-                    let lik = model
-                        .likelihood(
-                            c,
-                            &Viewpoint {
-                                psi: 0.0,
-                                theta: 0.0,
-                            },
-                        )
-                        .unwrap();
-                    ln_posterior[object as usize - 1][c] +=
-                        ln_normal(&lg, &lik.mean, lik.cov).unwrap();
+                    let lik = model.likelihood(
+                        c,
+                        &Viewpoint {
+                            psi: 0.0,
+                            theta: 0.0,
+                        },
+                    )?;
+                    ln_posterior[object as usize - 1][c] += ln_normal(&lg, &lik.mean, lik.cov)?;
                 }
                 observations.push(observe(object, lg));
             }
-            belief
-                .step(
-                    Pose2::new(0.0, 0.0, 0.0),
-                    [0.05, 0.05, 0.01],
-                    [0.1, 0.1, 0.02],
-                    &observations,
-                )
-                .unwrap();
+            belief.step(
+                Pose2::new(0.0, 0.0, 0.0),
+                [0.05, 0.05, 0.01],
+                [0.1, 0.1, 0.02],
+                &observations,
+            )?;
             for object in [1u32, 2] {
                 let Some(p) = belief.class_marginal(object) else {
                     assert!(object == 2 && step < 2);
@@ -578,11 +574,12 @@ mod tests {
             }
         }
         assert_eq!(belief.num_components(), 9);
+        Ok(())
     }
 
     /// The weight integral against dense sampling of the 6-D pose marginal.
     #[test]
-    fn weight_integral_matches_dense_sampling() {
+    fn weight_integral_matches_dense_sampling() -> TestResult {
         let model = SimEqualCov;
         let robot = Pose2::new(0.0, 0.0, 0.1);
         let object = Pose2::new(4.0, 1.5, 2.2);
@@ -596,7 +593,7 @@ mod tests {
             variance > 1e-3,
             "the test needs real ψ uncertainty: {variance}"
         );
-        let chol = joint.clone().cholesky().unwrap().l();
+        let chol = joint.clone().cholesky().ok_or("cholesky() is None")?.l();
         let mut rng = rand::rngs::StdRng::seed_from_u64(11);
         for (class, lg) in [(0usize, 0.4), (1, -0.2), (0, 1.1)] {
             let lg = DVector::from_element(1, lg);
@@ -608,16 +605,14 @@ mod tests {
                 let r = robot.retract(&[d[0], d[1], d[2]]);
                 let o = object.retract(&[d[3], d[4], d[5]]);
                 let vp = Viewpoint::from_relative_pose(&relative_pose(&o, &r), 0.0);
-                let lik = model.likelihood(class, &vp).unwrap();
-                let v = ln_normal(&lg, &lik.mean, lik.cov).unwrap().exp();
+                let lik = model.likelihood(class, &vp)?;
+                let v = ln_normal(&lg, &lik.mean, lik.cov)?.exp();
                 sum += v;
                 sum_sq += v * v;
             }
             let mean = sum / n as f64;
             let se = ((sum_sq / n as f64 - mean * mean) / n as f64).sqrt();
-            let quadrature = ln_semantic_evidence(&model, class, &lg, psi, variance, 16)
-                .unwrap()
-                .exp();
+            let quadrature = ln_semantic_evidence(&model, class, &lg, psi, variance, 16)?.exp();
             eprintln!(
                 "class {class}: quadrature {quadrature:.6}, sampling {mean:.6} ± {se:.1e} (ψ σ = {:.3} rad)",
                 variance.sqrt()
@@ -627,33 +622,42 @@ mod tests {
                 "class {class}: {quadrature} vs {mean} ± {se}"
             );
         }
+        Ok(())
     }
 
     #[test]
-    fn pruning_keeps_the_best_and_impossible_observations_are_errors() {
+    fn pruning_keeps_the_best_and_impossible_observations_are_errors() -> TestResult {
         let model: Arc<dyn ClassifierUncertaintyModel> = Arc::new(Constant);
         let options = HybridOptions {
             prune_ratio: 1.0,
             max_components: 1,
             ..HybridOptions::default()
         };
-        let mut belief = two_object_belief(model, &[1.0, 1.0, 1.0], options);
+        let mut belief = two_object_belief(model, &[1.0, 1.0, 1.0], options)?;
         let still = Pose2::new(0.0, 0.0, 0.0);
         let sig = [0.05, 0.05, 0.01];
-        belief
-            .step(
-                still,
-                sig,
-                sig,
-                &[
-                    observe(1, DVector::from_row_slice(&[1.0, -0.5])),
-                    observe(2, DVector::from_row_slice(&[-0.8, -0.8])),
-                ],
-            )
-            .unwrap();
+        belief.step(
+            still,
+            sig,
+            sig,
+            &[
+                observe(1, DVector::from_row_slice(&[1.0, -0.5])),
+                observe(2, DVector::from_row_slice(&[-0.8, -0.8])),
+            ],
+        )?;
         assert_eq!(belief.num_components(), 1);
-        assert_eq!(belief.class_marginal(1).unwrap(), vec![1.0, 0.0, 0.0]);
-        assert_eq!(belief.class_marginal(2).unwrap(), vec![0.0, 0.0, 1.0]);
+        assert_eq!(
+            belief
+                .class_marginal(1)
+                .ok_or("class_marginal(1) is None")?,
+            vec![1.0, 0.0, 0.0]
+        );
+        assert_eq!(
+            belief
+                .class_marginal(2)
+                .ok_or("class_marginal(2) is None")?,
+            vec![0.0, 0.0, 1.0]
+        );
         let err = belief
             .step(
                 still,
@@ -662,10 +666,11 @@ mod tests {
                 &[observe(1, DVector::from_row_slice(&[1e300, 0.0]))],
             )
             .err()
-            .unwrap();
+            .ok_or("an impossible observation must fail")?;
         assert!(
             err.to_string().contains("step 2") && err.to_string().contains("zero"),
             "{err}"
         );
+        Ok(())
     }
 }

@@ -211,6 +211,8 @@ impl Factor for JlpFactor {
 
 #[cfg(test)]
 mod tests {
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
     use super::*;
     use crate::classifier_model::{SimEqualCov, SimMClass, SimUnequalCov};
     use crate::graph::factors::tests::assert_jacobians;
@@ -218,26 +220,30 @@ mod tests {
     use proptest::prelude::*;
 
     #[test]
-    fn phi_is_the_log_likelihood_ratio() {
+    fn phi_is_the_log_likelihood_ratio() -> TestResult {
         // With equal covariances, Φ lγ − φ/2 equals ln N(lγ; h_i, Σ) − ln N(lγ; h_{m−1}, Σ) (6.43)-(6.45).
-        let model = SimMClass::new(4).unwrap();
+        let model = SimMClass::new(4)?;
         let vp = Viewpoint {
             psi: 0.4,
             theta: 0.0,
         };
-        let (big, small) = phi(&model, &vp).unwrap();
+        let (big, small) = phi(&model, &vp)?;
         let lgamma = DVector::from_vec(vec![0.3, -1.2, 0.8]);
-        let ln_n = |c: usize| {
-            let lik = model.likelihood(c, &vp).unwrap();
+        let ln_n = |c: usize| -> std::result::Result<f64, Box<dyn std::error::Error>> {
+            let lik = model.likelihood(c, &vp)?;
             let e = &lgamma - &lik.mean;
-            let info = lik.cov.clone().try_inverse().unwrap();
-            -0.5 * (e.transpose() * &info * &e)[0] - 0.5 * lik.cov.determinant().ln()
+            let info = lik
+                .cov
+                .clone()
+                .try_inverse()
+                .ok_or("try_inverse() is None")?;
+            Ok(-0.5 * (e.transpose() * &info * &e)[0] - 0.5 * lik.cov.determinant().ln())
         };
         let lhs = &big * &lgamma - &small * 0.5;
         for i in 0..3 {
-            assert!((lhs[i] - (ln_n(i) - ln_n(3))).abs() < 1e-12, "{i}");
+            assert!((lhs[i] - (ln_n(i)? - ln_n(3)?)).abs() < 1e-12, "{i}");
         }
-        assert!(covariance_gap(&model, &vp).unwrap() < 1e-12);
+        assert!(covariance_gap(&model, &vp)? < 1e-12);
         assert!(
             covariance_gap(
                 &SimUnequalCov,
@@ -245,10 +251,9 @@ mod tests {
                     psi: 0.0,
                     theta: 0.0
                 }
-            )
-            .unwrap()
-                > 1.0
+            )? > 1.0
         );
+        Ok(())
     }
 
     proptest! {
@@ -259,7 +264,7 @@ mod tests {
             l0 in -3.0f64..3.0, l1 in -3.0f64..3.0, g in -2.0f64..2.0,
         ) {
             let keys = [Key::Llambda { object: 1, version: 1 }, Key::Llambda { object: 1, version: 0 }, Key::Robot(1), Key::Object(1)];
-            let factor = JlpFactor::new(keys, DVector::from_element(1, g), DMatrix::from_element(1, 1, 0.3), Arc::new(SimEqualCov), 1e-6).unwrap();
+            let factor = JlpFactor::new(keys, DVector::from_element(1, g), DMatrix::from_element(1, 1, 0.3), Arc::new(SimEqualCov), 1e-6).map_err(|e| TestCaseError::fail(e.to_string()))?;
             let mut values = Values::new();
             values.insert(keys[0], Value::Vector(DVector::from_element(1, l0)));
             values.insert(keys[1], Value::Vector(DVector::from_element(1, l1)));

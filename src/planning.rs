@@ -746,6 +746,8 @@ impl Tree<'_> {
 
 #[cfg(test)]
 mod tests {
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
     use super::*;
     use crate::classifier_model::SimEqualCov;
     use rand::SeedableRng;
@@ -768,7 +770,7 @@ mod tests {
     }
 
     #[test]
-    fn rewards_by_hand_on_two_classes() {
+    fn rewards_by_hand_on_two_classes() -> TestResult {
         // R2 of a categorical belief: −H(p).
         let p = Categorical(vec![0.8, 0.2]);
         let by_hand = 0.8 * 0.8f64.ln() + 0.2 * 0.2f64.ln();
@@ -782,7 +784,7 @@ mod tests {
         let e_lse = expect_1d(mu, s, |x| (1.0 + x.exp()).ln());
         let h = h_logit + mu - 2.0 * e_lse;
         let e0 = expect_1d(mu, s, |x| 1.0 / (1.0 + (-x).exp()));
-        let lg = LogisticGaussian::new(vec![mu], DMatrix::from_element(1, 1, var)).unwrap();
+        let lg = LogisticGaussian::new(vec![mu], DMatrix::from_element(1, 1, var))?;
         let objects: Vec<Box<dyn ClassPosterior>> = vec![Box::new(lg.clone()), Box::new(lg)];
         let r1 = R1 { r_max: 500.0 }.reward(&objects);
         assert!((r1 - 2.0 * (-h)).abs() < 1e-7, "{r1} vs {}", -2.0 * h);
@@ -796,19 +798,20 @@ mod tests {
         // The cap R_max.
         assert!((R1 { r_max: 0.1 }.reward(&objects) - 0.2).abs() < 1e-15);
         assert_eq!(RewardSpec::R1.build(3.0).name(), "r1");
+        Ok(())
     }
 
     /// c ~ Cat(softmax(l-λ)) with l-λ sampled has the law Cat(E(λ)).
     #[test]
-    fn sampled_classes_follow_the_expected_lambda() {
+    fn sampled_classes_follow_the_expected_lambda() -> TestResult {
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
-        let lg = LogisticGaussian::new(vec![0.7], DMatrix::from_element(1, 1, 2.0)).unwrap();
+        let lg = LogisticGaussian::new(vec![0.7], DMatrix::from_element(1, 1, 2.0))?;
         let e0 = lg.expected_lambda()[0];
         let n = 40_000;
         let mut zeros = 0;
         for _ in 0..n {
             let ll = DVector::from_element(1, 0.7)
-                + sample_normal(&DMatrix::from_element(1, 1, 2.0), &mut rng).unwrap();
+                + sample_normal(&DMatrix::from_element(1, 1, 2.0), &mut rng)?;
             if sample_categorical(&inverse_logit(ll.as_slice()), &mut rng) == 0 {
                 zeros += 1;
             }
@@ -816,23 +819,24 @@ mod tests {
         let freq = zeros as f64 / n as f64;
         let se = (e0 * (1.0 - e0) / n as f64).sqrt();
         assert!((freq - e0).abs() < 4.0 * se, "{freq} vs {e0} ± {se}");
+        Ok(())
     }
 
     /// Predicted vectors lγ ~ N(h_c, Σ_c) (WEU, MH): sample moments of the
     /// model's likelihood at a viewpoint, m = 3.
     #[test]
-    fn predicted_vectors_have_the_model_moments() {
-        let model = crate::classifier_model::SimMClass::new(3).unwrap();
+    fn predicted_vectors_have_the_model_moments() -> TestResult {
+        let model = crate::classifier_model::SimMClass::new(3)?;
         let vp = Viewpoint {
             psi: 0.4,
             theta: 0.0,
         };
-        let lik = model.likelihood(1, &vp).unwrap();
+        let lik = model.likelihood(1, &vp)?;
         let mut rng = rand::rngs::StdRng::seed_from_u64(9);
         let n = 50_000;
         let draws: Vec<DVector<f64>> = (0..n)
-            .map(|_| &lik.mean + sample_normal(&lik.cov, &mut rng).unwrap())
-            .collect();
+            .map(|_| Ok(&lik.mean + sample_normal(&lik.cov, &mut rng)?))
+            .collect::<Result<_>>()?;
         let mean = draws.iter().fold(DVector::zeros(2), |a, x| a + x) / n as f64;
         let cov = draws.iter().fold(DMatrix::zeros(2, 2), |a, x| {
             a + (x - &mean) * (x - &mean).transpose()
@@ -854,20 +858,23 @@ mod tests {
                 );
             }
         }
+        Ok(())
     }
 
     /// A belief 6 steps into the five-object study, for prediction tests.
-    fn jlp_state(iterations: usize) -> JlpPrediction {
+    fn jlp_state(
+        iterations: usize,
+    ) -> std::result::Result<JlpPrediction, Box<dyn std::error::Error>> {
         use crate::infer::{BeliefForm, JlpInference, JlpOptions};
-        let config = crate::world::ExperimentConfig::embedded_default().unwrap();
-        let log = crate::world::simulate(&config, 3).unwrap();
+        let config = crate::world::ExperimentConfig::embedded_default()?;
+        let log = crate::world::simulate(&config, 3)?;
         let options = JlpOptions {
             form: BeliefForm::Latest,
             ..JlpOptions::default()
         };
-        let mut inference = JlpInference::new(&log.header, &options).unwrap();
+        let mut inference = JlpInference::new(&log.header, &options)?;
         for step in &log.steps[..6] {
-            inference.step(step).unwrap();
+            inference.step(step)?;
         }
         let (llambda0, llambda0_cov) = inference.llambda_prior();
         let context = Arc::new(JlpContext {
@@ -880,28 +887,30 @@ mod tests {
             epsilon: options.epsilon,
             iterations,
         });
-        let (belief, llambda) = inference.latest_belief().unwrap();
-        JlpPrediction {
+        let (belief, llambda) = inference
+            .latest_belief()
+            .ok_or("the latest form has a Gaussian")?;
+        Ok(JlpPrediction {
             belief: belief.clone(),
             llambda,
             step: 6,
             objects: log.header.prior.objects.iter().map(|o| o.id).collect(),
             context,
-        }
+        })
     }
 
     /// Sampled worlds follow the belief: object i's sampled pose averages
     /// to the mean of `Key::Object(objects[i])` (the joint sample is
     /// stacked robot first, then the objects in order).
     #[test]
-    fn sampled_worlds_follow_the_belief() {
-        let state = jlp_state(2);
+    fn sampled_worlds_follow_the_belief() -> TestResult {
+        let state = jlp_state(2)?;
         let mut rng = rand::rngs::StdRng::seed_from_u64(4);
         let n = 4000;
         let mut sums = vec![[0.0; 2]; state.objects.len()];
         let mut robot = [0.0; 2];
         for _ in 0..n {
-            let (x, poses, _) = state.sample_world(&mut rng).unwrap();
+            let (x, poses, _) = state.sample_world(&mut rng)?;
             robot[0] += x.x / n as f64;
             robot[1] += x.y / n as f64;
             for (s, p) in sums.iter_mut().zip(&poses) {
@@ -910,9 +919,9 @@ mod tests {
             }
         }
         let values = state.belief.values();
-        let check = |key: Key, got: [f64; 2]| {
-            let mean = values.pose(key).unwrap();
-            let cov = state.belief.marginal(key).unwrap();
+        let check = |key: Key, got: [f64; 2]| -> TestResult {
+            let mean = values.pose(key)?;
+            let cov = state.belief.marginal(key)?;
             for (i, m) in [mean.x, mean.y].iter().enumerate() {
                 let se = (cov[(i, i)] / n as f64).sqrt();
                 assert!(
@@ -920,11 +929,13 @@ mod tests {
                     "{key}: {got:?} vs {mean:?}"
                 );
             }
+            Ok(())
         };
-        check(Key::Robot(state.step), robot);
+        check(Key::Robot(state.step), robot)?;
         for (o, s) in state.objects.iter().zip(&sums) {
-            check(Key::Object(*o), *s);
+            check(Key::Object(*o), *s)?;
         }
+        Ok(())
     }
 
     /// The predicted update with one and two Gauss–Newton iterations
@@ -932,31 +943,21 @@ mod tests {
     /// cases, 6 steps into the five-object study, object poses still
     /// uncertain by ~1 m).
     #[test]
-    fn linearised_prediction_agrees_with_the_full_solve() {
-        let full = jlp_state(50);
+    fn linearised_prediction_agrees_with_the_full_solve() -> TestResult {
+        let full = jlp_state(50)?;
         let motion = Pose2::new(1.0, 0.0, 0.0);
         for (iterations, tolerance) in [(1, 3e-2), (2, 1e-4)] {
-            let linear = jlp_state(iterations);
+            let linear = jlp_state(iterations)?;
             let mut worst_mean: f64 = 0.0;
             let mut worst_cov: f64 = 0.0;
             for seed in 0..20 {
-                let a = linear
-                    .predict(&motion, &mut rand::rngs::StdRng::seed_from_u64(seed))
-                    .unwrap();
-                let b = full
-                    .predict(&motion, &mut rand::rngs::StdRng::seed_from_u64(seed))
-                    .unwrap();
+                let a = linear.predict(&motion, &mut rand::rngs::StdRng::seed_from_u64(seed))?;
+                let b = full.predict(&motion, &mut rand::rngs::StdRng::seed_from_u64(seed))?;
                 for (k, kb) in a.llambda.values().zip(b.llambda.values()) {
                     assert_eq!(k, kb);
-                    let (ma, mb) = (
-                        a.belief.values().vector(*k).unwrap(),
-                        b.belief.values().vector(*k).unwrap(),
-                    );
+                    let (ma, mb) = (a.belief.values().vector(*k)?, b.belief.values().vector(*k)?);
                     worst_mean = worst_mean.max((ma - mb).abs().max() / mb.abs().max().max(1.0));
-                    let (ca, cb) = (
-                        a.belief.marginal(*k).unwrap(),
-                        b.belief.marginal(*k).unwrap(),
-                    );
+                    let (ca, cb) = (a.belief.marginal(*k)?, b.belief.marginal(*k)?);
                     worst_cov = worst_cov.max((&ca - &cb).abs().max() / cb.abs().max());
                 }
             }
@@ -966,6 +967,7 @@ mod tests {
                 "{worst_mean} {worst_cov}"
             );
         }
+        Ok(())
     }
 
     /// A deterministic toy: action a at depth d earns TABLE[d][a], except
@@ -1016,7 +1018,7 @@ mod tests {
     }
 
     #[test]
-    fn mcts_finds_the_exhaustive_optimum_and_myopic_the_greedy_action() {
+    fn mcts_finds_the_exhaustive_optimum_and_myopic_the_greedy_action() -> TestResult {
         let actions: Vec<Pose2> = (0..3).map(|a| Pose2::new(a as f64, 0.0, 0.0)).collect();
         // Exhaustive search over the 27 sequences.
         let mut best = (f64::NEG_INFINITY, 0);
@@ -1046,7 +1048,7 @@ mod tests {
             simulations: 3000,
             exploration: 1.0,
         };
-        let d = decide(&root, &actions, &ToyReward, &mcts, &mut rng).unwrap();
+        let d = decide(&root, &actions, &ToyReward, &mcts, &mut rng)?;
         assert_eq!(d.action, 1, "{:?}", d.values);
         assert!(
             (d.values[1] - best.0).abs() < 0.2,
@@ -1056,12 +1058,11 @@ mod tests {
         );
         let myopic = Planner::Myopic { samples: 1 };
         assert_eq!(
-            decide(&root, &actions, &ToyReward, &myopic, &mut rng)
-                .unwrap()
-                .action,
+            decide(&root, &actions, &ToyReward, &myopic, &mut rng)?.action,
             0
         );
         assert!(decide(&root, &[], &ToyReward, &myopic, &mut rng).is_err());
+        Ok(())
     }
 
     /// A belief with its own moves (as on an image graph): only action 2
@@ -1091,7 +1092,7 @@ mod tests {
     }
 
     #[test]
-    fn beliefs_may_bring_their_own_actions() {
+    fn beliefs_may_bring_their_own_actions() -> TestResult {
         let actions: Vec<Pose2> = (0..3).map(|a| Pose2::new(a as f64, 0.0, 0.0)).collect();
         let seen = Arc::new(std::sync::Mutex::new(std::collections::BTreeSet::new()));
         let root = OnGraph(
@@ -1108,7 +1109,7 @@ mod tests {
             simulations: 200,
             exploration: 1.0,
         };
-        let d = decide(&root, &actions, &ToyReward, &mcts, &mut rng).unwrap();
+        let d = decide(&root, &actions, &ToyReward, &mcts, &mut rng)?;
         assert_eq!((d.action, d.values.len()), (0, 1));
         // After the forced move 2 (0.3) the returns lie between the worst
         // continuation (0.2 + 0.1) and the best (0.5 + 0.3); the mean over
@@ -1119,7 +1120,7 @@ mod tests {
             d.values
         );
         // Below the root, the planner's whole set is used again.
-        let seen = seen.lock().unwrap();
+        let seen = seen.lock().map_err(|e| e.to_string())?;
         for a in 0..3 {
             assert!(
                 seen.contains(&vec![2, a]),
@@ -1127,5 +1128,6 @@ mod tests {
             );
         }
         assert!(seen.iter().all(|h| h[0] == 2));
+        Ok(())
     }
 }

@@ -651,38 +651,42 @@ pub fn simulate(config: &ExperimentConfig, seed: u64) -> Result<MeasurementLog> 
 
 #[cfg(test)]
 mod tests {
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
     use super::*;
 
     #[test]
-    fn motion_primitives_are_arcs() {
+    fn motion_primitives_are_arcs() -> TestResult {
         let a = MotionPrimitives::default();
-        let f = a.motion("forward").unwrap();
+        let f = a.motion("forward")?;
         assert_eq!(f.to_array(), [1.0, 0.0, 0.0]);
-        let l = a.motion("left").unwrap();
+        let l = a.motion("left")?;
         let t = 30f64.to_radians();
         // Chord of a unit-length arc: length 2 sin(t/2)/t, direction t/2.
         let chord = 2.0 * (t / 2.0).sin() / t;
         assert!((l.x.hypot(l.y) - chord).abs() < 1e-12);
         assert!((l.y.atan2(l.x) - t / 2.0).abs() < 1e-12);
         assert!((l.yaw - t).abs() < 1e-15);
-        let r = a.motion("right").unwrap();
+        let r = a.motion("right")?;
         assert!((r.y + l.y).abs() < 1e-15 && (r.yaw + l.yaw).abs() < 1e-15);
         assert!(a
             .motion("jump")
             .unwrap_err()
             .to_string()
             .contains("forward"));
+        Ok(())
     }
 
     #[test]
-    fn trajectory_repeats_expand() {
-        let t = expand_trajectory(&["forward*3".into(), "left".into()]).unwrap();
+    fn trajectory_repeats_expand() -> TestResult {
+        let t = expand_trajectory(&["forward*3".into(), "left".into()])?;
         assert_eq!(t, vec!["forward", "forward", "forward", "left"]);
         assert!(expand_trajectory(&["forward*x".into()]).is_err());
+        Ok(())
     }
 
     #[test]
-    fn bad_configs_name_the_field() {
+    fn bad_configs_name_the_field() -> TestResult {
         let cases = [
             (
                 "name = \"sim-inference-five-objects\"",
@@ -739,24 +743,26 @@ mod tests {
                 "{want:?} not in {err:?}"
             );
         }
-        let random = DEFAULT_EXPERIMENT.split("[[world.objects]]").next().unwrap().to_string()
+        let random = DEFAULT_EXPERIMENT.split("[[world.objects]]").next().ok_or("next() is None")?.to_string()
             + "[world.random_objects]\ncount = 3\nx_range = [-1e308, 1e308]\ny_range = [0.0, 1.0]\n";
         let err = ExperimentConfig::from_toml(&random, Path::new("x.toml"))
             .unwrap_err()
             .to_string();
         assert!(err.contains("world.random_objects.x_range"), "{err}");
+        Ok(())
     }
 
     #[test]
-    fn field_of_view_and_range() {
-        let config = ExperimentConfig::embedded_default().unwrap();
+    fn field_of_view_and_range() -> TestResult {
+        let config = ExperimentConfig::embedded_default()?;
         let mut rng = rand::rngs::StdRng::seed_from_u64(0);
-        let world = World::build(&config.world, &mut rng).unwrap();
+        let world = World::build(&config.world, &mut rng)?;
         let robot = Pose2::new(0.0, 0.0, 0.0);
         assert!(world.sees(&robot, &Pose2::new(5.0, 0.0, 0.0)));
         assert!(world.sees(&robot, &Pose2::new(5.0, 8.0, 0.0))); // bearing 58°
         assert!(!world.sees(&robot, &Pose2::new(5.0, 9.0, 0.0))); // bearing 61°
         assert!(!world.sees(&robot, &Pose2::new(10.1, 0.0, 0.0)));
         assert!(!world.sees(&robot, &Pose2::new(-3.0, 0.0, 0.0)));
+        Ok(())
     }
 }

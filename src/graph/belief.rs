@@ -352,14 +352,16 @@ fn sub_block(cov: &DMatrix<f64>, rows: &[usize]) -> DMatrix<f64> {
 
 #[cfg(test)]
 mod tests {
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
     use super::*;
     use crate::geometry::Pose2;
     use crate::graph::factors::{PosePrior, RelativePose};
     use nalgebra::DVector;
     use rand::{RngExt, SeedableRng};
 
-    fn vector(key: Key, values: &Values) -> DVector<f64> {
-        values.vector(key).unwrap().clone()
+    fn vector(key: Key, values: &Values) -> Result<DVector<f64>> {
+        values.vector(key).cloned()
     }
 
     fn random_spd(n: usize, rng: &mut impl rand::Rng) -> DMatrix<f64> {
@@ -371,7 +373,7 @@ mod tests {
     /// each step marginalising the previous one, against one batch solve
     /// of the whole graph and its joint marginal.
     #[test]
-    fn filtering_matches_batch_on_a_linear_problem() {
+    fn filtering_matches_batch_on_a_linear_problem() -> TestResult {
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
         let state = |k: u32| Key::Robot(k);
         let landmark = |j: u32| Key::Llambda {
@@ -387,8 +389,12 @@ mod tests {
         let mut solver = Solver::default();
         for key in [state(0), landmark(1), landmark(2), landmark(3)] {
             let (mean, cov) = (vec2(&mut rng), random_spd(2, &mut rng));
-            belief.add_independent(key, mean.clone(), &cov).unwrap();
-            batch.add(GaussianPrior::from_covariance(vec![key], vec![mean.clone()], cov).unwrap());
+            belief.add_independent(key, mean.clone(), &cov)?;
+            batch.add(GaussianPrior::from_covariance(
+                vec![key],
+                vec![mean.clone()],
+                cov,
+            )?);
             batch_values.insert(key, mean);
         }
         for k in 1..=12u32 {
@@ -409,10 +415,11 @@ mod tests {
                 let mean = vec![vec2(&mut rng), vec2(&mut rng)];
                 let cov = random_spd(4, &mut rng);
                 for f in [&mut factors, &mut batch] {
-                    f.add(
-                        GaussianPrior::from_covariance(vec![a, b], mean.clone(), cov.clone())
-                            .unwrap(),
-                    );
+                    f.add(GaussianPrior::from_covariance(
+                        vec![a, b],
+                        mean.clone(),
+                        cov.clone(),
+                    )?);
                 }
             }
             let mut new = Values::new();
@@ -426,22 +433,18 @@ mod tests {
             if k == 9 {
                 gone.push(landmark(3));
             }
-            belief.update(factors, new, &gone, &mut solver).unwrap();
+            belief.update(factors, new, &gone, &mut solver)?;
         }
-        Solver::default()
-            .optimize(&batch, &mut batch_values)
-            .unwrap();
+        Solver::default().optimize(&batch, &mut batch_values)?;
         let kept = [state(12), landmark(1), landmark(2), landmark(4)];
-        let joint = Solver::default()
-            .joint_marginal(&batch, &batch_values, &kept)
-            .unwrap();
-        let filtered = belief.joint_marginal(&kept).unwrap();
+        let joint = Solver::default().joint_marginal(&batch, &batch_values, &kept)?;
+        let filtered = belief.joint_marginal(&kept)?;
         assert!(
             (&joint - &filtered).abs().max() < 1e-9 * joint.abs().max(),
             "batch {joint} vs filtered {filtered}"
         );
         for key in kept {
-            let (a, b) = (vector(key, &batch_values), vector(key, belief.values()));
+            let (a, b) = (vector(key, &batch_values)?, vector(key, belief.values())?);
             assert!(
                 (&a - &b).abs().max() < 1e-9 * a.abs().max().max(1.0),
                 "{key}: {a} vs {b}"
@@ -449,12 +452,13 @@ mod tests {
         }
         assert!(!belief.contains(state(11)) && !belief.contains(landmark(3)));
         assert_eq!(belief.dim(), 8);
+        Ok(())
     }
 
     /// Poses with noise-free measurements: batch and filter linearise at
     /// the same (true) point, so even the nonlinear problem agrees.
     #[test]
-    fn filtering_matches_batch_on_consistent_pose_measurements() {
+    fn filtering_matches_batch_on_consistent_pose_measurements() -> TestResult {
         let truth: Vec<Pose2> = (0..8)
             .map(|k| Pose2::new(k as f64, 0.3 * (k as f64).sin(), 0.2 * k as f64))
             .collect();
@@ -464,9 +468,7 @@ mod tests {
         let mut batch = FactorGraph::new();
         let mut batch_values = Values::new();
         let prior_cov = DMatrix::from_diagonal(&DVector::from_vec(vec![0.01, 0.01, 0.001]));
-        belief
-            .add_independent(Key::Robot(0), Value::Pose(truth[0]), &prior_cov)
-            .unwrap();
+        belief.add_independent(Key::Robot(0), Value::Pose(truth[0]), &prior_cov)?;
         batch.add(PosePrior::new(
             Key::Robot(0),
             truth[0],
@@ -474,9 +476,7 @@ mod tests {
         ));
         batch_values.insert(Key::Robot(0), Value::Pose(truth[0]));
         let far = DMatrix::from_diagonal(&DVector::from_vec(vec![4.0, 4.0, 0.25]));
-        belief
-            .add_independent(Key::Object(1), Value::Pose(landmark), &far)
-            .unwrap();
+        belief.add_independent(Key::Object(1), Value::Pose(landmark), &far)?;
         batch.add(PosePrior::new(Key::Object(1), landmark, [2.0, 2.0, 0.5]));
         batch_values.insert(Key::Object(1), Value::Pose(landmark));
         let mut solver = Solver::default();
@@ -505,43 +505,37 @@ mod tests {
             // Start away from the truth: the local solve must converge.
             new.insert(Key::Robot(k), Value::Pose(b.retract(&[0.2, -0.1, 0.05])));
             batch_values.insert(Key::Robot(k), Value::Pose(b));
-            belief
-                .update(factors, new, &[Key::Robot(k - 1)], &mut solver)
-                .unwrap();
+            belief.update(factors, new, &[Key::Robot(k - 1)], &mut solver)?;
         }
-        Solver::default()
-            .optimize(&batch, &mut batch_values)
-            .unwrap();
+        Solver::default().optimize(&batch, &mut batch_values)?;
         let last = Key::Robot(truth.len() as u32 - 1);
         let kept = [last, Key::Object(1)];
-        let joint = Solver::default()
-            .joint_marginal(&batch, &batch_values, &kept)
-            .unwrap();
-        let filtered = belief.joint_marginal(&kept).unwrap();
+        let joint = Solver::default().joint_marginal(&batch, &batch_values, &kept)?;
+        let filtered = belief.joint_marginal(&kept)?;
         assert!(
             (&joint - &filtered).abs().max() < 1e-8 * joint.abs().max(),
             "batch {joint} vs filtered {filtered}"
         );
-        let d = belief
-            .values()
-            .pose(last)
-            .unwrap()
-            .local(&truth[truth.len() - 1]);
+        let d = belief.values().pose(last)?.local(&truth[truth.len() - 1]);
         assert!(d.iter().all(|v| v.abs() < 1e-8), "{d:?}");
+        Ok(())
     }
 
     /// The Laplace evidence of a linear-Gaussian update is exact:
     /// differences between priors equal those of ln N(z; μ, P + R).
     #[test]
-    fn update_evidence_is_the_marginal_likelihood_for_linear_factors() {
+    fn update_evidence_is_the_marginal_likelihood_for_linear_factors() -> TestResult {
         let key = Key::Robot(0);
         let z = DVector::from_row_slice(&[0.7, -0.2]);
         let r = DMatrix::from_row_slice(2, 2, &[0.3, 0.05, 0.05, 0.2]);
-        let exact = |mu: &DVector<f64>, p: &DMatrix<f64>| {
+        let exact = |mu: &DVector<f64>,
+                     p: &DMatrix<f64>|
+         -> std::result::Result<f64, Box<dyn std::error::Error>> {
             let c = p + &r;
             let e = &z - mu;
-            let q = (e.transpose() * c.clone().try_inverse().unwrap() * &e)[(0, 0)];
-            -0.5 * (q + c.determinant().ln())
+            let q = (e.transpose() * c.clone().try_inverse().ok_or("try_inverse() is None")? * &e)
+                [(0, 0)];
+            Ok(-0.5 * (q + c.determinant().ln()))
         };
         let mut got = Vec::new();
         let mut want = Vec::new();
@@ -556,40 +550,32 @@ mod tests {
             ),
         ] {
             let mut belief = GaussianBelief::new();
-            belief
-                .add_independent(key, Value::Vector(mu.clone()), &p)
-                .unwrap();
+            belief.add_independent(key, Value::Vector(mu.clone()), &p)?;
             let mut factors = FactorGraph::new();
-            factors.add(
-                GaussianPrior::from_covariance(
-                    vec![key],
-                    vec![Value::Vector(z.clone())],
-                    r.clone(),
-                )
-                .unwrap(),
-            );
-            let update = belief
-                .update(factors, Values::new(), &[], &mut Solver::default())
-                .unwrap();
+            factors.add(GaussianPrior::from_covariance(
+                vec![key],
+                vec![Value::Vector(z.clone())],
+                r.clone(),
+            )?);
+            let update = belief.update(factors, Values::new(), &[], &mut Solver::default())?;
             got.push(update.ln_evidence);
-            want.push(exact(&mu, &p));
+            want.push(exact(&mu, &p)?);
         }
         assert!(
             ((got[0] - got[1]) - (want[0] - want[1])).abs() < 1e-10,
             "{got:?} vs {want:?}"
         );
+        Ok(())
     }
 
     #[test]
-    fn a_failed_update_leaves_the_belief_unchanged() {
+    fn a_failed_update_leaves_the_belief_unchanged() -> TestResult {
         let mut belief = GaussianBelief::new();
         let cov = DMatrix::identity(3, 3);
-        belief
-            .add_independent(Key::Robot(0), Value::Pose(Pose2::new(0.0, 0.0, 0.0)), &cov)
-            .unwrap();
+        belief.add_independent(Key::Robot(0), Value::Pose(Pose2::new(0.0, 0.0, 0.0)), &cov)?;
         let before = (
             belief.values().clone(),
-            belief.joint_marginal(&[Key::Robot(0)]).unwrap(),
+            belief.joint_marginal(&[Key::Robot(0)])?,
         );
         let mut factors = FactorGraph::new();
         factors.add(RelativePose::new(
@@ -638,9 +624,10 @@ mod tests {
         assert!(err.to_string().contains("twice"), "{err}");
         assert_eq!(belief.values(), &before.0);
         assert_eq!(belief.dim(), 3);
-        assert_eq!(belief.joint_marginal(&[Key::Robot(0)]).unwrap(), before.1);
+        assert_eq!(belief.joint_marginal(&[Key::Robot(0)])?, before.1);
         assert!(belief
             .add_independent(Key::Robot(0), Value::Pose(Pose2::new(0.0, 0.0, 0.0)), &cov)
             .is_err());
+        Ok(())
     }
 }

@@ -260,19 +260,24 @@ impl Factor for GaussianPrior {
 
 #[cfg(test)]
 pub(crate) mod tests {
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
     use super::*;
     use crate::graph::Value;
     use proptest::prelude::*;
 
     /// Central finite differences of a factor's residual w.r.t. each key.
-    pub(crate) fn numeric_jacobians(factor: &dyn Factor, values: &Values) -> Vec<DMatrix<f64>> {
+    pub(crate) fn numeric_jacobians(
+        factor: &dyn Factor,
+        values: &Values,
+    ) -> Result<Vec<DMatrix<f64>>> {
         const H: f64 = 1e-6;
         factor
             .keys()
             .iter()
             .map(|&k| {
-                let dim = values.get(k).unwrap().dim();
-                let r0 = factor.residual(values).unwrap();
+                let dim = values.get(k)?.dim();
+                let r0 = factor.residual(values)?;
                 let mut j = DMatrix::zeros(r0.len(), dim);
                 for i in 0..dim {
                     let mut plus = values.clone();
@@ -286,11 +291,10 @@ pub(crate) mod tests {
                     if let Some(v) = minus.entries.get_mut(&k) {
                         v.retract(&d);
                     }
-                    let col = (factor.residual(&plus).unwrap() - factor.residual(&minus).unwrap())
-                        / (2.0 * H);
+                    let col = (factor.residual(&plus)? - factor.residual(&minus)?) / (2.0 * H);
                     j.set_column(i, &col);
                 }
-                j
+                Ok(j)
             })
             .collect()
     }
@@ -299,8 +303,13 @@ pub(crate) mod tests {
         factor: &dyn Factor,
         values: &Values,
     ) -> std::result::Result<(), TestCaseError> {
-        let lin = factor.linearize(values).unwrap();
-        for (a, n) in lin.jacobians.iter().zip(numeric_jacobians(factor, values)) {
+        let fail = |e: crate::Error| TestCaseError::fail(e.to_string());
+        let lin = factor.linearize(values).map_err(fail)?;
+        for (a, n) in lin
+            .jacobians
+            .iter()
+            .zip(numeric_jacobians(factor, values).map_err(fail)?)
+        {
             let scale = a.abs().max().max(1.0);
             prop_assert!(
                 (a - &n).abs().max() <= 1e-5 * scale,
@@ -315,7 +324,7 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn gaussian_prior_hessian_is_its_jacobian_product() {
+    fn gaussian_prior_hessian_is_its_jacobian_product() -> TestResult {
         let keys = vec![
             Key::Robot(3),
             Key::Llambda {
@@ -328,11 +337,11 @@ pub(crate) mod tests {
             Value::Vector(DVector::from_vec(vec![0.5, -0.5])),
         ];
         let cov = DMatrix::from_fn(5, 5, |i, j| if i == j { 1.0 + i as f64 } else { 0.2 });
-        let prior = GaussianPrior::from_covariance(keys.clone(), mean, cov.clone()).unwrap();
+        let prior = GaussianPrior::from_covariance(keys.clone(), mean, cov.clone())?;
         let mut values = Values::new();
         values.insert(keys[0], Value::Pose(Pose2::new(1.3, 1.8, 0.1)));
         values.insert(keys[1], Value::Vector(DVector::from_vec(vec![0.1, 0.2])));
-        let lin = prior.linearize(&values).unwrap();
+        let lin = prior.linearize(&values)?;
         let j = DMatrix::from_fn(5, 5, |r, c| {
             if c < 3 {
                 lin.jacobians[0][(r, c)]
@@ -340,7 +349,9 @@ pub(crate) mod tests {
                 lin.jacobians[1][(r, c - 3)]
             }
         });
-        let h = prior.hessian(&values).unwrap().unwrap();
+        let h = prior
+            .hessian(&values)
+            .ok_or("the prior holds its Hessian")??;
         assert!((j.tr_mul(&j) - &h.information).abs().max() < 1e-12);
         assert!((j.tr_mul(&lin.residual) - &h.gradient).abs().max() < 1e-12);
         // Λ is the inverse of the covariance.
@@ -350,7 +361,8 @@ pub(crate) mod tests {
                 .max()
                 < 1e-10
         );
-        assert_jacobians(&prior, &values).unwrap();
+        assert_jacobians(&prior, &values).map_err(|e| e.to_string())?;
+        Ok(())
     }
 
     proptest! {
@@ -363,7 +375,7 @@ pub(crate) mod tests {
             assert_jacobians(&PosePrior::new(Key::Robot(0), z, [0.1, 0.2, 0.05]), &values)?;
             assert_jacobians(&RelativePose::new(Key::Robot(0), Key::Object(1), z, [0.1, 0.2, 0.05]), &values)?;
             let cov = DMatrix::from_row_slice(2, 2, &[2.0, 0.3, 0.3, 1.0]);
-            let prior = VectorPrior::new(Key::Llambda { object: 1, version: 0 }, DVector::from_vec(vec![0.5, -1.0]), cov).unwrap();
+            let prior = VectorPrior::new(Key::Llambda { object: 1, version: 0 }, DVector::from_vec(vec![0.5, -1.0]), cov).map_err(|e| TestCaseError::fail(e.to_string()))?;
             assert_jacobians(&prior, &values)?;
         }
     }

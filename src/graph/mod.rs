@@ -741,6 +741,8 @@ fn singular(normal: &Normal, ordering: &Ordering) -> Error {
 
 #[cfg(test)]
 mod tests {
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
     use super::factors::{PosePrior, RelativePose};
     use super::*;
 
@@ -780,7 +782,7 @@ mod tests {
     }
 
     #[test]
-    fn dense_and_sparse_paths_agree() {
+    fn dense_and_sparse_paths_agree() -> TestResult {
         let (graph, values) = chain(40);
         let mut dense = Solver::new(SolverOptions {
             dense_limit: 1000,
@@ -791,30 +793,30 @@ mod tests {
             ..SolverOptions::default()
         });
         let (mut a, mut b) = (values.clone(), values.clone());
-        dense.optimize(&graph, &mut a).unwrap();
-        let report = sparse.optimize(&graph, &mut b).unwrap();
+        dense.optimize(&graph, &mut a)?;
+        let report = sparse.optimize(&graph, &mut b)?;
         assert!(
             report.reused_symbolic,
             "iterations reuse the symbolic factorisation"
         );
         assert!(report.final_error < report.initial_error);
         for k in a.keys() {
-            let (p, q) = (a.pose(k).unwrap(), b.pose(k).unwrap());
+            let (p, q) = (a.pose(k)?, b.pose(k)?);
             assert!(
                 p.local(&q).iter().all(|v| v.abs() < 1e-9),
                 "{k}: {p:?} vs {q:?}"
             );
         }
         let keys = [Key::Robot(39), Key::Object(1)];
-        let ma = dense.joint_marginal(&graph, &a, &keys).unwrap();
-        let mb = sparse.joint_marginal(&graph, &b, &keys).unwrap();
+        let ma = dense.joint_marginal(&graph, &a, &keys)?;
+        let mb = sparse.joint_marginal(&graph, &b, &keys)?;
         assert!((&ma - &mb).abs().max() < 1e-9 * ma.abs().max());
         // Against the dense inverse of H, computed independently.
         let ordering = Ordering::new(&a);
-        let Information::Dense(h) = dense.normal(&graph, &a, &ordering).unwrap().h else {
+        let Information::Dense(h) = dense.normal(&graph, &a, &ordering)?.h else {
             panic!("dense")
         };
-        let inv = h.try_inverse().unwrap();
+        let inv = h.try_inverse().ok_or("try_inverse() is None")?;
         let o = ordering.offsets[&Key::Robot(39)];
         assert!(
             (inv.view((o, o), (3, 3)) - ma.view((0, 0), (3, 3)))
@@ -822,18 +824,20 @@ mod tests {
                 .max()
                 < 1e-9
         );
+        Ok(())
     }
 
     #[test]
-    fn schur_complement_is_the_inverse_of_the_joint_marginal() {
+    fn schur_complement_is_the_inverse_of_the_joint_marginal() -> TestResult {
         let (graph, mut values) = chain(12);
         let mut solver = Solver::default();
-        solver.optimize(&graph, &mut values).unwrap();
+        solver.optimize(&graph, &mut values)?;
         let keep = [Key::Robot(11), Key::Object(1)];
-        let (information, gradient) = solver.marginal_information(&graph, &values, &keep).unwrap();
+        let (information, gradient) = solver.marginal_information(&graph, &values, &keep)?;
         assert!(gradient.norm() < 1e-6, "converged: {gradient}");
-        let cov = solver.joint_marginal(&graph, &values, &keep).unwrap();
+        let cov = solver.joint_marginal(&graph, &values, &keep)?;
         assert!((&information * &cov - DMatrix::identity(6, 6)).abs().max() < 1e-8);
+        Ok(())
     }
 
     #[test]

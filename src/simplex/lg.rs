@@ -271,6 +271,8 @@ impl LogisticGaussian {
 
 #[cfg(test)]
 mod tests {
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
     use super::*;
     use crate::simplex::log_normaliser;
     use crate::simplex::quadrature::composite_legendre;
@@ -422,11 +424,11 @@ mod tests {
     }
 
     #[test]
-    fn entropy_agrees_with_monte_carlo_m3_m5() {
+    fn entropy_agrees_with_monte_carlo_m3_m5() -> TestResult {
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
         for (m, scale) in [(3, 0.5), (3, 2.0), (5, 0.5), (5, 1.5)] {
             let mean: Vec<f64> = (0..m - 1).map(|_| rng.random_range(-2.0..2.0)).collect();
-            let lg = LogisticGaussian::new(mean, random_spd(m - 1, scale, &mut rng)).expect("spd");
+            let lg = LogisticGaussian::new(mean, random_spd(m - 1, scale, &mut rng))?;
             let h = lg.entropy();
             let (mc, se) = mc_entropy(&lg, 200_000, 11 + m as u64);
             assert!(
@@ -434,6 +436,7 @@ mod tests {
                 "m={m}: quadrature {h}, MC {mc} ± {se}"
             );
         }
+        Ok(())
     }
 
     /// Panel edges on [lo, hi]: width `fine` within `reach` of each centre
@@ -500,7 +503,7 @@ mod tests {
     }
 
     #[test]
-    fn entropy_accuracy_m3_up_to_variance_1000() {
+    fn entropy_accuracy_m3_up_to_variance_1000() -> TestResult {
         // H(λ) = … − 3·E ln Z: an error below 3e-7 in E ln Z keeps H within 1e-6.
         for (mu, c) in [
             (vec![0.3, -0.5], [[1.0, 0.3], [0.3, 0.5]]),
@@ -511,7 +514,7 @@ mod tests {
             (vec![50.0, -50.0], [[1000.0, -400.0], [-400.0, 600.0]]),
             (vec![0.0, 0.0], [[1000.0, 0.0], [0.0, 1000.0]]),
         ] {
-            let lg = LogisticGaussian::from_rows(mu, &[c[0].to_vec(), c[1].to_vec()]).expect("spd");
+            let lg = LogisticGaussian::from_rows(mu, &[c[0].to_vec(), c[1].to_vec()])?;
             let r = reference_2d(&lg);
             let e = lg.expected_log_normaliser();
             let scheme = lg.quadrature_scheme();
@@ -541,15 +544,16 @@ mod tests {
                 cov[(0, 1)]
             );
         }
+        Ok(())
     }
 
     #[test]
-    fn entropy_accuracy_m5_small_variance() {
+    fn entropy_accuracy_m5_small_variance() -> TestResult {
         // Against a plain (unpruned, Cholesky-axes) tensor rule of order 30.
         for var in [0.3, 1.0, 3.0] {
             let mean = vec![0.5, -0.2, 1.0, -1.5];
             let cov = DMatrix::from_fn(4, 4, |i, j| if i == j { var } else { 0.2 * var });
-            let lg = LogisticGaussian::new(mean.clone(), cov.clone()).expect("spd");
+            let lg = LogisticGaussian::new(mean.clone(), cov.clone())?;
             let r = plain_tensor_reference(&mean, &cov, 30);
             let e = lg.expected_log_normaliser();
             // H error = 5 × this.
@@ -559,16 +563,15 @@ mod tests {
                 e - r
             );
         }
+        Ok(())
     }
 
     #[test]
-    fn planning_mode_error_is_as_stated() {
+    fn planning_mode_error_is_as_stated() -> TestResult {
         for (var, bound) in [(0.3, 5e-6), (1.0, 5e-6), (3.0, 1e-3)] {
             let mean = vec![0.5, -0.2, 1.0, -1.5];
             let cov = DMatrix::from_fn(4, 4, |i, j| if i == j { var } else { 0.2 * var });
-            let fast = LogisticGaussian::new(mean.clone(), cov.clone())
-                .expect("spd")
-                .for_planning();
+            let fast = LogisticGaussian::new(mean.clone(), cov.clone())?.for_planning();
             let exact = fast.logit_entropy() + mean.iter().sum::<f64>()
                 - 5.0 * plain_tensor_reference(&mean, &cov, 30);
             let h = fast.entropy();
@@ -582,14 +585,12 @@ mod tests {
             let fast = LogisticGaussian::from_rows(
                 vec![0.7, -0.4],
                 &[vec![var, 0.2 * var], vec![0.2 * var, 0.7 * var]],
-            )
-            .expect("spd")
+            )?
             .for_planning();
             let exact = LogisticGaussian::from_rows(
                 vec![0.7, -0.4],
                 &[vec![var, 0.2 * var], vec![0.2 * var, 0.7 * var]],
-            )
-            .expect("spd");
+            )?;
             let r = reference_2d(&exact)[0];
             let h_exact = exact.logit_entropy() + 0.3 - 3.0 * r;
             assert!(
@@ -598,13 +599,13 @@ mod tests {
                 fast.entropy() - h_exact
             );
         }
+        Ok(())
     }
 
     #[test]
-    fn moments_are_consistent_m4() {
+    fn moments_are_consistent_m4() -> TestResult {
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-        let lg =
-            LogisticGaussian::new(vec![0.5, -1.0, 0.2], random_spd(3, 1.0, &mut rng)).expect("spd");
+        let lg = LogisticGaussian::new(vec![0.5, -1.0, 0.2], random_spd(3, 1.0, &mut rng))?;
         let (mean, cov) = lg.moments();
         assert!((mean.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         for i in 0..4 {
@@ -632,6 +633,7 @@ mod tests {
             );
             assert!(cov[(i, i)] > 0.0);
         }
+        Ok(())
     }
 
     #[test]
@@ -702,11 +704,11 @@ mod slow_tests {
     /// Monte-Carlo resolution, not below 1e-6).
     #[test]
     #[ignore = "slow: 4·10⁶ Monte-Carlo samples per case; run with --ignored"]
-    fn entropy_m5_large_variance_agrees_with_monte_carlo() {
+    fn entropy_m5_large_variance_agrees_with_monte_carlo() -> crate::Result<()> {
         for var in [10.0, 100.0] {
             let mean = vec![0.5, -0.2, 1.0, -1.5];
             let cov = DMatrix::from_fn(4, 4, |i, j| if i == j { var } else { 0.2 * var });
-            let lg = LogisticGaussian::new(mean, cov).expect("spd");
+            let lg = LogisticGaussian::new(mean, cov)?;
             let (mc, se) = tests::mc_entropy(&lg, 4_000_000, 1);
             let h = lg.entropy();
             eprintln!(
@@ -715,5 +717,6 @@ mod slow_tests {
             );
             assert!((h - mc).abs() < 4.0 * se, "var {var}: {h} vs {mc} ± {se}");
         }
+        Ok(())
     }
 }

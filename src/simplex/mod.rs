@@ -156,6 +156,8 @@ pub fn msde(true_class: usize, expected_lambda: &[f64]) -> Result<f64> {
 
 #[cfg(test)]
 mod tests {
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
     use super::*;
     use proptest::prelude::*;
 
@@ -201,15 +203,16 @@ mod tests {
     }
 
     #[test]
-    fn msde_of_uniform_is_m_minus_1_over_m_squared() {
+    fn msde_of_uniform_is_m_minus_1_over_m_squared() -> TestResult {
         for m in 2..8 {
             let u = vec![1.0 / m as f64; m];
             let expected = (m as f64 - 1.0) / (m * m) as f64;
-            assert!((msde(0, &u).unwrap() - expected).abs() < 1e-15);
+            assert!((msde(0, &u)? - expected).abs() < 1e-15);
         }
-        assert_eq!(msde(1, &[0.0, 1.0]).unwrap(), 0.0);
-        assert!((msde(0, &[0.25, 0.75]).unwrap() - 0.5625).abs() < 1e-15);
+        assert_eq!(msde(1, &[0.0, 1.0])?, 0.0);
+        assert!((msde(0, &[0.25, 0.75])? - 0.5625).abs() < 1e-15);
         assert!(msde(2, &[0.5, 0.5]).is_err());
+        Ok(())
     }
 
     #[test]
