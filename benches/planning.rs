@@ -61,25 +61,16 @@ fn planning(c: &mut Criterion) {
         for step in &log.steps[..6] {
             jlp.step(step).expect("step");
         }
-        let (llambda0, llambda0_cov) = jlp.llambda_prior();
-        let context = Arc::new(JlpContext {
-            model: jlp.model().clone(),
-            camera: config.world.camera,
-            motion_sigmas: log.header.noise.motion_sigmas,
-            geometric_sigmas: log.header.noise.geometric_sigmas,
-            llambda0: llambda0.clone(),
-            llambda0_cov: llambda0_cov.clone(),
-            epsilon: options.epsilon,
-            iterations: 2,
-        });
-        let (belief, llambda) = jlp.latest_belief().expect("latest form");
-        let root = JlpPrediction {
-            belief: belief.clone(),
-            llambda,
-            step: 6,
-            objects: objects.clone(),
-            context,
-        };
+        let context = JlpContext::of(
+            &jlp,
+            &log.header.noise,
+            config.world.camera,
+            options.epsilon,
+            2,
+        );
+        let (llambda0, llambda0_cov) = (context.llambda0.clone(), context.llambda0_cov.clone());
+        let root = JlpPrediction::current(&jlp, 6, objects.clone(), Arc::new(context))
+            .expect("latest form");
         let r1 = RewardSpec::R1.build(500.0);
         let budgets: &[usize] = if m == 2 { &[1000, 10_000] } else { &[1000] };
         for &simulations in budgets {

@@ -158,6 +158,30 @@ pub struct JlpContext {
     pub iterations: usize,
 }
 
+impl JlpContext {
+    /// The model and l-λ prior of `inference`, with the log's noise and
+    /// the world's camera.
+    pub fn of(
+        inference: &crate::infer::JlpInference,
+        noise: &crate::measurement_log::Noise,
+        camera: CameraConfig,
+        epsilon: f64,
+        iterations: usize,
+    ) -> Self {
+        let (llambda0, llambda0_cov) = inference.llambda_prior();
+        Self {
+            model: inference.model().clone(),
+            camera,
+            motion_sigmas: noise.motion_sigmas,
+            geometric_sigmas: noise.geometric_sigmas,
+            llambda0: llambda0.clone(),
+            llambda0_cov: llambda0_cov.clone(),
+            epsilon,
+            iterations,
+        }
+    }
+}
+
 /// JLP's belief for planning (Alg. 6.3): the latest-form Gaussian over the
 /// robot pose x_k, the object poses and each seen object's latest l-λ.
 #[derive(Clone)]
@@ -192,6 +216,26 @@ fn noisy(pose: &Pose2, sigmas: &[f64; 3], rng: &mut dyn Rng) -> Pose2 {
 }
 
 impl JlpPrediction {
+    /// The current belief of a latest-form `inference` after `step` steps,
+    /// over the map's `objects`.
+    pub fn current(
+        inference: &crate::infer::JlpInference,
+        step: u32,
+        objects: Vec<u32>,
+        context: Arc<JlpContext>,
+    ) -> Result<Self> {
+        let (belief, llambda) = inference
+            .latest_belief()
+            .ok_or_else(|| Error::invalid("planning", "JLP-BSP needs the latest form"))?;
+        Ok(Self {
+            belief: belief.clone(),
+            llambda,
+            step,
+            objects,
+            context,
+        })
+    }
+
     /// One draw of the world from the belief: the robot pose, every object
     /// pose (jointly), and the class of each object from Cat(E(λ^o)) (6.74)
     /// — drawn as c ~ Cat(softmax(l-λ)) with l-λ sampled from its marginal,
@@ -749,7 +793,6 @@ mod tests {
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
     use super::*;
-    use crate::classifier_model::SimEqualCov;
     use rand::SeedableRng;
 
     /// ∫ f(x) N(x; μ, s²) dx by the trapezoid rule on ±12 s (error far
@@ -876,27 +919,20 @@ mod tests {
         for step in &log.steps[..6] {
             inference.step(step)?;
         }
-        let (llambda0, llambda0_cov) = inference.llambda_prior();
-        let context = Arc::new(JlpContext {
-            model: Arc::new(SimEqualCov),
-            camera: config.world.camera,
-            motion_sigmas: log.header.noise.motion_sigmas,
-            geometric_sigmas: log.header.noise.geometric_sigmas,
-            llambda0: llambda0.clone(),
-            llambda0_cov: llambda0_cov.clone(),
-            epsilon: options.epsilon,
+        let context = JlpContext::of(
+            &inference,
+            &log.header.noise,
+            config.world.camera,
+            options.epsilon,
             iterations,
-        });
-        let (belief, llambda) = inference
-            .latest_belief()
-            .ok_or("the latest form has a Gaussian")?;
-        Ok(JlpPrediction {
-            belief: belief.clone(),
-            llambda,
-            step: 6,
-            objects: log.header.prior.objects.iter().map(|o| o.id).collect(),
-            context,
-        })
+        );
+        let objects = log.header.prior.objects.iter().map(|o| o.id).collect();
+        Ok(JlpPrediction::current(
+            &inference,
+            6,
+            objects,
+            Arc::new(context),
+        )?)
     }
 
     /// Sampled worlds follow the belief: object i's sampled pose averages

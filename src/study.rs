@@ -484,17 +484,12 @@ struct JlpLoop {
 impl LoopInference for JlpLoop {
     type Belief = JlpPrediction;
     fn planning_belief(&self) -> Result<JlpPrediction> {
-        let (belief, llambda) = self
-            .inference
-            .latest_belief()
-            .ok_or_else(|| Error::invalid("planning", "JLP-BSP needs the latest form"))?;
-        Ok(JlpPrediction {
-            belief: belief.clone(),
-            llambda,
-            step: self.step,
-            objects: self.objects.clone(),
-            context: self.context.clone(),
-        })
+        JlpPrediction::current(
+            &self.inference,
+            self.step,
+            self.objects.clone(),
+            self.context.clone(),
+        )
     }
     fn step(&mut self, step: &crate::measurement_log::Step) -> Result<PosteriorStep> {
         self.step += 1;
@@ -567,17 +562,13 @@ pub fn closed_loop(
                 ..JlpOptions::default()
             };
             let inference = JlpInference::new(&header, &options)?;
-            let (llambda0, llambda0_cov) = inference.llambda_prior();
-            let context = Arc::new(JlpContext {
-                model,
-                camera: config.world.camera,
-                motion_sigmas: header.noise.motion_sigmas,
-                geometric_sigmas: header.noise.geometric_sigmas,
-                llambda0: llambda0.clone(),
-                llambda0_cov: llambda0_cov.clone(),
-                epsilon: options.epsilon,
-                iterations: 2,
-            });
+            let context = Arc::new(JlpContext::of(
+                &inference,
+                &header.noise,
+                config.world.camera,
+                options.epsilon,
+                2,
+            ));
             let inference = JlpLoop {
                 inference,
                 context,

@@ -68,6 +68,23 @@ fn logit_stats_by_hand(cloud: &[Vec<f64>]) -> (DVector<f64>, DMatrix<f64>) {
     (mean, cov)
 }
 
+/// Every observation of the log with its viewpoint at the true poses.
+fn true_viewpoints<'a>(
+    log: &'a eusbsp::measurement_log::MeasurementLog,
+    objects: &'a BTreeMap<u32, Pose2>,
+) -> impl Iterator<Item = (&'a eusbsp::measurement_log::Observation, Viewpoint)> + 'a {
+    log.steps.iter().flat_map(move |step| {
+        let robot = Pose2::from(
+            step.gt_robot
+                .expect("simulated logs carry the true robot pose"),
+        );
+        step.observations.iter().map(move |obs| {
+            let psi = psi_by_hand(objects[&obs.object].to_array(), robot.to_array());
+            (obs, Viewpoint { psi, theta: 0.0 })
+        })
+    })
+}
+
 fn check_closed_form(model_spec: &str, m: usize, form: BeliefForm) {
     let config = nearly_known_poses(model_spec, m);
     let log = simulate(&config, 5).unwrap();
@@ -86,29 +103,22 @@ fn check_closed_form(model_spec: &str, m: usize, form: BeliefForm) {
     let d = m - 1;
     let mut mean: BTreeMap<u32, DVector<f64>> = BTreeMap::new();
     let mut cov: BTreeMap<u32, DMatrix<f64>> = BTreeMap::new();
-    for step in &log.steps {
-        let robot = Pose2::from(step.gt_robot.unwrap());
-        for obs in &step.observations {
-            let vp = Viewpoint {
-                psi: psi_by_hand(objects[&obs.object].to_array(), robot.to_array()),
-                theta: 0.0,
-            };
-            let (big, small) = phi(model.as_ref() as &dyn ClassifierUncertaintyModel, &vp).unwrap();
-            let (e, s) = logit_stats_by_hand(&obs.gamma);
-            let (e2, s2) = cloud_statistics(&obs.gamma);
-            assert!(
-                (&e - e2).norm() < 1e-9 && (&s - s2).norm() < 1e-9,
-                "cloud statistics"
-            );
-            let mu = mean
-                .entry(obs.object)
-                .or_insert_with(|| DVector::from_vec(log.header.prior.llambda.mean.clone()));
-            *mu += &big * e - small * 0.5;
-            let c = cov.entry(obs.object).or_insert_with(|| {
-                DMatrix::from_fn(d, d, |i, j| log.header.prior.llambda.cov[i][j])
-            });
-            *c += &big * s * big.transpose() + DMatrix::identity(d, d) * options.epsilon;
-        }
+    for (obs, vp) in true_viewpoints(&log, &objects) {
+        let (big, small) = phi(model.as_ref() as &dyn ClassifierUncertaintyModel, &vp).unwrap();
+        let (e, s) = logit_stats_by_hand(&obs.gamma);
+        let (e2, s2) = cloud_statistics(&obs.gamma);
+        assert!(
+            (&e - e2).norm() < 1e-9 && (&s - s2).norm() < 1e-9,
+            "cloud statistics"
+        );
+        let mu = mean
+            .entry(obs.object)
+            .or_insert_with(|| DVector::from_vec(log.header.prior.llambda.mean.clone()));
+        *mu += &big * e - small * 0.5;
+        let c = cov
+            .entry(obs.object)
+            .or_insert_with(|| DMatrix::from_fn(d, d, |i, j| log.header.prior.llambda.cov[i][j]));
+        *c += &big * s * big.transpose() + DMatrix::identity(d, d) * options.epsilon;
     }
     let last = posterior.last().unwrap();
     assert_eq!(last.objects.len(), 5);
@@ -255,23 +265,15 @@ fn mh_particles_are_the_per_member_bayes_update_with_known_poses() {
         .collect();
     // ln P(c | ...) per (object, w), from the uniform prior.
     let mut ln_post: BTreeMap<(u32, usize), [f64; 2]> = BTreeMap::new();
-    for step in &log.steps {
-        let robot = Pose2::from(step.gt_robot.unwrap());
-        for obs in &step.observations {
-            let vp = Viewpoint {
-                psi: psi_by_hand(objects[&obs.object].to_array(), robot.to_array()),
-                theta: 0.0,
-            };
-            for w in 0..beliefs {
-                let g = &obs.gamma[w];
-                let x = (g[0] / g[1]).ln();
-                let entry = ln_post.entry((obs.object, w)).or_insert([0.0; 2]);
-                for (c, e) in entry.iter_mut().enumerate() {
-                    let lik = model.likelihood(c, &vp).unwrap();
-                    let (h, var) = (lik.mean[0], lik.cov[(0, 0)]);
-                    *e += -0.5 * (x - h).powi(2) / var
-                        - 0.5 * (2.0 * std::f64::consts::PI * var).ln();
-                }
+    for (obs, vp) in true_viewpoints(&log, &objects) {
+        for w in 0..beliefs {
+            let g = &obs.gamma[w];
+            let x = (g[0] / g[1]).ln();
+            let entry = ln_post.entry((obs.object, w)).or_insert([0.0; 2]);
+            for (c, e) in entry.iter_mut().enumerate() {
+                let lik = model.likelihood(c, &vp).unwrap();
+                let (h, var) = (lik.mean[0], lik.cov[(0, 0)]);
+                *e += -0.5 * (x - h).powi(2) / var - 0.5 * (2.0 * std::f64::consts::PI * var).ln();
             }
         }
     }
@@ -298,21 +300,13 @@ fn mh_particles_are_the_per_member_bayes_update_with_known_poses() {
     let single = infer_hybrid(&log, HybridMethod::WeuSingle { member: 0 }, &options).unwrap();
     let weu = infer_hybrid(&log, HybridMethod::Weu, &options).unwrap();
     let mut ln_weu: BTreeMap<u32, [f64; 2]> = BTreeMap::new();
-    for step in &log.steps {
-        let robot = Pose2::from(step.gt_robot.unwrap());
-        for obs in &step.observations {
-            let vp = Viewpoint {
-                psi: psi_by_hand(objects[&obs.object].to_array(), robot.to_array()),
-                theta: 0.0,
-            };
-            let x =
-                obs.gamma.iter().map(|g| (g[0] / g[1]).ln()).sum::<f64>() / obs.gamma.len() as f64;
-            let entry = ln_weu.entry(obs.object).or_insert([0.0; 2]);
-            for (c, e) in entry.iter_mut().enumerate() {
-                let lik = model.likelihood(c, &vp).unwrap();
-                let (h, var) = (lik.mean[0], lik.cov[(0, 0)]);
-                *e += -0.5 * (x - h).powi(2) / var - 0.5 * var.ln();
-            }
+    for (obs, vp) in true_viewpoints(&log, &objects) {
+        let x = obs.gamma.iter().map(|g| (g[0] / g[1]).ln()).sum::<f64>() / obs.gamma.len() as f64;
+        let entry = ln_weu.entry(obs.object).or_insert([0.0; 2]);
+        for (c, e) in entry.iter_mut().enumerate() {
+            let lik = model.likelihood(c, &vp).unwrap();
+            let (h, var) = (lik.mean[0], lik.cov[(0, 0)]);
+            *e += -0.5 * (x - h).powi(2) / var - 0.5 * var.ln();
         }
     }
     let (single, weu) = (single.last().unwrap(), weu.last().unwrap());
