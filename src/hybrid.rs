@@ -190,7 +190,7 @@ fn normalise_and_prune(
     components: &mut Vec<Component>,
     options: &HybridOptions,
     step: u32,
-) -> Result<()> {
+) -> Result<usize> {
     let ln_weights: Vec<f64> = components.iter().map(|c| c.ln_weight).collect();
     let total = log_sum_exp(&ln_weights);
     if !total.is_finite() {
@@ -210,12 +210,13 @@ fn normalise_and_prune(
         .take_while(|c| c.ln_weight >= floor)
         .count()
         .clamp(1, options.max_components.max(1));
+    let dropped = components.len() - keep;
     components.truncate(keep);
     let total = log_sum_exp(&components.iter().map(|c| c.ln_weight).collect::<Vec<_>>());
     for c in components.iter_mut() {
         c.ln_weight -= total;
     }
-    Ok(())
+    Ok(dropped)
 }
 
 /// One observation as a hybrid belief consumes it.
@@ -244,6 +245,8 @@ pub struct HybridBelief {
     ln_class_prior: Vec<f64>,
     components: Vec<Component>,
     step: u32,
+    /// Components dropped by the last step's pruning.
+    pruned: usize,
 }
 
 impl HybridBelief {
@@ -280,6 +283,7 @@ impl HybridBelief {
                 belief,
             }],
             step: 0,
+            pruned: 0,
         })
     }
 
@@ -334,7 +338,7 @@ impl HybridBelief {
                 component.ln_weight += update.ln_evidence;
                 Ok(())
             })?;
-        normalise_and_prune(&mut components, options, k)?;
+        let mut pruned = normalise_and_prune(&mut components, options, k)?;
         // (b) Split, weigh by the semantic evidence on the propagated
         // marginal, prune.
         for obs in observations {
@@ -368,7 +372,7 @@ impl HybridBelief {
                     )?;
                     Ok(())
                 })?;
-            normalise_and_prune(&mut components, options, k)?;
+            pruned += normalise_and_prune(&mut components, options, k)?;
         }
         // (c) The semantic factors condition each component's poses on its
         // class realization.
@@ -397,6 +401,7 @@ impl HybridBelief {
         }
         self.components = components;
         self.step = k;
+        self.pruned = pruned;
         Ok(())
     }
 
@@ -447,9 +452,23 @@ impl HybridBelief {
 
     /// The heaviest component's robot pose and its covariance.
     pub fn robot(&self) -> Result<(Pose2, DMatrix<f64>)> {
+        self.heaviest_pose(Key::Robot(self.step))
+    }
+
+    /// The heaviest component's estimate of an object's pose and its
+    /// covariance; an error for an object the belief does not hold.
+    pub fn object(&self, id: u32) -> Result<(Pose2, DMatrix<f64>)> {
+        self.heaviest_pose(Key::Object(id))
+    }
+
+    fn heaviest_pose(&self, key: Key) -> Result<(Pose2, DMatrix<f64>)> {
         let best = &self.components[0];
-        let key = Key::Robot(self.step);
         Ok((best.belief.values().pose(key)?, best.belief.marginal(key)?))
+    }
+
+    /// How many components the last step's pruning dropped.
+    pub fn pruned_last_step(&self) -> usize {
+        self.pruned
     }
 }
 

@@ -14,7 +14,7 @@ use crate::graph::{FactorGraph, Key, Solver, Value, Values};
 use crate::hybrid::{HybridBelief, HybridOptions, SemanticObservation};
 use crate::jlp::{covariance_gap, JlpFactor};
 use crate::measurement_log::{MeasurementHeader, MeasurementLog, Step};
-use crate::posterior_log::{ObjectPosterior, PosteriorStep, RobotPosterior};
+use crate::posterior_log::{ComponentCount, ObjectPosterior, PosePosterior, PosteriorStep};
 use crate::simplex::lg::LogisticGaussian;
 use crate::simplex::{logit_into, msde};
 use crate::{Error, Result};
@@ -333,9 +333,22 @@ impl JlpInference {
             .iter()
             .map(|k| self.belief.values().vector(*k).cloned())
             .collect::<Result<_>>()?;
+        let n = self.latest.len();
+        keys.extend(self.latest.keys().map(|&id| Key::Object(id)));
+        let poses: Vec<[f64; 3]> = keys[n + 1..]
+            .iter()
+            .map(|k| values.pose(*k).map(|p| p.to_array()))
+            .collect::<Result<_>>()?;
         let marginals = self.belief.marginals(&keys)?;
-        let mut objects = Vec::with_capacity(self.latest.len());
-        for ((&id, mean), cov) in self.latest.keys().zip(means).zip(&marginals[1..]) {
+        let mut objects = Vec::with_capacity(n);
+        for ((((&id, mean), cov), pose), pose_cov) in self
+            .latest
+            .keys()
+            .zip(means)
+            .zip(&marginals[1..=n])
+            .zip(poses)
+            .zip(&marginals[n + 1..])
+        {
             let lg = LogisticGaussian::new(mean.iter().copied().collect(), cov.clone())
                 .map_err(|e| {
                     Error::invalid(format!("step {}: object {id}", step.step), e.to_string())
@@ -351,18 +364,23 @@ impl JlpInference {
                 cov_llambda: Some(rows(cov)),
                 lambda_samples: None,
                 entropy_dirichlet: None,
+                pose: Some(PosePosterior {
+                    mean: pose,
+                    cov: rows(pose_cov),
+                }),
             });
         }
         Ok(PosteriorStep {
             step: step.step,
             method: "jlp".into(),
             step_seconds: started.elapsed().as_secs_f64(),
-            robot: RobotPosterior {
+            robot: PosePosterior {
                 mean: self.belief.values().pose(Key::Robot(k))?.to_array(),
                 cov: rows(&marginals[0]),
             },
             objects,
             jlp_gap: Some(gap),
+            components: None,
         })
     }
 }
@@ -641,6 +659,13 @@ impl HybridInference {
                 cov_llambda: None,
                 lambda_samples: samples,
                 entropy_dirichlet,
+                pose: self.beliefs[0]
+                    .object(id)
+                    .ok()
+                    .map(|(pose, cov)| PosePosterior {
+                        mean: pose.to_array(),
+                        cov: rows(&cov),
+                    }),
             });
         }
         let (robot, robot_cov) = self.beliefs[0].robot()?;
@@ -648,12 +673,16 @@ impl HybridInference {
             step: step.step,
             method: method.name(),
             step_seconds: started.elapsed().as_secs_f64(),
-            robot: RobotPosterior {
+            robot: PosePosterior {
                 mean: robot.to_array(),
                 cov: rows(&robot_cov),
             },
             objects,
             jlp_gap: None,
+            components: Some(ComponentCount {
+                kept: self.beliefs.iter().map(|h| h.num_components()).sum(),
+                pruned: self.beliefs.iter().map(|h| h.pruned_last_step()).sum(),
+            }),
         })
     }
 }

@@ -1,5 +1,5 @@
 //! `eusbsp inspect`: recognise a file eusbsp writes (measurement or
-//! posterior log) and summarise it.
+//! posterior log, Rerun recording) and summarise it.
 
 use crate::measurement_log::{MeasurementLog, FORMAT as MEASUREMENTS};
 use crate::{Error, Result};
@@ -9,6 +9,10 @@ use std::path::Path;
 /// Reads `path`, recognises its format from its header and returns a
 /// human-readable summary, or the reader's error for an invalid file.
 pub fn inspect(path: &Path) -> Result<String> {
+    if is_recording(path)? {
+        let summary = crate::record::inspect_rrd(path)?;
+        return Ok(format!("{}: Rerun recording\n{summary}", path.display()));
+    }
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut first = Vec::new();
     std::io::BufReader::new(file)
@@ -49,6 +53,18 @@ pub fn inspect(path: &Path) -> Result<String> {
         }
         (None, Some(_)) => Err(not_eusbsp(path)),
     }
+}
+
+/// A Rerun recording: named `.rrd`, or starting with its magic bytes.
+pub fn is_recording(path: &Path) -> Result<bool> {
+    use std::io::Read;
+    if path.extension().is_some_and(|e| e == "rrd") {
+        return Ok(true);
+    }
+    let mut magic = [0u8; 4];
+    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let n = file.read(&mut magic).map_err(|e| Error::io(path, e))?;
+    Ok(n == 4 && &magic[..3] == b"RRF")
 }
 
 fn not_eusbsp(path: &Path) -> Error {

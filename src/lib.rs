@@ -20,7 +20,8 @@
 //! - [`infer`]: inference over a measurement log: JLP (6.50)/(6.51), WEU, MH;
 //! - [`study`]: studies — runs × methods, results as CSV and PNG;
 //! - [`posterior_log`]: the posterior-log format;
-//! - [`plot`]: PNG line charts of the results.
+//! - [`plot`]: PNG line charts of the results;
+//! - [`record`]: Rerun recordings (`.rrd`) of runs, and reading them back.
 
 mod atomic_file;
 pub mod classifier_model;
@@ -35,6 +36,7 @@ pub mod measurement_log;
 pub mod planning;
 pub mod plot;
 pub mod posterior_log;
+pub mod record;
 pub mod simplex;
 pub mod study;
 pub mod world;

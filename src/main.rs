@@ -34,6 +34,35 @@ enum Method {
     Mh,
 }
 
+/// Where a run's Rerun recording goes.
+#[derive(clap::Args)]
+struct RecordingArgs {
+    /// Write the recording here instead (`{seed}` is replaced by the run's seed).
+    #[arg(long, value_name = "PATH", conflicts_with_all = ["no_rrd", "connect"])]
+    rrd: Option<PathBuf>,
+    /// Write no recording.
+    #[arg(long, conflicts_with = "connect")]
+    no_rrd: bool,
+    /// Stream to a running Rerun viewer instead of a file (default
+    /// 127.0.0.1:9876; start one with `rerun`).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
+    connect: Option<String>,
+}
+
+impl RecordingArgs {
+    /// `None`: the command's default file.
+    fn target(&self) -> Option<eusbsp::record::RecordingTarget> {
+        use eusbsp::record::RecordingTarget;
+        if self.no_rrd {
+            Some(RecordingTarget::Off)
+        } else if let Some(addr) = &self.connect {
+            Some(RecordingTarget::connect(Some(addr)))
+        } else {
+            self.rrd.clone().map(RecordingTarget::File)
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Simulate an experiment's world and write its measurement log.
@@ -62,6 +91,9 @@ enum Command {
         /// Output folder (default: results/<study>/).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Recording of each run (default: <out>/run-<seed>.rrd).
+        #[command(flatten)]
+        recording: RecordingArgs,
     },
     /// Infer object classes (and poses) from a measurement log.
     Infer {
@@ -87,11 +119,18 @@ enum Command {
         /// Also draw the per-object MSDE and H(λ) curves into this PNG.
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Recording (default: beside the log, `*.<method>.rrd`).
+        #[command(flatten)]
+        recording: RecordingArgs,
     },
-    /// Print a summary of a file eusbsp wrote, or why it is invalid.
+    /// Print a summary of a file eusbsp wrote (measurement or posterior
+    /// log, `.rrd` recording), or why it is invalid.
     Inspect {
-        /// The file (e.g. run.measurements.jsonl).
+        /// The file (e.g. run-1.measurements.jsonl, run-1.rrd).
         file: PathBuf,
+        /// For a recording: print the summary as JSON, for scripts.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -124,6 +163,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             runs,
             seed,
             out,
+            recording,
         } => {
             let experiment = match &study {
                 Some(path) => ExperimentConfig::load(path)?,
@@ -134,6 +174,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 seed,
                 out,
                 progress: true,
+                recording: recording.target(),
             };
             let report = eusbsp::study::run_study(&experiment, &overrides)
                 .with_context(|| format!("running the study {}", experiment.name))?;
@@ -156,6 +197,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             summary,
             form,
             plot,
+            recording,
         } => {
             use eusbsp::study::{FormSpec, MethodSpec};
             let spec = match method {
@@ -173,16 +215,42 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let posterior = spec
                 .infer(&measurements, &Default::default())
                 .with_context(|| format!("{} inference on {}", spec.name(), log.display()))?;
-            let out = out.unwrap_or_else(|| {
-                let name = log
-                    .file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_default();
-                let stem = name.strip_suffix(".measurements.jsonl").unwrap_or(&name);
-                log.with_file_name(format!("{stem}.posterior.jsonl"))
-            });
+            let name = log
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let stem = name.strip_suffix(".measurements.jsonl").unwrap_or(&name);
+            let out = out.unwrap_or_else(|| log.with_file_name(format!("{stem}.posterior.jsonl")));
             eusbsp::posterior_log::write(&out, &posterior)?;
             println!("wrote {} ({} steps)", out.display(), posterior.len());
+            let target = recording.target().unwrap_or_else(|| {
+                eusbsp::record::RecordingTarget::File(
+                    log.with_file_name(format!("{stem}.{}.rrd", spec.name())),
+                )
+            });
+            // The recording is named after the log's folder (results/<study>/).
+            let study = log
+                .parent()
+                .and_then(|p| p.file_name())
+                .map_or_else(|| stem.to_string(), |n| n.to_string_lossy().into_owned());
+            let methods = [spec.name()];
+            // Logs a study wrote are named run-<seed>.
+            let seed = stem
+                .strip_prefix("run-")
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(0);
+            if let Some(mut recorder) = eusbsp::record::Recorder::open(
+                &target,
+                &study,
+                seed,
+                &measurements.header,
+                &methods,
+            )? {
+                eusbsp::study::observe_log(&mut recorder, &methods[0], &measurements, &posterior)?;
+                if let Some(path) = recorder.finish()? {
+                    println!("wrote {}", path.display());
+                }
+            }
             if let Some(png) = plot {
                 let panels = eusbsp::plot::classification_curves(&posterior)?;
                 eusbsp::plot::write_png(&png, &panels)?;
@@ -195,8 +263,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 );
             }
         }
-        Command::Inspect { file } => {
-            println!("{}", eusbsp::inspect::inspect(&file)?);
+        Command::Inspect { file, json } => {
+            if json {
+                if !eusbsp::inspect::is_recording(&file)? {
+                    anyhow::bail!("{}: --json is for .rrd recordings", file.display());
+                }
+                let summary = eusbsp::record::inspect_rrd(&file)?;
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+            } else {
+                println!("{}", eusbsp::inspect::inspect(&file)?);
+            }
         }
     }
     Ok(())

@@ -6,9 +6,9 @@ use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
 
-/// The robot's marginal at a step.
+/// A pose's marginal at a step: (x, y, yaw) and its 3×3 covariance.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RobotPosterior {
+pub struct PosePosterior {
     pub mean: [f64; 3],
     pub cov: Vec<Vec<f64>>,
 }
@@ -32,6 +32,39 @@ pub struct ObjectPosterior {
     /// is then that of a logistic-Gaussian fit).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub entropy_dirichlet: Option<f64>,
+    /// The object's pose estimate (hybrid methods: that of the heaviest
+    /// component).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<PosePosterior>,
+}
+
+impl ObjectPosterior {
+    /// σ of λ_c: from Cov(λ) of JLP's logistic-Gaussian, the spread of MH's
+    /// particles, 0 for WEU (no epistemic model); NaN for an invalid LG.
+    pub fn lambda_sigma(&self, c: usize) -> f64 {
+        if let (Some(mean), Some(cov)) = (&self.mean_llambda, &self.cov_llambda) {
+            return crate::simplex::lg::LogisticGaussian::from_rows(mean.clone(), cov)
+                .map(|lg| lg.moments().1[(c, c)].max(0.0).sqrt())
+                .unwrap_or(f64::NAN);
+        }
+        match &self.lambda_samples {
+            Some(p) if p.len() > 1 => {
+                let n = p.len() as f64;
+                let mean = p.iter().map(|v| v[c]).sum::<f64>() / n;
+                let var = p.iter().map(|v| (v[c] - mean).powi(2)).sum::<f64>() / (n - 1.0);
+                var.sqrt()
+            }
+            _ => 0.0,
+        }
+    }
+}
+
+/// A hybrid belief's components after a step, summed over its beliefs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ComponentCount {
+    pub kept: usize,
+    /// Dropped by the pruning of this step.
+    pub pruned: usize,
 }
 
 /// One line: a method's posterior after a step.
@@ -40,12 +73,33 @@ pub struct PosteriorStep {
     pub step: usize,
     pub method: String,
     pub step_seconds: f64,
-    pub robot: RobotPosterior,
+    pub robot: PosePosterior,
     /// Objects seen so far.
     pub objects: Vec<ObjectPosterior>,
     /// JLP's approximation monitor (see [`crate::jlp::covariance_gap`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub jlp_gap: Option<f64>,
+    /// Hybrid methods (WEU, MH) only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub components: Option<ComponentCount>,
+}
+
+impl PosteriorStep {
+    /// The mean MSDE over the objects seen whose true class is known; NaN
+    /// when there are none.
+    pub fn msde_mean(&self) -> f64 {
+        let msdes: Vec<f64> = self.objects.iter().filter_map(|o| o.msde).collect();
+        if msdes.is_empty() {
+            f64::NAN
+        } else {
+            msdes.iter().sum::<f64>() / msdes.len() as f64
+        }
+    }
+
+    /// ΣH(λ) over the objects seen.
+    pub fn entropy_sum(&self) -> f64 {
+        self.objects.iter().map(|o| o.entropy).sum()
+    }
 }
 
 /// Writes the lines to `path` atomically (temporary file, then rename).

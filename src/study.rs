@@ -3,7 +3,8 @@
 //! Results go to `results/<study>/` (DESIGN.md): `<method>.csv` (one row per
 //! run and step), `summary.csv` (per method and step over the runs),
 //! `objects.csv` (one row per run, step, method and object), PNG plots and
-//! the posterior logs.
+//! the posterior logs, and one Rerun recording per run (`run-<seed>.rrd`,
+//! written through [`crate::record`]'s small observer interface).
 
 use crate::atomic_file::write_atomic;
 use crate::geometry::Pose2;
@@ -15,6 +16,7 @@ use crate::planning::{
     RewardSpec,
 };
 use crate::posterior_log::PosteriorStep;
+use crate::record::{MethodStep, PlanRecord, Recorder, RecordingTarget, StepObserver};
 use crate::world::{simulate, ActionSet, ExperimentConfig, Simulation};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -343,6 +345,8 @@ pub struct StudyOverrides {
     pub out: Option<PathBuf>,
     /// Show a progress bar on stderr.
     pub progress: bool,
+    /// Where each run's recording goes; default `<out>/run-<seed>.rrd`.
+    pub recording: Option<RecordingTarget>,
 }
 
 /// One row of `summary.csv`.
@@ -398,17 +402,12 @@ struct StepRow {
 }
 
 fn step_row(run: u64, s: &PosteriorStep) -> StepRow {
-    let msdes: Vec<f64> = s.objects.iter().filter_map(|o| o.msde).collect();
     StepRow {
         run,
         step: s.step,
         reward: None,
-        msde: if msdes.is_empty() {
-            f64::NAN
-        } else {
-            msdes.iter().sum::<f64>() / msdes.len() as f64
-        },
-        entropy_sum: s.objects.iter().map(|o| o.entropy).sum(),
+        msde: s.msde_mean(),
+        entropy_sum: s.entropy_sum(),
         step_seconds: s.step_seconds,
         robot: s.robot.mean,
     }
@@ -523,6 +522,7 @@ pub fn closed_loop(
     config: &ExperimentConfig,
     method: &MethodSpec,
     seed: u64,
+    observer: &mut dyn StepObserver,
 ) -> Result<ClosedLoop> {
     let study = &config.study;
     let (reward, planner) = match *method {
@@ -575,7 +575,7 @@ pub fn closed_loop(
                 objects,
                 step: 0,
             };
-            drive(sim, inference, &settings)
+            drive(sim, inference, &settings, observer)
         }
         _ => {
             let hybrid_method = match *method {
@@ -615,7 +615,7 @@ pub fn closed_loop(
                 context,
                 objects,
             };
-            drive(sim, inference, &settings)
+            drive(sim, inference, &settings, observer)
         }
     }
 }
@@ -634,6 +634,7 @@ fn drive<I: LoopInference>(
     mut sim: Simulation,
     mut inference: I,
     settings: &LoopSettings<'_>,
+    observer: &mut dyn StepObserver,
 ) -> Result<ClosedLoop> {
     use rand::SeedableRng;
     let LoopSettings {
@@ -658,6 +659,7 @@ fn drive<I: LoopInference>(
         rewards: Vec::new(),
         actions: Vec::new(),
     };
+    let mut robot = Pose2::from(sim.header().prior.robot.mean);
     for _ in 0..steps {
         let started = std::time::Instant::now();
         let belief = inference.planning_belief()?;
@@ -675,13 +677,48 @@ fn drive<I: LoopInference>(
         let mut posterior = inference.step(&step)?;
         posterior.step_seconds = started.elapsed().as_secs_f64();
         posterior.method = name.to_string();
-        out.rewards
-            .push(reward.reward(&inference.planning_belief()?.class_posteriors()?));
+        let value = reward.reward(&inference.planning_belief()?.class_posteriors()?);
+        observer.observe(&MethodStep {
+            method: name,
+            measured: &step,
+            own_path: true,
+            posterior: &posterior,
+            reward: Some(value),
+            plan: Some(PlanRecord {
+                names: &names,
+                targets: motions.iter().map(|m| robot.compose(m)).collect(),
+                values: &decision.values,
+                chosen: decision.action,
+            }),
+        })?;
+        robot = Pose2::from(posterior.robot.mean);
+        out.rewards.push(value);
         out.actions.push(action.clone());
         out.log.steps.push(step);
         out.posterior.push(posterior);
     }
     Ok(out)
+}
+
+/// Reports an inference method's posterior over a shared measurement log,
+/// step by step.
+pub fn observe_log(
+    observer: &mut dyn StepObserver,
+    method: &str,
+    log: &MeasurementLog,
+    posterior: &[PosteriorStep],
+) -> Result<()> {
+    for (measured, line) in log.steps.iter().zip(posterior) {
+        observer.observe(&MethodStep {
+            method,
+            measured,
+            own_path: false,
+            posterior: line,
+            reward: None,
+            plan: None,
+        })?;
+    }
+    Ok(())
 }
 
 /// Runs the study: every run's log, every method on it, then the files.
@@ -737,6 +774,13 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
         log.write(&path)?;
         files.push(path);
         let truth = log.header.true_classes();
+        let method_names: Vec<String> = study.methods.iter().map(|m| m.name()).collect();
+        let target = match &overrides.recording {
+            Some(t) => t.clone(),
+            None => RecordingTarget::File(out.join("run-{seed}.rrd")),
+        };
+        let mut recorder =
+            Recorder::open(&target, &config.name, run_seed, &log.header, &method_names)?;
         for (i, method) in study.methods.iter().enumerate() {
             let name = method.name();
             bar.set_message(format!("seed {run_seed}: {name}"));
@@ -744,7 +788,11 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
                 Error::invalid(format!("run seed {run_seed}, method {name}"), e.to_string())
             };
             let (posterior, rewards) = if method.plans() {
-                let run = closed_loop(config, method, run_seed).map_err(context)?;
+                let observer: &mut dyn StepObserver = match recorder.as_mut() {
+                    Some(r) => r,
+                    None => &mut (),
+                };
+                let run = closed_loop(config, method, run_seed, observer).map_err(context)?;
                 let path = out.join(format!("run-{run_seed}.{name}.measurements.jsonl"));
                 run.log.write(&path)?;
                 files.push(path);
@@ -761,7 +809,11 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
                 }
                 (run.posterior, Some(run.rewards))
             } else {
-                (method.infer(&log, &hybrid).map_err(context)?, None)
+                let posterior = method.infer(&log, &hybrid).map_err(context)?;
+                if let Some(r) = recorder.as_mut() {
+                    observe_log(r, &name, &log, &posterior)?;
+                }
+                (posterior, None)
             };
             if r == 0 {
                 if let Some(last) = posterior.last() {
@@ -805,6 +857,9 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
                     row
                 }));
             bar.inc(1);
+        }
+        if let Some(path) = recorder.map(Recorder::finish).transpose()?.flatten() {
+            files.push(path);
         }
     }
     bar.finish_and_clear();
@@ -996,20 +1051,6 @@ fn summary_plots(study: &str, summary: &[SummaryRow], runs: usize) -> [crate::pl
     ]
 }
 
-/// σ of λ_c at a posterior line: from Cov(λ) of JLP's logistic-Gaussian,
-/// the spread of MH's particles, 0 for WEU (no epistemic model).
-fn lambda_sigma(o: &crate::posterior_log::ObjectPosterior, c: usize) -> f64 {
-    if let (Some(mean), Some(cov)) = (&o.mean_llambda, &o.cov_llambda) {
-        return crate::simplex::lg::LogisticGaussian::from_rows(mean.clone(), cov)
-            .map(|lg| lg.moments().1[(c, c)].max(0.0).sqrt())
-            .unwrap_or(f64::NAN);
-    }
-    match &o.lambda_samples {
-        Some(p) if p.len() > 1 => mean_std(&p.iter().map(|v| v[c]).collect::<Vec<_>>()).1,
-        _ => 0.0,
-    }
-}
-
 /// E(λ) of each object's true class at the last step, ± σ, one series per
 /// method (offset along x so they do not overlap).
 fn final_probabilities(
@@ -1028,7 +1069,7 @@ fn final_probabilities(
             for o in &last.objects {
                 if let Some(&c) = truth.get(&o.id) {
                     points.push((o.id as f64 + offset, o.expected_lambda[c]));
-                    errors.push(lambda_sigma(o, c));
+                    errors.push(o.lambda_sigma(c));
                 }
             }
             crate::plot::Series {

@@ -1,0 +1,51 @@
+//! The cost of recording: a 20-step closed loop of the default planning
+//! study (nine objects) with and without a Rerun recording to a file, for
+//! JLP-BSP (R2) with the study's own planner (MCTS, 200 simulations) and
+//! with a myopic planner (a cheap decision, so recording weighs the most).
+//! One whole closed loop per iteration; the recording is opened, written and
+//! renamed into place inside the timed part.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use eusbsp::planning::Planner;
+use eusbsp::record::{Recorder, RecordingTarget};
+use eusbsp::study::{closed_loop, MethodSpec};
+use eusbsp::world::{simulate, ExperimentConfig};
+
+fn recording(c: &mut Criterion) {
+    let mut group = c.benchmark_group("recording");
+    group.sample_size(10);
+    let dir = tempfile::tempdir().expect("temporary folder");
+    for (label, planner) in [
+        ("mcts-200", None),
+        ("myopic", Some(Planner::Myopic { samples: 3 })),
+    ] {
+        let mut config = ExperimentConfig::embedded_study().expect("the embedded study");
+        if let Some(p) = planner {
+            config.study.planner = p;
+        }
+        let method = MethodSpec::JlpBsp {
+            reward: eusbsp::planning::RewardSpec::R2,
+            planner: None,
+        };
+        let header = simulate(&config, 1).expect("simulate").header;
+        let names = [method.name()];
+        group.bench_function(BenchmarkId::new("no-rrd", label), |b| {
+            b.iter(|| closed_loop(&config, &method, 1, &mut ()).expect("closed loop"))
+        });
+        let target = RecordingTarget::File(dir.path().join("bench-{seed}.rrd"));
+        group.bench_function(BenchmarkId::new("rrd", label), |b| {
+            b.iter(|| {
+                let mut recorder = Recorder::open(&target, "bench", 1, &header, &names)
+                    .expect("open")
+                    .expect("a file target records");
+                let run = closed_loop(&config, &method, 1, &mut recorder).expect("closed loop");
+                recorder.finish().expect("finish");
+                run
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, recording);
+criterion_main!(benches);

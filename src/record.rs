@@ -1,0 +1,856 @@
+//! Rerun recordings of experiment runs (DESIGN.md, "Rerun recordings"): one
+//! `.rrd` per run, application id `eusbsp`, every method on the one `step`
+//! timeline, so methods can be compared side by side in the viewer.
+//!
+//! The experiment loop reports each method's step through [`StepObserver`]
+//! ([`MethodStep`]: what was measured, the posterior, the planner's choice);
+//! the inference and planning code never sees Rerun. [`Recorder`] turns
+//! those reports into archetypes; [`inspect_rrd`] reads a recording back.
+
+use crate::classifier_model::ClassifierUncertaintyModel;
+use crate::geometry::{Pose2, Viewpoint};
+use crate::measurement_log::{MeasurementHeader, Step};
+use crate::posterior_log::{PosePosterior, PosteriorStep};
+use crate::{Error, Result};
+use rand::SeedableRng;
+use std::collections::{BTreeMap, BTreeSet, HashSet};
+use std::path::{Path, PathBuf};
+
+/// The recordings' application id.
+pub const APPLICATION_ID: &str = "eusbsp";
+/// The recordings' one timeline: the step index k (a sequence).
+pub const TIMELINE: &str = "step";
+/// JLP's approximation monitor above this logs a warning event: the
+/// classes' Σ⁻¹ differ enough that Lemma 6.3.1 is far from holding.
+pub const JLP_GAP_WARNING: f64 = 0.5;
+/// LG samples drawn per object and step to show JLP's λ belief on the simplex.
+const SIMPLEX_SAMPLES: usize = 64;
+
+/// A planner's choice at one step: every root action, the pose it would
+/// reach from the current estimate, its expected cumulative reward (NaN
+/// where never tried), and the one taken.
+#[derive(Debug, Clone)]
+pub struct PlanRecord<'a> {
+    pub names: &'a [String],
+    pub targets: Vec<Pose2>,
+    pub values: &'a [f64],
+    pub chosen: usize,
+}
+
+/// One method's step as the experiment loop saw it.
+#[derive(Debug, Clone)]
+pub struct MethodStep<'a> {
+    pub method: &'a str,
+    /// The measured step; its ground truth (robot pose) is drawn.
+    pub measured: &'a Step,
+    /// Whether `measured` is this method's own path (a closed loop) rather
+    /// than the run's shared measurement log.
+    pub own_path: bool,
+    pub posterior: &'a PosteriorStep,
+    /// The reward of the belief after the step (planning methods).
+    pub reward: Option<f64>,
+    pub plan: Option<PlanRecord<'a>>,
+}
+
+/// Where the experiment loop reports each method's steps.
+pub trait StepObserver {
+    fn observe(&mut self, step: &MethodStep<'_>) -> Result<()>;
+}
+
+/// Observes nothing: a run without a recording.
+impl StepObserver for () {
+    fn observe(&mut self, _: &MethodStep<'_>) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// Where a run's recording goes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RecordingTarget {
+    /// No recording.
+    Off,
+    /// An `.rrd` file; `{seed}` in the path is replaced by the run's seed.
+    File(PathBuf),
+    /// A running viewer, e.g. `rerun+http://127.0.0.1:9876/proxy`.
+    Connect(String),
+}
+
+/// The viewer's default gRPC address (`rerun` listens there).
+pub const DEFAULT_VIEWER: &str = "rerun+http://127.0.0.1:9876/proxy";
+
+impl RecordingTarget {
+    /// The target for `--connect [ADDR]`: an address given as `host:port`
+    /// becomes the viewer's proxy URL.
+    pub fn connect(addr: Option<&str>) -> Self {
+        match addr {
+            None | Some("") => Self::Connect(DEFAULT_VIEWER.into()),
+            Some(a) if a.contains("://") => Self::Connect(a.into()),
+            Some(a) => Self::Connect(format!("rerun+http://{a}/proxy")),
+        }
+    }
+
+    /// The file a run's recording goes to, if any.
+    pub fn file_for(&self, seed: u64) -> Option<PathBuf> {
+        match self {
+            Self::File(p) => Some(PathBuf::from(
+                p.to_string_lossy().replace("{seed}", &seed.to_string()),
+            )),
+            _ => None,
+        }
+    }
+}
+
+/// An open recording of one experiment run.
+pub struct Recorder {
+    stream: rerun::RecordingStream,
+    /// The temporary file written, and the final path it is renamed to.
+    file: Option<(PathBuf, PathBuf)>,
+    classes: Vec<String>,
+    rng: rand::rngs::StdRng,
+    methods: BTreeMap<String, MethodTrack>,
+    palette: BTreeMap<String, [u8; 3]>,
+}
+
+/// What the recorder keeps of a method between steps.
+#[derive(Default)]
+struct MethodTrack {
+    trajectory: Vec<[f32; 3]>,
+    true_trajectory: Vec<[f32; 3]>,
+    seen: HashSet<u32>,
+}
+
+const PALETTE: [[u8; 3]; 8] = [
+    [31, 119, 180],
+    [255, 127, 14],
+    [44, 160, 44],
+    [214, 39, 40],
+    [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [23, 190, 207],
+];
+const TRUTH: [u8; 3] = [40, 40, 40];
+
+fn rerun_error(what: &str, e: impl std::fmt::Display) -> Error {
+    Error::invalid("recording", format!("{what}: {e}"))
+}
+
+fn point(p: &Pose2) -> [f32; 3] {
+    [p.x as f32, p.y as f32, 0.0]
+}
+
+fn heading(p: &Pose2, length: f64) -> [f32; 3] {
+    [
+        (length * p.yaw.cos()) as f32,
+        (length * p.yaw.sin()) as f32,
+        0.0,
+    ]
+}
+
+/// The 2-σ ellipse of a pose's (x, y) marginal as a closed polyline, or
+/// `None` when that block is not positive definite.
+pub fn covariance_ellipse(
+    pose: &PosePosterior,
+    sigmas: f64,
+    points: usize,
+) -> Option<Vec<[f32; 3]>> {
+    let (sxx, sxy, syy) = (
+        *pose.cov.first()?.first()?,
+        *pose.cov.first()?.get(1)?,
+        *pose.cov.get(1)?.get(1)?,
+    );
+    // Any square root L of the block maps the unit circle onto the ellipse;
+    // the Cholesky factor is the cheapest.
+    if !(sxx > 0.0) {
+        return None;
+    }
+    let a = sxx.sqrt();
+    let b = sxy / a;
+    let c2 = syy - b * b;
+    if !(c2 > 0.0) {
+        return None;
+    }
+    let c = c2.sqrt();
+    let [x, y, _] = pose.mean;
+    Some(
+        (0..=points)
+            .map(|i| {
+                let t = std::f64::consts::TAU * i as f64 / points as f64;
+                let (u, v) = (sigmas * t.cos(), sigmas * t.sin());
+                [(x + a * u) as f32, (y + b * u + c * v) as f32, 0.0]
+            })
+            .collect(),
+    )
+}
+
+/// The viewpoints ψ (on a grid of `n`) where the model's logit covariance
+/// for `class` is in the lowest quarter of its range: the directions to
+/// look from. Empty for a model whose uncertainty does not depend on ψ.
+pub fn low_uncertainty_psi(
+    model: &dyn ClassifierUncertaintyModel,
+    class: usize,
+    n: usize,
+) -> Result<Vec<f64>> {
+    let grid: Vec<f64> = (0..n)
+        .map(|i| -std::f64::consts::PI + std::f64::consts::TAU * (i as f64 + 0.5) / n as f64)
+        .collect();
+    let traces: Vec<f64> = grid
+        .iter()
+        .map(|&psi| {
+            model
+                .likelihood(class, &Viewpoint { psi, theta: 0.0 })
+                .map(|l| l.cov.trace())
+        })
+        .collect::<Result<_>>()?;
+    let lo = traces.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = traces.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !(hi - lo > 1e-9 * hi.abs().max(1.0)) {
+        return Ok(Vec::new());
+    }
+    let cut = lo + 0.25 * (hi - lo);
+    Ok(grid
+        .into_iter()
+        .zip(traces)
+        .filter(|(_, t)| *t <= cut)
+        .map(|(psi, _)| psi)
+        .collect())
+}
+
+/// λ on the simplex as 2-D points: m = 2 on the segment [0, 1] (λ₂ along
+/// x), m = 3 in the triangle with vertices (0,0), (1,0), (½, √3/2); `None`
+/// for m > 3.
+pub fn simplex_point(lambda: &[f64]) -> Option<[f32; 2]> {
+    match lambda.len() {
+        2 => Some([lambda[1] as f32, 0.0]),
+        3 => Some([
+            (lambda[1] + 0.5 * lambda[2]) as f32,
+            (0.5 * 3f64.sqrt() * lambda[2]) as f32,
+        ]),
+        _ => None,
+    }
+}
+
+impl Recorder {
+    /// Opens the recording of run `seed` of `study`: the blueprint and the
+    /// static ground truth (object poses with their front direction, true
+    /// classes, the model's low-uncertainty viewpoint cones). `None` for
+    /// [`RecordingTarget::Off`].
+    pub fn open(
+        target: &RecordingTarget,
+        study: &str,
+        seed: u64,
+        header: &MeasurementHeader,
+        methods: &[String],
+    ) -> Result<Option<Recorder>> {
+        let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
+            .recording_id(format!("{study}-run-{seed}"))
+            .recording_name(format!("{study}, run seed {seed}"))
+            .with_blueprint(blueprint(header, methods));
+        let (stream, file) = match target {
+            RecordingTarget::Off => return Ok(None),
+            RecordingTarget::File(_) => {
+                let path = target.file_for(seed).unwrap_or_default();
+                let dir = match path.parent() {
+                    Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+                    _ => PathBuf::from("."),
+                };
+                std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+                let name = path.file_name().ok_or_else(|| {
+                    Error::invalid("--rrd", format!("{} names no file", path.display()))
+                })?;
+                let tmp = dir.join(format!(
+                    ".{}.{}.tmp",
+                    name.to_string_lossy(),
+                    std::process::id()
+                ));
+                let stream = builder
+                    .save(&tmp)
+                    .map_err(|e| rerun_error(&format!("creating {}", tmp.display()), e))?;
+                (stream, Some((tmp, path)))
+            }
+            RecordingTarget::Connect(url) => (
+                builder.connect_grpc_opts(url.clone()).map_err(|e| {
+                    rerun_error(
+                        &format!("connecting to the viewer at {url} (is `rerun` running?)"),
+                        e,
+                    )
+                })?,
+                None,
+            ),
+        };
+        let palette = methods
+            .iter()
+            .enumerate()
+            .map(|(i, m)| (m.clone(), PALETTE[i % PALETTE.len()]))
+            .collect();
+        let recorder = Recorder {
+            stream,
+            file,
+            classes: header.classes.clone(),
+            rng: rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed_0f_77),
+            methods: BTreeMap::new(),
+            palette,
+        };
+        recorder.ground_truth(header)?;
+        Ok(Some(recorder))
+    }
+
+    fn log(
+        &self,
+        path: impl Into<rerun::EntityPath>,
+        what: &impl rerun::AsComponents,
+    ) -> Result<()> {
+        self.stream
+            .log(path, what)
+            .map_err(|e| rerun_error("logging", e))
+    }
+
+    fn log_static(
+        &self,
+        path: impl Into<rerun::EntityPath>,
+        what: &impl rerun::AsComponents,
+    ) -> Result<()> {
+        self.stream
+            .log_static(path, what)
+            .map_err(|e| rerun_error("logging", e))
+    }
+
+    fn ground_truth(&self, header: &MeasurementHeader) -> Result<()> {
+        self.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        let model = header
+            .classifier_model
+            .build_for(header.classes.len(), "classifier_model")?;
+        let start = Pose2::from(header.prior.robot.mean);
+        self.log_static(
+            "world/ground_truth/start",
+            &rerun::Points3D::new([point(&start)])
+                .with_radii([0.12])
+                .with_colors([rerun::Color::from_rgb(TRUTH[0], TRUTH[1], TRUTH[2])])
+                .with_labels(["start"]),
+        )?;
+        let Some(truth) = &header.ground_truth else {
+            return Ok(());
+        };
+        for o in &truth.objects {
+            let pose = Pose2::from(o.pose);
+            let class = self.class_name(o.class);
+            self.log_static(
+                format!("world/ground_truth/objects/{}", o.id),
+                &rerun::Arrows3D::from_vectors([heading(&pose, 1.0)])
+                    .with_origins([point(&pose)])
+                    .with_colors([rerun::Color::from_rgb(TRUTH[0], TRUTH[1], TRUTH[2])])
+                    .with_labels([format!("{}: {class}", o.id)]),
+            )?;
+            let psi = low_uncertainty_psi(model.as_ref(), o.class, 72)?;
+            let cones = cone_strips(&pose, &psi, 72, 1.5);
+            if !cones.is_empty() {
+                self.log_static(
+                    format!("world/ground_truth/objects/{}/viewpoint_cone", o.id),
+                    &rerun::LineStrips3D::new(cones)
+                        .with_colors([rerun::Color::from_unmultiplied_rgba(44, 160, 44, 160)]),
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    fn class_name(&self, class: usize) -> String {
+        self.classes
+            .get(class)
+            .cloned()
+            .unwrap_or_else(|| format!("class {class}"))
+    }
+
+    fn color(&self, method: &str) -> rerun::Color {
+        let [r, g, b] = self.palette.get(method).copied().unwrap_or(TRUTH);
+        rerun::Color::from_rgb(r, g, b)
+    }
+
+    fn event(&self, level: &str, text: String) -> Result<()> {
+        self.log("events", &rerun::TextLog::new(text).with_level(level))
+    }
+
+    /// Writes what is buffered and, for a file, renames it into place;
+    /// returns the file written.
+    pub fn finish(self) -> Result<Option<PathBuf>> {
+        self.stream
+            .flush_blocking()
+            .map_err(|e| rerun_error("flushing the recording", e))?;
+        let Recorder { stream, file, .. } = self;
+        drop(stream);
+        match file {
+            Some((tmp, path)) => {
+                std::fs::rename(&tmp, &path).map_err(|e| {
+                    let _ = std::fs::remove_file(&tmp);
+                    Error::io(&path, e)
+                })?;
+                Ok(Some(path))
+            }
+            None => Ok(None),
+        }
+    }
+}
+
+impl StepObserver for Recorder {
+    fn observe(&mut self, s: &MethodStep<'_>) -> Result<()> {
+        let k = s.posterior.step as i64;
+        self.stream.set_time_sequence(TIMELINE, k);
+        let method = s.method;
+        let color = self.color(method);
+        let robot = Pose2::from(s.posterior.robot.mean);
+        let mut track = self.methods.remove(method).unwrap_or_default();
+        track.trajectory.push(point(&robot));
+        let world = format!("world/{method}");
+        self.log(
+            format!("{world}/trajectory"),
+            &rerun::LineStrips3D::new([track.trajectory.clone()]).with_colors([color]),
+        )?;
+        self.log(
+            format!("{world}/robot"),
+            &rerun::Arrows3D::from_vectors([heading(&robot, 0.6)])
+                .with_origins([point(&robot)])
+                .with_colors([color])
+                .with_labels([method]),
+        )?;
+        if let Some(ellipse) = covariance_ellipse(&s.posterior.robot, 2.0, 32) {
+            self.log(
+                format!("{world}/robot/covariance"),
+                &rerun::LineStrips3D::new([ellipse]).with_colors([color]),
+            )?;
+        }
+        if let Some(gt) = s.measured.gt_robot {
+            let truth = Pose2::from(gt);
+            // A closed loop drives its own robot; the inference methods
+            // share the run's simulated path.
+            let (path, tint) = if s.own_path {
+                (format!("{world}/true_robot"), color)
+            } else {
+                (
+                    "world/ground_truth/robot".to_string(),
+                    rerun::Color::from_rgb(TRUTH[0], TRUTH[1], TRUTH[2]),
+                )
+            };
+            track.true_trajectory.push(point(&truth));
+            self.log(
+                path.clone(),
+                &rerun::Arrows3D::from_vectors([heading(&truth, 0.6)])
+                    .with_origins([point(&truth)])
+                    .with_colors([tint]),
+            )?;
+            self.log(
+                format!("{path}/trajectory"),
+                &rerun::LineStrips3D::new([track.true_trajectory.clone()])
+                    .with_colors([tint])
+                    .with_radii([0.02]),
+            )?;
+        }
+        if let Some(plan) = &s.plan {
+            let origin = point(&robot);
+            let vectors: Vec<[f32; 3]> = plan
+                .targets
+                .iter()
+                .map(|t| {
+                    let p = point(t);
+                    [p[0] - origin[0], p[1] - origin[1], 0.0]
+                })
+                .collect();
+            let labels: Vec<String> = plan
+                .names
+                .iter()
+                .zip(plan.values)
+                .map(|(n, v)| format!("{n}: {v:.3}"))
+                .collect();
+            let colors: Vec<rerun::Color> = (0..vectors.len())
+                .map(|i| {
+                    if i == plan.chosen {
+                        color
+                    } else {
+                        rerun::Color::from_unmultiplied_rgba(150, 150, 150, 140)
+                    }
+                })
+                .collect();
+            self.log(
+                format!("{world}/plan/candidates"),
+                &rerun::Arrows3D::from_vectors(vectors)
+                    .with_origins(std::iter::repeat_n(origin, plan.targets.len()))
+                    .with_colors(colors)
+                    .with_labels(labels),
+            )?;
+            if let Some(name) = plan.names.get(plan.chosen) {
+                self.event("DEBUG", format!("step {k}: {method} chose {name}"))?;
+            }
+        }
+        for o in &s.posterior.objects {
+            let entity = format!("classification/{method}/objects/{}", o.id);
+            if track.seen.insert(o.id) {
+                self.event(
+                    "INFO",
+                    format!("step {k}: {method} first sees object {}", o.id),
+                )?;
+            }
+            self.log(
+                format!("{entity}/expected_lambda"),
+                &rerun::BarChart::new(o.expected_lambda.clone()).with_color(color),
+            )?;
+            let sigma: Vec<f64> = (0..o.expected_lambda.len())
+                .map(|c| o.lambda_sigma(c))
+                .collect();
+            self.log(
+                format!("{entity}/sigma"),
+                &rerun::BarChart::new(sigma).with_color(color),
+            )?;
+            self.log(
+                format!("{entity}/entropy"),
+                &rerun::Scalars::single(o.entropy),
+            )?;
+            if let Some(msde) = o.msde {
+                self.log(format!("{entity}/msde"), &rerun::Scalars::single(msde))?;
+            }
+            let samples: Vec<Vec<f64>> = match (&o.lambda_samples, &o.mean_llambda, &o.cov_llambda)
+            {
+                (Some(p), _, _) => p.clone(),
+                (None, Some(mean), Some(cov)) => {
+                    match crate::simplex::lg::LogisticGaussian::from_rows(mean.clone(), cov) {
+                        Ok(lg) => (0..SIMPLEX_SAMPLES)
+                            .map(|_| lg.sample(&mut self.rng))
+                            .collect(),
+                        Err(_) => Vec::new(),
+                    }
+                }
+                _ => vec![o.expected_lambda.clone()],
+            };
+            let points: Vec<[f32; 2]> = samples.iter().filter_map(|l| simplex_point(l)).collect();
+            if !points.is_empty() {
+                self.log(
+                    format!("{entity}/simplex"),
+                    &rerun::Points2D::new(points)
+                        .with_radii([0.01])
+                        .with_colors([color]),
+                )?;
+            }
+            if let Some(pose) = &o.pose {
+                let p = Pose2::from(pose.mean);
+                let best = (0..o.expected_lambda.len())
+                    .max_by(|&a, &b| o.expected_lambda[a].total_cmp(&o.expected_lambda[b]))
+                    .unwrap_or(0);
+                self.log(
+                    format!("{world}/objects/{}/pose", o.id),
+                    &rerun::Arrows3D::from_vectors([heading(&p, 0.8)])
+                        .with_origins([point(&p)])
+                        .with_colors([color])
+                        .with_labels([format!(
+                            "{}: {} {:.2}",
+                            o.id,
+                            self.class_name(best),
+                            o.expected_lambda[best]
+                        )]),
+                )?;
+                if let Some(ellipse) = covariance_ellipse(pose, 2.0, 32) {
+                    self.log(
+                        format!("{world}/objects/{}/covariance", o.id),
+                        &rerun::LineStrips3D::new([ellipse]).with_colors([color]),
+                    )?;
+                }
+            }
+        }
+        let metrics = format!("metrics/{method}");
+        let msde = s.posterior.msde_mean();
+        if msde.is_finite() {
+            self.log(format!("{metrics}/msde"), &rerun::Scalars::single(msde))?;
+        }
+        self.log(
+            format!("{metrics}/entropy_sum"),
+            &rerun::Scalars::single(s.posterior.entropy_sum()),
+        )?;
+        if let Some(r) = s.reward {
+            self.log(format!("{metrics}/reward"), &rerun::Scalars::single(r))?;
+        }
+        self.log(
+            format!("{metrics}/step_seconds"),
+            &rerun::Scalars::single(s.posterior.step_seconds),
+        )?;
+        if let Some(gap) = s.posterior.jlp_gap.filter(|g| *g > JLP_GAP_WARNING) {
+            self.event(
+                "WARN",
+                format!(
+                    "step {k}: {method}: covariance gap {gap:.3} > {JLP_GAP_WARNING}: \
+                     the classes' Σ⁻¹ differ, JLP's Lemma 6.3.1 is far from holding"
+                ),
+            )?;
+        }
+        if let Some(c) = s.posterior.components.filter(|c| c.pruned > 0) {
+            self.event(
+                "DEBUG",
+                format!(
+                    "step {k}: {method} pruned {} component(s), {} kept",
+                    c.pruned, c.kept
+                ),
+            )?;
+        }
+        self.methods.insert(method.to_string(), track);
+        Ok(())
+    }
+}
+
+/// Closed polygons (object, arc, object) over the runs of consecutive grid
+/// angles in `psi` (a grid of `n` over (−π, π]), `radius` metres long.
+fn cone_strips(object: &Pose2, psi: &[f64], n: usize, radius: f64) -> Vec<Vec<[f32; 3]>> {
+    let step = std::f64::consts::TAU / n as f64;
+    let mut runs: Vec<Vec<f64>> = Vec::new();
+    for &p in psi {
+        match runs.last_mut() {
+            Some(run) if run.last().is_some_and(|&q| (p - q - step).abs() < 1e-9) => run.push(p),
+            _ => runs.push(vec![p]),
+        }
+    }
+    // A run through ±π is one cone.
+    if runs.len() > 1 {
+        let wraps = runs[0].first().copied().unwrap_or(0.0) - step < -std::f64::consts::PI + 1e-9
+            && runs
+                .last()
+                .and_then(|r| r.last())
+                .is_some_and(|&q| q + step > std::f64::consts::PI - 1e-9);
+        if wraps {
+            let first = runs.remove(0);
+            if let Some(last) = runs.last_mut() {
+                last.extend(first.into_iter().map(|p| p + std::f64::consts::TAU));
+            }
+        }
+    }
+    let centre = point(object);
+    runs.into_iter()
+        .map(|run| {
+            let (a, b) = (run[0] - step / 2.0, run[run.len() - 1] + step / 2.0);
+            let mut strip = vec![centre];
+            let arcs = ((b - a) / (step / 2.0)).ceil().max(1.0) as usize;
+            strip.extend((0..=arcs).map(|i| {
+                let angle = object.yaw + a + (b - a) * i as f64 / arcs as f64;
+                [
+                    (object.x + radius * angle.cos()) as f32,
+                    (object.y + radius * angle.sin()) as f32,
+                    0.0,
+                ]
+            }));
+            strip.push(centre);
+            strip
+        })
+        .collect()
+}
+
+/// The viewer layout: the map beside the metrics and the events, and one
+/// tab per method with every object's E(λ) bars.
+fn blueprint(header: &MeasurementHeader, methods: &[String]) -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::{
+        BarChartView, Blueprint, ContainerLike, Grid, Horizontal, Spatial3DView, Tabs, TextLogView,
+        TimeSeriesView, Vertical,
+    };
+    let objects: Vec<u32> = header.prior.objects.iter().map(|o| o.id).collect();
+    let bars: Vec<ContainerLike> = methods
+        .iter()
+        .map(|m| {
+            Grid::new(
+                objects
+                    .iter()
+                    .map(|id| {
+                        BarChartView::new(format!("{m}: object {id}, E(λ)"))
+                            .with_origin(format!("classification/{m}/objects/{id}/expected_lambda"))
+                            .into()
+                    })
+                    .collect::<Vec<ContainerLike>>(),
+            )
+            .into()
+        })
+        .collect();
+    Blueprint::new(Vertical::new([
+        Horizontal::new([
+            Spatial3DView::new("map").with_origin("world").into(),
+            Vertical::new([
+                TimeSeriesView::new("MSDE")
+                    .with_contents(["metrics/*/msde"])
+                    .into(),
+                TimeSeriesView::new("ΣH(λ)")
+                    .with_contents(["metrics/*/entropy_sum"])
+                    .into(),
+                TextLogView::new("events").with_origin("events").into(),
+            ])
+            .into(),
+        ])
+        .into(),
+        Tabs::new(bars).into(),
+    ]))
+}
+
+/// What a recording holds, as `eusbsp inspect FILE.rrd` prints it.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RecordingSummary {
+    pub application_ids: BTreeSet<String>,
+    pub recordings: BTreeSet<String>,
+    /// Each timeline's first and last time.
+    pub timelines: BTreeMap<String, (i64, i64)>,
+    pub entities: BTreeMap<String, EntitySummary>,
+    /// `metrics/<method>/<metric>`: the value at the last step, per method.
+    pub final_metrics: BTreeMap<String, BTreeMap<String, f64>>,
+    /// Chunks of the blueprint (the layout), counted apart from the data.
+    pub blueprint_chunks: usize,
+}
+
+/// One entity path of a recording.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct EntitySummary {
+    pub archetypes: BTreeSet<String>,
+    /// Rows logged on the `step` timeline.
+    pub rows: usize,
+    /// Rows logged as static.
+    pub static_rows: usize,
+    /// Rows per step.
+    pub rows_per_step: BTreeMap<i64, usize>,
+}
+
+/// Reads a recording and summarises it; errors name the file.
+pub fn inspect_rrd(path: &Path) -> Result<RecordingSummary> {
+    use rerun::external::re_log_encoding::DecoderApp;
+    use rerun::log::{Chunk, LogMsg};
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let size = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    let bad = |message: String| Error::File {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut summary = RecordingSummary::default();
+    // (step, value) of the latest row of each metric.
+    let mut last: BTreeMap<(String, String), (i64, f64)> = BTreeMap::new();
+    let timeline = rerun::TimelineName::from_static_str(TIMELINE);
+    let scalars = rerun::ComponentIdentifier::from("Scalars:scalars");
+    let mut messages = 0usize;
+    let mut decoder = DecoderApp::decode_lazy(std::io::BufReader::new(file));
+    while let Some(msg) = decoder.next() {
+        let msg = msg.map_err(|e| {
+            bad(format!(
+                "not a readable Rerun recording (after {messages} messages): {e}"
+            ))
+        })?;
+        messages += 1;
+        match msg {
+            LogMsg::SetStoreInfo(info) => {
+                let id = &info.info.store_id;
+                if id.kind() == rerun::StoreKind::Recording {
+                    summary
+                        .application_ids
+                        .insert(id.application_id().to_string());
+                    summary.recordings.insert(id.recording_id().to_string());
+                }
+            }
+            LogMsg::ArrowMsg(store, arrow) => {
+                if store.kind() != rerun::StoreKind::Recording {
+                    summary.blueprint_chunks += 1;
+                    continue;
+                }
+                let chunk = Chunk::from_arrow_msg(&arrow)
+                    .map_err(|e| bad(format!("invalid chunk: {e}")))?;
+                let path = chunk.entity_path().to_string();
+                let path = path.strip_prefix('/').unwrap_or(&path).to_string();
+                for (name, column) in chunk.timelines() {
+                    let range = column.time_range();
+                    let entry = summary
+                        .timelines
+                        .entry(name.to_string())
+                        .or_insert((i64::MAX, i64::MIN));
+                    entry.0 = entry.0.min(range.min().as_i64());
+                    entry.1 = entry.1.max(range.max().as_i64());
+                }
+                let entity = summary.entities.entry(path.clone()).or_default();
+                for d in chunk.component_descriptors() {
+                    if let Some(a) = d.archetype {
+                        entity.archetypes.insert(a.short_name().to_string());
+                    }
+                }
+                if chunk.is_static() {
+                    entity.static_rows += chunk.num_rows();
+                    continue;
+                }
+                let times: Vec<i64> = chunk
+                    .iter_indices(&timeline)
+                    .map(|(t, _)| t.as_i64())
+                    .collect();
+                entity.rows += times.len();
+                for t in &times {
+                    *entity.rows_per_step.entry(*t).or_default() += 1;
+                }
+                let mut parts = path.split('/');
+                if let (Some("metrics"), Some(method), Some(metric), None) =
+                    (parts.next(), parts.next(), parts.next(), parts.next())
+                {
+                    for (t, values) in times.iter().zip(chunk.iter_slices::<f64>(scalars)) {
+                        if let Some(&v) = values.first() {
+                            let key = (method.to_string(), metric.to_string());
+                            if last.get(&key).is_none_or(|(s, _)| *t >= *s) {
+                                last.insert(key, (*t, v));
+                            }
+                        }
+                    }
+                }
+            }
+            LogMsg::BlueprintActivationCommand(_) => {}
+        }
+    }
+    if messages == 0 {
+        return Err(bad("empty: no Rerun messages".into()));
+    }
+    // The decoder stops quietly at a partial message (a stream still being
+    // written); a file must decode to its end.
+    let decoded = decoder.num_bytes_processed();
+    if decoded < size {
+        return Err(bad(format!(
+            "truncated: only the first {decoded} of {size} bytes decode \
+             (was the run interrupted while writing it?)"
+        )));
+    }
+    for ((method, metric), (_, v)) in last {
+        summary
+            .final_metrics
+            .entry(method)
+            .or_default()
+            .insert(metric, v);
+    }
+    Ok(summary)
+}
+
+impl std::fmt::Display for RecordingSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let join = |s: &BTreeSet<String>| s.iter().cloned().collect::<Vec<_>>().join(", ");
+        writeln!(f, "application id: {}", join(&self.application_ids))?;
+        writeln!(f, "recordings: {}", join(&self.recordings))?;
+        for (name, (a, b)) in &self.timelines {
+            writeln!(f, "timeline {name}: {a}..={b}")?;
+        }
+        writeln!(
+            f,
+            "entities: {} (blueprint: {} chunks)",
+            self.entities.len(),
+            self.blueprint_chunks
+        )?;
+        for (path, e) in &self.entities {
+            let archetypes = join(&e.archetypes);
+            if e.static_rows > 0 {
+                writeln!(
+                    f,
+                    "  {path} [{archetypes}]: {} static row(s)",
+                    e.static_rows
+                )?;
+            } else {
+                writeln!(
+                    f,
+                    "  {path} [{archetypes}]: {} row(s) over {} step(s)",
+                    e.rows,
+                    e.rows_per_step.len()
+                )?;
+            }
+        }
+        writeln!(f, "final metrics:")?;
+        for (method, metrics) in &self.final_metrics {
+            let values: Vec<String> = metrics.iter().map(|(k, v)| format!("{k} {v:.6}")).collect();
+            writeln!(f, "  {method}: {}", values.join(", "))?;
+        }
+        Ok(())
+    }
+}
