@@ -5,6 +5,23 @@ use clap::{Parser, Subcommand};
 use eusbsp::world::{simulate, ExperimentConfig};
 use std::path::PathBuf;
 
+/// Prints a line to stdout, returning the error (a closed pipe, as in
+/// `eusbsp inspect run.rrd | head`) instead of panicking.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout(), $($arg)*)?
+    }};
+}
+
+/// [`say!`] without the newline.
+macro_rules! say_raw {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        write!(std::io::stdout(), $($arg)*)?
+    }};
+}
+
 #[derive(Parser)]
 #[command(
     name = "eusbsp",
@@ -136,6 +153,12 @@ enum Command {
 
 fn main() {
     if let Err(e) = run(Cli::parse()) {
+        // A reader that stopped reading (`| head`) is not an error.
+        if e.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+        {
+            return;
+        }
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
@@ -156,7 +179,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     .join(format!("run-{seed}.measurements.jsonl"))
             });
             log.write(&out)?;
-            println!("wrote {}\n{}", out.display(), log.summary());
+            say!("wrote {}\n{}", out.display(), log.summary());
         }
         Command::Run {
             study,
@@ -178,7 +201,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let report = eusbsp::study::run_study(&experiment, &overrides)
                 .with_context(|| format!("running the study {}", experiment.name))?;
-            println!(
+            say!(
                 "{}: wrote {} files to {}",
                 experiment.name,
                 report.files.len(),
@@ -187,7 +210,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             for w in &report.warnings {
                 eprintln!("warning: {w}");
             }
-            print!("{}", eusbsp::study::final_table(&report));
+            say_raw!("{}", eusbsp::study::final_table(&report));
         }
         Command::Infer {
             method,
@@ -222,7 +245,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let stem = name.strip_suffix(".measurements.jsonl").unwrap_or(&name);
             let out = out.unwrap_or_else(|| log.with_file_name(format!("{stem}.posterior.jsonl")));
             eusbsp::posterior_log::write(&out, &posterior)?;
-            println!("wrote {} ({} steps)", out.display(), posterior.len());
+            say!("wrote {} ({} steps)", out.display(), posterior.len());
             let target = recording.target().unwrap_or_else(|| {
                 eusbsp::record::RecordingTarget::File(
                     log.with_file_name(format!("{stem}.{}.rrd", spec.name())),
@@ -248,16 +271,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             )? {
                 eusbsp::study::observe_log(&mut recorder, &methods[0], &measurements, &posterior)?;
                 if let Some(path) = recorder.finish()? {
-                    println!("wrote {}", path.display());
+                    say!("wrote {}", path.display());
                 }
             }
             if let Some(png) = plot {
                 let panels = eusbsp::plot::classification_curves(&posterior)?;
                 eusbsp::plot::write_png(&png, &panels)?;
-                println!("wrote {}", png.display());
+                say!("wrote {}", png.display());
             }
             if summary {
-                print!(
+                say_raw!(
                     "{}",
                     eusbsp::infer::summary_table(&measurements, &posterior)
                 );
@@ -269,9 +292,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     anyhow::bail!("{}: --json is for .rrd recordings", file.display());
                 }
                 let summary = eusbsp::record::inspect_rrd(&file)?;
-                println!("{}", serde_json::to_string_pretty(&summary)?);
+                say!("{}", serde_json::to_string_pretty(&summary)?);
             } else {
-                println!("{}", eusbsp::inspect::inspect(&file)?);
+                say!("{}", eusbsp::inspect::inspect(&file)?);
             }
         }
     }

@@ -114,8 +114,8 @@ pub struct Recorder {
 /// What the recorder keeps of a method between steps.
 #[derive(Default)]
 struct MethodTrack {
-    trajectory: Vec<[f32; 3]>,
-    true_trajectory: Vec<[f32; 3]>,
+    trajectory: Vec<[f32; 2]>,
+    true_trajectory: Vec<[f32; 2]>,
     seen: HashSet<u32>,
 }
 
@@ -135,16 +135,12 @@ fn rerun_error(what: &str, e: impl std::fmt::Display) -> Error {
     Error::invalid("recording", format!("{what}: {e}"))
 }
 
-fn point(p: &Pose2) -> [f32; 3] {
-    [p.x as f32, p.y as f32, 0.0]
+fn point(p: &Pose2) -> [f32; 2] {
+    [p.x as f32, p.y as f32]
 }
 
-fn heading(p: &Pose2, length: f64) -> [f32; 3] {
-    [
-        (length * p.yaw.cos()) as f32,
-        (length * p.yaw.sin()) as f32,
-        0.0,
-    ]
+fn heading(p: &Pose2, length: f64) -> [f32; 2] {
+    [(length * p.yaw.cos()) as f32, (length * p.yaw.sin()) as f32]
 }
 
 /// The 2-σ ellipse of a pose's (x, y) marginal as a closed polyline, or
@@ -153,7 +149,7 @@ pub fn covariance_ellipse(
     pose: &PosePosterior,
     sigmas: f64,
     points: usize,
-) -> Option<Vec<[f32; 3]>> {
+) -> Option<Vec<[f32; 2]>> {
     let (sxx, sxy, syy) = (
         *pose.cov.first()?.first()?,
         *pose.cov.first()?.get(1)?,
@@ -177,15 +173,20 @@ pub fn covariance_ellipse(
             .map(|i| {
                 let t = std::f64::consts::TAU * i as f64 / points as f64;
                 let (u, v) = (sigmas * t.cos(), sigmas * t.sin());
-                [(x + a * u) as f32, (y + b * u + c * v) as f32, 0.0]
+                [(x + a * u) as f32, (y + b * u + c * v) as f32]
             })
             .collect(),
     )
 }
 
-/// The viewpoints ψ (on a grid of `n`) where the model's logit covariance
-/// for `class` is in the lowest quarter of its range: the directions to
-/// look from. Empty for a model whose uncertainty does not depend on ψ.
+/// The lowest fraction of the range of Tr Σ_c(ψ) drawn as an object's
+/// low-uncertainty cone.
+pub const CONE_FRACTION: f64 = 0.1;
+
+/// The viewpoints ψ (on a grid of `n`) where the trace of the model's logit
+/// covariance for `class` is in the lowest [`CONE_FRACTION`] of its range:
+/// the directions to look from. Empty for a model whose uncertainty does
+/// not depend on ψ.
 pub fn low_uncertainty_psi(
     model: &dyn ClassifierUncertaintyModel,
     class: usize,
@@ -207,7 +208,7 @@ pub fn low_uncertainty_psi(
     if !(hi - lo > 1e-9 * hi.abs().max(1.0)) {
         return Ok(Vec::new());
     }
-    let cut = lo + 0.25 * (hi - lo);
+    let cut = lo + CONE_FRACTION * (hi - lo);
     Ok(grid
         .into_iter()
         .zip(traces)
@@ -263,7 +264,14 @@ impl Recorder {
                     name.to_string_lossy(),
                     std::process::id()
                 ));
+                // A file is read once it is complete: batch rows for longer than
+                // the live default (200 ms), so each entity's steps share a few
+                // chunks: the default study's file shrinks from 11.3 to 3.6 MB.
                 let stream = builder
+                    .batcher_config(rerun::log::ChunkBatcherConfig {
+                        flush_tick: std::time::Duration::from_secs(10),
+                        ..rerun::log::ChunkBatcherConfig::DEFAULT
+                    })
                     .save(&tmp)
                     .map_err(|e| rerun_error(&format!("creating {}", tmp.display()), e))?;
                 (stream, Some((tmp, path)))
@@ -292,6 +300,17 @@ impl Recorder {
             palette,
         };
         recorder.ground_truth(header)?;
+        // Each method's curves in its own colour, named after it.
+        for m in methods {
+            for metric in ["msde", "entropy_sum", "reward", "step_seconds"] {
+                recorder.log_static(
+                    format!("metrics/{m}/{metric}"),
+                    &rerun::SeriesLines::new()
+                        .with_colors([recorder.color(m)])
+                        .with_names([m.as_str()]),
+                )?;
+            }
+        }
         Ok(Some(recorder))
     }
 
@@ -316,14 +335,16 @@ impl Recorder {
     }
 
     fn ground_truth(&self, header: &MeasurementHeader) -> Result<()> {
-        self.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        // The map is drawn in a 2-D view, whose y axis points down: flip it
+        // so that the map reads as the world does (x right, y up).
+        self.log_static("world", &rerun::Transform3D::from_scale([1.0, -1.0, 1.0]))?;
         let model = header
             .classifier_model
             .build_for(header.classes.len(), "classifier_model")?;
         let start = Pose2::from(header.prior.robot.mean);
         self.log_static(
             "world/ground_truth/start",
-            &rerun::Points3D::new([point(&start)])
+            &rerun::Points2D::new([point(&start)])
                 .with_radii([0.12])
                 .with_colors([rerun::Color::from_rgb(TRUTH[0], TRUTH[1], TRUTH[2])])
                 .with_labels(["start"]),
@@ -336,7 +357,7 @@ impl Recorder {
             let class = self.class_name(o.class);
             self.log_static(
                 format!("world/ground_truth/objects/{}", o.id),
-                &rerun::Arrows3D::from_vectors([heading(&pose, 1.0)])
+                &rerun::Arrows2D::from_vectors([heading(&pose, 1.0)])
                     .with_origins([point(&pose)])
                     .with_colors([rerun::Color::from_rgb(TRUTH[0], TRUTH[1], TRUTH[2])])
                     .with_labels([format!("{}: {class}", o.id)]),
@@ -346,7 +367,7 @@ impl Recorder {
             if !cones.is_empty() {
                 self.log_static(
                     format!("world/ground_truth/objects/{}/viewpoint_cone", o.id),
-                    &rerun::LineStrips3D::new(cones)
+                    &rerun::LineStrips2D::new(cones)
                         .with_colors([rerun::Color::from_unmultiplied_rgba(44, 160, 44, 160)]),
                 )?;
             }
@@ -403,11 +424,11 @@ impl StepObserver for Recorder {
         let world = format!("world/{method}");
         self.log(
             format!("{world}/trajectory"),
-            &rerun::LineStrips3D::new([track.trajectory.clone()]).with_colors([color]),
+            &rerun::LineStrips2D::new([track.trajectory.clone()]).with_colors([color]),
         )?;
         self.log(
             format!("{world}/robot"),
-            &rerun::Arrows3D::from_vectors([heading(&robot, 0.6)])
+            &rerun::Arrows2D::from_vectors([heading(&robot, 0.6)])
                 .with_origins([point(&robot)])
                 .with_colors([color])
                 .with_labels([method]),
@@ -415,7 +436,7 @@ impl StepObserver for Recorder {
         if let Some(ellipse) = covariance_ellipse(&s.posterior.robot, 2.0, 32) {
             self.log(
                 format!("{world}/robot/covariance"),
-                &rerun::LineStrips3D::new([ellipse]).with_colors([color]),
+                &rerun::LineStrips2D::new([ellipse]).with_colors([color]),
             )?;
         }
         if let Some(gt) = s.measured.gt_robot {
@@ -433,25 +454,25 @@ impl StepObserver for Recorder {
             track.true_trajectory.push(point(&truth));
             self.log(
                 path.clone(),
-                &rerun::Arrows3D::from_vectors([heading(&truth, 0.6)])
+                &rerun::Arrows2D::from_vectors([heading(&truth, 0.6)])
                     .with_origins([point(&truth)])
                     .with_colors([tint]),
             )?;
             self.log(
                 format!("{path}/trajectory"),
-                &rerun::LineStrips3D::new([track.true_trajectory.clone()])
+                &rerun::LineStrips2D::new([track.true_trajectory.clone()])
                     .with_colors([tint])
                     .with_radii([0.02]),
             )?;
         }
         if let Some(plan) = &s.plan {
             let origin = point(&robot);
-            let vectors: Vec<[f32; 3]> = plan
+            let vectors: Vec<[f32; 2]> = plan
                 .targets
                 .iter()
                 .map(|t| {
                     let p = point(t);
-                    [p[0] - origin[0], p[1] - origin[1], 0.0]
+                    [p[0] - origin[0], p[1] - origin[1]]
                 })
                 .collect();
             let labels: Vec<String> = plan
@@ -471,7 +492,7 @@ impl StepObserver for Recorder {
                 .collect();
             self.log(
                 format!("{world}/plan/candidates"),
-                &rerun::Arrows3D::from_vectors(vectors)
+                &rerun::Arrows2D::from_vectors(vectors)
                     .with_origins(std::iter::repeat_n(origin, plan.targets.len()))
                     .with_colors(colors)
                     .with_labels(labels),
@@ -535,7 +556,7 @@ impl StepObserver for Recorder {
                     .unwrap_or(0);
                 self.log(
                     format!("{world}/objects/{}/pose", o.id),
-                    &rerun::Arrows3D::from_vectors([heading(&p, 0.8)])
+                    &rerun::Arrows2D::from_vectors([heading(&p, 0.8)])
                         .with_origins([point(&p)])
                         .with_colors([color])
                         .with_labels([format!(
@@ -548,7 +569,7 @@ impl StepObserver for Recorder {
                 if let Some(ellipse) = covariance_ellipse(pose, 2.0, 32) {
                     self.log(
                         format!("{world}/objects/{}/covariance", o.id),
-                        &rerun::LineStrips3D::new([ellipse]).with_colors([color]),
+                        &rerun::LineStrips2D::new([ellipse]).with_colors([color]),
                     )?;
                 }
             }
@@ -594,7 +615,7 @@ impl StepObserver for Recorder {
 
 /// Closed polygons (object, arc, object) over the runs of consecutive grid
 /// angles in `psi` (a grid of `n` over (−π, π]), `radius` metres long.
-fn cone_strips(object: &Pose2, psi: &[f64], n: usize, radius: f64) -> Vec<Vec<[f32; 3]>> {
+fn cone_strips(object: &Pose2, psi: &[f64], n: usize, radius: f64) -> Vec<Vec<[f32; 2]>> {
     let step = std::f64::consts::TAU / n as f64;
     let mut runs: Vec<Vec<f64>> = Vec::new();
     for &p in psi {
@@ -628,7 +649,6 @@ fn cone_strips(object: &Pose2, psi: &[f64], n: usize, radius: f64) -> Vec<Vec<[f
                 [
                     (object.x + radius * angle.cos()) as f32,
                     (object.y + radius * angle.sin()) as f32,
-                    0.0,
                 ]
             }));
             strip.push(centre);
@@ -641,7 +661,7 @@ fn cone_strips(object: &Pose2, psi: &[f64], n: usize, radius: f64) -> Vec<Vec<[f
 /// tab per method with every object's E(λ) bars.
 fn blueprint(header: &MeasurementHeader, methods: &[String]) -> rerun::blueprint::Blueprint {
     use rerun::blueprint::{
-        BarChartView, Blueprint, ContainerLike, Grid, Horizontal, Spatial3DView, Tabs, TextLogView,
+        BarChartView, Blueprint, ContainerLike, Grid, Horizontal, Spatial2DView, Tabs, TextLogView,
         TimeSeriesView, Vertical,
     };
     let objects: Vec<u32> = header.prior.objects.iter().map(|o| o.id).collect();
@@ -658,26 +678,48 @@ fn blueprint(header: &MeasurementHeader, methods: &[String]) -> rerun::blueprint
                     })
                     .collect::<Vec<ContainerLike>>(),
             )
+            .with_name(format!("{m}: E(λ)"))
             .into()
         })
         .collect();
-    Blueprint::new(Vertical::new([
-        Horizontal::new([
-            Spatial3DView::new("map").with_origin("world").into(),
-            Vertical::new([
-                TimeSeriesView::new("MSDE")
-                    .with_contents(["metrics/*/msde"])
+    let metric = |name: &str| -> Vec<String> {
+        methods
+            .iter()
+            .map(|m| format!("+ /metrics/{m}/{name}"))
+            .collect()
+    };
+    Blueprint::new(
+        Vertical::new([
+            Horizontal::new([
+                // Origin at the root, so that the flip logged at `world`
+                // applies.
+                Spatial2DView::new("map")
+                    .with_origin("/")
+                    .with_contents(["+ /world/**"])
                     .into(),
-                TimeSeriesView::new("ΣH(λ)")
-                    .with_contents(["metrics/*/entropy_sum"])
-                    .into(),
-                TextLogView::new("events").with_origin("events").into(),
+                Vertical::new([
+                    TimeSeriesView::new("MSDE")
+                        .with_contents(metric("msde"))
+                        .into(),
+                    TimeSeriesView::new("ΣH(λ)")
+                        .with_contents(metric("entropy_sum"))
+                        .into(),
+                    TextLogView::new("events").with_origin("events").into(),
+                ])
+                .into(),
             ])
+            .with_column_shares([3.0, 2.0])
             .into(),
+            Tabs::new(bars).into(),
         ])
-        .into(),
-        Tabs::new(bars).into(),
-    ]))
+        .with_row_shares([3.0, 1.0]),
+    )
+    .with_blueprint_panel(rerun::blueprint::BlueprintPanel::from_state(
+        rerun::blueprint::components::PanelState::Collapsed,
+    ))
+    .with_selection_panel(rerun::blueprint::SelectionPanel::from_state(
+        rerun::blueprint::components::PanelState::Collapsed,
+    ))
 }
 
 /// What a recording holds, as `eusbsp inspect FILE.rrd` prints it.
@@ -831,20 +873,18 @@ impl std::fmt::Display for RecordingSummary {
         )?;
         for (path, e) in &self.entities {
             let archetypes = join(&e.archetypes);
-            if e.static_rows > 0 {
-                writeln!(
-                    f,
-                    "  {path} [{archetypes}]: {} static row(s)",
-                    e.static_rows
-                )?;
-            } else {
-                writeln!(
-                    f,
-                    "  {path} [{archetypes}]: {} row(s) over {} step(s)",
+            let mut parts = Vec::new();
+            if e.rows > 0 {
+                parts.push(format!(
+                    "{} row(s) over {} step(s)",
                     e.rows,
                     e.rows_per_step.len()
-                )?;
+                ));
             }
+            if e.static_rows > 0 {
+                parts.push(format!("{} static row(s)", e.static_rows));
+            }
+            writeln!(f, "  {path} [{archetypes}]: {}", parts.join(", "))?;
         }
         writeln!(f, "final metrics:")?;
         for (method, metrics) in &self.final_metrics {
@@ -852,5 +892,101 @@ impl std::fmt::Display for RecordingSummary {
             writeln!(f, "  {method}: {}", values.join(", "))?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::classifier_model::SimEqualCov;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Every point of the 2σ ellipse is at Mahalanobis distance 2.
+        #[test]
+        fn ellipse_points_are_two_sigma_away(
+            sx in 0.05f64..3.0, sy in 0.05f64..3.0, rho in -0.95f64..0.95,
+            x in -10.0f64..10.0, y in -10.0f64..10.0,
+        ) {
+            let sxy = rho * sx * sy;
+            let pose = PosePosterior {
+                mean: [x, y, 0.3],
+                cov: vec![vec![sx * sx, sxy, 0.0], vec![sxy, sy * sy, 0.0], vec![0.0, 0.0, 0.1]],
+            };
+            let points = covariance_ellipse(&pose, 2.0, 24).ok_or_else(|| TestCaseError::fail("PD"))?;
+            prop_assert_eq!(points.len(), 25);
+            let det = sx * sx * sy * sy - sxy * sxy;
+            for p in points {
+                let (dx, dy) = (p[0] as f64 - x, p[1] as f64 - y);
+                let d2 = (sy * sy * dx * dx - 2.0 * sxy * dx * dy + sx * sx * dy * dy) / det;
+                prop_assert!((d2 - 4.0).abs() < 1e-3 * 4.0, "d² = {}", d2);
+            }
+        }
+    }
+
+    #[test]
+    fn a_singular_covariance_has_no_ellipse() {
+        let pose = PosePosterior {
+            mean: [0.0; 3],
+            cov: vec![
+                vec![1.0, 1.0, 0.0],
+                vec![1.0, 1.0, 0.0],
+                vec![0.0, 0.0, 1.0],
+            ],
+        };
+        assert!(covariance_ellipse(&pose, 2.0, 8).is_none());
+    }
+
+    #[test]
+    fn simplex_points_put_vertices_on_the_triangle() {
+        let h = 0.5 * 3f64.sqrt();
+        for (lambda, want) in [
+            (vec![1.0, 0.0, 0.0], [0.0, 0.0]),
+            (vec![0.0, 1.0, 0.0], [1.0, 0.0]),
+            (vec![0.0, 0.0, 1.0], [0.5, h]),
+            (vec![1.0 / 3.0; 3], [0.5, h / 3.0]),
+            (vec![0.25, 0.75], [0.75, 0.0]),
+        ] {
+            let p = simplex_point(&lambda).unwrap_or([f32::NAN; 2]);
+            assert!((p[0] as f64 - want[0]).abs() < 1e-6 && (p[1] as f64 - want[1]).abs() < 1e-6);
+        }
+        assert!(simplex_point(&[0.25; 4]).is_none());
+    }
+
+    /// sim-equal-cov: Tr Σ = 1/(1.4 + 0.6 cos ψ)², from 1/4 at ψ = 0 to
+    /// 1/0.64 at ψ = π; the cone is where Σ ≤ ¼ + 0.1·(1/0.64 − ¼).
+    #[test]
+    fn the_cone_of_the_equal_covariance_model_is_its_front() -> crate::Result<()> {
+        let psi = low_uncertainty_psi(&SimEqualCov, 0, 360)?;
+        let cut = 0.25 + CONE_FRACTION * (1.0 / 0.64 - 0.25);
+        let edge = ((1.0 / cut.sqrt() - 1.4) / 0.6).acos();
+        assert!(!psi.is_empty());
+        for p in &psi {
+            assert!(p.abs() <= edge + 1e-9, "ψ = {p} outside ±{edge}");
+        }
+        // Every grid angle well inside the edge is in.
+        for p in (0..360)
+            .map(|i| -std::f64::consts::PI + std::f64::consts::TAU * (i as f64 + 0.5) / 360.0)
+            .filter(|p| p.abs() < edge - 0.02)
+        {
+            assert!(psi.iter().any(|q| (q - p).abs() < 1e-12), "ψ = {p} missing");
+        }
+        let strips = cone_strips(&Pose2::new(1.0, 2.0, 0.5), &psi, 360, 1.5);
+        assert_eq!(strips.len(), 1, "one cone around ψ = 0");
+        Ok(())
+    }
+
+    /// A cone through ψ = ±π is one polygon, not two.
+    #[test]
+    fn a_cone_through_the_back_is_one_polygon() {
+        let n = 36;
+        let grid: Vec<f64> = (0..n)
+            .map(|i| -std::f64::consts::PI + std::f64::consts::TAU * (i as f64 + 0.5) / n as f64)
+            .collect();
+        let back: Vec<f64> = grid.iter().copied().filter(|p| p.abs() > 2.5).collect();
+        let strips = cone_strips(&Pose2::new(0.0, 0.0, 0.0), &back, n, 1.0);
+        assert_eq!(strips.len(), 1);
+        // Its arc stays behind the object (x < 0).
+        assert!(strips[0][1..strips[0].len() - 1].iter().all(|p| p[0] < 0.0));
     }
 }
