@@ -76,7 +76,7 @@ fn a_study_recording_reads_back_with_inspect() -> TestResult {
     for id in 1..=9 {
         let e = &entities[&format!("world/ground_truth/objects/{id}")];
         assert_eq!(e["static_rows"], 1, "object {id}");
-        assert_eq!(e["archetypes"], serde_json::json!(["Arrows3D"]));
+        assert_eq!(e["archetypes"], serde_json::json!(["Arrows2D"]));
     }
     let methods = ["jlp-bsp-r2", "weu-r2", "jlp-latest"];
     for m in methods {
@@ -146,7 +146,7 @@ fn a_study_recording_reads_back_with_inspect() -> TestResult {
         let pose = format!("world/jlp-latest/objects/{id}/covariance");
         assert_eq!(
             entities[&pose]["archetypes"],
-            serde_json::json!(["LineStrips3D"])
+            serde_json::json!(["LineStrips2D"])
         );
     }
     assert!(entities.contains_key("events"), "first-seen events");
