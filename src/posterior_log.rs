@@ -39,22 +39,30 @@ pub struct ObjectPosterior {
 }
 
 impl ObjectPosterior {
-    /// σ of λ_c: from Cov(λ) of JLP's logistic-Gaussian, the spread of MH's
-    /// particles, 0 for WEU (no epistemic model); NaN for an invalid LG.
-    pub fn lambda_sigma(&self, c: usize) -> f64 {
+    /// σ of each λ_c: from Cov(λ) of JLP's logistic-Gaussian (one
+    /// quadrature for all classes), the spread of MH's particles, 0 for WEU
+    /// (no epistemic model); NaN for an invalid LG.
+    pub fn lambda_sigmas(&self) -> Vec<f64> {
+        let m = self.expected_lambda.len();
         if let (Some(mean), Some(cov)) = (&self.mean_llambda, &self.cov_llambda) {
-            return crate::simplex::lg::LogisticGaussian::from_rows(mean.clone(), cov)
-                .map(|lg| lg.moments().1[(c, c)].max(0.0).sqrt())
-                .unwrap_or(f64::NAN);
+            return match crate::simplex::lg::LogisticGaussian::from_rows(mean.clone(), cov) {
+                Ok(lg) => {
+                    let cov = lg.moments().1;
+                    (0..m).map(|c| cov[(c, c)].max(0.0).sqrt()).collect()
+                }
+                Err(_) => vec![f64::NAN; m],
+            };
         }
         match &self.lambda_samples {
-            Some(p) if p.len() > 1 => {
-                let n = p.len() as f64;
-                let mean = p.iter().map(|v| v[c]).sum::<f64>() / n;
-                let var = p.iter().map(|v| (v[c] - mean).powi(2)).sum::<f64>() / (n - 1.0);
-                var.sqrt()
-            }
-            _ => 0.0,
+            Some(p) if p.len() > 1 => (0..m)
+                .map(|c| {
+                    let n = p.len() as f64;
+                    let mean = p.iter().map(|v| v[c]).sum::<f64>() / n;
+                    let var = p.iter().map(|v| (v[c] - mean).powi(2)).sum::<f64>() / (n - 1.0);
+                    var.sqrt()
+                })
+                .collect(),
+            _ => vec![0.0; m],
         }
     }
 }

@@ -513,9 +513,7 @@ impl StepObserver for Recorder {
                 format!("{entity}/expected_lambda"),
                 &rerun::BarChart::new(o.expected_lambda.clone()).with_color(color),
             )?;
-            let sigma: Vec<f64> = (0..o.expected_lambda.len())
-                .map(|c| o.lambda_sigma(c))
-                .collect();
+            let sigma = o.lambda_sigmas();
             self.log(
                 format!("{entity}/sigma"),
                 &rerun::BarChart::new(sigma).with_color(color),

@@ -1069,7 +1069,7 @@ fn final_probabilities(
             for o in &last.objects {
                 if let Some(&c) = truth.get(&o.id) {
                     points.push((o.id as f64 + offset, o.expected_lambda[c]));
-                    errors.push(o.lambda_sigma(c));
+                    errors.push(o.lambda_sigmas().get(c).copied().unwrap_or(f64::NAN));
                 }
             }
             crate::plot::Series {

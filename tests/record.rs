@@ -1,6 +1,7 @@
 //! Rerun recordings: a short study writes `run-<seed>.rrd`, and
 //! `eusbsp inspect` reads it back, consistent with the CSV results.
 
+use eusbsp::record::RecordingTarget;
 use eusbsp::study::{run_study, StudyOverrides};
 use eusbsp::world::{ExperimentConfig, DEFAULT_STUDY};
 use std::error::Error;
@@ -26,6 +27,20 @@ fn short_study() -> Result<ExperimentConfig, Box<dyn Error>> {
         &format!("trajectory = [\"forward*{STEPS}\"]"),
     );
     Ok(ExperimentConfig::from_toml(&text, Path::new("short.toml"))?)
+}
+
+/// Runs the short study into `out`, its recording going to `recording`
+/// (default: `out/run-3.rrd`).
+fn run_short_study(out: &Path, recording: Option<RecordingTarget>) -> TestResult {
+    run_study(
+        &short_study()?,
+        &StudyOverrides {
+            out: Some(out.to_path_buf()),
+            recording,
+            ..StudyOverrides::default()
+        },
+    )?;
+    Ok(())
 }
 
 fn inspect_json(path: &Path) -> Result<serde_json::Value, Box<dyn Error>> {
@@ -165,30 +180,15 @@ fn a_study_recording_reads_back_with_inspect() -> TestResult {
 
 #[test]
 fn no_rrd_writes_no_recording_and_a_seed_pattern_names_the_file() -> TestResult {
-    let config = short_study()?;
     let dir = tempfile::tempdir()?;
-    run_study(
-        &config,
-        &StudyOverrides {
-            out: Some(dir.path().join("off")),
-            recording: Some(eusbsp::record::RecordingTarget::Off),
-            ..StudyOverrides::default()
-        },
-    )?;
+    run_short_study(&dir.path().join("off"), Some(RecordingTarget::Off))?;
     let written: Vec<_> = std::fs::read_dir(dir.path().join("off"))?
         .filter_map(|e| e.ok())
         .filter(|e| e.path().extension().is_some_and(|x| x == "rrd"))
         .collect();
     assert!(written.is_empty(), "{written:?}");
     let pattern = dir.path().join("elsewhere/rec-{seed}.rrd");
-    run_study(
-        &config,
-        &StudyOverrides {
-            out: Some(dir.path().join("on")),
-            recording: Some(eusbsp::record::RecordingTarget::File(pattern)),
-            ..StudyOverrides::default()
-        },
-    )?;
+    run_short_study(&dir.path().join("on"), Some(RecordingTarget::File(pattern)))?;
     assert!(dir.path().join("elsewhere/rec-3.rrd").is_file());
     // No temporary file is left behind.
     let left: Vec<_> = std::fs::read_dir(dir.path().join("elsewhere"))?
@@ -201,15 +201,8 @@ fn no_rrd_writes_no_recording_and_a_seed_pattern_names_the_file() -> TestResult 
 
 #[test]
 fn inspect_rejects_a_damaged_recording_with_the_file_name() -> TestResult {
-    let config = short_study()?;
     let dir = tempfile::tempdir()?;
-    run_study(
-        &config,
-        &StudyOverrides {
-            out: Some(dir.path().to_path_buf()),
-            ..StudyOverrides::default()
-        },
-    )?;
+    run_short_study(dir.path(), None)?;
     let bytes = std::fs::read(dir.path().join("run-3.rrd"))?;
     for (name, content) in [
         ("truncated.rrd", &bytes[..bytes.len() / 2]),
