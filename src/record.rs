@@ -109,6 +109,9 @@ pub struct Recorder {
     rng: rand::rngs::StdRng,
     methods: BTreeMap<String, MethodTrack>,
     palette: BTreeMap<String, [u8; 3]>,
+    /// Steps whose shared true robot pose is logged (once, whichever
+    /// inference method reports the step first).
+    shared_truth: BTreeSet<i64>,
 }
 
 /// What the recorder keeps of a method between steps.
@@ -243,6 +246,9 @@ impl Recorder {
         header: &MeasurementHeader,
         methods: &[String],
     ) -> Result<Option<Recorder>> {
+        if *target == RecordingTarget::Off {
+            return Ok(None);
+        }
         let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
             .recording_id(format!("{study}-run-{seed}"))
             .recording_name(format!("{study}, run seed {seed}"))
@@ -298,6 +304,7 @@ impl Recorder {
             rng: rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed_0f_77),
             methods: BTreeMap::new(),
             palette,
+            shared_truth: BTreeSet::new(),
         };
         recorder.ground_truth(header)?;
         // Each method's curves in its own colour, named after it.
@@ -439,7 +446,8 @@ impl StepObserver for Recorder {
                 &rerun::LineStrips2D::new([ellipse]).with_colors([color]),
             )?;
         }
-        if let Some(gt) = s.measured.gt_robot {
+        let shared_logged = !s.own_path && !self.shared_truth.insert(k);
+        if let Some(gt) = s.measured.gt_robot.filter(|_| !shared_logged) {
             let truth = Pose2::from(gt);
             // A closed loop drives its own robot; the inference methods
             // share the run's simulated path.

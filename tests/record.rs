@@ -13,14 +13,14 @@ type TestResult = Result<(), Box<dyn Error>>;
 const STEPS: usize = 4;
 
 /// The default planning study, shortened: two planning methods (their own
-/// paths) and one inference method (the shared path).
+/// paths) and two inference methods (the shared path).
 fn short_study() -> Result<ExperimentConfig, Box<dyn Error>> {
     let mut text = DEFAULT_STUDY.to_string();
     let start = text.find("[study]").ok_or("the default has a study")?;
     text.truncate(start);
     text.push_str(&format!(
         "[study]\nruns = 1\nseed = 3\nsteps = {STEPS}\nplanner = {{ kind = \"myopic\", samples = 2 }}\n\
-         methods = [{{ kind = \"jlp-bsp\", reward = \"r2\" }}, {{ kind = \"weu-bsp\" }}, {{ kind = \"jlp\", form = \"latest\" }}]\n"
+         methods = [{{ kind = \"jlp-bsp\", reward = \"r2\" }}, {{ kind = \"weu-bsp\" }}, {{ kind = \"jlp\", form = \"latest\" }}, {{ kind = \"weu\" }}]\n"
     ));
     text = text.replace(
         "trajectory = [\"forward*20\"]",
@@ -93,7 +93,7 @@ fn a_study_recording_reads_back_with_inspect() -> TestResult {
         assert_eq!(e["static_rows"], 1, "object {id}");
         assert_eq!(e["archetypes"], serde_json::json!(["Arrows2D"]));
     }
-    let methods = ["jlp-bsp-r2", "weu-r2", "jlp-latest"];
+    let methods = ["jlp-bsp-r2", "weu-r2", "jlp-latest", "weu"];
     for m in methods {
         // One row per step for every per-step entity.
         for path in [
@@ -134,7 +134,7 @@ fn a_study_recording_reads_back_with_inspect() -> TestResult {
             .ok_or("reward")?;
         assert!((reward - final_csv(dir.path(), m, "reward")?).abs() < 1e-12);
     }
-    // The inference method follows the shared path.
+    // The inference methods follow the shared path, logged once per step.
     assert_eq!(entities["world/ground_truth/robot"]["rows"], STEPS);
     assert!(!entities.contains_key("world/jlp-latest/plan/candidates"));
     // Per object: E(λ) and σ bars, H(λ), the simplex picture, the pose.
