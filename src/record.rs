@@ -103,8 +103,10 @@ impl RecordingTarget {
 /// An open recording of one experiment run.
 pub struct Recorder {
     stream: rerun::RecordingStream,
-    /// The temporary file written, and the final path it is renamed to.
-    file: Option<(PathBuf, PathBuf)>,
+    /// The temporary file written, renamed into place by `finish`. Declared
+    /// after `stream`, so a recorder dropped unfinished (a failed run) first
+    /// closes the file, then removes it.
+    file: Option<PartialFile>,
     classes: Vec<String>,
     rng: rand::rngs::StdRng,
     methods: BTreeMap<String, MethodTrack>,
@@ -280,7 +282,7 @@ impl Recorder {
                     })
                     .save(&tmp)
                     .map_err(|e| rerun_error(&format!("creating {}", tmp.display()), e))?;
-                (stream, Some((tmp, path)))
+                (stream, Some(PartialFile { tmp, path }))
             }
             RecordingTarget::Connect(url) => (
                 builder.connect_grpc_opts(url.clone()).map_err(|e| {
@@ -405,17 +407,31 @@ impl Recorder {
             .flush_blocking()
             .map_err(|e| rerun_error("flushing the recording", e))?;
         let Recorder { stream, file, .. } = self;
+        // Dropping the stream closes the file (its footer is written).
         drop(stream);
-        match file {
-            Some((tmp, path)) => {
-                std::fs::rename(&tmp, &path).map_err(|e| {
-                    let _ = std::fs::remove_file(&tmp);
-                    Error::io(&path, e)
-                })?;
-                Ok(Some(path))
-            }
-            None => Ok(None),
-        }
+        file.map(PartialFile::commit).transpose()
+    }
+}
+
+/// A recording being written to a temporary file beside its target.
+struct PartialFile {
+    tmp: PathBuf,
+    path: PathBuf,
+}
+
+impl PartialFile {
+    /// Renames the temporary file into place.
+    fn commit(self) -> Result<PathBuf> {
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
+        Ok(self.path.clone())
+    }
+}
+
+impl Drop for PartialFile {
+    /// Best effort: a temporary file left behind is of no use (after a
+    /// commit it no longer exists).
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.tmp);
     }
 }
 

@@ -217,3 +217,34 @@ fn inspect_rejects_a_damaged_recording_with_the_file_name() -> TestResult {
     }
     Ok(())
 }
+
+#[test]
+fn a_failed_run_leaves_no_recording_behind() -> TestResult {
+    let mut text = DEFAULT_STUDY.to_string();
+    let start = text.find("[study]").ok_or("the default has a study")?;
+    text.truncate(start);
+    // MH-BSP with more beliefs than cloud members fails after JLP-BSP ran.
+    text.push_str(
+        "[study]\nsteps = 2\nplanner = { kind = \"myopic\", samples = 1 }\n\
+         methods = [{ kind = \"jlp-bsp\", reward = \"r2\" }, { kind = \"mh-bsp\", reward = \"r2\", beliefs = 50 }]\n",
+    );
+    let config = ExperimentConfig::from_toml(&text, Path::new("failing.toml"))?;
+    let dir = tempfile::tempdir()?;
+    let err = run_study(
+        &config,
+        &StudyOverrides {
+            out: Some(dir.path().to_path_buf()),
+            ..StudyOverrides::default()
+        },
+    )
+    .err()
+    .ok_or("the study should fail")?;
+    assert!(err.to_string().contains("beliefs"), "{err}");
+    let left: Vec<String> = std::fs::read_dir(dir.path())?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".rrd"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+    Ok(())
+}
