@@ -193,3 +193,61 @@ pub fn summary(lines: &[PosteriorStep]) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn object(expected_lambda: Vec<f64>) -> ObjectPosterior {
+        ObjectPosterior {
+            id: 1,
+            expected_lambda,
+            entropy: 0.0,
+            msde: None,
+            mean_llambda: None,
+            cov_llambda: None,
+            lambda_samples: None,
+            entropy_dirichlet: None,
+            pose: None,
+        }
+    }
+
+    /// JLP: σ(λ_c) from the LG moments against the spread of 2·10⁵ draws
+    /// (standard error of σ ≈ σ/√(2n) ≈ 0.16 %; tolerance 1 %).
+    #[test]
+    fn lg_sigmas_agree_with_monte_carlo() -> crate::Result<()> {
+        let mean = vec![0.4, -0.3];
+        let cov = vec![vec![0.8, 0.2], vec![0.2, 0.5]];
+        let lg = crate::simplex::lg::LogisticGaussian::from_rows(mean.clone(), &cov)?;
+        let mut o = object(lg.expected_lambda());
+        o.mean_llambda = Some(mean);
+        o.cov_llambda = Some(cov);
+        let sigmas = o.lambda_sigmas();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let draws: Vec<Vec<f64>> = (0..200_000).map(|_| lg.sample(&mut rng)).collect();
+        for (c, sigma) in sigmas.iter().enumerate() {
+            let n = draws.len() as f64;
+            let m = draws.iter().map(|d| d[c]).sum::<f64>() / n;
+            let v = draws.iter().map(|d| (d[c] - m).powi(2)).sum::<f64>() / (n - 1.0);
+            assert!(
+                (sigma - v.sqrt()).abs() < 0.01 * v.sqrt(),
+                "class {c}: {sigma} vs {}",
+                v.sqrt()
+            );
+        }
+        Ok(())
+    }
+
+    /// MH: the sample standard deviation of the particles, by hand; WEU: 0.
+    #[test]
+    fn particle_sigmas_are_the_sample_spread() {
+        let mut o = object(vec![0.4, 0.6]);
+        o.lambda_samples = Some(vec![vec![0.2, 0.8], vec![0.4, 0.6], vec![0.6, 0.4]]);
+        // Deviations ∓0.2, 0: variance 0.08 / 2.
+        for s in o.lambda_sigmas() {
+            assert!((s - 0.2).abs() < 1e-12, "{s}");
+        }
+        assert_eq!(object(vec![0.4, 0.6]).lambda_sigmas(), vec![0.0, 0.0]);
+    }
+}

@@ -2,7 +2,7 @@
 //! `eusbsp inspect` reads it back, consistent with the CSV results.
 
 use eusbsp::record::RecordingTarget;
-use eusbsp::study::{run_study, StudyOverrides};
+use eusbsp::study::{run_study, StudyOverrides, StudyReport};
 use eusbsp::world::{ExperimentConfig, DEFAULT_STUDY};
 use std::error::Error;
 use std::path::Path;
@@ -15,13 +15,19 @@ const STEPS: usize = 4;
 /// The default planning study, shortened: two planning methods (their own
 /// paths) and two inference methods (the shared path).
 fn short_study() -> Result<ExperimentConfig, Box<dyn Error>> {
+    default_world_with(&format!(
+        "[study]\nruns = 1\nseed = 3\nsteps = {STEPS}\nplanner = {{ kind = \"myopic\", samples = 2 }}\n\
+         methods = [{{ kind = \"jlp-bsp\", reward = \"r2\" }}, {{ kind = \"weu-bsp\" }}, {{ kind = \"jlp\", form = \"latest\" }}, {{ kind = \"weu\" }}]\n"
+    ))
+}
+
+/// The default study's world (its fixed path cut to `STEPS`) with `study`
+/// as its `[study]` table.
+fn default_world_with(study: &str) -> Result<ExperimentConfig, Box<dyn Error>> {
     let mut text = DEFAULT_STUDY.to_string();
     let start = text.find("[study]").ok_or("the default has a study")?;
     text.truncate(start);
-    text.push_str(&format!(
-        "[study]\nruns = 1\nseed = 3\nsteps = {STEPS}\nplanner = {{ kind = \"myopic\", samples = 2 }}\n\
-         methods = [{{ kind = \"jlp-bsp\", reward = \"r2\" }}, {{ kind = \"weu-bsp\" }}, {{ kind = \"jlp\", form = \"latest\" }}, {{ kind = \"weu\" }}]\n"
-    ));
+    text.push_str(study);
     text = text.replace(
         "trajectory = [\"forward*20\"]",
         &format!("trajectory = [\"forward*{STEPS}\"]"),
@@ -29,17 +35,27 @@ fn short_study() -> Result<ExperimentConfig, Box<dyn Error>> {
     Ok(ExperimentConfig::from_toml(&text, Path::new("short.toml"))?)
 }
 
-/// Runs the short study into `out`, its recording going to `recording`
-/// (default: `out/run-3.rrd`).
-fn run_short_study(out: &Path, recording: Option<RecordingTarget>) -> TestResult {
+/// Runs `config` into `out`, its recording going to `recording` (default:
+/// `out/run-<seed>.rrd`).
+fn study_into(
+    config: &ExperimentConfig,
+    out: &Path,
+    recording: Option<RecordingTarget>,
+) -> eusbsp::Result<StudyReport> {
     run_study(
-        &short_study()?,
+        config,
         &StudyOverrides {
             out: Some(out.to_path_buf()),
             recording,
             ..StudyOverrides::default()
         },
-    )?;
+    )
+}
+
+/// Runs the short study into `out`, its recording going to `recording`
+/// (default: `out/run-3.rrd`).
+fn run_short_study(out: &Path, recording: Option<RecordingTarget>) -> TestResult {
+    study_into(&short_study()?, out, recording)?;
     Ok(())
 }
 
@@ -71,13 +87,7 @@ fn final_csv(dir: &Path, method: &str, column: &str) -> Result<f64, Box<dyn Erro
 fn a_study_recording_reads_back_with_inspect() -> TestResult {
     let config = short_study()?;
     let dir = tempfile::tempdir()?;
-    let report = run_study(
-        &config,
-        &StudyOverrides {
-            out: Some(dir.path().to_path_buf()),
-            ..StudyOverrides::default()
-        },
-    )?;
+    let report = study_into(&config, dir.path(), None)?;
     let rrd = dir.path().join("run-3.rrd");
     assert!(
         report.files.contains(&rrd),
@@ -220,25 +230,15 @@ fn inspect_rejects_a_damaged_recording_with_the_file_name() -> TestResult {
 
 #[test]
 fn a_failed_run_leaves_no_recording_behind() -> TestResult {
-    let mut text = DEFAULT_STUDY.to_string();
-    let start = text.find("[study]").ok_or("the default has a study")?;
-    text.truncate(start);
     // MH-BSP with more beliefs than cloud members fails after JLP-BSP ran.
-    text.push_str(
+    let config = default_world_with(
         "[study]\nsteps = 2\nplanner = { kind = \"myopic\", samples = 1 }\n\
          methods = [{ kind = \"jlp-bsp\", reward = \"r2\" }, { kind = \"mh-bsp\", reward = \"r2\", beliefs = 50 }]\n",
-    );
-    let config = ExperimentConfig::from_toml(&text, Path::new("failing.toml"))?;
+    )?;
     let dir = tempfile::tempdir()?;
-    let err = run_study(
-        &config,
-        &StudyOverrides {
-            out: Some(dir.path().to_path_buf()),
-            ..StudyOverrides::default()
-        },
-    )
-    .err()
-    .ok_or("the study should fail")?;
+    let err = study_into(&config, dir.path(), None)
+        .err()
+        .ok_or("the study should fail")?;
     assert!(err.to_string().contains("beliefs"), "{err}");
     let left: Vec<String> = std::fs::read_dir(dir.path())?
         .filter_map(|e| e.ok())
