@@ -73,14 +73,9 @@ impl ClassifierModelSpec {
                     format!("unknown analytic model {name:?}; expected one of {ANALYTIC_MODELS:?}"),
                 )),
             },
-            ClassifierModelSpec::File { path } => Err(Error::invalid(
-                "classifier_model",
-                format!(
-                    "{}: learned models (kind = \"file\") cannot be loaded by this version; \
-                     use an analytic model ({ANALYTIC_MODELS:?})",
-                    path.display()
-                ),
-            )),
+            ClassifierModelSpec::File { path } => {
+                Ok(Box::new(crate::learned::LearnedModel::load(path)?))
+            }
         }
     }
 }
@@ -102,6 +97,12 @@ pub trait ClassifierUncertaintyModel: Send + Sync {
 
     /// Number of candidate classes m.
     fn num_classes(&self) -> usize;
+
+    /// The class names the model was trained for, when it knows them
+    /// (learned models do; the analytic ones are nameless).
+    fn class_names(&self) -> Option<&[String]> {
+        None
+    }
 
     /// h_c and Σ_c at a viewpoint. Errors if `class ≥ m`.
     fn likelihood(&self, class: usize, viewpoint: &Viewpoint) -> Result<LogitLikelihood>;

@@ -10,6 +10,9 @@
 //!   Dirichlet, entropies, MSDE;
 //! - [`geometry`]: SE(2) poses, relative poses and viewpoints;
 //! - [`classifier_model`]: viewpoint-dependent classifier uncertainty models (6.15);
+//! - [`training_set`]: training sets D_c of the classifier uncertainty models (CSV);
+//! - [`learned`]: learned classifier uncertainty models — training with the
+//!   Frobenius soft constraint, loading, evaluation;
 //! - [`world`]: the simulated world and its experiment configs;
 //! - [`measurement_log`]: the measurement-log interchange format;
 //! - [`graph`]: the factor-graph engine (values, factors, solver) and the
@@ -32,6 +35,7 @@ pub mod hybrid;
 pub mod infer;
 pub mod inspect;
 pub mod jlp;
+pub mod learned;
 pub mod measurement_log;
 pub mod planning;
 pub mod plot;
@@ -39,6 +43,7 @@ pub mod posterior_log;
 pub mod record;
 pub mod simplex;
 pub mod study;
+pub mod training_set;
 pub mod world;
 
 pub use error::{Error, Result};

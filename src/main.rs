@@ -2,6 +2,7 @@
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
+use eusbsp::classifier_model::ClassifierUncertaintyModel as _;
 use eusbsp::world::{simulate, ExperimentConfig};
 use std::path::PathBuf;
 
@@ -139,6 +140,71 @@ enum Command {
         /// Recording (default: beside the log, `*.<method>.rrd`).
         #[command(flatten)]
         recording: RecordingArgs,
+    },
+    /// Write a training set (CSV, the format `eusbsp train` reads) drawn
+    /// from an analytic classifier uncertainty model: a cloud per viewpoint
+    /// and class, summarised by E(lγ) and Σ(lγ).
+    SimulateTrainingSet {
+        /// Analytic model: sim-equal-cov, sim-unequal-cov or sim-mclass.
+        #[arg(long)]
+        model: String,
+        /// Number of classes (sim-mclass only).
+        #[arg(long)]
+        m: Option<usize>,
+        /// Number of viewpoints.
+        #[arg(long, default_value_t = 1000)]
+        viewpoints: usize,
+        /// Viewpoints evenly spaced in ψ at θ = 0 (default: uniform random ψ).
+        #[arg(long)]
+        grid: bool,
+        /// Random viewpoints: θ uniform in [0, THETA_MAX] radians.
+        #[arg(long, default_value_t = 0.0, conflicts_with = "grid")]
+        theta_max: f64,
+        /// Members per cloud |W|.
+        #[arg(long, default_value_t = 10)]
+        cloud_size: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output CSV.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Train a classifier uncertainty model (h_c and Σ_c networks for every
+    /// class, loss (6.110)-(6.113)) and write models/NAME/.
+    Train {
+        /// Training set CSV (from `eusbsp prep` or `simulate-training-set`).
+        #[arg(long)]
+        data: PathBuf,
+        /// Hyper-parameters (TOML, fields of the training config; see README).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// κ of the Frobenius soft constraint (overrides the config).
+        #[arg(long)]
+        kappa: Option<f64>,
+        /// Seed (overrides the config).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Model folder to write (replaced whole).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Evaluate a model on a training set: held-out NLL, σ-ellipse
+    /// coverage, Lemma 6.3.1 gap; plots h_c and Σ_c over ψ.
+    EvaluateModel {
+        /// The model folder.
+        model: PathBuf,
+        /// Training set CSV (the training file: its held-out viewpoints).
+        #[arg(long)]
+        data: PathBuf,
+        /// Compare with the analytic model the data came from (e.g. sim-unequal-cov).
+        #[arg(long)]
+        reference: Option<String>,
+        /// PNG of h_c and Σ_c over ψ (default: <model>/model-over-psi.png).
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Print a summary of a file eusbsp wrote (measurement or posterior
     /// log, `.rrd` recording), or why it is invalid.
@@ -284,6 +350,101 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     "{}",
                     eusbsp::infer::summary_table(&measurements, &posterior)
                 );
+            }
+        }
+        Command::SimulateTrainingSet {
+            model,
+            m,
+            viewpoints,
+            grid,
+            theta_max,
+            cloud_size,
+            seed,
+            out,
+        } => {
+            use eusbsp::training_set::{simulate, ViewpointLayout};
+            use rand::SeedableRng;
+            let spec = eusbsp::classifier_model::ClassifierModelSpec::Analytic { name: model, m };
+            let model = spec.build()?;
+            let classes = (0..model.num_classes()).map(|c| format!("class-{c}")).collect();
+            let layout = if grid {
+                ViewpointLayout::Grid { count: viewpoints }
+            } else {
+                ViewpointLayout::Random { count: viewpoints, theta_max }
+            };
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let set = simulate(model.as_ref(), classes, layout, cloud_size, &mut rng)?;
+            set.write_csv(&out)?;
+            say!("wrote {} ({} rows, {} classes)", out.display(), set.samples.len(), set.classes.len());
+        }
+        Command::Train {
+            data,
+            config,
+            kappa,
+            seed,
+            out,
+        } => {
+            let mut training = match &config {
+                Some(path) => eusbsp::learned::TrainingConfig::read_toml(path)?,
+                None => Default::default(),
+            };
+            if let Some(k) = kappa {
+                training.kappa = k;
+            }
+            if let Some(s) = seed {
+                training.seed = s;
+            }
+            let bar = indicatif::ProgressBar::new(training.max_epochs as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:40} epoch {pos}/{len}  {msg}  [{elapsed}]",
+                )?,
+            );
+            let model = eusbsp::learned::train_to_folder(&data, &training, &out, &bar)
+                .with_context(|| format!("training on {}", data.display()))?;
+            let metrics = &model.manifest().metrics;
+            say!(
+                "wrote {} ({} epochs, best {}, {:.1} s)",
+                out.display(),
+                metrics.epochs,
+                metrics.best_epoch,
+                metrics.seconds
+            );
+            say!("train      {:?}", metrics.train);
+            if let Some(v) = &metrics.validation {
+                say!("validation {v:?}");
+            }
+        }
+        Command::EvaluateModel {
+            model,
+            data,
+            reference,
+            plot,
+            json,
+        } => {
+            let learned = eusbsp::learned::LearnedModel::load(&model)?;
+            let bytes = std::fs::read(&data).with_context(|| data.display().to_string())?;
+            let set = eusbsp::training_set::TrainingSet::read_csv(&data)?;
+            let reference = match reference {
+                Some(name) => Some(
+                    eusbsp::classifier_model::ClassifierModelSpec::Analytic {
+                        name,
+                        m: Some(learned.num_classes()),
+                    }
+                    .build()?,
+                ),
+                None => None,
+            };
+            let reference = reference.as_deref();
+            let report = eusbsp::learned::evaluate::evaluate(&learned, &set, &bytes, reference)?;
+            let png = plot.unwrap_or_else(|| model.join("model-over-psi.png"));
+            let panels = eusbsp::learned::evaluate::model_plots(&learned, &set, reference)?;
+            eusbsp::plot::write_png(&png, &panels)?;
+            if json {
+                say!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                say_raw!("{report}");
+                say!("wrote {}", png.display());
             }
         }
         Command::Inspect { file, json } => {

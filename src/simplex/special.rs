@@ -134,6 +134,27 @@ pub fn inverse_digamma(y: f64) -> f64 {
 /// The Euler–Mascheroni constant γ = −ψ(1).
 pub const EULER_GAMMA: f64 = 0.577_215_664_901_532_9;
 
+/// P(χ²_k ≤ x), the regularized lower incomplete gamma P(k/2, x/2) by its
+/// series Σ_n zⁿ/((a+1)…(a+n)) · zᵃe⁻ᶻ/Γ(a+1), which converges for every
+/// z = x/2 ≥ 0 (the terms fall once n > z). Used for the coverage of
+/// σ-ellipses in model evaluation.
+pub fn chi_square_cdf(k: usize, x: f64) -> f64 {
+    if x.is_nan() || k == 0 {
+        return f64::NAN;
+    }
+    if x <= 0.0 {
+        return 0.0;
+    }
+    let (a, z) = (k as f64 / 2.0, x / 2.0);
+    let (mut term, mut sum, mut n) = (1.0_f64, 1.0_f64, 0.0_f64);
+    while term > 1e-17 * sum && n < 10_000.0 {
+        n += 1.0;
+        term *= z / (a + n);
+        sum += term;
+    }
+    (a * z.ln() - z - ln_gamma(a + 1.0) + sum.ln()).exp().min(1.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -142,6 +163,21 @@ mod tests {
 
     fn close(a: f64, b: f64, rel: f64) -> bool {
         (a - b).abs() <= rel * b.abs().max(1.0)
+    }
+
+    #[test]
+    fn chi_square_cdf_closed_forms() {
+        // k = 1: erf(√(x/2)); k = 2: 1 − e^{−x/2}; k = 4: 1 − e^{−x/2}(1 + x/2).
+        for x in [0.1, 1.0, 4.0, 9.0, 30.0] {
+            assert!((chi_square_cdf(1, x) - libm::erf((x / 2.0f64).sqrt())).abs() < 1e-13, "{x}");
+            assert!((chi_square_cdf(2, x) - (1.0 - (-x / 2.0f64).exp())).abs() < 1e-13, "{x}");
+            let four = 1.0 - (-x / 2.0f64).exp() * (1.0 + x / 2.0);
+            assert!((chi_square_cdf(4, x) - four).abs() < 1e-13, "{x}");
+        }
+        assert_eq!(chi_square_cdf(3, 0.0), 0.0);
+        // The 1σ and 2σ coverages of a 1-D Gaussian.
+        assert!((chi_square_cdf(1, 1.0) - 0.682_689_492_137_086).abs() < 1e-12);
+        assert!((chi_square_cdf(1, 4.0) - 0.954_499_736_103_642).abs() < 1e-12);
     }
 
     #[test]

@@ -1,0 +1,333 @@
+//! How good a classifier uncertainty model is on a training set
+//! (`eusbsp evaluate-model`): the held-out NLL of the clouds under
+//! N(h_c, Σ_c), the calibration of the σ-ellipses, the Lemma 6.3.1 gap
+//! between the classes' Σ⁻¹, and — for a set simulated from an analytic
+//! model — the RMS error to the true h_c and Σ_c. Plots of h_c and Σ_c
+//! over ψ like the thesis' model figures.
+
+use super::model::{data_hash, LearnedModel};
+use super::train::split_by_viewpoint;
+use crate::classifier_model::ClassifierUncertaintyModel;
+use crate::geometry::Viewpoint;
+use crate::plot::{LinePlot, Series};
+use crate::simplex::special::chi_square_cdf;
+use crate::training_set::{TrainingSample, TrainingSet};
+use crate::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+use serde::Serialize;
+use std::f64::consts::PI;
+use std::fmt;
+
+/// Which rows were evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EvaluatedRows {
+    /// The training file, its held-out validation viewpoints.
+    Validation,
+    /// The training file, all rows (the model was trained without a split).
+    TrainingRows,
+    /// Another file than the training data: every row is new.
+    AllRows,
+}
+
+/// Observed and expected share of clouds inside the kσ ellipse.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Coverage {
+    pub sigmas: f64,
+    pub observed: f64,
+    pub expected: f64,
+}
+
+/// RMS distance of the model to the analytic model the data came from,
+/// over a ψ grid of 360 points at θ = `theta`, all classes and entries.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReferenceError {
+    pub reference: String,
+    pub theta: f64,
+    pub rms_mean: f64,
+    pub rms_cov: f64,
+    /// The reference's own Lemma 6.3.1 gap on the same grid (mean).
+    pub reference_gap_mean: f64,
+    /// The model's gap on the same grid (mean).
+    pub model_gap_mean: f64,
+}
+
+/// The report of `eusbsp evaluate-model`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Evaluation {
+    pub rows: EvaluatedRows,
+    pub row_count: usize,
+    /// Mean over rows of the per-member NLL of the cloud, nats.
+    pub nll: f64,
+    pub coverage: Vec<Coverage>,
+    /// Over the evaluated viewpoints: max_i ‖Σ_i⁻¹ − Σ_{m−1}⁻¹‖_F, its mean and max.
+    pub gap_mean: f64,
+    pub gap_max: f64,
+    pub reference: Option<ReferenceError>,
+}
+
+/// Mean negative log-likelihood per member of a cloud with sample mean x̄,
+/// unbiased covariance S and n members under N(h, Σ), from the statistics
+/// alone: Σ_w (x_w − h)ᵀΣ⁻¹(x_w − h) = Tr(Σ⁻¹[(n−1)S + n(x̄−h)(x̄−h)ᵀ]), so
+/// NLL/n = ½[d ln 2π + ln|Σ| + Tr(Σ⁻¹((n−1)/n S + (x̄−h)(x̄−h)ᵀ))].
+pub fn cloud_nll(sample: &TrainingSample, mean: &DVector<f64>, cov: &DMatrix<f64>) -> Result<f64> {
+    let d = mean.len() as f64;
+    let n = sample.cloud_size as f64;
+    let chol = cov
+        .clone()
+        .cholesky()
+        .ok_or_else(|| Error::invalid("model covariance", "not positive definite"))?;
+    let e = &sample.lgamma_mean - mean;
+    let scatter = &sample.lgamma_cov * ((n - 1.0) / n) + &e * e.transpose();
+    let trace = chol.solve(&scatter).trace();
+    let ln_det = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
+    Ok(0.5 * (d * (2.0 * PI).ln() + ln_det + trace))
+}
+
+/// The Lemma 6.3.1 gap at a viewpoint: max over classes i < m−1 of
+/// ‖Σ_i⁻¹ − Σ_{m−1}⁻¹‖_F (0 when all classes share Σ).
+pub fn lemma_gap(model: &dyn ClassifierUncertaintyModel, viewpoint: &Viewpoint) -> Result<f64> {
+    let m = model.num_classes();
+    let info = (0..m)
+        .map(|c| {
+            model.likelihood(c, viewpoint)?.cov.try_inverse().ok_or_else(|| {
+                Error::invalid("model covariance", format!("class {c} is singular at {viewpoint:?}"))
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let reference = &info[m - 1];
+    Ok(info[..m - 1]
+        .iter()
+        .map(|p| (p - reference).norm())
+        .fold(0.0, f64::max))
+}
+
+fn psi_grid() -> Vec<f64> {
+    (0..360).map(|i| -PI + 2.0 * PI * (i as f64 + 0.5) / 360.0).collect()
+}
+
+/// Evaluates `model` on `set`; `data` is the file's bytes (to tell the
+/// training file from another), `reference` an analytic model to compare to.
+pub fn evaluate(
+    model: &LearnedModel,
+    set: &TrainingSet,
+    data: &[u8],
+    reference: Option<&dyn ClassifierUncertaintyModel>,
+) -> Result<Evaluation> {
+    let manifest = model.manifest();
+    if set.classes != manifest.classes {
+        return Err(Error::invalid(
+            "--data",
+            format!(
+                "the training set's classes {:?} differ from the model's {:?}",
+                set.classes, manifest.classes
+            ),
+        ));
+    }
+    let same_file = data_hash(data) == manifest.data.hash;
+    let (rows, indices) = if same_file {
+        let (train, val) = split_by_viewpoint(
+            &set.samples,
+            manifest.training.validation_fraction,
+            manifest.training.seed,
+        );
+        if val.is_empty() {
+            (EvaluatedRows::TrainingRows, train)
+        } else {
+            (EvaluatedRows::Validation, val)
+        }
+    } else {
+        (EvaluatedRows::AllRows, (0..set.samples.len()).collect())
+    };
+    if indices.is_empty() {
+        return Err(Error::invalid("--data", "has no rows to evaluate"));
+    }
+    let d = set.logit_dim();
+    let mut nll = 0.0;
+    let sigmas = [1.0, 2.0];
+    let mut inside = [0usize; 2];
+    let mut viewpoints: Vec<Viewpoint> = Vec::new();
+    for &i in &indices {
+        let s = &set.samples[i];
+        let lik = model.likelihood(s.class, &s.viewpoint)?;
+        nll += cloud_nll(s, &lik.mean, &lik.cov)?;
+        // x̄ ~ N(h, Σ/n) when the model is right: n·Mahalanobis² ~ χ²_d.
+        let e = &s.lgamma_mean - &lik.mean;
+        let chol = lik
+            .cov
+            .clone()
+            .cholesky()
+            .ok_or_else(|| Error::invalid("model covariance", "not positive definite"))?;
+        let d2 = s.cloud_size as f64 * (e.transpose() * chol.solve(&e))[(0, 0)];
+        for (k, sig) in sigmas.iter().enumerate() {
+            if d2 <= sig * sig {
+                inside[k] += 1;
+            }
+        }
+        if !viewpoints.iter().any(|v| v == &s.viewpoint) {
+            viewpoints.push(s.viewpoint);
+        }
+    }
+    let gaps = viewpoints
+        .iter()
+        .map(|v| lemma_gap(model, v))
+        .collect::<Result<Vec<_>>>()?;
+    let n = indices.len() as f64;
+    let reference = match reference {
+        Some(r) => Some(reference_error(model, r, median_theta(set))?),
+        None => None,
+    };
+    Ok(Evaluation {
+        rows,
+        row_count: indices.len(),
+        nll: nll / n,
+        coverage: sigmas
+            .iter()
+            .zip(inside)
+            .map(|(&sig, k)| Coverage {
+                sigmas: sig,
+                observed: k as f64 / n,
+                expected: chi_square_cdf(d, sig * sig),
+            })
+            .collect(),
+        gap_mean: gaps.iter().sum::<f64>() / gaps.len() as f64,
+        gap_max: gaps.iter().copied().fold(0.0, f64::max),
+        reference,
+    })
+}
+
+fn median_theta(set: &TrainingSet) -> f64 {
+    let mut t: Vec<f64> = set.samples.iter().map(|s| s.viewpoint.theta).collect();
+    t.sort_by(f64::total_cmp);
+    t.get(t.len() / 2).copied().unwrap_or(0.0)
+}
+
+fn reference_error(
+    model: &dyn ClassifierUncertaintyModel,
+    reference: &dyn ClassifierUncertaintyModel,
+    theta: f64,
+) -> Result<ReferenceError> {
+    if reference.num_classes() != model.num_classes() {
+        return Err(Error::invalid(
+            "--reference",
+            format!(
+                "has {} classes, the model {}",
+                reference.num_classes(),
+                model.num_classes()
+            ),
+        ));
+    }
+    let (mut se_mean, mut n_mean, mut se_cov, mut n_cov) = (0.0, 0usize, 0.0, 0usize);
+    let (mut gap_model, mut gap_ref) = (0.0, 0.0);
+    let grid = psi_grid();
+    for &psi in &grid {
+        let vp = Viewpoint { psi, theta };
+        for c in 0..model.num_classes() {
+            let a = model.likelihood(c, &vp)?;
+            let b = reference.likelihood(c, &vp)?;
+            se_mean += (&a.mean - &b.mean).norm_squared();
+            n_mean += a.mean.len();
+            se_cov += (&a.cov - &b.cov).norm_squared();
+            n_cov += a.cov.len();
+        }
+        gap_model += lemma_gap(model, &vp)?;
+        gap_ref += lemma_gap(reference, &vp)?;
+    }
+    Ok(ReferenceError {
+        reference: format!("{:?}", reference.spec()),
+        theta,
+        rms_mean: (se_mean / n_mean as f64).sqrt(),
+        rms_cov: (se_cov / n_cov as f64).sqrt(),
+        reference_gap_mean: gap_ref / grid.len() as f64,
+        model_gap_mean: gap_model / grid.len() as f64,
+    })
+}
+
+/// Panels of h_c and Σ_c (diagonal) over ψ at θ = the data's median, one
+/// pair per class, with the clouds' statistics as markers and the
+/// reference model, when given, as lines.
+pub fn model_plots(
+    model: &LearnedModel,
+    set: &TrainingSet,
+    reference: Option<&dyn ClassifierUncertaintyModel>,
+) -> Result<Vec<LinePlot>> {
+    let theta = median_theta(set);
+    let d = set.logit_dim();
+    let grid = psi_grid();
+    let deg = |psi: f64| psi.to_degrees();
+    let mut panels = Vec::new();
+    for (c, name) in model.manifest().classes.iter().enumerate() {
+        let curve = |m: &dyn ClassifierUncertaintyModel, pick: &dyn Fn(&crate::classifier_model::LogitLikelihood) -> f64| {
+            grid.iter()
+                .map(|&psi| Ok((deg(psi), pick(&m.likelihood(c, &Viewpoint { psi, theta })?))))
+                .collect::<Result<Vec<_>>>()
+        };
+        let rows: Vec<&TrainingSample> = set.samples.iter().filter(|s| s.class == c).collect();
+        let mut mean_series = Vec::new();
+        let mut cov_series = Vec::new();
+        for i in 0..d {
+            mean_series.push(Series::markers(
+                format!("cloud E(lγ)[{i}]"),
+                rows.iter().map(|s| (deg(s.viewpoint.psi), s.lgamma_mean[i])).collect(),
+            ));
+            cov_series.push(Series::markers(
+                format!("cloud Σ(lγ)[{i},{i}]"),
+                rows.iter().map(|s| (deg(s.viewpoint.psi), s.lgamma_cov[(i, i)])).collect(),
+            ));
+            mean_series.push(Series::line(format!("h[{i}]"), curve(model, &|l| l.mean[i])?));
+            cov_series.push(Series::line(format!("Σ[{i},{i}]"), curve(model, &|l| l.cov[(i, i)])?));
+            if let Some(r) = reference {
+                mean_series.push(Series::line(format!("true h[{i}]"), curve(r, &|l| l.mean[i])?));
+                cov_series.push(Series::line(format!("true Σ[{i},{i}]"), curve(r, &|l| l.cov[(i, i)])?));
+            }
+        }
+        let title = |what: &str| format!("{what} of class {c} ({name}) over ψ, θ = {:.1}°", theta.to_degrees());
+        panels.push(LinePlot {
+            title: title("h_c"),
+            x_label: "ψ [°]".into(),
+            y_label: "logit".into(),
+            series: mean_series,
+            y_range: None,
+        });
+        panels.push(LinePlot {
+            title: title("Σ_c"),
+            x_label: "ψ [°]".into(),
+            y_label: "variance".into(),
+            series: cov_series,
+            y_range: None,
+        });
+    }
+    Ok(panels)
+}
+
+impl fmt::Display for Evaluation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let rows = match self.rows {
+            EvaluatedRows::Validation => "held-out validation viewpoints of the training file",
+            EvaluatedRows::TrainingRows => "training rows (the model was trained without a split)",
+            EvaluatedRows::AllRows => "all rows (not the training file)",
+        };
+        writeln!(f, "rows evaluated      {} ({rows})", self.row_count)?;
+        writeln!(f, "NLL per member      {:.4} nats", self.nll)?;
+        for c in &self.coverage {
+            writeln!(
+                f,
+                "{}σ coverage         {:.3} of cloud means (expected {:.3})",
+                c.sigmas, c.observed, c.expected
+            )?;
+        }
+        writeln!(
+            f,
+            "Lemma 6.3.1 gap     mean {:.4}, max {:.4}  (max_i ‖Σ_i⁻¹ − Σ_m⁻¹‖_F)",
+            self.gap_mean, self.gap_max
+        )?;
+        if let Some(r) = &self.reference {
+            writeln!(
+                f,
+                "against {}  RMS h {:.4}, RMS Σ {:.4} (360 ψ, θ = {:.3}); gap {:.4} vs the reference's {:.4}",
+                r.reference, r.rms_mean, r.rms_cov, r.theta, r.model_gap_mean, r.reference_gap_mean
+            )?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,233 @@
+//! Learned classifier uncertainty models: training on simulated sets,
+//! recovery of the analytic model, the effect of κ, saving and reloading,
+//! bad model folders, and a study driven by a learned model.
+
+use eusbsp::classifier_model::{ClassifierModelSpec, ClassifierUncertaintyModel};
+use eusbsp::geometry::Viewpoint;
+use eusbsp::learned::evaluate::evaluate;
+use eusbsp::learned::{train_to_folder, LearnedModel, TrainingConfig};
+use eusbsp::training_set::{simulate, ViewpointLayout};
+use rand::{RngExt, SeedableRng};
+use std::error::Error;
+use std::path::{Path, PathBuf};
+
+type TestResult = Result<(), Box<dyn Error>>;
+
+/// A simulated training set written to `dir/name.csv`.
+fn simulated_set(
+    dir: &Path,
+    name: &str,
+    model: &str,
+    viewpoints: usize,
+    seed: u64,
+) -> Result<PathBuf, Box<dyn Error>> {
+    let spec = ClassifierModelSpec::Analytic {
+        name: model.into(),
+        m: None,
+    };
+    let model = spec.build()?;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let set = simulate(
+        model.as_ref(),
+        vec!["a".into(), "b".into()],
+        ViewpointLayout::Random {
+            count: viewpoints,
+            theta_max: 0.0,
+        },
+        10,
+        &mut rng,
+    )?;
+    let path = dir.join(format!("{name}.csv"));
+    set.write_csv(&path)?;
+    Ok(path)
+}
+
+fn quick_config(kappa: f64, epochs: usize) -> TrainingConfig {
+    TrainingConfig {
+        hidden: vec![16, 16],
+        kappa,
+        max_epochs: epochs,
+        patience: 30,
+        batch_size: 100,
+        learning_rate: 1e-2,
+        ..Default::default()
+    }
+}
+
+fn hidden_bar() -> indicatif::ProgressBar {
+    indicatif::ProgressBar::hidden()
+}
+
+fn reference(name: &str) -> Result<Box<dyn ClassifierUncertaintyModel>, Box<dyn Error>> {
+    Ok(ClassifierModelSpec::Analytic {
+        name: name.into(),
+        m: None,
+    }
+    .build()?)
+}
+
+#[test]
+fn training_recovers_the_analytic_model() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let data = simulated_set(dir.path(), "d", "sim-equal-cov", 400, 1)?;
+    let model = train_to_folder(&data, &quick_config(0.005, 200), &dir.path().join("m"), &hidden_bar())?;
+    let truth = reference("sim-equal-cov")?;
+    let set = eusbsp::training_set::TrainingSet::read_csv(&data)?;
+    let report = evaluate(&model, &set, &std::fs::read(&data)?, Some(truth.as_ref()))?;
+    let r = report.reference.as_ref().ok_or("no reference error")?;
+    // h ranges over [−1, 1] and Σ over [0.25, 1.56]: a fit to a few
+    // percent of those ranges.
+    assert!(r.rms_mean < 0.08, "RMS h {}", r.rms_mean);
+    assert!(r.rms_cov < 0.08, "RMS Σ {}", r.rms_cov);
+    // Calibrated on held-out viewpoints: the 1σ and 2σ coverage of the
+    // cloud means near their χ²₁ values (0.683, 0.954).
+    for c in &report.coverage {
+        assert!((c.observed - c.expected).abs() < 0.1, "{c:?}");
+    }
+    Ok(())
+}
+
+#[test]
+fn a_larger_kappa_closes_the_lemma_gap() -> TestResult {
+    // sim-unequal-cov violates Lemma 6.3.1 on purpose: κ = 0 fits the two
+    // covariances apart, κ = 0.5 pulls them together.
+    let dir = tempfile::tempdir()?;
+    let data = simulated_set(dir.path(), "d", "sim-unequal-cov", 300, 2)?;
+    let set = eusbsp::training_set::TrainingSet::read_csv(&data)?;
+    let bytes = std::fs::read(&data)?;
+    let truth = reference("sim-unequal-cov")?;
+    let mut gaps = Vec::new();
+    for (k, kappa) in [0.0, 0.5].into_iter().enumerate() {
+        let model = train_to_folder(&data, &quick_config(kappa, 150), &dir.path().join(format!("m{k}")), &hidden_bar())?;
+        let report = evaluate(&model, &set, &bytes, Some(truth.as_ref()))?;
+        let r = report.reference.ok_or("no reference error")?;
+        gaps.push((r.model_gap_mean, r.rms_cov, r.reference_gap_mean));
+    }
+    let (gap0, fit0, truth_gap) = gaps[0];
+    let (gap5, fit5, _) = gaps[1];
+    assert!(gap0 > 0.5 * truth_gap, "κ = 0 should keep most of the true gap {truth_gap}: {gap0}");
+    assert!(gap5 < 0.5 * gap0, "κ = 0.5 gap {gap5} vs κ = 0 gap {gap0}");
+    assert!(fit5 > fit0, "the constraint costs fit: RMS Σ {fit5} vs {fit0}");
+    Ok(())
+}
+
+#[test]
+fn a_saved_model_reloads_bit_identically_and_training_reproduces() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let data = simulated_set(dir.path(), "d", "sim-equal-cov", 60, 3)?;
+    let config = quick_config(0.005, 5);
+    let trained = train_to_folder(&data, &config, &dir.path().join("m"), &hidden_bar())?;
+    let loaded = LearnedModel::load(&dir.path().join("m"))?;
+    let again = train_to_folder(&data, &config, &dir.path().join("m2"), &hidden_bar())?;
+    let other = train_to_folder(&data, &TrainingConfig { seed: 9, ..config }, &dir.path().join("m3"), &hidden_bar())?;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+    let mut differs = false;
+    for _ in 0..50 {
+        let vp = Viewpoint {
+            psi: rng.random_range(-3.2..3.2),
+            theta: 0.0,
+        };
+        for c in 0..2 {
+            let a = trained.likelihood_exact(c, &vp)?;
+            assert_eq!(a, loaded.likelihood_exact(c, &vp)?);
+            assert_eq!(trained.likelihood(c, &vp)?, loaded.likelihood(c, &vp)?);
+            assert_eq!(a, again.likelihood_exact(c, &vp)?, "same seed, same model");
+            differs |= a != other.likelihood_exact(c, &vp)?;
+        }
+    }
+    assert!(differs, "another seed gave the same model");
+    Ok(())
+}
+
+#[test]
+fn the_grid_agrees_with_the_networks() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let data = simulated_set(dir.path(), "d", "sim-unequal-cov", 100, 5)?;
+    let model = train_to_folder(&data, &quick_config(0.005, 40), &dir.path().join("m"), &hidden_bar())?;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(6);
+    let mut worst: f64 = 0.0;
+    for i in 0..2000 {
+        // Include the seam at ±π.
+        let psi = if i < 10 { std::f64::consts::PI - 1e-3 * i as f64 } else { rng.random_range(-3.2..3.2) };
+        let vp = Viewpoint { psi, theta: 0.0 };
+        for c in 0..2 {
+            let fast = model.likelihood(c, &vp)?;
+            let exact = model.likelihood_exact(c, &vp)?;
+            worst = worst
+                .max((&fast.mean - &exact.mean).amax())
+                .max((&fast.cov - &exact.cov).amax());
+        }
+    }
+    assert!(worst < 1e-3, "grid vs network: {worst}");
+    Ok(())
+}
+
+fn expect_error(dir: &Path, needle: &str) -> TestResult {
+    let err = LearnedModel::load(dir).err().ok_or("accepted a bad model folder")?;
+    let msg = err.to_string();
+    assert!(msg.contains(needle), "{msg:?} lacks {needle:?}");
+    Ok(())
+}
+
+#[test]
+fn bad_model_folders_are_rejected_with_the_file_named() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let data = simulated_set(dir.path(), "d", "sim-equal-cov", 30, 7)?;
+    let model_dir = dir.path().join("m");
+    train_to_folder(&data, &quick_config(0.005, 2), &model_dir, &hidden_bar())?;
+    let manifest_path = model_dir.join("manifest.json");
+    let original = std::fs::read_to_string(&manifest_path)?;
+
+    expect_error(&dir.path().join("nothing"), "no manifest")?;
+
+    let edit = |from: &str, to: &str| -> TestResult {
+        assert!(original.contains(from), "manifest lacks {from:?}");
+        std::fs::write(&manifest_path, original.replacen(from, to, 1))?;
+        Ok(())
+    };
+    edit("\"classes\": [\n    \"a\",", "\"classes\": [\n    \"z\",\n    \"a\",")?;
+    expect_error(&model_dir, "manifest.json: 3 class names but architecture.classes = 2")?;
+    edit("\"cos-psi,sin-psi,theta\"", "\"psi,theta\"")?;
+    expect_error(&model_dir, "manifest.json: input_encoding \"psi,theta\"")?;
+    edit("\"hidden\": [\n      16,", "\"hidden\": [\n      17,")?;
+    expect_error(&model_dir, "weights.bpk: cannot load weights")?;
+    std::fs::write(&manifest_path, "{")?;
+    expect_error(&model_dir, "manifest.json: EOF")?;
+
+    // A study whose class list differs from the model's class count.
+    std::fs::write(&manifest_path, &original)?;
+    let spec = ClassifierModelSpec::File { path: model_dir.clone() };
+    let err = spec.build_for(3, "world.classifier_model").err().ok_or("accepted 3 classes")?;
+    assert!(err.to_string().contains("the model has 2 classes, expected 3"), "{err}");
+    Ok(())
+}
+
+#[test]
+fn a_learned_model_drives_simulation_and_inference() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let data = simulated_set(dir.path(), "d", "sim-equal-cov", 200, 8)?;
+    let model_dir = dir.path().join("m");
+    train_to_folder(&data, &quick_config(0.005, 60), &model_dir, &hidden_bar())?;
+    let text = eusbsp::world::DEFAULT_EXPERIMENT.replace(
+        "classifier_model = { kind = \"analytic\", name = \"sim-equal-cov\" }",
+        &format!("classifier_model = {{ kind = \"file\", path = {:?} }}", model_dir.display().to_string()),
+    );
+    assert_ne!(text, eusbsp::world::DEFAULT_EXPERIMENT, "the default experiment changed");
+    let config = eusbsp::world::ExperimentConfig::from_toml(&text, Path::new("learned.toml"))?;
+    let log = eusbsp::world::simulate(&config, 1)?;
+    assert_eq!(
+        log.header.classifier_model,
+        ClassifierModelSpec::File { path: model_dir.clone() }
+    );
+    let posterior = eusbsp::study::MethodSpec::Jlp {
+        form: eusbsp::study::FormSpec::Latest,
+    }
+    .infer(&log, &Default::default())?;
+    let last = posterior.last().ok_or("no steps")?;
+    assert!(!last.objects.is_empty());
+    for o in &last.objects {
+        let sum: f64 = o.expected_lambda.iter().sum();
+        assert!((sum - 1.0).abs() < 1e-9);
+    }
+    Ok(())
+}
