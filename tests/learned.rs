@@ -69,16 +69,18 @@ fn reference(name: &str) -> Result<Box<dyn ClassifierUncertaintyModel>, Box<dyn 
 #[test]
 fn training_recovers_the_analytic_model() -> TestResult {
     let dir = tempfile::tempdir()?;
-    let data = simulated_set(dir.path(), "d", "sim-equal-cov", 400, 1)?;
-    let model = train_to_folder(&data, &quick_config(0.005, 200), &dir.path().join("m"), &hidden_bar())?;
+    // The defaults of `eusbsp train` on 1000 viewpoints × 2 classes.
+    let data = simulated_set(dir.path(), "d", "sim-equal-cov", 1000, 1)?;
+    let model = train_to_folder(&data, &TrainingConfig::default(), &dir.path().join("m"), &hidden_bar())?;
     let truth = reference("sim-equal-cov")?;
     let set = eusbsp::training_set::TrainingSet::read_csv(&data)?;
     let report = evaluate(&model, &set, &std::fs::read(&data)?, Some(truth.as_ref()))?;
     let r = report.reference.as_ref().ok_or("no reference error")?;
-    // h ranges over [−1, 1] and Σ over [0.25, 1.56]: a fit to a few
-    // percent of those ranges.
-    assert!(r.rms_mean < 0.08, "RMS h {}", r.rms_mean);
-    assert!(r.rms_cov < 0.08, "RMS Σ {}", r.rms_cov);
+    // h ranges over [−1, 1] and Σ over [0.25, 1.56]; clouds of 10 make
+    // the targets noisy (sd of a sample variance ≈ 0.47σ²). Measured: RMS
+    // h 0.041, RMS Σ 0.036.
+    assert!(r.rms_mean < 0.06, "RMS h {}", r.rms_mean);
+    assert!(r.rms_cov < 0.06, "RMS Σ {}", r.rms_cov);
     // Calibrated on held-out viewpoints: the 1σ and 2σ coverage of the
     // cloud means near their χ²₁ values (0.683, 0.954).
     for c in &report.coverage {

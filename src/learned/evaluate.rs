@@ -331,3 +331,45 @@ impl fmt::Display for Evaluation {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::simplex::lg::LogisticGaussian;
+    use rand::SeedableRng;
+
+    #[test]
+    fn cloud_nll_from_statistics_equals_the_sum_over_members() -> Result<()> {
+        // A cloud of 7 members in 2 logit dimensions: the statistics-only
+        // formula against −(1/n) Σ_w ln N(x_w; h, Σ) member by member.
+        let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+        let cov = DMatrix::from_row_slice(2, 2, &[0.5, 0.1, 0.1, 0.3]);
+        let lg = LogisticGaussian::new(vec![0.2, -0.4], cov.clone())?;
+        let members: Vec<Vec<f64>> = (0..7).map(|_| lg.sample_logit(&mut rng)).collect();
+        let gamma: Vec<Vec<f64>> = members.iter().map(|x| crate::simplex::inverse_logit(x)).collect();
+        let (mean, sample_cov) = crate::infer::cloud_statistics(&gamma);
+        let sample = TrainingSample {
+            object: "o".into(),
+            image: "i".into(),
+            class: 0,
+            viewpoint: Viewpoint { psi: 0.0, theta: 0.0 },
+            cloud_size: 7,
+            lgamma_mean: mean,
+            lgamma_cov: sample_cov,
+        };
+        let h = DVector::from_vec(vec![0.0, -0.2]);
+        let sigma = DMatrix::<f64>::from_row_slice(2, 2, &[0.7, -0.05, -0.05, 0.4]);
+        let inv = sigma.clone().try_inverse().ok_or_else(|| Error::invalid("test", "singular"))?;
+        let direct: f64 = members
+            .iter()
+            .map(|x| {
+                let e = DVector::from_column_slice(x) - &h;
+                0.5 * (2.0_f64 * (2.0 * PI).ln() + sigma.determinant().ln() + (e.transpose() * &inv * &e)[(0, 0)])
+            })
+            .sum::<f64>()
+            / 7.0;
+        let got = cloud_nll(&sample, &h, &sigma)?;
+        assert!((got - direct).abs() < 1e-12, "{got} vs {direct}");
+        Ok(())
+    }
+}

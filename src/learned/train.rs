@@ -372,3 +372,74 @@ pub fn train(
         },
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::classifier_model::SimMClass;
+    use crate::learned::dense::DenseNetworks;
+    use crate::training_set::{simulate, ViewpointLayout};
+
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
+    #[test]
+    fn batched_loss_matches_a_dense_computation() -> TestResult {
+        // The three terms of (6.110)-(6.113) on a batch of m = 3 rows, from
+        // the burn graph (f32) and from the same weights in f64 with
+        // nalgebra's inverse: ‖h_c − E(lγ)‖², ‖Σ_c − Σ(lγ)‖²_F/d², and
+        // Σ_{i<m−1} ‖Σ_i⁻¹ − Σ_{m−1}⁻¹‖²_F, each averaged over the rows.
+        let device = Device::flex();
+        device.seed(1);
+        let arch = Architecture { classes: 3, hidden: vec![8], activation: Activation::Tanh };
+        let nets = UncertaintyNetworks::new(&arch, &device);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(2);
+        let set = simulate(
+            &SimMClass::new(3)?,
+            vec!["a".into(), "b".into(), "c".into()],
+            ViewpointLayout::Random { count: 4, theta_max: 0.5 },
+            10,
+            &mut rng,
+        )?;
+        let rows: Vec<&TrainingSample> = set.samples.iter().collect();
+        let got = loss_values(loss(&nets, &arch, &Batch::new(&rows, 3, &device), true), 0.1)?;
+        let dense = DenseNetworks::from_networks(&arch, &nets)?;
+        let d = 2.0;
+        let (mut lh, mut ls, mut lf) = (0.0, 0.0, 0.0);
+        for s in &rows {
+            let (h, sigma) = dense.likelihood(s.class, &s.viewpoint);
+            lh += (h - &s.lgamma_mean).norm_squared();
+            ls += (sigma - &s.lgamma_cov).norm_squared() / (d * d);
+            let info: Vec<_> = (0..3)
+                .map(|c| dense.likelihood(c, &s.viewpoint).1.try_inverse().ok_or("singular"))
+                .collect::<std::result::Result<_, _>>()?;
+            lf += (0..2).map(|i| (&info[i] - &info[2]).norm_squared()).sum::<f64>();
+        }
+        let n = rows.len() as f64;
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-4 * b.abs().max(1e-3);
+        assert!(close(got.mean, lh / n), "{} vs {}", got.mean, lh / n);
+        assert!(close(got.cov, ls / n), "{} vs {}", got.cov, ls / n);
+        assert!(close(got.frobenius, lf / n), "{} vs {}", got.frobenius, lf / n);
+        assert!(close(got.total, lh / n + ls / n + 0.1 * lf / n));
+        Ok(())
+    }
+
+    #[test]
+    fn the_split_keeps_viewpoints_whole() -> TestResult {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let set = simulate(
+            &SimMClass::new(4)?,
+            (0..4).map(|c| c.to_string()).collect(),
+            ViewpointLayout::Random { count: 50, theta_max: 0.3 },
+            5,
+            &mut rng,
+        )?;
+        let (train, val) = split_by_viewpoint(&set.samples, 0.2, 7);
+        assert_eq!(train.len() + val.len(), 200);
+        assert_eq!(val.len(), 40, "10 of 50 viewpoints, 4 rows each");
+        let key = |i: &usize| (set.samples[*i].viewpoint.psi.to_bits(), set.samples[*i].viewpoint.theta.to_bits());
+        let held: std::collections::HashSet<_> = val.iter().map(key).collect();
+        assert!(train.iter().all(|i| !held.contains(&key(i))));
+        assert_eq!(split_by_viewpoint(&set.samples, 0.2, 7), (train, val));
+        Ok(())
+    }
+}
