@@ -9,8 +9,8 @@
 //! stay available ([`LearnedModel::likelihood_exact`]) and the grid is
 //! checked against them in the tests.
 
-use super::dense::{covariance, DenseNetworks};
-use super::network::{Architecture, UncertaintyNetworks, INPUT_ENCODING};
+use super::dense::DenseNetworks;
+use super::network::{tril_index, Architecture, UncertaintyNetworks, INPUT_ENCODING};
 use super::train::{TrainedNetworks, TrainingConfig, TrainingMetrics};
 use crate::classifier_model::{ClassifierModelSpec, ClassifierUncertaintyModel, LogitLikelihood};
 use crate::geometry::Viewpoint;
@@ -368,10 +368,18 @@ impl ClassifierUncertaintyModel for LearnedModel {
     }
 }
 
-/// Σ = LLᵀ without building L (the hot path of planning).
+/// Σ = LLᵀ straight from the packed factor, Σ_ab = Σ_{k ≤ min(a,b)} L_ak L_bk
+/// (the hot path of planning: no intermediate matrix).
 fn covariance_packed(cholesky: &[f64], d: usize) -> DMatrix<f64> {
-    if d == 1 {
-        return DMatrix::from_element(1, 1, cholesky[0] * cholesky[0]);
+    let mut sigma = DMatrix::zeros(d, d);
+    for a in 0..d {
+        for b in 0..=a {
+            let v: f64 = (0..=b)
+                .map(|k| cholesky[tril_index(a, k)] * cholesky[tril_index(b, k)])
+                .sum();
+            sigma[(a, b)] = v;
+            sigma[(b, a)] = v;
+        }
     }
-    covariance(cholesky, d)
+    sigma
 }
