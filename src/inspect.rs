@@ -33,10 +33,17 @@ pub fn inspect(path: &Path) -> Result<String> {
                 log.summary()
             ))
         }
+        (Some(crate::scene_file::SCENE_FORMAT), _) => {
+            let scene = crate::scene_file::SceneFile::read(path)?;
+            Ok(format!("{}: prepared scene\n{scene}", path.display()))
+        }
         (Some(other), _) => Err(Error::Line {
             path: path.to_path_buf(),
             line: 1,
-            message: format!("unknown format {other:?}; this version reads {MEASUREMENTS:?}"),
+            message: format!(
+                "unknown format {other:?}; this version reads {MEASUREMENTS:?} and {:?}",
+                crate::scene_file::SCENE_FORMAT
+            ),
         }),
         // Not a JSON header at all: the measurement-log reader says why
         // (column of the syntax error, empty file, invalid UTF-8).

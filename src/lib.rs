@@ -14,6 +14,8 @@
 //! - [`learned`]: learned classifier uncertainty models — training with the
 //!   Frobenius soft constraint, loading, evaluation;
 //! - [`world`]: the simulated world and its experiment configs;
+//! - [`prep`]: data preparation — AVD scenes (MAT v5 camera poses,
+//!   annotations, classifier summaries) into [`scene_file`]s;
 //! - [`measurement_log`]: the measurement-log interchange format;
 //! - [`graph`]: the factor-graph engine (values, factors, solver) and the
 //!   covariance-form [`graph::belief::GaussianBelief`];
@@ -40,7 +42,9 @@ pub mod measurement_log;
 pub mod planning;
 pub mod plot;
 pub mod posterior_log;
+pub mod prep;
 pub mod record;
+pub mod scene_file;
 pub mod simplex;
 pub mod study;
 pub mod training_set;

@@ -206,6 +206,11 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Prepare a dataset for the later stages.
+    Prep {
+        #[command(subcommand)]
+        dataset: PrepCommand,
+    },
     /// Print a summary of a file eusbsp wrote (measurement or posterior
     /// log, `.rrd` recording), or why it is invalid.
     Inspect {
@@ -214,6 +219,56 @@ enum Command {
         /// For a recording: print the summary as JSON, for scripts.
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Positions {
+    Bearings,
+    Ranges,
+    Depth,
+}
+
+#[derive(Subcommand)]
+enum PrepCommand {
+    /// An Active Vision Dataset scene (annotations.json, image_structs.mat)
+    /// into a prepared scene file: floor-plane poses, the action graph,
+    /// detections with viewpoints, object positions.
+    Avd {
+        /// The scene folder (e.g. Home_005_1/).
+        scene: PathBuf,
+        /// Candidate classes and ground truth (e.g. data-prep/avd-home005.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Precomputed classifier summaries per detection (the format of
+        /// classification_data_vgg.json); their ranges place the objects.
+        #[arg(long, value_name = "FILE", conflicts_with = "classifier")]
+        classifications: Option<PathBuf>,
+        /// `none`: geometry only, no class evidence. (Running an ONNX
+        /// classifier on the crops is not part of this build.)
+        #[arg(long, value_parser = ["none"])]
+        classifier: Option<String>,
+        /// Place objects by triangulating the summaries' bearings (default
+        /// with --classifications), along their ranges, or from the depth
+        /// images (high_res_depth/ and cameras.txt; default without).
+        #[arg(long, value_enum)]
+        positions: Option<Positions>,
+        /// cameras.txt for --positions depth (default: in the scene folder).
+        #[arg(long)]
+        cameras: Option<PathBuf>,
+        /// Inlier radius floor of the position fusion, metres.
+        #[arg(long, default_value_t = 0.25)]
+        fusion_floor: f64,
+        /// Output (e.g. Home_005_1.scene.json).
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write a training set (CSV of `eusbsp train`) from the
+        /// scene's detections with a ground-truth class.
+        #[arg(long, value_name = "CSV", requires = "cloud_size")]
+        training_set: Option<PathBuf>,
+        /// Cloud size |W| the summaries were computed with (the file does not say).
+        #[arg(long)]
+        cloud_size: Option<usize>,
     },
 }
 
@@ -445,6 +500,44 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             } else {
                 say_raw!("{report}");
                 say!("wrote {}", png.display());
+            }
+        }
+        Command::Prep {
+            dataset:
+                PrepCommand::Avd {
+                    scene,
+                    config,
+                    classifications,
+                    classifier: _,
+                    positions,
+                    cameras,
+                    fusion_floor,
+                    out,
+                    training_set,
+                    cloud_size,
+                },
+        } => {
+            use eusbsp::prep::avd::{prepare, AvdOptions, ClassifierSource, PositionSource, SceneConfig};
+            let positions = match (positions, &classifications) {
+                (Some(Positions::Bearings), _) | (None, Some(_)) => PositionSource::Bearings,
+                (Some(Positions::Ranges), _) => PositionSource::Ranges,
+                (Some(Positions::Depth), _) | (None, None) => PositionSource::Depth,
+            };
+            let options = AvdOptions {
+                positions,
+                cameras,
+                scene_dir: scene.clone(),
+                config: SceneConfig::read(&config)?,
+                classifier: classifications.map_or(ClassifierSource::None, ClassifierSource::Summaries),
+                fusion_floor,
+            };
+            let prepared = prepare(&options).with_context(|| format!("preparing {}", scene.display()))?;
+            prepared.write(&out)?;
+            say!("wrote {}\n{prepared}", out.display());
+            if let (Some(csv), Some(w)) = (training_set, cloud_size) {
+                let set = eusbsp::prep::avd::training_set(&prepared, w)?;
+                set.write_csv(&csv)?;
+                say!("wrote {} ({} rows)", csv.display(), set.samples.len());
             }
         }
         Command::Inspect { file, json } => {

@@ -1,0 +1,7 @@
+//! Data preparation: from the real datasets to the files the later stages
+//! read. [`avd`] turns an Active Vision Dataset scene into a prepared scene
+//! file (`*.scene.json`, [`crate::scene_file`]); [`mat`] reads the MAT v5
+//! files AVD ships.
+
+pub mod avd;
+pub mod mat;
