@@ -109,6 +109,17 @@ impl TrainingSet {
             }
             check_sample_values(s).map_err(|m| Error::invalid(field("lgamma"), m))?;
         }
+        // The file names its classes through its rows: each needs one.
+        let missing: Vec<&str> = (0..m)
+            .filter(|c| !self.samples.iter().any(|s| s.class == *c))
+            .map(|c| self.classes[c].as_str())
+            .collect();
+        if !missing.is_empty() {
+            return Err(Error::invalid(
+                "classes",
+                format!("no rows for {missing:?}: a training set needs data for every class"),
+            ));
+        }
         Ok(())
     }
 

@@ -143,6 +143,10 @@ fn real_scene_prepares_with_object_positions() -> TestResult {
         let v = d.viewpoint.ok_or("a detection without viewpoint")?;
         assert!(v[0].abs() <= std::f64::consts::PI && v[1].abs() < 1.0);
     }
+    // The scene's detections cover three of the five classes: no training
+    // set can be made from it alone, and the error says which are missing.
+    let err = eusbsp::prep::avd::training_set(&scene, 10).err().ok_or("a training set without two classes")?;
+    assert!(err.to_string().contains("no rows for [\"book jacket\", \"digital clock\"]"), "{err}");
     // Round trip through the file.
     let out = tempfile::tempdir()?;
     let path = out.path().join("Home_005_1.scene.json");
@@ -512,5 +516,64 @@ fn a_missing_depth_image_names_the_file() -> TestResult {
     };
     let msg = prepare(&options).err().ok_or("prepared without a depth image")?.to_string();
     assert!(msg.contains(&victim.display().to_string()) && msg.contains("cannot read the depth image"), "{msg}");
+    Ok(())
+}
+
+#[test]
+fn a_scene_gives_a_training_set_of_its_classified_detections() -> TestResult {
+    use eusbsp::scene_file::{FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject};
+    let detection = |instance: u32, psi: f64, mean: f64| SceneDetection {
+        instance,
+        bbox: [0, 0, 1, 1],
+        difficulty: 1,
+        viewpoint: Some([psi, 0.1]),
+        gamma: None,
+        lgamma_mean: Some(vec![mean]),
+        lgamma_cov: Some(vec![vec![0.2]]),
+        cpv: None,
+        bearing: None,
+        elevation: None,
+        range: None,
+    };
+    let object = |instance: u32, class: Option<&str>| SceneObject {
+        instance,
+        name: None,
+        position: [0.0; 3],
+        yaw: 0.0,
+        class: class.map(String::from),
+        views: 1,
+        outliers: 0,
+        spread: 0.0,
+        range_ratio: None,
+    };
+    let scene = SceneFile {
+        format: eusbsp::scene_file::SCENE_FORMAT.into(),
+        version: 1,
+        scene: "Home_005_1".into(),
+        classes: vec!["a".into(), "b".into()],
+        floor_frame: FloorFrameRecord {
+            up: [0.0, 0.0, 1.0],
+            x_axis: [1.0, 0.0, 0.0],
+            y_axis: [0.0, 1.0, 0.0],
+            metres_per_unit: 1.0,
+            camera_height_range: 0.0,
+        },
+        images: vec![SceneImage {
+            name: "000510000010101.jpg".into(),
+            pose: [0.0; 3],
+            camera_height: 1.0,
+            registered: true,
+            moves: BTreeMap::new(),
+            // Instance 3 has no ground-truth class: left out.
+            detections: vec![detection(1, 0.5, 1.5), detection(2, -0.5, -1.0), detection(3, 0.0, 0.0)],
+        }],
+        objects: vec![object(1, Some("a")), object(2, Some("b")), object(3, None)],
+    };
+    let set = eusbsp::prep::avd::training_set(&scene, 12)?;
+    assert_eq!(set.samples.len(), 2);
+    assert_eq!((set.samples[0].class, set.samples[1].class), (0, 1));
+    assert_eq!(set.samples[1].viewpoint.psi, -0.5);
+    assert_eq!(set.samples[0].lgamma_mean[0], 1.5);
+    assert_eq!(set.samples[0].cloud_size, 12);
     Ok(())
 }
