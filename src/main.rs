@@ -231,6 +231,25 @@ enum Positions {
 
 #[derive(Subcommand)]
 enum PrepCommand {
+    /// BigBIRD objects (one folder each): the viewpoint (ψ, θ) of every
+    /// image from calibration.h5 and poses/NP5_<a>_pose.h5.
+    Bigbird {
+        /// The folder holding the object folders.
+        objects: PathBuf,
+        /// Candidate classes and the object → class map.
+        #[arg(long, default_value = "data-prep/bigbird-classes.toml")]
+        classes: PathBuf,
+        /// `none`: the viewpoints only (`object,class,image,psi,theta`).
+        /// (Running an ONNX classifier on the crops is not part of this build.)
+        #[arg(long, value_parser = ["none"])]
+        classifier: String,
+        /// Height of the object centre above the table frame's origin, metres.
+        #[arg(long, default_value_t = 0.0)]
+        object_height: f64,
+        /// Output CSV.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// An Active Vision Dataset scene (annotations.json, image_structs.mat)
     /// into a prepared scene file: floor-plane poses, the action graph,
     /// detections with viewpoints, object positions.
@@ -500,6 +519,36 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             } else {
                 say_raw!("{report}");
                 say!("wrote {}", png.display());
+            }
+        }
+        Command::Prep {
+            dataset:
+                PrepCommand::Bigbird {
+                    objects,
+                    classes,
+                    classifier: _,
+                    object_height,
+                    out,
+                },
+        } => {
+            use eusbsp::prep::bigbird::{viewpoints, write_viewpoints, BigbirdClasses};
+            let map = BigbirdClasses::read(&classes)?;
+            let found = viewpoints(&objects, &map, object_height)?;
+            write_viewpoints(&out, &found.rows)?;
+            say!("wrote {} ({} images)", out.display(), found.rows.len());
+            if !found.approximate_objects.is_empty() {
+                eprintln!(
+                    "warning: APPROXIMATE viewpoints (no calibration.h5: ψ from the turntable angle, θ from nominal camera elevations) for {}",
+                    found.approximate_objects.join(", ")
+                );
+            }
+            if !found.unmapped_objects.is_empty() {
+                eprintln!(
+                    "note: skipped {} folders not in {}: {}",
+                    found.unmapped_objects.len(),
+                    classes.display(),
+                    found.unmapped_objects.join(", ")
+                );
             }
         }
         Command::Prep {

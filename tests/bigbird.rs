@@ -1,0 +1,132 @@
+//! BigBIRD viewpoints from fixture objects written in the real formats:
+//! calibration.h5 with `H_NP{i}_from_NP5` (4×4, row-major as h5py writes
+//! them), poses/NP5_{a}_pose.h5 with `H_table_from_reference_camera`, and
+//! (empty) NP{i}_{a}.jpg files, which this stage does not read.
+
+use eusbsp::prep::bigbird::{parse_image_name, viewpoints, write_viewpoints, BigbirdClasses, NOMINAL_ELEVATION_DEG};
+use nalgebra::{Matrix4, Rotation3, Translation3, Vector3};
+use std::collections::BTreeMap;
+use std::error::Error;
+use std::path::Path;
+
+type TestResult = Result<(), Box<dyn Error>>;
+
+fn write_matrix(path: &Path, name: &str, m: &Matrix4<f64>) -> TestResult {
+    let file = if path.exists() { hdf5::File::append(path)? } else { hdf5::File::create(path)? };
+    let rows: Vec<f64> = (0..4).flat_map(|i| (0..4).map(move |j| m[(i, j)])).collect();
+    file.new_dataset::<f64>().shape([4, 4]).create(name)?.write_raw(&rows[..])?;
+    Ok(())
+}
+
+/// Camera i at turntable angle 0: at `p` in the table frame, looking at the origin.
+fn camera_pose(p: Vector3<f64>) -> Matrix4<f64> {
+    let r = Rotation3::face_towards(&(-p), &Vector3::z());
+    Translation3::from(p).to_homogeneous() * r.to_homogeneous()
+}
+
+fn positions() -> Vec<Vector3<f64>> {
+    (0..5)
+        .map(|i| {
+            let e = (10.0 + 18.0 * i as f64).to_radians();
+            Vector3::new(0.7 * e.cos(), 0.1 * i as f64, 0.7 * e.sin())
+        })
+        .collect()
+}
+
+const ANGLES: [u32; 3] = [0, 3, 177];
+
+fn classes() -> BigbirdClasses {
+    BigbirdClasses {
+        classes: vec!["packet".into(), "pop bottle".into()],
+        objects: BTreeMap::from([("calibrated".into(), "packet".into()), ("uncalibrated".into(), "pop bottle".into())]),
+    }
+}
+
+fn fixture(root: &Path) -> TestResult {
+    let cams: Vec<Matrix4<f64>> = positions().into_iter().map(camera_pose).collect();
+    for (object, calibrated) in [("calibrated", true), ("uncalibrated", false), ("not-mapped", true)] {
+        let dir = root.join(object);
+        std::fs::create_dir_all(dir.join("poses"))?;
+        for i in 1..=5 {
+            for a in ANGLES {
+                std::fs::write(dir.join(format!("NP{i}_{a}.jpg")), b"")?;
+            }
+        }
+        if calibrated {
+            let calib = dir.join("calibration.h5");
+            for (i, t) in cams.iter().enumerate() {
+                let h = t.try_inverse().ok_or("singular")? * cams[4];
+                write_matrix(&calib, &format!("H_NP{}_from_NP5", i + 1), &h)?;
+            }
+            for a in ANGLES {
+                // The table turns by a: NP5 seen from the table turns by −a.
+                let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), -f64::from(a).to_radians()).to_homogeneous();
+                write_matrix(&dir.join("poses").join(format!("NP5_{a}_pose.h5")), "H_table_from_reference_camera", &(turn * cams[4]))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn calibrated_viewpoints_are_recovered_exactly() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    fixture(dir.path())?;
+    let found = viewpoints(dir.path(), &classes(), 0.05)?;
+    assert_eq!(found.unmapped_objects, vec!["not-mapped".to_string()]);
+    assert_eq!(found.approximate_objects, vec!["uncalibrated".to_string()]);
+    assert_eq!(found.rows.len(), 2 * 5 * ANGLES.len());
+    let p = positions();
+    for r in found.rows.iter().filter(|r| r.object == "calibrated") {
+        let (cam, angle) = parse_image_name(&r.image).ok_or("bad name")?;
+        let c = Rotation3::from_axis_angle(&Vector3::z_axis(), -f64::from(angle).to_radians()) * p[cam - 1];
+        let psi = c.y.atan2(c.x);
+        let theta = (c.z - 0.05).atan2(c.x.hypot(c.y));
+        assert!((r.psi - psi).abs() < 1e-12, "{}: ψ {} vs {psi}", r.image, r.psi);
+        assert!((r.theta - theta).abs() < 1e-12, "{}: θ {} vs {theta}", r.image, r.theta);
+        assert!(!r.approximate && r.class == "packet");
+    }
+    for r in found.rows.iter().filter(|r| r.object == "uncalibrated") {
+        let (cam, angle) = parse_image_name(&r.image).ok_or("bad name")?;
+        assert!(r.approximate);
+        let expected = (f64::from(angle) + 180.0).rem_euclid(360.0) - 180.0;
+        assert!((r.psi.to_degrees() - expected).abs() < 1e-9);
+        assert_eq!(r.theta, NOMINAL_ELEVATION_DEG[cam - 1].to_radians());
+    }
+    let out = dir.path().join("viewpoints.csv");
+    write_viewpoints(&out, &found.rows)?;
+    let text = std::fs::read_to_string(&out)?;
+    assert!(text.starts_with("object,class,image,psi,theta\n"));
+    assert_eq!(text.lines().count(), 1 + found.rows.len());
+    Ok(())
+}
+
+#[test]
+fn a_broken_pose_file_is_named() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    fixture(dir.path())?;
+    let bad = dir.path().join("calibrated/poses/NP5_3_pose.h5");
+    std::fs::write(&bad, b"not hdf5")?;
+    let msg = viewpoints(dir.path(), &classes(), 0.0).err().ok_or("accepted a broken pose file")?.to_string();
+    assert!(msg.contains(&bad.display().to_string()) && msg.contains("cannot open as HDF5"), "{msg}");
+    std::fs::remove_file(&bad)?;
+    let msg = viewpoints(dir.path(), &classes(), 0.0).err().ok_or("accepted a missing pose file")?.to_string();
+    assert!(msg.contains("NP5_3_pose.h5"), "{msg}");
+    Ok(())
+}
+
+#[test]
+fn image_names() {
+    assert_eq!(parse_image_name("NP3_357.jpg"), Some((3, 357)));
+    assert_eq!(parse_image_name("NP6_0.jpg"), None);
+    assert_eq!(parse_image_name("NP1_360.jpg"), None);
+    assert_eq!(parse_image_name("NP1_0.h5"), None);
+}
+
+#[test]
+fn the_shipped_class_map_reads() -> TestResult {
+    let map = BigbirdClasses::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("data-prep/bigbird-classes.toml"))?;
+    assert_eq!(map.classes.len(), 5);
+    assert!(map.objects.values().all(|c| map.classes.contains(c)));
+    Ok(())
+}
