@@ -47,6 +47,7 @@ pub mod record;
 pub mod scene_file;
 pub mod simplex;
 pub mod study;
+mod toml_file;
 pub mod training_set;
 pub mod world;
 

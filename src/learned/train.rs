@@ -63,11 +63,7 @@ impl Default for TrainingConfig {
 impl TrainingConfig {
     /// Reads a TOML file of hyper-parameters.
     pub fn read_toml(path: &std::path::Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        toml::from_str(&text).map_err(|e| Error::File {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })
+        crate::toml_file::read_toml(path)
     }
 
     pub fn validate(&self) -> Result<()> {

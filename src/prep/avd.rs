@@ -661,11 +661,7 @@ pub struct InstanceConfig {
 
 impl SceneConfig {
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let config: SceneConfig = toml::from_str(&text).map_err(|e| Error::File {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let config: SceneConfig = crate::toml_file::read_toml(path)?;
         for (id, inst) in &config.instances {
             let bad = |m: String| Error::File {
                 path: path.to_path_buf(),

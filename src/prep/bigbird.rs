@@ -30,11 +30,7 @@ pub struct BigbirdClasses {
 
 impl BigbirdClasses {
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let c: BigbirdClasses = toml::from_str(&text).map_err(|e| Error::File {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let c: BigbirdClasses = crate::toml_file::read_toml(path)?;
         for (object, class) in &c.objects {
             if !c.classes.contains(class) {
                 return Err(Error::File {
