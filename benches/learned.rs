@@ -18,15 +18,29 @@ fn query(c: &mut Criterion) {
     let truth = SimMClass::new(5).expect("m = 5");
     let mut rng = rand::rngs::StdRng::seed_from_u64(1);
     let classes = (0..5).map(|c| format!("class-{c}")).collect();
-    let layout = ViewpointLayout::Random { count: 100, theta_max: 0.5 };
+    let layout = ViewpointLayout::Random {
+        count: 100,
+        theta_max: 0.5,
+    };
     let set = simulate(&truth, classes, layout, 10, &mut rng).expect("simulate");
     let data = dir.path().join("d.csv");
     set.write_csv(&data).expect("write");
-    let config = TrainingConfig { max_epochs: 2, ..Default::default() };
-    let model = train_to_folder(&data, &config, &dir.path().join("m"), &indicatif::ProgressBar::hidden())
-        .expect("train");
+    let config = TrainingConfig {
+        max_epochs: 2,
+        ..Default::default()
+    };
+    let model = train_to_folder(
+        &data,
+        &config,
+        &dir.path().join("m"),
+        &indicatif::ProgressBar::hidden(),
+    )
+    .expect("train");
     let viewpoints: Vec<Viewpoint> = (0..64)
-        .map(|i| Viewpoint { psi: -3.1 + 0.097 * i as f64, theta: 0.004 * i as f64 })
+        .map(|i| Viewpoint {
+            psi: -3.1 + 0.097 * i as f64,
+            theta: 0.004 * i as f64,
+        })
         .collect();
     let mut group = c.benchmark_group("model-query-5-classes");
     let mut k = 0;

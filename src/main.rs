@@ -440,16 +440,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             use rand::SeedableRng;
             let spec = eusbsp::classifier_model::ClassifierModelSpec::Analytic { name: model, m };
             let model = spec.build()?;
-            let classes = (0..model.num_classes()).map(|c| format!("class-{c}")).collect();
+            let classes = (0..model.num_classes())
+                .map(|c| format!("class-{c}"))
+                .collect();
             let layout = if grid {
                 ViewpointLayout::Grid { count: viewpoints }
             } else {
-                ViewpointLayout::Random { count: viewpoints, theta_max }
+                ViewpointLayout::Random {
+                    count: viewpoints,
+                    theta_max,
+                }
             };
             let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
             let set = simulate(model.as_ref(), classes, layout, cloud_size, &mut rng)?;
             set.write_csv(&out)?;
-            say!("wrote {} ({} rows, {} classes)", out.display(), set.samples.len(), set.classes.len());
+            say!(
+                "wrote {} ({} rows, {} classes)",
+                out.display(),
+                set.samples.len(),
+                set.classes.len()
+            );
         }
         Command::Train {
             data,
@@ -469,11 +479,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 training.seed = s;
             }
             let bar = indicatif::ProgressBar::new(training.max_epochs as u64);
-            bar.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{bar:40} epoch {pos}/{len}  {msg}  [{elapsed}]",
-                )?,
-            );
+            bar.set_style(indicatif::ProgressStyle::with_template(
+                "{bar:40} epoch {pos}/{len}  {msg}  [{elapsed}]",
+            )?);
             let model = eusbsp::learned::train_to_folder(&data, &training, &out, &bar)
                 .with_context(|| format!("training on {}", data.display()))?;
             let metrics = &model.manifest().metrics;
@@ -566,7 +574,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     cloud_size,
                 },
         } => {
-            use eusbsp::prep::avd::{prepare, AvdOptions, ClassifierSource, PositionSource, SceneConfig};
+            use eusbsp::prep::avd::{
+                prepare, AvdOptions, ClassifierSource, PositionSource, SceneConfig,
+            };
             let positions = match (positions, &classifications) {
                 (Some(Positions::Bearings), _) | (None, Some(_)) => PositionSource::Bearings,
                 (Some(Positions::Ranges), _) => PositionSource::Ranges,
@@ -577,10 +587,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 cameras,
                 scene_dir: scene.clone(),
                 config: SceneConfig::read(&config)?,
-                classifier: classifications.map_or(ClassifierSource::None, ClassifierSource::Summaries),
+                classifier: classifications
+                    .map_or(ClassifierSource::None, ClassifierSource::Summaries),
                 fusion_floor,
             };
-            let prepared = prepare(&options).with_context(|| format!("preparing {}", scene.display()))?;
+            let prepared =
+                prepare(&options).with_context(|| format!("preparing {}", scene.display()))?;
             prepared.write(&out)?;
             say!("wrote {}\n{prepared}", out.display());
             if let (Some(csv), Some(w)) = (training_set, cloud_size) {

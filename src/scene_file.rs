@@ -121,7 +121,8 @@ pub struct SceneObject {
 
 impl SceneFile {
     pub fn write(&self, path: &Path) -> Result<()> {
-        let json = serde_json::to_string(self).map_err(|e| Error::invalid("scene", e.to_string()))?;
+        let json =
+            serde_json::to_string(self).map_err(|e| Error::invalid("scene", e.to_string()))?;
         write_atomic(path, |w| {
             use std::io::Write;
             w.write_all(json.as_bytes())?;
@@ -157,7 +158,11 @@ impl fmt::Display for SceneFile {
         let detections: usize = self.images.iter().map(|i| i.detections.len()).sum();
         writeln!(f, "scene {} ({SCENE_FORMAT} v{})", self.scene, self.version)?;
         writeln!(f, "classes: {}", self.classes.join(", "))?;
-        writeln!(f, "images: {} ({registered} registered), moves: {moves}", self.images.len())?;
+        writeln!(
+            f,
+            "images: {} ({registered} registered), moves: {moves}",
+            self.images.len()
+        )?;
         writeln!(
             f,
             "camera heights vary by {:.3} m on the floor plane",

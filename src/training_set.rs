@@ -188,7 +188,10 @@ impl TrainingSet {
             let number = |col: usize| -> Result<f64> {
                 let text = record.get(col).unwrap_or("");
                 text.trim().parse::<f64>().map_err(|_| {
-                    line_error(format!("column {}: expected a number, got {text:?}", head[col]))
+                    line_error(format!(
+                        "column {}: expected a number, got {text:?}",
+                        head[col]
+                    ))
                 })
             };
             let count = |col: usize| -> Result<usize> {
@@ -213,7 +216,10 @@ impl TrainingSet {
                     names.insert(class, (name, line));
                 }
             }
-            let mean = DVector::from_iterator(d, (0..d).map(|i| number(7 + i)).collect::<Result<Vec<_>>>()?);
+            let mean = DVector::from_iterator(
+                d,
+                (0..d).map(|i| number(7 + i)).collect::<Result<Vec<_>>>()?,
+            );
             let mut cov = DMatrix::zeros(d, d);
             let mut col = 7 + d;
             for i in 0..d {
@@ -276,7 +282,11 @@ fn check_sample_values(s: &TrainingSample) -> std::result::Result<(), String> {
             s.cloud_size
         ));
     }
-    if s.lgamma_mean.iter().chain(s.lgamma_cov.iter()).any(|v| !v.is_finite()) {
+    if s.lgamma_mean
+        .iter()
+        .chain(s.lgamma_cov.iter())
+        .any(|v| !v.is_finite())
+    {
         return Err("mean and covariance entries must be finite".into());
     }
     let sym = s.lgamma_cov.clone().symmetric_eigenvalues();
@@ -370,7 +380,16 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         let model = SimMClass::new(3)?;
         let names = vec!["a".to_string(), "b".into(), "c".into()];
-        let set = simulate(&model, names, ViewpointLayout::Random { count: 7, theta_max: 0.5 }, 10, &mut rng)?;
+        let set = simulate(
+            &model,
+            names,
+            ViewpointLayout::Random {
+                count: 7,
+                theta_max: 0.5,
+            },
+            10,
+            &mut rng,
+        )?;
         assert_eq!(set.samples.len(), 21);
         let dir = tempfile::tempdir()?;
         let path = dir.path().join("d.csv");
@@ -387,13 +406,25 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
         let n = 4000;
         let model = SimUnequalCov;
-        let set = simulate(&model, vec!["a".into(), "b".into()], ViewpointLayout::Grid { count: 1 }, 10, &mut rng)?;
+        let set = simulate(
+            &model,
+            vec!["a".into(), "b".into()],
+            ViewpointLayout::Grid { count: 1 },
+            10,
+            &mut rng,
+        )?;
         let vp = set.samples[0].viewpoint;
         assert!((vp.psi - PI).abs() < 1e-15);
         let mut sum_mean = [0.0; 2];
         let mut sum_cov = [0.0; 2];
         for _ in 0..n {
-            let s = simulate(&model, vec!["a".into(), "b".into()], ViewpointLayout::Grid { count: 1 }, 10, &mut rng)?;
+            let s = simulate(
+                &model,
+                vec!["a".into(), "b".into()],
+                ViewpointLayout::Grid { count: 1 },
+                10,
+                &mut rng,
+            )?;
             for c in 0..2 {
                 sum_mean[c] += s.samples[c].lgamma_mean[0];
                 sum_cov[c] += s.samples[c].lgamma_cov[(0, 0)];
@@ -422,18 +453,42 @@ mod tests {
         let dir = tempfile::tempdir()?;
         let head = "object,image,class_index,class,psi,theta,cloud_size,mean_0,cov_0_0\n";
         let cases = [
-            (format!("{head}o,i,0,a,0.1,0,10,x,1\no,i,1,b,0,0,10,0,1\n"), "bad.csv:2: column mean_0: expected a number"),
-            (format!("{head}o,i,0,a,0.1,0,10,0,1\no,i,0,b,0,0,10,0,1\n"), "bad.csv:3: class_index 0 is \"b\" here but \"a\" on line 2"),
-            (format!("{head}o,i,0,a,0.1,0,10,0,-1\n"), "bad.csv:2: the covariance is not positive semi-definite"),
-            (format!("{head}o,i,0,a,0.1,0,10,0,1\n"), "no row has class_index 1"),
-            (format!("{head}o,i,0,a,0.1,0,1,0,1\no,i,1,b,0,0,10,0,1\n"), "bad.csv:2: cloud_size 1"),
-            ("object,image,class\n".to_string(), "bad.csv: line 1: unexpected header"),
+            (
+                format!("{head}o,i,0,a,0.1,0,10,x,1\no,i,1,b,0,0,10,0,1\n"),
+                "bad.csv:2: column mean_0: expected a number",
+            ),
+            (
+                format!("{head}o,i,0,a,0.1,0,10,0,1\no,i,0,b,0,0,10,0,1\n"),
+                "bad.csv:3: class_index 0 is \"b\" here but \"a\" on line 2",
+            ),
+            (
+                format!("{head}o,i,0,a,0.1,0,10,0,-1\n"),
+                "bad.csv:2: the covariance is not positive semi-definite",
+            ),
+            (
+                format!("{head}o,i,0,a,0.1,0,10,0,1\n"),
+                "no row has class_index 1",
+            ),
+            (
+                format!("{head}o,i,0,a,0.1,0,1,0,1\no,i,1,b,0,0,10,0,1\n"),
+                "bad.csv:2: cloud_size 1",
+            ),
+            (
+                "object,image,class\n".to_string(),
+                "bad.csv: line 1: unexpected header",
+            ),
         ];
         for (text, expected) in cases {
             let p = write(dir.path(), &text)?;
-            let err = TrainingSet::read_csv(&p).err().ok_or("accepted a bad file")?;
+            let err = TrainingSet::read_csv(&p)
+                .err()
+                .ok_or("accepted a bad file")?;
             let msg = err.to_string();
-            assert!(msg.contains(expected), "{msg:?} lacks {expected:?} (source {:?})", err.source());
+            assert!(
+                msg.contains(expected),
+                "{msg:?} lacks {expected:?} (source {:?})",
+                err.source()
+            );
         }
         Ok(())
     }

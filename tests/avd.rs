@@ -3,8 +3,8 @@
 //! classification_data_vgg.json) and on small files in the real formats.
 
 use eusbsp::prep::avd::{
-    check_moves, fuse_points, prepare, read_annotations, AvdOptions, ClassifierSource,
-    FloorFrame, ImageName, ImageStructs, PositionSource, SceneConfig, MOVES,
+    check_moves, fuse_points, prepare, read_annotations, AvdOptions, ClassifierSource, FloorFrame,
+    ImageName, ImageStructs, PositionSource, SceneConfig, MOVES,
 };
 use std::collections::{BTreeMap, BTreeSet};
 use std::error::Error;
@@ -23,7 +23,9 @@ fn home005() -> Option<PathBuf> {
 }
 
 fn config() -> Result<SceneConfig, Box<dyn Error>> {
-    Ok(SceneConfig::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("data-prep/avd-home005.toml"))?)
+    Ok(SceneConfig::read(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("data-prep/avd-home005.toml"),
+    )?)
 }
 
 #[test]
@@ -32,7 +34,11 @@ fn real_image_structs_and_annotations_agree() -> TestResult {
     let structs = ImageStructs::read(&dir.join("image_structs.mat"))?;
     assert_eq!(structs.cameras.len(), 744);
     assert_eq!(structs.scale, 260.0);
-    let unregistered = structs.cameras.iter().filter(|c| c.rotation.is_none()).count();
+    let unregistered = structs
+        .cameras
+        .iter()
+        .filter(|c| c.rotation.is_none())
+        .count();
     assert_eq!(unregistered, 31);
     // Camera centre = −Rᵀt and optical axis = Rᵀe_z on every registered image.
     for c in structs.cameras.iter() {
@@ -49,7 +55,10 @@ fn real_image_structs_and_annotations_agree() -> TestResult {
     assert_eq!(annotations.len(), 744);
     // Every move of annotations.json equals the .mat's field (−1 ↔ "").
     check_moves(&structs, &annotations)?;
-    let moves: usize = annotations.values().map(|a| a.moves.iter().flatten().count()).sum();
+    let moves: usize = annotations
+        .values()
+        .map(|a| a.moves.iter().flatten().count())
+        .sum();
     assert!(moves > 744 * 2, "{moves} moves");
     Ok(())
 }
@@ -65,30 +74,58 @@ fn real_floor_plane_and_rotation_cycles() -> TestResult {
         .filter(|c| c.rotation.is_some())
         .map(|c| floor.camera_pose(c).1)
         .collect();
-    let (lo, hi) = heights.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| (a.min(*h), b.max(*h)));
+    let (lo, hi) = heights
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
+            (a.min(*h), b.max(*h))
+        });
     eprintln!("registered camera heights span {:.4} m", hi - lo);
-    assert!(hi - lo < 0.05, "camera heights vary by {} m on the recovered floor plane", hi - lo);
+    assert!(
+        hi - lo < 0.05,
+        "camera heights vary by {} m on the recovered floor plane",
+        hi - lo
+    );
     // The optical axes lie in the floor plane (cameras are level).
     for c in structs.cameras.iter().filter(|c| c.rotation.is_some()) {
         assert!(c.direction.dot(&floor.up).abs() < 0.1, "{}", c.name);
     }
     // rotate_ccw, taken 12 times from any image, comes back to it through
     // 12 distinct images of one capture point, ≈30° apart in yaw.
-    let by_name: BTreeMap<&str, usize> = structs.cameras.iter().enumerate().map(|(i, c)| (c.name.as_str(), i)).collect();
-    let ccw = MOVES.iter().position(|(k, _)| *k == "rotate_ccw").ok_or("no rotate_ccw")?;
+    let by_name: BTreeMap<&str, usize> = structs
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (c.name.as_str(), i))
+        .collect();
+    let ccw = MOVES
+        .iter()
+        .position(|(k, _)| *k == "rotate_ccw")
+        .ok_or("no rotate_ccw")?;
     for start in &structs.cameras {
         let mut seen = BTreeSet::new();
         let mut at = start;
         for _ in 0..12 {
             seen.insert(at.name.clone());
-            let next = at.moves[ccw].as_deref().ok_or_else(|| format!("{}: no rotate_ccw", at.name))?;
+            let next = at.moves[ccw]
+                .as_deref()
+                .ok_or_else(|| format!("{}: no rotate_ccw", at.name))?;
             let cam = &structs.cameras[*by_name.get(next).ok_or("unknown target")?];
-            assert!((cam.world_pos - at.world_pos).norm() * floor.metres_per_unit < 0.15, "{} → {next}: rotation moves the camera", at.name);
+            assert!(
+                (cam.world_pos - at.world_pos).norm() * floor.metres_per_unit < 0.15,
+                "{} → {next}: rotation moves the camera",
+                at.name
+            );
             if at.rotation.is_some() && cam.rotation.is_some() {
-                let turn = (floor.yaw(&cam.direction) - floor.yaw(&at.direction) + 3.0 * std::f64::consts::PI)
+                let turn = (floor.yaw(&cam.direction) - floor.yaw(&at.direction)
+                    + 3.0 * std::f64::consts::PI)
                     .rem_euclid(2.0 * std::f64::consts::PI)
                     - std::f64::consts::PI;
-                assert!((turn.to_degrees() - 30.0).abs() < 15.0, "{} → {next}: turns {:.1}°", at.name, turn.to_degrees());
+                assert!(
+                    (turn.to_degrees() - 30.0).abs() < 15.0,
+                    "{} → {next}: turns {:.1}°",
+                    at.name,
+                    turn.to_degrees()
+                );
             }
             at = cam;
         }
@@ -115,7 +152,12 @@ fn real_scene_prepares_with_object_positions() -> TestResult {
     assert_eq!(scene.images.len(), 744);
     assert_eq!(scene.images.iter().filter(|i| i.registered).count(), 713);
     let detections: usize = scene.images.iter().map(|i| i.detections.len()).sum();
-    let summarised = scene.images.iter().flat_map(|i| &i.detections).filter(|d| d.lgamma_mean.is_some()).count();
+    let summarised = scene
+        .images
+        .iter()
+        .flat_map(|i| &i.detections)
+        .filter(|d| d.lgamma_mean.is_some())
+        .count();
     assert_eq!(summarised, 1861, "every summary matched to its box");
     assert!(detections >= summarised);
     assert_eq!(scene.objects.len(), 12, "the 12 detected instances placed");
@@ -124,20 +166,46 @@ fn real_scene_prepares_with_object_positions() -> TestResult {
     // ~1.7× the distance to that point: reported, not used.
     for o in &scene.objects {
         assert!(o.views >= 50, "instance {}: {} views", o.instance, o.views);
-        assert!(o.spread < 0.2, "instance {}: spread {} m", o.instance, o.spread);
+        assert!(
+            o.spread < 0.2,
+            "instance {}: spread {} m",
+            o.instance,
+            o.spread
+        );
         let ratio = o.range_ratio.ok_or("no range ratio")?;
-        assert!(ratio > 1.0 && ratio < 3.0, "instance {}: range ratio {ratio}", o.instance);
+        assert!(
+            ratio > 1.0 && ratio < 3.0,
+            "instance {}: range ratio {ratio}",
+            o.instance
+        );
     }
     // Objects on the same table stand close together (3, 4, 17, 19, 23 by
     // the window; 2, 14, 20, 29 on the counter).
-    let at = |id: u32| scene.objects.iter().find(|o| o.instance == id).map(|o| o.position).ok_or("missing");
+    let at = |id: u32| {
+        scene
+            .objects
+            .iter()
+            .find(|o| o.instance == id)
+            .map(|o| o.position)
+            .ok_or("missing")
+    };
     for group in [[3, 4, 17, 19, 23].as_slice(), [2, 14, 20, 29].as_slice()] {
         for w in group.windows(2) {
             let (a, b) = (at(w[0])?, at(w[1])?);
-            assert!((a[0] - b[0]).hypot(a[1] - b[1]) < 1.0, "{} and {} are {:?} {:?}", w[0], w[1], a, b);
+            assert!(
+                (a[0] - b[0]).hypot(a[1] - b[1]) < 1.0,
+                "{} and {} are {:?} {:?}",
+                w[0],
+                w[1],
+                a,
+                b
+            );
         }
     }
-    assert_eq!(scene.objects.iter().filter(|o| o.class.is_some()).count(), 11);
+    assert_eq!(
+        scene.objects.iter().filter(|o| o.class.is_some()).count(),
+        11
+    );
     // Every detection of a placed object has a viewpoint.
     for d in scene.images.iter().flat_map(|i| &i.detections) {
         let v = d.viewpoint.ok_or("a detection without viewpoint")?;
@@ -145,15 +213,24 @@ fn real_scene_prepares_with_object_positions() -> TestResult {
     }
     // The scene's detections cover three of the five classes: no training
     // set can be made from it alone, and the error says which are missing.
-    let err = eusbsp::prep::avd::training_set(&scene, 10).err().ok_or("a training set without two classes")?;
-    assert!(err.to_string().contains("no rows for [\"book jacket\", \"digital clock\"]"), "{err}");
+    let err = eusbsp::prep::avd::training_set(&scene, 10)
+        .err()
+        .ok_or("a training set without two classes")?;
+    assert!(
+        err.to_string()
+            .contains("no rows for [\"book jacket\", \"digital clock\"]"),
+        "{err}"
+    );
     // Round trip through the file.
     let out = tempfile::tempdir()?;
     let path = out.path().join("Home_005_1.scene.json");
     scene.write(&path)?;
     assert_eq!(eusbsp::scene_file::SceneFile::read(&path)?, scene);
     let summary = eusbsp::inspect::inspect(&path)?;
-    assert!(summary.contains("images: 744 (713 registered)"), "{summary}");
+    assert!(
+        summary.contains("images: 744 (713 registered)"),
+        "{summary}"
+    );
     Ok(())
 }
 
@@ -184,7 +261,12 @@ fn bearings_triangulate_a_known_point() {
     assert!(f.spread < 1e-9);
     // Parallel rays have no intersection.
     let parallel: Vec<BearingRay> = (0..3)
-        .map(|i| BearingRay { origin: [0.0, i as f64], height: 1.0, heading: 0.0, elevation: 0.0 })
+        .map(|i| BearingRay {
+            origin: [0.0, i as f64],
+            height: 1.0,
+            heading: 0.0,
+            elevation: 0.0,
+        })
         .collect();
     assert!(triangulate_bearings(&parallel, 0.05).is_none());
 }
@@ -196,7 +278,11 @@ fn fusion_rejects_outliers_and_reports_the_spread() {
     let f = fuse_points(&pts, 0.1).expect("points");
     assert_eq!((f.inliers, f.outliers), (9, 1));
     assert!((f.position[0] - 1.04).abs() < 1e-12 && (f.position[1] - 2.0).abs() < 1e-12);
-    let rms = ((0..9).map(|i| (0.01 * i as f64 - 0.04).powi(2)).sum::<f64>() / 9.0).sqrt();
+    let rms = ((0..9)
+        .map(|i| (0.01 * i as f64 - 0.04).powi(2))
+        .sum::<f64>()
+        / 9.0)
+        .sqrt();
     assert!((f.spread - rms).abs() < 1e-12);
     assert!(fuse_points(&[], 0.1).is_none());
 }
@@ -216,7 +302,10 @@ fn bad_files_are_rejected_with_their_name_and_item() -> TestResult {
         "annotations.json",
         br#"{"000510000010101.jpg": {"bounding_boxes": [[1, 2, 3, 4, 5]], "rotate_ccw": "", "rotate_cw": "", "forward": "", "backward": "", "left": "", "right": ""}}"#,
     )?;
-    let msg = read_annotations(&ann).err().ok_or("accepted 5 numbers")?.to_string();
+    let msg = read_annotations(&ann)
+        .err()
+        .ok_or("accepted 5 numbers")?
+        .to_string();
     assert!(msg.contains("annotations.json: 000510000010101.jpg: bounding_boxes[0] = [1,2,3,4,5]: expected 6 integers"), "{msg}");
     // A difficulty outside 1–5.
     let ann = write(
@@ -224,20 +313,39 @@ fn bad_files_are_rejected_with_their_name_and_item() -> TestResult {
         "annotations.json",
         br#"{"000510000010101.jpg": {"bounding_boxes": [[1, 2, 3, 4, 5, 9]], "rotate_ccw": "", "rotate_cw": "", "forward": "", "backward": "", "left": "", "right": ""}}"#,
     )?;
-    let msg = read_annotations(&ann).err().ok_or("accepted difficulty 9")?.to_string();
+    let msg = read_annotations(&ann)
+        .err()
+        .ok_or("accepted difficulty 9")?
+        .to_string();
     assert!(msg.contains("difficulty 1–5"), "{msg}");
     // A missing move.
-    let ann = write(dir.path(), "annotations.json", br#"{"000510000010101.jpg": {"bounding_boxes": []}}"#)?;
-    let msg = read_annotations(&ann).err().ok_or("accepted no moves")?.to_string();
+    let ann = write(
+        dir.path(),
+        "annotations.json",
+        br#"{"000510000010101.jpg": {"bounding_boxes": []}}"#,
+    )?;
+    let msg = read_annotations(&ann)
+        .err()
+        .ok_or("accepted no moves")?
+        .to_string();
     assert!(msg.contains("no `rotate_ccw` move"), "{msg}");
     // Not a MAT-file, and a truncated real one.
     let bad = write(dir.path(), "image_structs.mat", b"hello")?;
-    let msg = ImageStructs::read(&bad).err().ok_or("accepted text")?.to_string();
-    assert!(msg.contains("image_structs.mat: 5 bytes: not a MAT-file"), "{msg}");
+    let msg = ImageStructs::read(&bad)
+        .err()
+        .ok_or("accepted text")?
+        .to_string();
+    assert!(
+        msg.contains("image_structs.mat: 5 bytes: not a MAT-file"),
+        "{msg}"
+    );
     if let Some(real) = home005() {
         let bytes = std::fs::read(real.join("image_structs.mat"))?;
         let cut = write(dir.path(), "cut.mat", &bytes[..bytes.len() / 2])?;
-        let msg = ImageStructs::read(&cut).err().ok_or("accepted a truncated file")?.to_string();
+        let msg = ImageStructs::read(&cut)
+            .err()
+            .ok_or("accepted a truncated file")?
+            .to_string();
         assert!(msg.contains("cut.mat: truncated: element"), "{msg}");
     }
     Ok(())
@@ -297,9 +405,15 @@ fn edge_cases_of_the_mat_format() -> TestResult {
     assert_eq!(structs.cameras.len(), 2);
     assert!(structs.cameras[0].rotation.is_some());
     assert!(structs.cameras[1].rotation.is_none() && structs.cameras[1].translation.is_none());
-    assert_eq!(structs.cameras[0].moves[0].as_deref(), Some("000510000020101.jpg"));
+    assert_eq!(
+        structs.cameras[0].moves[0].as_deref(),
+        Some("000510000020101.jpg")
+    );
     assert_eq!(structs.cameras[0].moves[1], None);
-    assert_eq!(structs.cameras[1].moves[1].as_deref(), Some("000510000010101.jpg"));
+    assert_eq!(
+        structs.cameras[1].moves[1].as_deref(),
+        Some("000510000010101.jpg")
+    );
     // Up from the one registered camera: −y; the unregistered one is placed
     // from its world_pos and direction.
     let floor = FloorFrame::from_cameras(&structs)?;
@@ -309,9 +423,18 @@ fn edge_cases_of_the_mat_format() -> TestResult {
     // A detection straight ahead at 2 m, 10° up, from the registered camera
     // (looking along world z = floor −y, since y = up × x = −z... see FloorFrame).
     let p = floor.detection_point(&structs.cameras[0], 0.0, 10f64.to_radians(), 2.0);
-    let (expected, h) = floor.to_floor(&(nalgebra::Vector3::new(0.0, -(10f64.to_radians().sin()), 10f64.to_radians().cos()) * 2.0));
-    assert!((p[0] - expected[0]).abs() < 1e-12 && (p[1] - expected[1]).abs() < 1e-12 && (p[2] - h).abs() < 1e-12);
-    assert!((p[2] - 2.0 * 10f64.to_radians().sin()).abs() < 1e-12, "elevation raises the point");
+    let (expected, h) = floor.to_floor(
+        &(nalgebra::Vector3::new(0.0, -(10f64.to_radians().sin()), 10f64.to_radians().cos()) * 2.0),
+    );
+    assert!(
+        (p[0] - expected[0]).abs() < 1e-12
+            && (p[1] - expected[1]).abs() < 1e-12
+            && (p[2] - h).abs() < 1e-12
+    );
+    assert!(
+        (p[2] - 2.0 * 10f64.to_radians().sin()).abs() < 1e-12,
+        "elevation raises the point"
+    );
     Ok(())
 }
 
@@ -341,10 +464,14 @@ fn fixture() -> Result<Fixture, Box<dyn Error>> {
     let root = dir.path();
     std::fs::create_dir_all(root.join("high_res_depth"))?;
     let unit = 0.5; // metres per world unit
-    // Floor point (x, y) and height h, metres → world (x, −h, y) in units.
+                    // Floor point (x, y) and height h, metres → world (x, −h, y) in units.
     let world = |p: [f64; 3]| nalgebra::Vector3::new(p[0], -p[2], p[1]) / unit;
     let camera_height = 1.0;
-    let objects = vec![(1u32, [2.5, 0.4, 0.8]), (2, [0.5, 2.0, 0.3]), (3, [-1.5, -1.0, 1.2])];
+    let objects = vec![
+        (1u32, [2.5, 0.4, 0.8]),
+        (2, [0.5, 2.0, 0.3]),
+        (3, [-1.5, -1.0, 1.2]),
+    ];
     let points = [[0.0, 0.0], [1.0, 0.0]];
     let mut annotations = serde_json::Map::new();
     let mut structs = Vec::new();
@@ -357,7 +484,11 @@ fn fixture() -> Result<Fixture, Box<dyn Error>> {
             let forward = nalgebra::Vector3::new(phi.cos(), 0.0, phi.sin());
             let down = nalgebra::Vector3::new(0.0, 1.0, 0.0);
             let right = down.cross(&forward);
-            let r = nalgebra::Matrix3::from_rows(&[right.transpose(), down.transpose(), forward.transpose()]);
+            let r = nalgebra::Matrix3::from_rows(&[
+                right.transpose(),
+                down.transpose(),
+                forward.transpose(),
+            ]);
             let centre = world([at[0], at[1], camera_height]);
             let t = -(r * centre);
             let ring = |j: usize| image_name(p * 12 + (j % 12) + 1);
@@ -379,7 +510,10 @@ fn fixture() -> Result<Fixture, Box<dyn Error>> {
                 if pc.z < 0.3 {
                     continue;
                 }
-                let (u, v) = (F * pc.x / pc.z + W as f64 / 2.0, F * pc.y / pc.z + H as f64 / 2.0);
+                let (u, v) = (
+                    F * pc.x / pc.z + W as f64 / 2.0,
+                    F * pc.y / pc.z + H as f64 / 2.0,
+                );
                 let (u, v) = (u.round() as i64, v.round() as i64);
                 if u < 5 || v < 5 || u >= W as i64 - 5 || v >= H as i64 - 5 {
                     continue;
@@ -390,13 +524,27 @@ fn fixture() -> Result<Fixture, Box<dyn Error>> {
                         // Two pixels in three missing (a median over zeros
                         // would be 0); object 3 wholly missing in image 4.
                         let missing = (x + y) % 3 != 0 || (*id == 3 && index == 4);
-                        depth.put_pixel(x as u32, y as u32, image::Luma([if missing { 0 } else { mm }]));
+                        depth.put_pixel(
+                            x as u32,
+                            y as u32,
+                            image::Luma([if missing { 0 } else { mm }]),
+                        );
                     }
                 }
                 let difficulty = 1 + (index + *id as usize) % 5;
-                boxes.push(serde_json::json!([u - 4, v - 4, u + 4, v + 4, id, difficulty]));
+                boxes.push(serde_json::json!([
+                    u - 4,
+                    v - 4,
+                    u + 4,
+                    v + 4,
+                    id,
+                    difficulty
+                ]));
             }
-            depth.save(root.join("high_res_depth").join(name.replace("01.jpg", "03.png")))?;
+            depth.save(
+                root.join("high_res_depth")
+                    .join(name.replace("01.jpg", "03.png")),
+            )?;
             let mut entry = serde_json::Map::new();
             entry.insert("bounding_boxes".into(), boxes.into());
             for (j, (key, _)) in MOVES.iter().enumerate() {
@@ -435,15 +583,26 @@ fn fixture() -> Result<Fixture, Box<dyn Error>> {
             moves.insert(name, m);
         }
     }
-    std::fs::write(root.join("annotations.json"), serde_json::to_string(&annotations)?)?;
+    std::fs::write(
+        root.join("annotations.json"),
+        serde_json::to_string(&annotations)?,
+    )?;
     let mat = matfile!(image_structs: MatVariable::from(structs), scale: matvar!(500.0));
-    matrw::save_matfile_v7(&root.join("image_structs.mat").display().to_string(), mat, true)
-        .map_err(|e| format!("{e:?}"))?;
+    matrw::save_matfile_v7(
+        &root.join("image_structs.mat").display().to_string(),
+        mat,
+        true,
+    )
+    .map_err(|e| format!("{e:?}"))?;
     std::fs::write(
         root.join("cameras.txt"),
         format!("# Camera list with one line of data per camera:\n#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n# Number of cameras: 1\n1 OPENCV {W} {H} {F} {F} {} {} 0 0 0 0\n", W / 2, H / 2),
     )?;
-    Ok(Fixture { dir, objects, moves })
+    Ok(Fixture {
+        dir,
+        objects,
+        moves,
+    })
 }
 
 fn fixture_config() -> SceneConfig {
@@ -470,9 +629,19 @@ fn fixture_round_trip_recovers_positions_from_depth() -> TestResult {
     assert!((scene.floor_frame.metres_per_unit - 0.5).abs() < 1e-15);
     assert!(scene.floor_frame.camera_height_range < 1e-9);
     for (id, truth) in &fx.objects {
-        let o = scene.objects.iter().find(|o| o.instance == *id).ok_or("object not placed")?;
-        let err = ((o.position[0] - truth[0]).powi(2) + (o.position[1] - truth[1]).powi(2) + (o.position[2] - truth[2]).powi(2)).sqrt();
-        eprintln!("object {id}: error {err:.4} m, {} views, spread {:.4} m", o.views, o.spread);
+        let o = scene
+            .objects
+            .iter()
+            .find(|o| o.instance == *id)
+            .ok_or("object not placed")?;
+        let err = ((o.position[0] - truth[0]).powi(2)
+            + (o.position[1] - truth[1]).powi(2)
+            + (o.position[2] - truth[2]).powi(2))
+        .sqrt();
+        eprintln!(
+            "object {id}: error {err:.4} m, {} views, spread {:.4} m",
+            o.views, o.spread
+        );
         assert!(err < 0.02, "object {id} off by {err} m");
     }
     // Camera poses on the floor plane: x, y, yaw = 30°·k.
@@ -480,7 +649,9 @@ fn fixture_round_trip_recovers_positions_from_depth() -> TestResult {
         let index = ImageName::parse(&img.name)?.index as usize;
         let k = (index - 1) % 12;
         let yaw = (k as f64 * 30.0).to_radians();
-        let d = (img.pose[2] - yaw + 3.0 * std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+        let d = (img.pose[2] - yaw + 3.0 * std::f64::consts::PI)
+            .rem_euclid(2.0 * std::f64::consts::PI)
+            - std::f64::consts::PI;
         assert!(d.abs() < 1e-9, "{}: yaw {}", img.name, img.pose[2]);
         assert!((img.camera_height - 1.0).abs() < 1e-9);
     }
@@ -488,11 +659,20 @@ fn fixture_round_trip_recovers_positions_from_depth() -> TestResult {
     for img in &scene.images {
         let expected = &fx.moves[&img.name];
         for (j, (key, _)) in MOVES.iter().enumerate() {
-            assert_eq!(img.moves.get(*key), Some(&expected[j]), "{} {key}", img.name);
+            assert_eq!(
+                img.moves.get(*key),
+                Some(&expected[j]),
+                "{} {key}",
+                img.name
+            );
         }
     }
     // Boxes of every difficulty were read.
-    let difficulties: BTreeSet<u8> = scene.images.iter().flat_map(|i| i.detections.iter().map(|d| d.difficulty)).collect();
+    let difficulties: BTreeSet<u8> = scene
+        .images
+        .iter()
+        .flat_map(|i| i.detections.iter().map(|d| d.difficulty))
+        .collect();
     assert_eq!(difficulties, (1..=5).collect());
     Ok(())
 }
@@ -514,14 +694,22 @@ fn a_missing_depth_image_names_the_file() -> TestResult {
         cameras: None,
         fusion_floor: 0.1,
     };
-    let msg = prepare(&options).err().ok_or("prepared without a depth image")?.to_string();
-    assert!(msg.contains(&victim.display().to_string()) && msg.contains("cannot read the depth image"), "{msg}");
+    let msg = prepare(&options)
+        .err()
+        .ok_or("prepared without a depth image")?
+        .to_string();
+    assert!(
+        msg.contains(&victim.display().to_string()) && msg.contains("cannot read the depth image"),
+        "{msg}"
+    );
     Ok(())
 }
 
 #[test]
 fn a_scene_gives_a_training_set_of_its_classified_detections() -> TestResult {
-    use eusbsp::scene_file::{FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject};
+    use eusbsp::scene_file::{
+        FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject,
+    };
     let detection = |instance: u32, psi: f64, mean: f64| SceneDetection {
         instance,
         bbox: [0, 0, 1, 1],
@@ -565,7 +753,11 @@ fn a_scene_gives_a_training_set_of_its_classified_detections() -> TestResult {
             registered: true,
             moves: BTreeMap::new(),
             // Instance 3 has no ground-truth class: left out.
-            detections: vec![detection(1, 0.5, 1.5), detection(2, -0.5, -1.0), detection(3, 0.0, 0.0)],
+            detections: vec![
+                detection(1, 0.5, 1.5),
+                detection(2, -0.5, -1.0),
+                detection(3, 0.0, 0.0),
+            ],
         }],
         objects: vec![object(1, Some("a")), object(2, Some("b")), object(3, None)],
     };

@@ -3,7 +3,9 @@
 //! them), poses/NP5_{a}_pose.h5 with `H_table_from_reference_camera`, and
 //! (empty) NP{i}_{a}.jpg files, which this stage does not read.
 
-use eusbsp::prep::bigbird::{parse_image_name, viewpoints, write_viewpoints, BigbirdClasses, NOMINAL_ELEVATION_DEG};
+use eusbsp::prep::bigbird::{
+    parse_image_name, viewpoints, write_viewpoints, BigbirdClasses, NOMINAL_ELEVATION_DEG,
+};
 use nalgebra::{Matrix4, Rotation3, Translation3, Vector3};
 use std::collections::BTreeMap;
 use std::error::Error;
@@ -12,9 +14,18 @@ use std::path::Path;
 type TestResult = Result<(), Box<dyn Error>>;
 
 fn write_matrix(path: &Path, name: &str, m: &Matrix4<f64>) -> TestResult {
-    let file = if path.exists() { hdf5::File::append(path)? } else { hdf5::File::create(path)? };
-    let rows: Vec<f64> = (0..4).flat_map(|i| (0..4).map(move |j| m[(i, j)])).collect();
-    file.new_dataset::<f64>().shape([4, 4]).create(name)?.write_raw(&rows[..])?;
+    let file = if path.exists() {
+        hdf5::File::append(path)?
+    } else {
+        hdf5::File::create(path)?
+    };
+    let rows: Vec<f64> = (0..4)
+        .flat_map(|i| (0..4).map(move |j| m[(i, j)]))
+        .collect();
+    file.new_dataset::<f64>()
+        .shape([4, 4])
+        .create(name)?
+        .write_raw(&rows[..])?;
     Ok(())
 }
 
@@ -38,13 +49,20 @@ const ANGLES: [u32; 3] = [0, 3, 177];
 fn classes() -> BigbirdClasses {
     BigbirdClasses {
         classes: vec!["packet".into(), "pop bottle".into()],
-        objects: BTreeMap::from([("calibrated".into(), "packet".into()), ("uncalibrated".into(), "pop bottle".into())]),
+        objects: BTreeMap::from([
+            ("calibrated".into(), "packet".into()),
+            ("uncalibrated".into(), "pop bottle".into()),
+        ]),
     }
 }
 
 fn fixture(root: &Path) -> TestResult {
     let cams: Vec<Matrix4<f64>> = positions().into_iter().map(camera_pose).collect();
-    for (object, calibrated) in [("calibrated", true), ("uncalibrated", false), ("not-mapped", true)] {
+    for (object, calibrated) in [
+        ("calibrated", true),
+        ("uncalibrated", false),
+        ("not-mapped", true),
+    ] {
         let dir = root.join(object);
         std::fs::create_dir_all(dir.join("poses"))?;
         for i in 1..=5 {
@@ -60,8 +78,14 @@ fn fixture(root: &Path) -> TestResult {
             }
             for a in ANGLES {
                 // The table turns by a: NP5 seen from the table turns by −a.
-                let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), -f64::from(a).to_radians()).to_homogeneous();
-                write_matrix(&dir.join("poses").join(format!("NP5_{a}_pose.h5")), "H_table_from_reference_camera", &(turn * cams[4]))?;
+                let turn =
+                    Rotation3::from_axis_angle(&Vector3::z_axis(), -f64::from(a).to_radians())
+                        .to_homogeneous();
+                write_matrix(
+                    &dir.join("poses").join(format!("NP5_{a}_pose.h5")),
+                    "H_table_from_reference_camera",
+                    &(turn * cams[4]),
+                )?;
             }
         }
     }
@@ -79,11 +103,22 @@ fn calibrated_viewpoints_are_recovered_exactly() -> TestResult {
     let p = positions();
     for r in found.rows.iter().filter(|r| r.object == "calibrated") {
         let (cam, angle) = parse_image_name(&r.image).ok_or("bad name")?;
-        let c = Rotation3::from_axis_angle(&Vector3::z_axis(), -f64::from(angle).to_radians()) * p[cam - 1];
+        let c = Rotation3::from_axis_angle(&Vector3::z_axis(), -f64::from(angle).to_radians())
+            * p[cam - 1];
         let psi = c.y.atan2(c.x);
         let theta = (c.z - 0.05).atan2(c.x.hypot(c.y));
-        assert!((r.psi - psi).abs() < 1e-12, "{}: ψ {} vs {psi}", r.image, r.psi);
-        assert!((r.theta - theta).abs() < 1e-12, "{}: θ {} vs {theta}", r.image, r.theta);
+        assert!(
+            (r.psi - psi).abs() < 1e-12,
+            "{}: ψ {} vs {psi}",
+            r.image,
+            r.psi
+        );
+        assert!(
+            (r.theta - theta).abs() < 1e-12,
+            "{}: θ {} vs {theta}",
+            r.image,
+            r.theta
+        );
         assert!(!r.approximate && r.class == "packet");
     }
     for r in found.rows.iter().filter(|r| r.object == "uncalibrated") {
@@ -107,10 +142,19 @@ fn a_broken_pose_file_is_named() -> TestResult {
     fixture(dir.path())?;
     let bad = dir.path().join("calibrated/poses/NP5_3_pose.h5");
     std::fs::write(&bad, b"not hdf5")?;
-    let msg = viewpoints(dir.path(), &classes(), 0.0).err().ok_or("accepted a broken pose file")?.to_string();
-    assert!(msg.contains(&bad.display().to_string()) && msg.contains("cannot open as HDF5"), "{msg}");
+    let msg = viewpoints(dir.path(), &classes(), 0.0)
+        .err()
+        .ok_or("accepted a broken pose file")?
+        .to_string();
+    assert!(
+        msg.contains(&bad.display().to_string()) && msg.contains("cannot open as HDF5"),
+        "{msg}"
+    );
     std::fs::remove_file(&bad)?;
-    let msg = viewpoints(dir.path(), &classes(), 0.0).err().ok_or("accepted a missing pose file")?.to_string();
+    let msg = viewpoints(dir.path(), &classes(), 0.0)
+        .err()
+        .ok_or("accepted a missing pose file")?
+        .to_string();
     assert!(msg.contains("NP5_3_pose.h5"), "{msg}");
     Ok(())
 }
@@ -125,7 +169,9 @@ fn image_names() {
 
 #[test]
 fn the_shipped_class_map_reads() -> TestResult {
-    let map = BigbirdClasses::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("data-prep/bigbird-classes.toml"))?;
+    let map = BigbirdClasses::read(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("data-prep/bigbird-classes.toml"),
+    )?;
     assert_eq!(map.classes.len(), 5);
     assert!(map.objects.values().all(|c| map.classes.contains(c)));
     Ok(())

@@ -71,7 +71,12 @@ fn training_recovers_the_analytic_model() -> TestResult {
     let dir = tempfile::tempdir()?;
     // The defaults of `eusbsp train` on 1000 viewpoints × 2 classes.
     let data = simulated_set(dir.path(), "d", "sim-equal-cov", 1000, 1)?;
-    let model = train_to_folder(&data, &TrainingConfig::default(), &dir.path().join("m"), &hidden_bar())?;
+    let model = train_to_folder(
+        &data,
+        &TrainingConfig::default(),
+        &dir.path().join("m"),
+        &hidden_bar(),
+    )?;
     let truth = reference("sim-equal-cov")?;
     let set = eusbsp::training_set::TrainingSet::read_csv(&data)?;
     let report = evaluate(&model, &set, &std::fs::read(&data)?, Some(truth.as_ref()))?;
@@ -100,16 +105,27 @@ fn a_larger_kappa_closes_the_lemma_gap() -> TestResult {
     let truth = reference("sim-unequal-cov")?;
     let mut gaps = Vec::new();
     for (k, kappa) in [0.0, 0.5].into_iter().enumerate() {
-        let model = train_to_folder(&data, &quick_config(kappa, 150), &dir.path().join(format!("m{k}")), &hidden_bar())?;
+        let model = train_to_folder(
+            &data,
+            &quick_config(kappa, 150),
+            &dir.path().join(format!("m{k}")),
+            &hidden_bar(),
+        )?;
         let report = evaluate(&model, &set, &bytes, Some(truth.as_ref()))?;
         let r = report.reference.ok_or("no reference error")?;
         gaps.push((r.model_gap_mean, r.rms_cov, r.reference_gap_mean));
     }
     let (gap0, fit0, truth_gap) = gaps[0];
     let (gap5, fit5, _) = gaps[1];
-    assert!(gap0 > 0.5 * truth_gap, "κ = 0 should keep most of the true gap {truth_gap}: {gap0}");
+    assert!(
+        gap0 > 0.5 * truth_gap,
+        "κ = 0 should keep most of the true gap {truth_gap}: {gap0}"
+    );
     assert!(gap5 < 0.5 * gap0, "κ = 0.5 gap {gap5} vs κ = 0 gap {gap0}");
-    assert!(fit5 > fit0, "the constraint costs fit: RMS Σ {fit5} vs {fit0}");
+    assert!(
+        fit5 > fit0,
+        "the constraint costs fit: RMS Σ {fit5} vs {fit0}"
+    );
     Ok(())
 }
 
@@ -121,7 +137,12 @@ fn a_saved_model_reloads_bit_identically_and_training_reproduces() -> TestResult
     let trained = train_to_folder(&data, &config, &dir.path().join("m"), &hidden_bar())?;
     let loaded = LearnedModel::load(&dir.path().join("m"))?;
     let again = train_to_folder(&data, &config, &dir.path().join("m2"), &hidden_bar())?;
-    let other = train_to_folder(&data, &TrainingConfig { seed: 9, ..config }, &dir.path().join("m3"), &hidden_bar())?;
+    let other = train_to_folder(
+        &data,
+        &TrainingConfig { seed: 9, ..config },
+        &dir.path().join("m3"),
+        &hidden_bar(),
+    )?;
     let mut rng = rand::rngs::StdRng::seed_from_u64(4);
     let mut differs = false;
     for _ in 0..50 {
@@ -145,12 +166,21 @@ fn a_saved_model_reloads_bit_identically_and_training_reproduces() -> TestResult
 fn the_grid_agrees_with_the_networks() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-unequal-cov", 100, 5)?;
-    let model = train_to_folder(&data, &quick_config(0.005, 40), &dir.path().join("m"), &hidden_bar())?;
+    let model = train_to_folder(
+        &data,
+        &quick_config(0.005, 40),
+        &dir.path().join("m"),
+        &hidden_bar(),
+    )?;
     let mut rng = rand::rngs::StdRng::seed_from_u64(6);
     let mut worst: f64 = 0.0;
     for i in 0..2000 {
         // Include the seam at ±π.
-        let psi = if i < 10 { std::f64::consts::PI - 1e-3 * i as f64 } else { rng.random_range(-3.2..3.2) };
+        let psi = if i < 10 {
+            std::f64::consts::PI - 1e-3 * i as f64
+        } else {
+            rng.random_range(-3.2..3.2)
+        };
         let vp = Viewpoint { psi, theta: 0.0 };
         for c in 0..2 {
             let fast = model.likelihood(c, &vp)?;
@@ -165,7 +195,9 @@ fn the_grid_agrees_with_the_networks() -> TestResult {
 }
 
 fn expect_error(dir: &Path, needle: &str) -> TestResult {
-    let err = LearnedModel::load(dir).err().ok_or("accepted a bad model folder")?;
+    let err = LearnedModel::load(dir)
+        .err()
+        .ok_or("accepted a bad model folder")?;
     let msg = err.to_string();
     assert!(msg.contains(needle), "{msg:?} lacks {needle:?}");
     Ok(())
@@ -187,8 +219,14 @@ fn bad_model_folders_are_rejected_with_the_file_named() -> TestResult {
         std::fs::write(&manifest_path, original.replacen(from, to, 1))?;
         Ok(())
     };
-    edit("\"classes\": [\n    \"a\",", "\"classes\": [\n    \"z\",\n    \"a\",")?;
-    expect_error(&model_dir, "manifest.json: 3 class names but architecture.classes = 2")?;
+    edit(
+        "\"classes\": [\n    \"a\",",
+        "\"classes\": [\n    \"z\",\n    \"a\",",
+    )?;
+    expect_error(
+        &model_dir,
+        "manifest.json: 3 class names but architecture.classes = 2",
+    )?;
     edit("\"cos-psi,sin-psi,theta\"", "\"psi,theta\"")?;
     expect_error(&model_dir, "manifest.json: input_encoding \"psi,theta\"")?;
     edit("\"hidden\": [\n      16,", "\"hidden\": [\n      17,")?;
@@ -198,9 +236,18 @@ fn bad_model_folders_are_rejected_with_the_file_named() -> TestResult {
 
     // A study whose class list differs from the model's class count.
     std::fs::write(&manifest_path, &original)?;
-    let spec = ClassifierModelSpec::File { path: model_dir.clone() };
-    let err = spec.build_for(3, "world.classifier_model").err().ok_or("accepted 3 classes")?;
-    assert!(err.to_string().contains("the model has 2 classes, expected 3"), "{err}");
+    let spec = ClassifierModelSpec::File {
+        path: model_dir.clone(),
+    };
+    let err = spec
+        .build_for(3, "world.classifier_model")
+        .err()
+        .ok_or("accepted 3 classes")?;
+    assert!(
+        err.to_string()
+            .contains("the model has 2 classes, expected 3"),
+        "{err}"
+    );
     Ok(())
 }
 
@@ -212,14 +259,23 @@ fn a_learned_model_drives_simulation_and_inference() -> TestResult {
     train_to_folder(&data, &quick_config(0.005, 60), &model_dir, &hidden_bar())?;
     let text = eusbsp::world::DEFAULT_EXPERIMENT.replace(
         "classifier_model = { kind = \"analytic\", name = \"sim-equal-cov\" }",
-        &format!("classifier_model = {{ kind = \"file\", path = {:?} }}", model_dir.display().to_string()),
+        &format!(
+            "classifier_model = {{ kind = \"file\", path = {:?} }}",
+            model_dir.display().to_string()
+        ),
     );
-    assert_ne!(text, eusbsp::world::DEFAULT_EXPERIMENT, "the default experiment changed");
+    assert_ne!(
+        text,
+        eusbsp::world::DEFAULT_EXPERIMENT,
+        "the default experiment changed"
+    );
     let config = eusbsp::world::ExperimentConfig::from_toml(&text, Path::new("learned.toml"))?;
     let log = eusbsp::world::simulate(&config, 1)?;
     assert_eq!(
         log.header.classifier_model,
-        ClassifierModelSpec::File { path: model_dir.clone() }
+        ClassifierModelSpec::File {
+            path: model_dir.clone()
+        }
     );
     let posterior = eusbsp::study::MethodSpec::Jlp {
         form: eusbsp::study::FormSpec::Latest,

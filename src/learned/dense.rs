@@ -101,7 +101,9 @@ impl DenseNetworks {
                         .layers
                         .iter()
                         .enumerate()
-                        .map(|(k, l)| DenseLayer::from_linear(l, &format!("{kind}[{c}].layers[{k}]")))
+                        .map(|(k, l)| {
+                            DenseLayer::from_linear(l, &format!("{kind}[{c}].layers[{k}]"))
+                        })
                         .collect::<Result<Vec<_>>>()?;
                     Ok(DenseMlp { layers })
                 })
@@ -143,6 +145,12 @@ impl DenseNetworks {
 
 /// Σ = L Lᵀ from L's packed lower triangle.
 pub fn covariance(cholesky: &[f64], d: usize) -> DMatrix<f64> {
-    let l = DMatrix::from_fn(d, d, |i, j| if j <= i { cholesky[tril_index(i, j)] } else { 0.0 });
+    let l = DMatrix::from_fn(d, d, |i, j| {
+        if j <= i {
+            cholesky[tril_index(i, j)]
+        } else {
+            0.0
+        }
+    });
     &l * l.transpose()
 }

@@ -90,9 +90,16 @@ pub fn lemma_gap(model: &dyn ClassifierUncertaintyModel, viewpoint: &Viewpoint) 
     let m = model.num_classes();
     let info = (0..m)
         .map(|c| {
-            model.likelihood(c, viewpoint)?.cov.try_inverse().ok_or_else(|| {
-                Error::invalid("model covariance", format!("class {c} is singular at {viewpoint:?}"))
-            })
+            model
+                .likelihood(c, viewpoint)?
+                .cov
+                .try_inverse()
+                .ok_or_else(|| {
+                    Error::invalid(
+                        "model covariance",
+                        format!("class {c} is singular at {viewpoint:?}"),
+                    )
+                })
         })
         .collect::<Result<Vec<_>>>()?;
     let reference = &info[m - 1];
@@ -103,7 +110,9 @@ pub fn lemma_gap(model: &dyn ClassifierUncertaintyModel, viewpoint: &Viewpoint) 
 }
 
 fn psi_grid() -> Vec<f64> {
-    (0..360).map(|i| -PI + 2.0 * PI * (i as f64 + 0.5) / 360.0).collect()
+    (0..360)
+        .map(|i| -PI + 2.0 * PI * (i as f64 + 0.5) / 360.0)
+        .collect()
 }
 
 /// Evaluates `model` on `set`; `data` is the file's bytes (to tell the
@@ -257,31 +266,54 @@ pub fn model_plots(
     let deg = |psi: f64| psi.to_degrees();
     let mut panels = Vec::new();
     for (c, name) in model.manifest().classes.iter().enumerate() {
-        let curve = |m: &dyn ClassifierUncertaintyModel, pick: &dyn Fn(&crate::classifier_model::LogitLikelihood) -> f64| {
-            grid.iter()
-                .map(|&psi| Ok((deg(psi), pick(&m.likelihood(c, &Viewpoint { psi, theta })?))))
-                .collect::<Result<Vec<_>>>()
-        };
+        let curve =
+            |m: &dyn ClassifierUncertaintyModel,
+             pick: &dyn Fn(&crate::classifier_model::LogitLikelihood) -> f64| {
+                grid.iter()
+                    .map(|&psi| Ok((deg(psi), pick(&m.likelihood(c, &Viewpoint { psi, theta })?))))
+                    .collect::<Result<Vec<_>>>()
+            };
         let rows: Vec<&TrainingSample> = set.samples.iter().filter(|s| s.class == c).collect();
         let mut mean_series = Vec::new();
         let mut cov_series = Vec::new();
         for i in 0..d {
             mean_series.push(Series::markers(
                 format!("cloud E(lγ)[{i}]"),
-                rows.iter().map(|s| (deg(s.viewpoint.psi), s.lgamma_mean[i])).collect(),
+                rows.iter()
+                    .map(|s| (deg(s.viewpoint.psi), s.lgamma_mean[i]))
+                    .collect(),
             ));
             cov_series.push(Series::markers(
                 format!("cloud Σ(lγ)[{i},{i}]"),
-                rows.iter().map(|s| (deg(s.viewpoint.psi), s.lgamma_cov[(i, i)])).collect(),
+                rows.iter()
+                    .map(|s| (deg(s.viewpoint.psi), s.lgamma_cov[(i, i)]))
+                    .collect(),
             ));
-            mean_series.push(Series::line(format!("h[{i}]"), curve(model, &|l| l.mean[i])?));
-            cov_series.push(Series::line(format!("Σ[{i},{i}]"), curve(model, &|l| l.cov[(i, i)])?));
+            mean_series.push(Series::line(
+                format!("h[{i}]"),
+                curve(model, &|l| l.mean[i])?,
+            ));
+            cov_series.push(Series::line(
+                format!("Σ[{i},{i}]"),
+                curve(model, &|l| l.cov[(i, i)])?,
+            ));
             if let Some(r) = reference {
-                mean_series.push(Series::line(format!("true h[{i}]"), curve(r, &|l| l.mean[i])?));
-                cov_series.push(Series::line(format!("true Σ[{i},{i}]"), curve(r, &|l| l.cov[(i, i)])?));
+                mean_series.push(Series::line(
+                    format!("true h[{i}]"),
+                    curve(r, &|l| l.mean[i])?,
+                ));
+                cov_series.push(Series::line(
+                    format!("true Σ[{i},{i}]"),
+                    curve(r, &|l| l.cov[(i, i)])?,
+                ));
             }
         }
-        let title = |what: &str| format!("{what} of class {c} ({name}) over ψ, θ = {:.1}°", theta.to_degrees());
+        let title = |what: &str| {
+            format!(
+                "{what} of class {c} ({name}) over ψ, θ = {:.1}°",
+                theta.to_degrees()
+            )
+        };
         panels.push(LinePlot {
             title: title("h_c"),
             x_label: "ψ [°]".into(),
@@ -346,25 +378,36 @@ mod tests {
         let cov = DMatrix::from_row_slice(2, 2, &[0.5, 0.1, 0.1, 0.3]);
         let lg = LogisticGaussian::new(vec![0.2, -0.4], cov.clone())?;
         let members: Vec<Vec<f64>> = (0..7).map(|_| lg.sample_logit(&mut rng)).collect();
-        let gamma: Vec<Vec<f64>> = members.iter().map(|x| crate::simplex::inverse_logit(x)).collect();
+        let gamma: Vec<Vec<f64>> = members
+            .iter()
+            .map(|x| crate::simplex::inverse_logit(x))
+            .collect();
         let (mean, sample_cov) = crate::infer::cloud_statistics(&gamma);
         let sample = TrainingSample {
             object: "o".into(),
             image: "i".into(),
             class: 0,
-            viewpoint: Viewpoint { psi: 0.0, theta: 0.0 },
+            viewpoint: Viewpoint {
+                psi: 0.0,
+                theta: 0.0,
+            },
             cloud_size: 7,
             lgamma_mean: mean,
             lgamma_cov: sample_cov,
         };
         let h = DVector::from_vec(vec![0.0, -0.2]);
         let sigma = DMatrix::<f64>::from_row_slice(2, 2, &[0.7, -0.05, -0.05, 0.4]);
-        let inv = sigma.clone().try_inverse().ok_or_else(|| Error::invalid("test", "singular"))?;
+        let inv = sigma
+            .clone()
+            .try_inverse()
+            .ok_or_else(|| Error::invalid("test", "singular"))?;
         let direct: f64 = members
             .iter()
             .map(|x| {
                 let e = DVector::from_column_slice(x) - &h;
-                0.5 * (2.0_f64 * (2.0 * PI).ln() + sigma.determinant().ln() + (e.transpose() * &inv * &e)[(0, 0)])
+                0.5 * (2.0_f64 * (2.0 * PI).ln()
+                    + sigma.determinant().ln()
+                    + (e.transpose() * &inv * &e)[(0, 0)])
             })
             .sum::<f64>()
             / 7.0;

@@ -45,6 +45,12 @@ pub fn train_to_folder(
         theta_range,
     };
     let nets = trained.networks.clone();
-    let manifest = model::save(out, trained, set.classes.clone(), config.clone(), provenance)?;
+    let manifest = model::save(
+        out,
+        trained,
+        set.classes.clone(),
+        config.clone(),
+        provenance,
+    )?;
     LearnedModel::from_networks(out.to_path_buf(), manifest, &nets)
 }

@@ -176,7 +176,9 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest> {
     }
     let [lo, hi] = manifest.data.theta_range;
     if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-        return Err(file_error(format!("data.theta_range [{lo}, {hi}] is not a range")));
+        return Err(file_error(format!(
+            "data.theta_range [{lo}, {hi}] is not a range"
+        )));
     }
     Ok(manifest)
 }
@@ -206,7 +208,11 @@ impl LikelihoodGrid {
         let psi_nodes = (2.0 * PI / GRID_STEP).round() as usize;
         let span = theta_range[1] - theta_range[0];
         let theta_nodes = ((span / GRID_STEP).ceil() as usize + 1).max(1);
-        let theta_step = if theta_nodes > 1 { span / (theta_nodes - 1) as f64 } else { 0.0 };
+        let theta_step = if theta_nodes > 1 {
+            span / (theta_nodes - 1) as f64
+        } else {
+            0.0
+        };
         let values = (0..arch.classes)
             .map(|c| {
                 let mut v = Vec::with_capacity(psi_nodes * theta_nodes * stride);
@@ -254,7 +260,8 @@ impl LikelihoodGrid {
         let node = |i: usize, j: usize| &values[(j * n + i) * self.stride..][..self.stride];
         let (v00, v10, v01, v11) = (node(i0, j0), node(i1, j0), node(i0, j1), node(i1, j1));
         for k in 0..self.stride {
-            out[k] = (1.0 - b) * ((1.0 - a) * v00[k] + a * v10[k]) + b * ((1.0 - a) * v01[k] + a * v11[k]);
+            out[k] = (1.0 - b) * ((1.0 - a) * v00[k] + a * v10[k])
+                + b * ((1.0 - a) * v01[k] + a * v11[k]);
         }
     }
 }
@@ -290,7 +297,11 @@ impl LearnedModel {
     }
 
     /// The model of networks already in memory (just trained).
-    pub fn from_networks(dir: PathBuf, manifest: Manifest, nets: &UncertaintyNetworks) -> Result<Self> {
+    pub fn from_networks(
+        dir: PathBuf,
+        manifest: Manifest,
+        nets: &UncertaintyNetworks,
+    ) -> Result<Self> {
         let networks = DenseNetworks::from_networks(&manifest.architecture, nets)?;
         let grid = LikelihoodGrid::new(&networks, manifest.data.theta_range);
         Ok(Self {

@@ -240,7 +240,9 @@ mod tests {
     type TestResult = Result<(), Box<dyn std::error::Error>>;
 
     fn values(t: Tensor<2>) -> Result<Vec<f32>, Box<dyn std::error::Error>> {
-        t.into_data().try_to_vec::<f32>().map_err(|e| format!("{e:?}").into())
+        t.into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| format!("{e:?}").into())
     }
 
     #[test]
@@ -263,7 +265,9 @@ mod tests {
             let cols: Vec<Vec<Tensor<2>>> = (0..d)
                 .map(|i| {
                     (0..=i)
-                        .map(|j| tensor2(ls.iter().map(|l| l[(i, j)] as f32).collect(), b, 1, &device))
+                        .map(|j| {
+                            tensor2(ls.iter().map(|l| l[(i, j)] as f32).collect(), b, 1, &device)
+                        })
                         .collect()
                 })
                 .collect();
@@ -275,9 +279,15 @@ mod tests {
                 for a in 0..d {
                     for c in 0..d {
                         let k = r * d * d + a * d + c;
-                        assert!((f64::from(sigma[k]) - s[(a, c)]).abs() < 1e-5, "d={d} Σ[{a},{c}]");
+                        assert!(
+                            (f64::from(sigma[k]) - s[(a, c)]).abs() < 1e-5,
+                            "d={d} Σ[{a},{c}]"
+                        );
                         let tol = 1e-4 * p[(a, c)].abs().max(1.0);
-                        assert!((f64::from(info[k]) - p[(a, c)]).abs() < tol, "d={d} Σ⁻¹[{a},{c}]");
+                        assert!(
+                            (f64::from(info[k]) - p[(a, c)]).abs() < tol,
+                            "d={d} Σ⁻¹[{a},{c}]"
+                        );
                     }
                 }
             }
@@ -287,8 +297,14 @@ mod tests {
 
     #[test]
     fn encoding_is_continuous_at_the_back() {
-        let a = encode(&Viewpoint { psi: std::f64::consts::PI - 1e-9, theta: 0.2 });
-        let b = encode(&Viewpoint { psi: -std::f64::consts::PI + 1e-9, theta: 0.2 });
+        let a = encode(&Viewpoint {
+            psi: std::f64::consts::PI - 1e-9,
+            theta: 0.2,
+        });
+        let b = encode(&Viewpoint {
+            psi: -std::f64::consts::PI + 1e-9,
+            theta: 0.2,
+        });
         for (x, y) in a.iter().zip(&b) {
             assert!((x - y).abs() < 1e-8);
         }

@@ -9,8 +9,8 @@
 //! the validation loss; every draw from the configured seed.
 
 use super::network::{
-    covariance_from_cholesky, encode, information_from_cholesky, tensor2, Activation,
-    Architecture, UncertaintyNetworks, INPUT_WIDTH,
+    covariance_from_cholesky, encode, information_from_cholesky, tensor2, Activation, Architecture,
+    UncertaintyNetworks, INPUT_WIDTH,
 };
 use crate::geometry::Viewpoint;
 use crate::training_set::{TrainingSample, TrainingSet};
@@ -69,13 +69,25 @@ impl TrainingConfig {
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &str, msg: String| Err(Error::invalid(format!("training.{field}"), msg));
         if self.hidden.is_empty() || self.hidden.contains(&0) {
-            return bad("hidden", format!("needs at least one layer of width ≥ 1, got {:?}", self.hidden));
+            return bad(
+                "hidden",
+                format!(
+                    "needs at least one layer of width ≥ 1, got {:?}",
+                    self.hidden
+                ),
+            );
         }
         if !(self.kappa >= 0.0 && self.kappa.is_finite()) {
-            return bad("kappa", format!("must be finite and ≥ 0, got {}", self.kappa));
+            return bad(
+                "kappa",
+                format!("must be finite and ≥ 0, got {}", self.kappa),
+            );
         }
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
-            return bad("learning_rate", format!("must be > 0, got {}", self.learning_rate));
+            return bad(
+                "learning_rate",
+                format!("must be > 0, got {}", self.learning_rate),
+            );
         }
         if self.batch_size == 0 || self.max_epochs == 0 {
             return bad("batch_size", "batch_size and max_epochs must be ≥ 1".into());
@@ -208,10 +220,12 @@ fn loss(
     let mut mean_err: Option<Tensor<2>> = None;
     let mut cov_err: Option<Tensor<2>> = None;
     let mut information = Vec::with_capacity(m);
-    let add = |acc: Option<Tensor<2>>, t: Tensor<2>| Some(match acc {
-        Some(a) => a + t,
-        None => t,
-    });
+    let add = |acc: Option<Tensor<2>>, t: Tensor<2>| {
+        Some(match acc {
+            Some(a) => a + t,
+            None => t,
+        })
+    };
     for c in 0..m {
         let mask = batch.class.clone().narrow(1, c, 1);
         let h = nets.mean(c, batch.input.clone(), arch.activation);
@@ -276,7 +290,8 @@ pub fn train(
         hidden: config.hidden.clone(),
         activation: config.activation,
     };
-    let (train_rows, val_rows) = split_by_viewpoint(&set.samples, config.validation_fraction, config.seed);
+    let (train_rows, val_rows) =
+        split_by_viewpoint(&set.samples, config.validation_fraction, config.seed);
     if train_rows.is_empty() {
         return Err(Error::invalid("training set", "has no rows to train on"));
     }
@@ -341,11 +356,15 @@ pub fn train(
         let improved = best.as_ref().is_none_or(|(b, _, _)| score.total < *b);
         if improved {
             best = Some((score.total, epoch, nets.clone()));
-        } else if best.as_ref().is_some_and(|(_, e, _)| epoch - e >= config.patience) {
+        } else if best
+            .as_ref()
+            .is_some_and(|(_, e, _)| epoch - e >= config.patience)
+        {
             break;
         }
     }
-    let (_, best_epoch, best_nets) = best.ok_or_else(|| Error::invalid("training", "no epoch ran"))?;
+    let (_, best_epoch, best_nets) =
+        best.ok_or_else(|| Error::invalid("training", "no epoch ran"))?;
     let networks = best_nets.valid();
     let train_loss = loss_values(loss(&networks, &arch, &train_all, true), config.kappa)?;
     let validation = match &val_all {
@@ -386,18 +405,28 @@ mod tests {
         // Σ_{i<m−1} ‖Σ_i⁻¹ − Σ_{m−1}⁻¹‖²_F, each averaged over the rows.
         let device = Device::flex();
         device.seed(1);
-        let arch = Architecture { classes: 3, hidden: vec![8], activation: Activation::Tanh };
+        let arch = Architecture {
+            classes: 3,
+            hidden: vec![8],
+            activation: Activation::Tanh,
+        };
         let nets = UncertaintyNetworks::new(&arch, &device);
         let mut rng = rand::rngs::StdRng::seed_from_u64(2);
         let set = simulate(
             &SimMClass::new(3)?,
             vec!["a".into(), "b".into(), "c".into()],
-            ViewpointLayout::Random { count: 4, theta_max: 0.5 },
+            ViewpointLayout::Random {
+                count: 4,
+                theta_max: 0.5,
+            },
             10,
             &mut rng,
         )?;
         let rows: Vec<&TrainingSample> = set.samples.iter().collect();
-        let got = loss_values(loss(&nets, &arch, &Batch::new(&rows, 3, &device), true), 0.1)?;
+        let got = loss_values(
+            loss(&nets, &arch, &Batch::new(&rows, 3, &device), true),
+            0.1,
+        )?;
         let dense = DenseNetworks::from_networks(&arch, &nets)?;
         let d = 2.0;
         let (mut lh, mut ls, mut lf) = (0.0, 0.0, 0.0);
@@ -406,15 +435,28 @@ mod tests {
             lh += (h - &s.lgamma_mean).norm_squared();
             ls += (sigma - &s.lgamma_cov).norm_squared() / (d * d);
             let info: Vec<_> = (0..3)
-                .map(|c| dense.likelihood(c, &s.viewpoint).1.try_inverse().ok_or("singular"))
+                .map(|c| {
+                    dense
+                        .likelihood(c, &s.viewpoint)
+                        .1
+                        .try_inverse()
+                        .ok_or("singular")
+                })
                 .collect::<std::result::Result<_, _>>()?;
-            lf += (0..2).map(|i| (&info[i] - &info[2]).norm_squared()).sum::<f64>();
+            lf += (0..2)
+                .map(|i| (&info[i] - &info[2]).norm_squared())
+                .sum::<f64>();
         }
         let n = rows.len() as f64;
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-4 * b.abs().max(1e-3);
         assert!(close(got.mean, lh / n), "{} vs {}", got.mean, lh / n);
         assert!(close(got.cov, ls / n), "{} vs {}", got.cov, ls / n);
-        assert!(close(got.frobenius, lf / n), "{} vs {}", got.frobenius, lf / n);
+        assert!(
+            close(got.frobenius, lf / n),
+            "{} vs {}",
+            got.frobenius,
+            lf / n
+        );
         assert!(close(got.total, lh / n + ls / n + 0.1 * lf / n));
         Ok(())
     }
@@ -425,14 +467,22 @@ mod tests {
         let set = simulate(
             &SimMClass::new(4)?,
             (0..4).map(|c| c.to_string()).collect(),
-            ViewpointLayout::Random { count: 50, theta_max: 0.3 },
+            ViewpointLayout::Random {
+                count: 50,
+                theta_max: 0.3,
+            },
             5,
             &mut rng,
         )?;
         let (train, val) = split_by_viewpoint(&set.samples, 0.2, 7);
         assert_eq!(train.len() + val.len(), 200);
         assert_eq!(val.len(), 40, "10 of 50 viewpoints, 4 rows each");
-        let key = |i: &usize| (set.samples[*i].viewpoint.psi.to_bits(), set.samples[*i].viewpoint.theta.to_bits());
+        let key = |i: &usize| {
+            (
+                set.samples[*i].viewpoint.psi.to_bits(),
+                set.samples[*i].viewpoint.theta.to_bits(),
+            )
+        };
         let held: std::collections::HashSet<_> = val.iter().map(key).collect();
         assert!(train.iter().all(|i| !held.contains(&key(i))));
         assert_eq!(split_by_viewpoint(&set.samples, 0.2, 7), (train, val));

@@ -67,7 +67,11 @@ impl ImageName {
 
     /// `Home_005_1`.
     pub fn scene(&self) -> String {
-        let kind = if self.scene_type == 0 { "Home" } else { "Office" };
+        let kind = if self.scene_type == 0 {
+            "Home"
+        } else {
+            "Office"
+        };
         format!("{kind}_{:03}_{}", self.scene_number, self.scan)
     }
 }
@@ -95,7 +99,9 @@ pub struct ImageStructs {
 }
 
 fn vector3(v: &MatVariable) -> Option<Vector3<f64>> {
-    mat::numbers(v).filter(|x| x.len() == 3).map(|x| Vector3::new(x[0], x[1], x[2]))
+    mat::numbers(v)
+        .filter(|x| x.len() == 3)
+        .map(|x| Vector3::new(x[0], x[1], x[2]))
 }
 
 /// A move field: an image name, or the number −1 (or empty) for none.
@@ -129,7 +135,9 @@ impl ImageStructs {
         };
         let mut cameras = Vec::with_capacity(array.value.len());
         for (i, s) in array.value.iter().enumerate() {
-            let field_err = |field: &str, what: String| err(format!("image_structs({}).{field}: {what}", i + 1));
+            let field_err = |field: &str, what: String| {
+                err(format!("image_structs({}).{field}: {what}", i + 1))
+            };
             let name = mat::text(&s["image_name"])
                 .filter(|n| !n.is_empty())
                 .ok_or_else(|| field_err("image_name", "expected the image's name".into()))?;
@@ -142,7 +150,9 @@ impl ImageStructs {
             } else {
                 let r = mat::numbers(&s["R"])
                     .filter(|r| r.len() == 9)
-                    .ok_or_else(|| field_err("R", "expected a 3×3 matrix or an empty array".into()))?;
+                    .ok_or_else(|| {
+                        field_err("R", "expected a 3×3 matrix or an empty array".into())
+                    })?;
                 let t = vector3(&s["t"])
                     .ok_or_else(|| field_err("t", "expected 3 numbers with R".into()))?;
                 // MATLAB stores column-major, as nalgebra does.
@@ -191,8 +201,8 @@ pub fn read_annotations(path: &Path) -> Result<BTreeMap<String, Annotation>> {
         path: path.to_path_buf(),
         message,
     };
-    let raw: BTreeMap<String, serde_json::Value> =
-        serde_json::from_str(&text).map_err(|e| err(format!("expected an object keyed by image name: {e}")))?;
+    let raw: BTreeMap<String, serde_json::Value> = serde_json::from_str(&text)
+        .map_err(|e| err(format!("expected an object keyed by image name: {e}")))?;
     let mut out = BTreeMap::new();
     for (name, value) in raw {
         let item = |what: String| err(format!("{name}: {what}"));
@@ -202,14 +212,18 @@ pub fn read_annotations(path: &Path) -> Result<BTreeMap<String, Annotation>> {
             .ok_or_else(|| item("no `bounding_boxes` list".into()))?;
         let mut boxes = Vec::with_capacity(boxes_json.len());
         for (k, b) in boxes_json.iter().enumerate() {
-            let nums: Option<Vec<i64>> = b.as_array().map(|a| a.iter().map(|v| v.as_i64()).collect::<Option<Vec<_>>>()).flatten();
+            let nums: Option<Vec<i64>> = b
+                .as_array()
+                .map(|a| a.iter().map(|v| v.as_i64()).collect::<Option<Vec<_>>>())
+                .flatten();
             let bad = || {
                 item(format!(
                     "bounding_boxes[{k}] = {b}: expected 6 integers [xmin, ymin, xmax, ymax, instance_id, difficulty]"
                 ))
             };
             let nums = nums.filter(|n| n.len() == 6).ok_or_else(bad)?;
-            if !(1..=5).contains(&nums[5]) || nums[4] < 0 || nums[0] > nums[2] || nums[1] > nums[3] {
+            if !(1..=5).contains(&nums[5]) || nums[4] < 0 || nums[0] > nums[2] || nums[1] > nums[3]
+            {
                 return Err(item(format!(
                     "bounding_boxes[{k}] = {b}: needs xmin ≤ xmax, ymin ≤ ymax, an instance id ≥ 0 and difficulty 1–5"
                 )));
@@ -272,18 +286,31 @@ struct RawClassified {
 /// [instance, difficulty], `Angles` = [bearing, elevation] in degrees,
 /// `Range` (0 = no depth), `LG expectation` (m − 1), `LG covariance` (upper
 /// triangle row by row), `CPV` (m).
-pub fn read_classifications(path: &Path, m: usize) -> Result<BTreeMap<String, Vec<ClassifiedDetection>>> {
+pub fn read_classifications(
+    path: &Path,
+    m: usize,
+) -> Result<BTreeMap<String, Vec<ClassifiedDetection>>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let err = |message: String| Error::File {
         path: path.to_path_buf(),
         message,
     };
-    let raw: BTreeMap<String, RawClassified> = serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
+    let raw: BTreeMap<String, RawClassified> =
+        serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
     let d = m.saturating_sub(1);
     let mut out = BTreeMap::new();
     for (name, r) in raw {
         let n = r.da.len();
-        if [r.angles.len(), r.range.len(), r.mean.len(), r.cov.len(), r.cpv.len()].iter().any(|&l| l != n) {
+        if [
+            r.angles.len(),
+            r.range.len(),
+            r.mean.len(),
+            r.cov.len(),
+            r.cpv.len(),
+        ]
+        .iter()
+        .any(|&l| l != n)
+        {
             return Err(err(format!("{name}: the lists DA, Angles, Range, LG expectation, LG covariance, CPV differ in length")));
         }
         let mut dets = Vec::with_capacity(n);
@@ -341,11 +368,17 @@ impl FloorFrame {
         let sum = structs
             .cameras
             .iter()
-            .filter_map(|c| c.rotation.map(|r| r.transpose() * Vector3::new(0.0, -1.0, 0.0)))
+            .filter_map(|c| {
+                c.rotation
+                    .map(|r| r.transpose() * Vector3::new(0.0, -1.0, 0.0))
+            })
             .fold(Vector3::zeros(), |a, u| a + u);
-        let up = sum
-            .try_normalize(1e-9)
-            .ok_or_else(|| Error::invalid("image_structs", "no registered camera to recover the up vector from"))?;
+        let up = sum.try_normalize(1e-9).ok_or_else(|| {
+            Error::invalid(
+                "image_structs",
+                "no registered camera to recover the up vector from",
+            )
+        })?;
         let project = |v: Vector3<f64>| v - up * up.dot(&v);
         let x_axis = project(Vector3::x())
             .try_normalize(0.1)
@@ -362,12 +395,17 @@ impl FloorFrame {
     /// A world point on the floor frame: [x, y] and height, metres.
     pub fn to_floor(&self, p: &Vector3<f64>) -> ([f64; 2], f64) {
         let s = self.metres_per_unit;
-        ([p.dot(&self.x_axis) * s, p.dot(&self.y_axis) * s], p.dot(&self.up) * s)
+        (
+            [p.dot(&self.x_axis) * s, p.dot(&self.y_axis) * s],
+            p.dot(&self.up) * s,
+        )
     }
 
     /// The yaw of a world direction on the floor plane.
     pub fn yaw(&self, direction: &Vector3<f64>) -> f64 {
-        direction.dot(&self.y_axis).atan2(direction.dot(&self.x_axis))
+        direction
+            .dot(&self.y_axis)
+            .atan2(direction.dot(&self.x_axis))
     }
 
     /// A camera's SE(2) pose [x, y, yaw] and height.
@@ -380,7 +418,13 @@ impl FloorFrame {
     /// the camera (x right, y down, z forward; bearing positive to the left,
     /// elevation positive up) through Rᵀ, `range` metres long. Unregistered
     /// cameras (no R) are taken level, facing their direction.
-    pub fn detection_point(&self, camera: &CameraPose, bearing: f64, elevation: f64, range: f64) -> [f64; 3] {
+    pub fn detection_point(
+        &self,
+        camera: &CameraPose,
+        bearing: f64,
+        elevation: f64,
+        range: f64,
+    ) -> [f64; 3] {
         let ray_camera = Vector3::new(
             -bearing.sin() * elevation.cos(),
             -elevation.sin(),
@@ -396,7 +440,11 @@ impl FloorFrame {
             None => {
                 let heading = self.yaw(&camera.direction) + bearing;
                 let flat = range * elevation.cos();
-                [cx + flat * heading.cos(), cy + flat * heading.sin(), ch + range * elevation.sin()]
+                [
+                    cx + flat * heading.cos(),
+                    cy + flat * heading.sin(),
+                    ch + range * elevation.sin(),
+                ]
             }
         }
     }
@@ -436,8 +484,14 @@ pub fn read_cameras(path: &Path) -> Result<BTreeMap<u32, Intrinsics>> {
                 f.len()
             )));
         }
-        let num = |i: usize| f[i].parse::<f64>().map_err(|_| bad(format!("field {}: {:?} is not a number", i + 1, f[i])));
-        let int = |i: usize| f[i].parse::<u32>().map_err(|_| bad(format!("field {}: {:?} is not an integer", i + 1, f[i])));
+        let num = |i: usize| {
+            f[i].parse::<f64>()
+                .map_err(|_| bad(format!("field {}: {:?} is not a number", i + 1, f[i])))
+        };
+        let int = |i: usize| {
+            f[i].parse::<u32>()
+                .map_err(|_| bad(format!("field {}: {:?} is not an integer", i + 1, f[i])))
+        };
         out.insert(
             int(0)?,
             Intrinsics {
@@ -462,17 +516,30 @@ pub fn read_cameras(path: &Path) -> Result<BTreeMap<u32, Intrinsics>> {
 /// The depth image of an RGB image: `high_res_depth/`, `…01.jpg` → `…03.png`.
 pub fn depth_path(scene_dir: &Path, image: &str) -> Result<PathBuf> {
     let stem = image.strip_suffix("01.jpg").ok_or_else(|| {
-        Error::invalid("image name", format!("{image:?}: an RGB image name ends in 01.jpg"))
+        Error::invalid(
+            "image name",
+            format!("{image:?}: an RGB image name ends in 01.jpg"),
+        )
     })?;
-    Ok(scene_dir.join("high_res_depth").join(format!("{stem}03.png")))
+    Ok(scene_dir
+        .join("high_res_depth")
+        .join(format!("{stem}03.png")))
 }
 
 /// The median of the valid (non-zero) depths inside a box, millimetres;
 /// `None` when every pixel is missing.
-pub fn median_depth(depth: &image::ImageBuffer<image::Luma<u16>, Vec<u16>>, b: &BoundingBox) -> Option<f64> {
+pub fn median_depth(
+    depth: &image::ImageBuffer<image::Luma<u16>, Vec<u16>>,
+    b: &BoundingBox,
+) -> Option<f64> {
     let (w, h) = depth.dimensions();
     let clamp = |v: i64, hi: u32| v.clamp(0, i64::from(hi) - 1) as u32;
-    let (x0, x1, y0, y1) = (clamp(b.xmin, w), clamp(b.xmax, w), clamp(b.ymin, h), clamp(b.ymax, h));
+    let (x0, x1, y0, y1) = (
+        clamp(b.xmin, w),
+        clamp(b.xmax, w),
+        clamp(b.ymin, h),
+        clamp(b.ymax, h),
+    );
     let mut values: Vec<f64> = Vec::new();
     for y in y0..=y1 {
         for x in x0..=x1 {
@@ -489,7 +556,13 @@ pub fn median_depth(depth: &image::ImageBuffer<image::Luma<u16>, Vec<u16>>, b: &
 /// with the intrinsics at the median depth z (metres),
 /// p_cam = [(u − cx)z/fx, (v − cy)z/fy, z], then through the camera pose.
 /// Unregistered cameras have no pose to do this with: `None`.
-pub fn depth_point(floor: &FloorFrame, camera: &CameraPose, k: &Intrinsics, b: &BoundingBox, z: f64) -> Option<[f64; 3]> {
+pub fn depth_point(
+    floor: &FloorFrame,
+    camera: &CameraPose,
+    k: &Intrinsics,
+    b: &BoundingBox,
+    z: f64,
+) -> Option<[f64; 3]> {
     let r = camera.rotation?;
     let u = 0.5 * (b.xmin + b.xmax) as f64;
     let v = 0.5 * (b.ymin + b.ymax) as f64;
@@ -521,7 +594,10 @@ pub struct BearingRay {
 /// than two rays remain or they are (nearly) parallel.
 pub fn triangulate_bearings(rays: &[BearingRay], floor: f64) -> Option<FusedPoint> {
     let fit = |use_ray: &[bool]| -> Option<[f64; 2]> {
-        let (mut a, mut b) = (nalgebra::Matrix2::<f64>::zeros(), nalgebra::Vector2::<f64>::zeros());
+        let (mut a, mut b) = (
+            nalgebra::Matrix2::<f64>::zeros(),
+            nalgebra::Vector2::<f64>::zeros(),
+        );
         for (r, _) in rays.iter().zip(use_ray).filter(|(_, u)| **u) {
             let n = nalgebra::Vector2::new(-r.heading.sin(), r.heading.cos());
             let c = nalgebra::Vector2::new(r.origin[0], r.origin[1]);
@@ -570,7 +646,10 @@ pub fn triangulate_bearings(rays: &[BearingRay], floor: f64) -> Option<FusedPoin
         let res: Vec<(f64, f64)> = rays.iter().map(|r| residual(r, &p)).collect();
         let mad = median(res.iter().map(|r| r.0).collect());
         let cut = (3.0 * 1.4826 * mad).max(floor);
-        let next: Vec<bool> = res.iter().map(|(perp, along)| *perp <= cut && *along > 0.0).collect();
+        let next: Vec<bool> = res
+            .iter()
+            .map(|(perp, along)| *perp <= cut && *along > 0.0)
+            .collect();
         if next.iter().filter(|u| **u).count() < 2 {
             return None;
         }
@@ -581,12 +660,18 @@ pub fn triangulate_bearings(rays: &[BearingRay], floor: f64) -> Option<FusedPoin
             break;
         }
     }
-    let kept: Vec<&BearingRay> = rays.iter().zip(&inlier).filter(|(_, u)| **u).map(|(r, _)| r).collect();
+    let kept: Vec<&BearingRay> = rays
+        .iter()
+        .zip(&inlier)
+        .filter(|(_, u)| **u)
+        .map(|(r, _)| r)
+        .collect();
     let heights = kept
         .iter()
         .map(|r| r.height + (p[0] - r.origin[0]).hypot(p[1] - r.origin[1]) * r.elevation.tan())
         .collect();
-    let spread = (kept.iter().map(|r| residual(r, &p).0.powi(2)).sum::<f64>() / kept.len() as f64).sqrt();
+    let spread =
+        (kept.iter().map(|r| residual(r, &p).0.powi(2)).sum::<f64>() / kept.len() as f64).sqrt();
     Some(FusedPoint {
         position: [p[0], p[1], median(heights)],
         inliers: kept.len(),
@@ -625,13 +710,20 @@ pub fn fuse_points(points: &[[f64; 3]], floor: f64) -> Option<FusedPoint> {
         return None;
     }
     let med = [0, 1, 2].map(|k| median(points.iter().map(|p| p[k]).collect()));
-    let dist = |p: &[f64; 3], q: &[f64; 3]| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+    let dist = |p: &[f64; 3], q: &[f64; 3]| {
+        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+    };
     let mad = median(points.iter().map(|p| dist(p, &med)).collect());
     let cut = (3.0 * 1.4826 * mad).max(floor);
     let inliers: Vec<&[f64; 3]> = points.iter().filter(|p| dist(p, &med) <= cut).collect();
     let n = inliers.len().max(1) as f64;
     let position = [0, 1, 2].map(|k| inliers.iter().map(|p| p[k]).sum::<f64>() / n);
-    let spread = (inliers.iter().map(|p| dist(p, &position).powi(2)).sum::<f64>() / n).sqrt();
+    let spread = (inliers
+        .iter()
+        .map(|p| dist(p, &position).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
     Some(FusedPoint {
         position,
         inliers: inliers.len(),
@@ -667,9 +759,13 @@ impl SceneConfig {
                 path: path.to_path_buf(),
                 message: format!("instances.{id}: {m}"),
             };
-            id.parse::<u32>().map_err(|_| bad("the key must be an instance id".into()))?;
+            id.parse::<u32>()
+                .map_err(|_| bad("the key must be an instance id".into()))?;
             if !config.classes.contains(&inst.class) {
-                return Err(bad(format!("class {:?} is not one of {:?}", inst.class, config.classes)));
+                return Err(bad(format!(
+                    "class {:?} is not one of {:?}",
+                    inst.class, config.classes
+                )));
             }
         }
         Ok(config)
@@ -717,10 +813,16 @@ pub struct AvdOptions {
 
 /// The action graph's consistency with the .mat: every move of
 /// `annotations.json` must equal the .mat's `translate_*`/`rotate_*` field.
-pub fn check_moves(structs: &ImageStructs, annotations: &BTreeMap<String, Annotation>) -> Result<()> {
+pub fn check_moves(
+    structs: &ImageStructs,
+    annotations: &BTreeMap<String, Annotation>,
+) -> Result<()> {
     for cam in &structs.cameras {
         let ann = annotations.get(&cam.name).ok_or_else(|| {
-            Error::invalid("annotations.json", format!("no entry for {} of image_structs.mat", cam.name))
+            Error::invalid(
+                "annotations.json",
+                format!("no entry for {} of image_structs.mat", cam.name),
+            )
         })?;
         for (k, (key, field)) in MOVES.iter().enumerate() {
             if ann.moves[k] != cam.moves[k] {
@@ -757,7 +859,10 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
     }
     let intrinsics = match options.positions {
         PositionSource::Depth => {
-            let path = options.cameras.clone().unwrap_or_else(|| dir.join("cameras.txt"));
+            let path = options
+                .cameras
+                .clone()
+                .unwrap_or_else(|| dir.join("cameras.txt"));
             Some(read_cameras(&path)?)
         }
         PositionSource::Ranges | PositionSource::Bearings => None,
@@ -771,7 +876,10 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
     if scene != options.config.scene {
         return Err(Error::invalid(
             "scene config",
-            format!("names scene {:?} but the images are of {scene:?}", options.config.scene),
+            format!(
+                "names scene {:?} but the images are of {scene:?}",
+                options.config.scene
+            ),
         ));
     }
 
@@ -797,12 +905,18 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
                 let path = depth_path(dir, &cam.name)?;
                 let img = image::open(&path).map_err(|e| Error::File {
                     path: path.clone(),
-                    message: format!("cannot read the depth image of {} (a 16-bit PNG in millimetres): {e}", cam.name),
+                    message: format!(
+                        "cannot read the depth image of {} (a 16-bit PNG in millimetres): {e}",
+                        cam.name
+                    ),
                 })?;
                 let id = ImageName::parse(&cam.name)?.camera as u32;
-                let k = k.get(&id).or_else(|| (k.len() == 1).then(|| k.values().next()).flatten()).ok_or_else(|| {
-                    Error::invalid("cameras.txt", format!("no camera {id} for {}", cam.name))
-                })?;
+                let k = k
+                    .get(&id)
+                    .or_else(|| (k.len() == 1).then(|| k.values().next()).flatten())
+                    .ok_or_else(|| {
+                        Error::invalid("cameras.txt", format!("no camera {id} for {}", cam.name))
+                    })?;
                 Some((img.into_luma16(), *k))
             }
             _ => None,
@@ -818,21 +932,28 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
                     elevation: s.elevation,
                 });
                 if let Some(r) = s.range {
-                    ranged.entry(b.instance).or_default().push(([pose[0], pose[1]], height, r));
+                    ranged
+                        .entry(b.instance)
+                        .or_default()
+                        .push(([pose[0], pose[1]], height, r));
                 }
             }
             let point = match (options.positions, summary, &depth) {
-                (PositionSource::Ranges, Some(s), _) => {
-                    s.range.map(|r| floor.detection_point(cam, s.bearing, s.elevation, r))
+                (PositionSource::Ranges, Some(s), _) => s
+                    .range
+                    .map(|r| floor.detection_point(cam, s.bearing, s.elevation, r)),
+                (PositionSource::Depth, _, Some((img, k))) => {
+                    median_depth(img, b).and_then(|mm| depth_point(&floor, cam, k, b, mm / 1000.0))
                 }
-                (PositionSource::Depth, _, Some((img, k))) => median_depth(img, b)
-                    .and_then(|mm| depth_point(&floor, cam, k, b, mm / 1000.0)),
                 _ => None,
             };
             if let Some(p) = point {
                 points.entry(b.instance).or_default().push(p);
             }
-            seen_from.entry(b.instance).or_default().push([pose[0], pose[1]]);
+            seen_from
+                .entry(b.instance)
+                .or_default()
+                .push([pose[0], pose[1]]);
             detections.push(SceneDetection {
                 instance: b.instance,
                 bbox: [b.xmin, b.ymin, b.xmax, b.ymax],
@@ -865,7 +986,8 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
     // Objects: fused positions; front toward the reference image's camera
     // or the mean camera position of the views that saw the object.
     let mut objects = Vec::new();
-    let instances: std::collections::BTreeSet<u32> = points.keys().chain(rays.keys()).copied().collect();
+    let instances: std::collections::BTreeSet<u32> =
+        points.keys().chain(rays.keys()).copied().collect();
     for instance in instances {
         let fused = match options.positions {
             PositionSource::Bearings => rays
@@ -881,7 +1003,9 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
                 r.iter()
                     .map(|(c, h, range)| {
                         let p = fused.position;
-                        range / ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - h).powi(2)).sqrt()
+                        range
+                            / ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - h).powi(2))
+                                .sqrt()
                     })
                     .collect(),
             )
@@ -889,18 +1013,24 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
         let config = options.config.instance(instance);
         let target = match config.and_then(|c| c.reference_image.as_ref()) {
             Some(reference) => {
-                let img = images.iter().find(|i| &i.name == reference).ok_or_else(|| {
-                    Error::invalid(
-                        format!("instances.{instance}.reference_image"),
-                        format!("{reference:?} is not an image of the scene"),
-                    )
-                })?;
+                let img = images
+                    .iter()
+                    .find(|i| &i.name == reference)
+                    .ok_or_else(|| {
+                        Error::invalid(
+                            format!("instances.{instance}.reference_image"),
+                            format!("{reference:?} is not an image of the scene"),
+                        )
+                    })?;
                 [img.pose[0], img.pose[1]]
             }
             None => {
                 let views = &seen_from[&instance];
                 let n = views.len() as f64;
-                [views.iter().map(|v| v[0]).sum::<f64>() / n, views.iter().map(|v| v[1]).sum::<f64>() / n]
+                [
+                    views.iter().map(|v| v[0]).sum::<f64>() / n,
+                    views.iter().map(|v| v[1]).sum::<f64>() / n,
+                ]
             }
         };
         let yaw = (target[1] - fused.position[1]).atan2(target[0] - fused.position[0]);
@@ -925,14 +1055,19 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
                 let (s, c) = o.yaw.sin_cos();
                 let (x, y) = (c * dx + s * dy, -s * dx + c * dy);
                 let planar = (x * x + y * y).sqrt();
-                det.viewpoint = Some([y.atan2(x), (img.camera_height - o.position[2]).atan2(planar)]);
+                det.viewpoint = Some([
+                    y.atan2(x),
+                    (img.camera_height - o.position[2]).atan2(planar),
+                ]);
             }
         }
     }
 
     let (lo, hi) = heights
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| (a.min(*h), b.max(*h)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
+            (a.min(*h), b.max(*h))
+        });
     Ok(SceneFile {
         format: SCENE_FORMAT.into(),
         version: 1,
@@ -955,7 +1090,10 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
 /// ground-truth class, one row for the model of that class. The summaries
 /// do not record their cloud size, so `cloud_size` states it. Fitting on
 /// the scene that is replayed is optimistic; hold out part of it.
-pub fn training_set(scene: &SceneFile, cloud_size: usize) -> Result<crate::training_set::TrainingSet> {
+pub fn training_set(
+    scene: &SceneFile,
+    cloud_size: usize,
+) -> Result<crate::training_set::TrainingSet> {
     use crate::training_set::{TrainingSample, TrainingSet};
     let d = scene.classes.len().saturating_sub(1);
     let mut samples = Vec::new();
@@ -974,7 +1112,10 @@ pub fn training_set(scene: &SceneFile, cloud_size: usize) -> Result<crate::train
                 object: det.instance.to_string(),
                 image: img.name.clone(),
                 class,
-                viewpoint: crate::geometry::Viewpoint { psi: vp[0], theta: vp[1] },
+                viewpoint: crate::geometry::Viewpoint {
+                    psi: vp[0],
+                    theta: vp[1],
+                },
                 cloud_size,
                 lgamma_mean: nalgebra::DVector::from_column_slice(mean),
                 lgamma_cov: nalgebra::DMatrix::from_fn(d, d, |i, j| cov[i][j]),

@@ -35,7 +35,10 @@ impl BigbirdClasses {
             if !c.classes.contains(class) {
                 return Err(Error::File {
                     path: path.to_path_buf(),
-                    message: format!("objects.{object}: class {class:?} is not one of {:?}", c.classes),
+                    message: format!(
+                        "objects.{object}: class {class:?} is not one of {:?}",
+                        c.classes
+                    ),
                 });
             }
         }
@@ -66,7 +69,10 @@ fn read_matrix4(path: &Path, dataset: &str) -> Result<Matrix4<f64>> {
         .and_then(|d| d.read_raw::<f64>())
         .map_err(|e| err(format!("dataset {dataset}: {e}")))?;
     if values.len() != 16 {
-        return Err(err(format!("dataset {dataset}: expected a 4×4 matrix, got {} values", values.len())));
+        return Err(err(format!(
+            "dataset {dataset}: expected a 4×4 matrix, got {} values",
+            values.len()
+        )));
     }
     // HDF5 (h5py) stores row-major.
     Ok(Matrix4::from_row_slice(&values))
@@ -121,7 +127,11 @@ pub struct BigbirdViewpoints {
 
 /// The viewpoints of every image of every mapped object under `root`
 /// (one folder per object). `object_height` is z_obj in the table frame.
-pub fn viewpoints(root: &Path, classes: &BigbirdClasses, object_height: f64) -> Result<BigbirdViewpoints> {
+pub fn viewpoints(
+    root: &Path,
+    classes: &BigbirdClasses,
+    object_height: f64,
+) -> Result<BigbirdViewpoints> {
     let mut out = BigbirdViewpoints::default();
     let mut folders: Vec<PathBuf> = std::fs::read_dir(root)
         .map_err(|e| Error::io(root, e))?
@@ -130,7 +140,10 @@ pub fn viewpoints(root: &Path, classes: &BigbirdClasses, object_height: f64) -> 
         .collect();
     folders.sort();
     for folder in folders {
-        let object = folder.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let object = folder
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let Some(class) = classes.objects.get(&object) else {
             out.unmapped_objects.push(object);
             continue;
@@ -187,7 +200,8 @@ pub fn viewpoints(root: &Path, classes: &BigbirdClasses, object_height: f64) -> 
 pub fn write_viewpoints(path: &Path, rows: &[ImageViewpoint]) -> Result<()> {
     write_atomic(path, |w| {
         let mut out = csv::Writer::from_writer(w);
-        out.write_record(["object", "class", "image", "psi", "theta"]).map_err(std::io::Error::other)?;
+        out.write_record(["object", "class", "image", "psi", "theta"])
+            .map_err(std::io::Error::other)?;
         for r in rows {
             out.write_record([
                 r.object.clone(),

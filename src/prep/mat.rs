@@ -33,7 +33,9 @@ impl MatFile {
         let loaded = std::panic::catch_unwind(|| matrw::load_matfile_from_u8(&bytes))
             .map_err(|_| file_error("the MAT-file reader failed on malformed data".into()))?;
         let file = loaded.map_err(|e| {
-            file_error(format!("cannot read the MAT-file (MAT v5 expected, not v7.3/HDF5): {e:?}"))
+            file_error(format!(
+                "cannot read the MAT-file (MAT v5 expected, not v7.3/HDF5): {e:?}"
+            ))
         })?;
         Ok(Self {
             path: path.to_path_buf(),
@@ -60,7 +62,11 @@ fn check_framing(bytes: &[u8]) -> std::result::Result<(), String> {
     let little = match &bytes[126..128] {
         b"IM" => true,
         b"MI" => false,
-        other => return Err(format!("bad endian indicator {other:?} in the header: not a MAT v5 file")),
+        other => {
+            return Err(format!(
+                "bad endian indicator {other:?} in the header: not a MAT v5 file"
+            ))
+        }
     };
     let word = |at: usize| -> u32 {
         let b = [bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]];
@@ -74,13 +80,19 @@ fn check_framing(bytes: &[u8]) -> std::result::Result<(), String> {
     let mut element = 0;
     while at < bytes.len() {
         if at + 8 > bytes.len() {
-            return Err(format!("truncated: element {element} at byte {at} has no complete tag"));
+            return Err(format!(
+                "truncated: element {element} at byte {at} has no complete tag"
+            ));
         }
         let (kind, size) = (word(at), word(at + 4) as usize);
         let end = if kind >> 16 != 0 {
             at + 8 // small data element: data in the tag
         } else {
-            let padded = if kind == 15 { size } else { size.div_ceil(8) * 8 };
+            let padded = if kind == 15 {
+                size
+            } else {
+                size.div_ceil(8) * 8
+            };
             at + 8 + padded
         };
         if at + 8 + size > bytes.len() {
@@ -109,8 +121,14 @@ pub fn numbers(v: &MatVariable) -> Option<Vec<f64>> {
         .or_else(|| conv(v.to_vec_u16()))
         .or_else(|| conv(v.to_vec_i8()))
         .or_else(|| conv(v.to_vec_u8()))
-        .or_else(|| v.to_vec_i64().map(|x| x.into_iter().map(|i| i as f64).collect()))
-        .or_else(|| v.to_vec_u64().map(|x| x.into_iter().map(|i| i as f64).collect()))
+        .or_else(|| {
+            v.to_vec_i64()
+                .map(|x| x.into_iter().map(|i| i as f64).collect())
+        })
+        .or_else(|| {
+            v.to_vec_u64()
+                .map(|x| x.into_iter().map(|i| i as f64).collect())
+        })
 }
 
 /// A char array as text; `None` for anything else.

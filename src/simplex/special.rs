@@ -152,7 +152,9 @@ pub fn chi_square_cdf(k: usize, x: f64) -> f64 {
         term *= z / (a + n);
         sum += term;
     }
-    (a * z.ln() - z - ln_gamma(a + 1.0) + sum.ln()).exp().min(1.0)
+    (a * z.ln() - z - ln_gamma(a + 1.0) + sum.ln())
+        .exp()
+        .min(1.0)
 }
 
 #[cfg(test)]
@@ -169,8 +171,14 @@ mod tests {
     fn chi_square_cdf_closed_forms() {
         // k = 1: erf(√(x/2)); k = 2: 1 − e^{−x/2}; k = 4: 1 − e^{−x/2}(1 + x/2).
         for x in [0.1, 1.0, 4.0, 9.0, 30.0] {
-            assert!((chi_square_cdf(1, x) - libm::erf((x / 2.0f64).sqrt())).abs() < 1e-13, "{x}");
-            assert!((chi_square_cdf(2, x) - (1.0 - (-x / 2.0f64).exp())).abs() < 1e-13, "{x}");
+            assert!(
+                (chi_square_cdf(1, x) - libm::erf((x / 2.0f64).sqrt())).abs() < 1e-13,
+                "{x}"
+            );
+            assert!(
+                (chi_square_cdf(2, x) - (1.0 - (-x / 2.0f64).exp())).abs() < 1e-13,
+                "{x}"
+            );
             let four = 1.0 - (-x / 2.0f64).exp() * (1.0 + x / 2.0);
             assert!((chi_square_cdf(4, x) - four).abs() < 1e-13, "{x}");
         }
