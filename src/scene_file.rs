@@ -120,6 +120,20 @@ pub struct SceneObject {
 }
 
 impl SceneFile {
+    /// The action set at an image for planning: its available moves
+    /// (`""` in annotations.json means unavailable, so it is absent), as
+    /// (move, target image) in the file's move order; `None` for an unknown
+    /// image.
+    pub fn available_moves(&self, image: &str) -> Option<Vec<(&str, &str)>> {
+        let img = self.images.iter().find(|i| i.name == image)?;
+        Some(
+            img.moves
+                .iter()
+                .filter_map(|(m, t)| t.as_deref().map(|t| (m.as_str(), t)))
+                .collect(),
+        )
+    }
+
     pub fn write(&self, path: &Path) -> Result<()> {
         let json =
             serde_json::to_string(self).map_err(|e| Error::invalid("scene", e.to_string()))?;

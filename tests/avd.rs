@@ -221,6 +221,31 @@ fn real_scene_prepares_with_object_positions() -> TestResult {
             .contains("no rows for [\"book jacket\", \"digital clock\"]"),
         "{err}"
     );
+    // The action graph for planning: the first image's moves as in
+    // annotations.json, the impossible ones absent, every target an image.
+    let moves = scene
+        .available_moves("000510000010101.jpg")
+        .ok_or("unknown image")?;
+    let mut expected = vec![
+        ("forward", "000510000130101.jpg"),
+        ("right", "000510001210101.jpg"),
+        ("rotate_ccw", "000510000020101.jpg"),
+        ("rotate_cw", "000510000120101.jpg"),
+    ];
+    let mut got = moves.clone();
+    got.sort();
+    expected.sort();
+    assert_eq!(got, expected);
+    for img in &scene.images {
+        for (_, target) in scene.available_moves(&img.name).ok_or("unknown image")? {
+            assert!(
+                scene.images.iter().any(|i| i.name == target),
+                "{} → {target}",
+                img.name
+            );
+        }
+    }
+    assert!(scene.available_moves("nope.jpg").is_none());
     // Round trip through the file.
     let out = tempfile::tempdir()?;
     let path = out.path().join("Home_005_1.scene.json");

@@ -243,7 +243,15 @@ fn reference_error(
         gap_ref += lemma_gap(reference, &vp)?;
     }
     Ok(ReferenceError {
-        reference: format!("{:?}", reference.spec()),
+        reference: match reference.spec() {
+            crate::classifier_model::ClassifierModelSpec::Analytic { name, m: Some(m) } => {
+                format!("{name} (m = {m})")
+            }
+            crate::classifier_model::ClassifierModelSpec::Analytic { name, m: None } => name,
+            crate::classifier_model::ClassifierModelSpec::File { path } => {
+                path.display().to_string()
+            }
+        },
         theta,
         rms_mean: (se_mean / n_mean as f64).sqrt(),
         rms_cov: (se_cov / n_cov as f64).sqrt(),
