@@ -538,27 +538,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     object_height,
                     out,
                 },
-        } => {
-            use eusbsp::prep::bigbird::{viewpoints, write_viewpoints, BigbirdClasses};
-            let map = BigbirdClasses::read(&classes)?;
-            let found = viewpoints(&objects, &map, object_height)?;
-            write_viewpoints(&out, &found.rows)?;
-            say!("wrote {} ({} images)", out.display(), found.rows.len());
-            if !found.approximate_objects.is_empty() {
-                eprintln!(
-                    "warning: APPROXIMATE viewpoints (no calibration.h5: ψ from the turntable angle, θ from nominal camera elevations) for {}",
-                    found.approximate_objects.join(", ")
-                );
-            }
-            if !found.unmapped_objects.is_empty() {
-                eprintln!(
-                    "note: skipped {} folders not in {}: {}",
-                    found.unmapped_objects.len(),
-                    classes.display(),
-                    found.unmapped_objects.join(", ")
-                );
-            }
-        }
+        } => prep_bigbird(&objects, &classes, object_height, &out)?,
         Command::Prep {
             dataset:
                 PrepCommand::Avd {
@@ -614,4 +594,48 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// `eusbsp prep bigbird` (feature `bigbird`, which needs libhdf5-dev).
+#[cfg(feature = "bigbird")]
+fn prep_bigbird(
+    objects: &std::path::Path,
+    classes: &std::path::Path,
+    object_height: f64,
+    out: &std::path::Path,
+) -> anyhow::Result<()> {
+    use eusbsp::prep::bigbird::{viewpoints, write_viewpoints, BigbirdClasses};
+    let map = BigbirdClasses::read(classes)?;
+    let found = viewpoints(objects, &map, object_height)?;
+    write_viewpoints(out, &found.rows)?;
+    say!("wrote {} ({} images)", out.display(), found.rows.len());
+    if !found.approximate_objects.is_empty() {
+        eprintln!(
+            "warning: APPROXIMATE viewpoints (no calibration.h5: ψ from the turntable angle, θ from nominal camera elevations) for {}",
+            found.approximate_objects.join(", ")
+        );
+    }
+    if !found.unmapped_objects.is_empty() {
+        eprintln!(
+            "note: skipped {} folders not in {}: {}",
+            found.unmapped_objects.len(),
+            classes.display(),
+            found.unmapped_objects.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// Without the `bigbird` feature there is no HDF5 reader: say how to get one.
+#[cfg(not(feature = "bigbird"))]
+fn prep_bigbird(
+    _objects: &std::path::Path,
+    _classes: &std::path::Path,
+    _object_height: f64,
+    _out: &std::path::Path,
+) -> anyhow::Result<()> {
+    anyhow::bail!(
+        "this eusbsp was built without BigBIRD support (it reads HDF5): install libhdf5-dev \
+         (Debian/Ubuntu) and rebuild with `cargo build --release --features bigbird`"
+    )
 }

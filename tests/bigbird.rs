@@ -1,3 +1,4 @@
+#![cfg(feature = "bigbird")]
 //! BigBIRD viewpoints from fixture objects written in the real formats:
 //! calibration.h5 with `H_NP{i}_from_NP5` (4×4, row-major as h5py writes
 //! them), poses/NP5_{a}_pose.h5 with `H_table_from_reference_camera`, and
