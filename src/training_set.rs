@@ -406,25 +406,22 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
         let n = 4000;
         let model = SimUnequalCov;
-        let set = simulate(
-            &model,
-            vec!["a".into(), "b".into()],
-            ViewpointLayout::Grid { count: 1 },
-            10,
-            &mut rng,
-        )?;
-        let vp = set.samples[0].viewpoint;
-        assert!((vp.psi - PI).abs() < 1e-15);
-        let mut sum_mean = [0.0; 2];
-        let mut sum_cov = [0.0; 2];
-        for _ in 0..n {
-            let s = simulate(
+        let mut one_view = || {
+            simulate(
                 &model,
                 vec!["a".into(), "b".into()],
                 ViewpointLayout::Grid { count: 1 },
                 10,
                 &mut rng,
-            )?;
+            )
+        };
+        let set = one_view()?;
+        let vp = set.samples[0].viewpoint;
+        assert!((vp.psi - PI).abs() < 1e-15);
+        let mut sum_mean = [0.0; 2];
+        let mut sum_cov = [0.0; 2];
+        for _ in 0..n {
+            let s = one_view()?;
             for c in 0..2 {
                 sum_mean[c] += s.samples[c].lgamma_mean[0];
                 sum_cov[c] += s.samples[c].lgamma_cov[(0, 0)];

@@ -321,39 +321,30 @@ fn write(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf, Box<dyn Error>
 #[test]
 fn bad_files_are_rejected_with_their_name_and_item() -> TestResult {
     let dir = tempfile::tempdir()?;
-    // A box of 5 numbers.
-    let ann = write(
-        dir.path(),
-        "annotations.json",
-        br#"{"000510000010101.jpg": {"bounding_boxes": [[1, 2, 3, 4, 5]], "rotate_ccw": "", "rotate_cw": "", "forward": "", "backward": "", "left": "", "right": ""}}"#,
-    )?;
-    let msg = read_annotations(&ann)
-        .err()
-        .ok_or("accepted 5 numbers")?
-        .to_string();
-    assert!(msg.contains("annotations.json: 000510000010101.jpg: bounding_boxes[0] = [1,2,3,4,5]: expected 6 integers"), "{msg}");
-    // A difficulty outside 1–5.
-    let ann = write(
-        dir.path(),
-        "annotations.json",
-        br#"{"000510000010101.jpg": {"bounding_boxes": [[1, 2, 3, 4, 5, 9]], "rotate_ccw": "", "rotate_cw": "", "forward": "", "backward": "", "left": "", "right": ""}}"#,
-    )?;
-    let msg = read_annotations(&ann)
-        .err()
-        .ok_or("accepted difficulty 9")?
-        .to_string();
-    assert!(msg.contains("difficulty 1–5"), "{msg}");
-    // A missing move.
-    let ann = write(
-        dir.path(),
-        "annotations.json",
-        br#"{"000510000010101.jpg": {"bounding_boxes": []}}"#,
-    )?;
-    let msg = read_annotations(&ann)
-        .err()
-        .ok_or("accepted no moves")?
-        .to_string();
-    assert!(msg.contains("no `rotate_ccw` move"), "{msg}");
+    // A box of 5 numbers, a difficulty outside 1–5, a missing move.
+    let moves = r#""rotate_ccw": "", "rotate_cw": "", "forward": "", "backward": "", "left": "", "right": """#;
+    let cases = [
+        (
+            format!(r#"{{"000510000010101.jpg": {{"bounding_boxes": [[1, 2, 3, 4, 5]], {moves}}}}}"#),
+            "annotations.json: 000510000010101.jpg: bounding_boxes[0] = [1,2,3,4,5]: expected 6 integers",
+        ),
+        (
+            format!(r#"{{"000510000010101.jpg": {{"bounding_boxes": [[1, 2, 3, 4, 5, 9]], {moves}}}}}"#),
+            "difficulty 1–5",
+        ),
+        (
+            r#"{"000510000010101.jpg": {"bounding_boxes": []}}"#.to_string(),
+            "no `rotate_ccw` move",
+        ),
+    ];
+    for (json, expected) in cases {
+        let ann = write(dir.path(), "annotations.json", json.as_bytes())?;
+        let msg = read_annotations(&ann)
+            .err()
+            .ok_or_else(|| format!("accepted {json}"))?
+            .to_string();
+        assert!(msg.contains(expected), "{msg} lacks {expected}");
+    }
     // Not a MAT-file, and a truncated real one.
     let bad = write(dir.path(), "image_structs.mat", b"hello")?;
     let msg = ImageStructs::read(&bad)
