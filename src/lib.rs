@@ -29,6 +29,7 @@
 //! - [`record`]: Rerun recordings (`.rrd`) of runs, and reading them back.
 
 mod atomic_file;
+pub mod classifier;
 pub mod classifier_model;
 pub mod error;
 pub mod geometry;
