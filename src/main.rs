@@ -239,9 +239,11 @@ enum PrepCommand {
         /// Candidate classes and the object → class map.
         #[arg(long, default_value = "data-prep/bigbird-classes.toml")]
         classes: PathBuf,
-        /// `none`: the viewpoints only (`object,class,image,psi,theta`).
-        /// (Running an ONNX classifier on the crops is not part of this build.)
-        #[arg(long, value_parser = ["none"])]
+        /// A classifier spec (TOML, e.g. data-prep/classifier-vgg16.toml):
+        /// classify each image's mask crop and write the training set (the
+        /// CSV of `eusbsp train`); `none`: the viewpoints only
+        /// (`object,class,image,psi,theta`).
+        #[arg(long, value_name = "SPEC|none")]
         classifier: String,
         /// Height of the object centre above the table frame's origin, metres.
         #[arg(long, default_value_t = 0.0)]
@@ -263,9 +265,10 @@ enum PrepCommand {
         /// classification_data_vgg.json); their ranges place the objects.
         #[arg(long, value_name = "FILE", conflicts_with = "classifier")]
         classifications: Option<PathBuf>,
-        /// `none`: geometry only, no class evidence. (Running an ONNX
-        /// classifier on the crops is not part of this build.)
-        #[arg(long, value_parser = ["none"])]
+        /// A classifier spec (TOML, e.g. data-prep/classifier-vgg16.toml):
+        /// classify every box's crop of jpg_rgb/ (a cloud `gamma` per
+        /// detection); `none`: geometry only, no class evidence.
+        #[arg(long, value_name = "SPEC|none")]
         classifier: Option<String>,
         /// Place objects by triangulating the summaries' bearings (default
         /// with --classifications), along their ranges, or from the depth
@@ -283,9 +286,10 @@ enum PrepCommand {
         out: PathBuf,
         /// Also write a training set (CSV of `eusbsp train`) from the
         /// scene's detections with a ground-truth class.
-        #[arg(long, value_name = "CSV", requires = "cloud_size")]
+        #[arg(long, value_name = "CSV")]
         training_set: Option<PathBuf>,
-        /// Cloud size |W| the summaries were computed with (the file does not say).
+        /// Cloud size |W| the summaries of --classifications were computed
+        /// with (the file does not say; a classifier run knows its own).
         #[arg(long)]
         cloud_size: Option<usize>,
     },
@@ -534,18 +538,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 PrepCommand::Bigbird {
                     objects,
                     classes,
-                    classifier: _,
+                    classifier,
                     object_height,
                     out,
                 },
-        } => prep_bigbird(&objects, &classes, object_height, &out)?,
+        } => prep_bigbird(&objects, &classes, &classifier, object_height, &out)?,
         Command::Prep {
             dataset:
                 PrepCommand::Avd {
                     scene,
                     config,
                     classifications,
-                    classifier: _,
+                    classifier,
                     positions,
                     cameras,
                     fusion_floor,
@@ -554,9 +558,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     cloud_size,
                 },
         } => {
-            use eusbsp::prep::avd::{
-                prepare, AvdOptions, ClassifierSource, PositionSource, SceneConfig,
-            };
+            use eusbsp::prep::avd::{AvdOptions, ClassifierSource, PositionSource, SceneConfig};
             let positions = match (positions, &classifications) {
                 (Some(Positions::Bearings), _) | (None, Some(_)) => PositionSource::Bearings,
                 (Some(Positions::Ranges), _) => PositionSource::Ranges,
@@ -567,16 +569,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 cameras,
                 scene_dir: scene.clone(),
                 config: SceneConfig::read(&config)?,
-                classifier: classifications
-                    .map_or(ClassifierSource::None, ClassifierSource::Summaries),
+                classifier: match (classifications, classifier.as_deref()) {
+                    (Some(file), _) => ClassifierSource::Summaries(file),
+                    (None, None | Some("none")) => ClassifierSource::None,
+                    (None, Some(spec)) => ClassifierSource::Onnx(
+                        eusbsp::classifier::ClassifierConfig::read(std::path::Path::new(spec))?,
+                    ),
+                },
                 fusion_floor,
             };
-            let prepared =
-                prepare(&options).with_context(|| format!("preparing {}", scene.display()))?;
+            let bar = progress_bar("classifying images");
+            let prepared = eusbsp::prep::avd::prepare_with_progress(&options, &bar)
+                .with_context(|| format!("preparing {}", scene.display()))?;
+            bar.finish_and_clear();
             prepared.write(&out)?;
             say!("wrote {}\n{prepared}", out.display());
-            if let (Some(csv), Some(w)) = (training_set, cloud_size) {
-                let set = eusbsp::prep::avd::training_set(&prepared, w)?;
+            if let Some(csv) = training_set {
+                let set = eusbsp::prep::avd::training_set(&prepared, cloud_size)?;
                 set.write_csv(&csv)?;
                 say!("wrote {} ({} rows)", csv.display(), set.samples.len());
             }
@@ -596,19 +605,54 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A bar for work counted in items (images, crops); its length is set by the work.
+fn progress_bar(message: &'static str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(0);
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} [{elapsed}, eta {eta}]")
+    {
+        bar.set_style(style);
+    }
+    bar.set_message(message);
+    bar
+}
+
 /// `eusbsp prep bigbird` (feature `bigbird`, which needs libhdf5-dev).
 #[cfg(feature = "bigbird")]
 fn prep_bigbird(
     objects: &std::path::Path,
     classes: &std::path::Path,
+    classifier: &str,
     object_height: f64,
     out: &std::path::Path,
 ) -> anyhow::Result<()> {
-    use eusbsp::prep::bigbird::{viewpoints, write_viewpoints, BigbirdClasses};
+    use eusbsp::prep::bigbird::{classify_views, viewpoints, write_viewpoints, BigbirdClasses};
     let map = BigbirdClasses::read(classes)?;
     let found = viewpoints(objects, &map, object_height)?;
-    write_viewpoints(out, &found.rows)?;
-    say!("wrote {} ({} images)", out.display(), found.rows.len());
+    if classifier == "none" {
+        write_viewpoints(out, &found.rows)?;
+        say!("wrote {} ({} images)", out.display(), found.rows.len());
+    } else {
+        let config = eusbsp::classifier::ClassifierConfig::read(std::path::Path::new(classifier))?;
+        let mut model = eusbsp::classifier::MonteCarloClassifier::load(&config)?;
+        let bar = progress_bar("classifying crops");
+        let (set, empty) = classify_views(
+            objects,
+            &found.rows,
+            &map,
+            &mut model,
+            config.preprocess.margin,
+            &bar,
+        )?;
+        bar.finish_and_clear();
+        set.write_csv(out)?;
+        say!(
+            "wrote {} ({} rows, |W| = {}; {empty} images with an empty mask skipped)",
+            out.display(),
+            set.samples.len(),
+            model.realizations()
+        );
+    }
     if !found.approximate_objects.is_empty() {
         eprintln!(
             "warning: APPROXIMATE viewpoints (no calibration.h5: ψ from the turntable angle, θ from nominal camera elevations) for {}",
@@ -631,6 +675,7 @@ fn prep_bigbird(
 fn prep_bigbird(
     _objects: &std::path::Path,
     _classes: &std::path::Path,
+    _classifier: &str,
     _object_height: f64,
     _out: &std::path::Path,
 ) -> anyhow::Result<()> {

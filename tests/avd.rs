@@ -213,7 +213,7 @@ fn real_scene_prepares_with_object_positions() -> TestResult {
     }
     // The scene's detections cover three of the five classes: no training
     // set can be made from it alone, and the error says which are missing.
-    let err = eusbsp::prep::avd::training_set(&scene, 10)
+    let err = eusbsp::prep::avd::training_set(&scene, Some(10))
         .err()
         .ok_or("a training set without two classes")?;
     assert!(
@@ -479,6 +479,7 @@ fn fixture() -> Result<Fixture, Box<dyn Error>> {
     let dir = tempfile::tempdir()?;
     let root = dir.path();
     std::fs::create_dir_all(root.join("high_res_depth"))?;
+    std::fs::create_dir_all(root.join("jpg_rgb"))?;
     let unit = 0.5; // metres per world unit
                     // Floor point (x, y) and height h, metres → world (x, −h, y) in units.
     let world = |p: [f64; 3]| nalgebra::Vector3::new(p[0], -p[2], p[1]) / unit;
@@ -520,6 +521,8 @@ fn fixture() -> Result<Fixture, Box<dyn Error>> {
             // Boxes and depth: each visible object as a 9×9 box at its
             // projected centre, depth = its z in the camera.
             let mut depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(W, H);
+            // RGB: grey, each object's box in its own colour.
+            let mut rgb = image::RgbImage::from_pixel(W, H, image::Rgb([90, 90, 90]));
             let mut boxes = Vec::new();
             for (id, o) in &objects {
                 let pc = r * (world(*o) - centre) * unit;
@@ -545,6 +548,8 @@ fn fixture() -> Result<Fixture, Box<dyn Error>> {
                             y as u32,
                             image::Luma([if missing { 0 } else { mm }]),
                         );
+                        let c = (*id * 70) as u8;
+                        rgb.put_pixel(x as u32, y as u32, image::Rgb([c, 255 - c, (k * 20) as u8]));
                     }
                 }
                 let difficulty = 1 + (index + *id as usize) % 5;
@@ -557,6 +562,7 @@ fn fixture() -> Result<Fixture, Box<dyn Error>> {
                     difficulty
                 ]));
             }
+            rgb.save(root.join("jpg_rgb").join(&name))?;
             depth.save(
                 root.join("high_res_depth")
                     .join(name.replace("01.jpg", "03.png")),
@@ -777,11 +783,108 @@ fn a_scene_gives_a_training_set_of_its_classified_detections() -> TestResult {
         }],
         objects: vec![object(1, Some("a")), object(2, Some("b")), object(3, None)],
     };
-    let set = eusbsp::prep::avd::training_set(&scene, 12)?;
+    let set = eusbsp::prep::avd::training_set(&scene, Some(12))?;
     assert_eq!(set.samples.len(), 2);
     assert_eq!((set.samples[0].class, set.samples[1].class), (0, 1));
     assert_eq!(set.samples[1].viewpoint.psi, -0.5);
     assert_eq!(set.samples[0].lgamma_mean[0], 1.5);
     assert_eq!(set.samples[0].cloud_size, 12);
+    Ok(())
+}
+
+/// The fixture classifier (tests/fixtures/classifier/split.toml) with two
+/// candidates; `None` without ONNX Runtime.
+fn onnx_classifier() -> Result<Option<ClassifierSource>, Box<dyn Error>> {
+    if std::env::var_os("ORT_DYLIB_PATH").is_none() {
+        eprintln!(
+            "skipped: set ORT_DYLIB_PATH (scripts/test does) to run the ONNX classifier tests"
+        );
+        return Ok(None);
+    }
+    let mut config = eusbsp::classifier::ClassifierConfig::read(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/classifier/split.toml"),
+    )?;
+    config.candidates = vec![3, 7];
+    Ok(Some(ClassifierSource::Onnx(config)))
+}
+
+#[test]
+fn fixture_crops_are_classified_into_clouds() -> TestResult {
+    let Some(classifier) = onnx_classifier()? else {
+        return Ok(());
+    };
+    let fx = fixture()?;
+    let options = AvdOptions {
+        scene_dir: fx.dir.path().to_path_buf(),
+        config: fixture_config(),
+        classifier,
+        positions: PositionSource::Depth,
+        cameras: None,
+        fusion_floor: 0.1,
+    };
+    let scene = prepare(&options)?;
+    let detections: Vec<_> = scene.images.iter().flat_map(|i| &i.detections).collect();
+    assert!(!detections.is_empty());
+    for d in &detections {
+        let cloud = d.gamma.as_ref().ok_or("a detection without a cloud")?;
+        assert_eq!(cloud.len(), 10);
+        for g in cloud {
+            assert_eq!(g.len(), 2);
+            assert!((g.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        }
+    }
+    // The same spec gives the same clouds (fixed realizations).
+    assert_eq!(prepare(&options)?, scene);
+    // The clouds make a training set with their own |W| (no --cloud-size).
+    let with_class = SceneConfig {
+        instances: [("1", "a"), ("2", "b"), ("3", "b")]
+            .into_iter()
+            .map(|(id, class)| {
+                (
+                    id.to_string(),
+                    eusbsp::prep::avd::InstanceConfig {
+                        class: class.into(),
+                        name: None,
+                        reference_image: None,
+                    },
+                )
+            })
+            .collect(),
+        ..fixture_config()
+    };
+    let scene = prepare(&AvdOptions {
+        config: with_class,
+        ..options
+    })?;
+    let set = eusbsp::prep::avd::training_set(&scene, None)?;
+    assert_eq!(set.samples.len(), detections.len());
+    assert!(set.samples.iter().all(|s| s.cloud_size == 10));
+    Ok(())
+}
+
+#[test]
+fn an_image_missing_from_jpg_rgb_names_the_file() -> TestResult {
+    let Some(classifier) = onnx_classifier()? else {
+        return Ok(());
+    };
+    let fx = fixture()?;
+    let victim = fx.dir.path().join("jpg_rgb").join(image_name(1));
+    std::fs::remove_file(&victim)?;
+    let options = AvdOptions {
+        scene_dir: fx.dir.path().to_path_buf(),
+        config: fixture_config(),
+        classifier,
+        positions: PositionSource::Depth,
+        cameras: None,
+        fusion_floor: 0.1,
+    };
+    let msg = prepare(&options)
+        .err()
+        .ok_or("prepared without the image")?
+        .to_string();
+    assert!(
+        msg.contains(&victim.display().to_string()) && msg.contains("jpg_rgb/ is needed"),
+        "{msg}"
+    );
     Ok(())
 }

@@ -1,8 +1,9 @@
 #![cfg(feature = "bigbird")]
 //! BigBIRD viewpoints from fixture objects written in the real formats:
 //! calibration.h5 with `H_NP{i}_from_NP5` (4×4, row-major as h5py writes
-//! them), poses/NP5_{a}_pose.h5 with `H_table_from_reference_camera`, and
-//! (empty) NP{i}_{a}.jpg files, which this stage does not read.
+//! them), poses/NP5_{a}_pose.h5 with `H_table_from_reference_camera`,
+//! NP{i}_{a}.jpg images and their masks/NP{i}_{a}_mask.pbm (raw P4, object
+//! black).
 
 use eusbsp::prep::bigbird::{
     parse_image_name, viewpoints, write_viewpoints, BigbirdClasses, NOMINAL_ELEVATION_DEG,
@@ -46,6 +47,24 @@ fn positions() -> Vec<Vector3<f64>> {
 }
 
 const ANGLES: [u32; 3] = [0, 3, 177];
+const WIDTH: u32 = 80;
+const HEIGHT: u32 = 60;
+
+/// A raw PBM (P4) of WIDTH × HEIGHT: bit 1 (black) where `object`.
+fn pbm_p4(object: impl Fn(u32, u32) -> bool) -> Vec<u8> {
+    let mut out = format!("P4\n# eusbsp fixture\n{WIDTH} {HEIGHT}\n").into_bytes();
+    let row = WIDTH.div_ceil(8) as usize;
+    for y in 0..HEIGHT {
+        let mut bytes = vec![0u8; row];
+        for x in 0..WIDTH {
+            if object(x, y) {
+                bytes[x as usize / 8] |= 0x80 >> (x % 8);
+            }
+        }
+        out.extend(bytes);
+    }
+    out
+}
 
 fn classes() -> BigbirdClasses {
     BigbirdClasses {
@@ -66,9 +85,25 @@ fn fixture(root: &Path) -> TestResult {
     ] {
         let dir = root.join(object);
         std::fs::create_dir_all(dir.join("poses"))?;
+        std::fs::create_dir_all(dir.join("masks"))?;
         for i in 1..=5 {
             for a in ANGLES {
-                std::fs::write(dir.join(format!("NP{i}_{a}.jpg")), b"")?;
+                // The object: a coloured rectangle that moves with the view.
+                let (x0, y0) = (10 + 4 * i as u32, 8 + a % 10);
+                let inside =
+                    |x: u32, y: u32| (x0..x0 + 30).contains(&x) && (y0..y0 + 20).contains(&y);
+                let img = image::RgbImage::from_fn(WIDTH, HEIGHT, |x, y| {
+                    if inside(x, y) {
+                        image::Rgb([200, (a % 250) as u8, 40 * i as u8])
+                    } else {
+                        image::Rgb([255, 255, 255])
+                    }
+                });
+                img.save(dir.join(format!("NP{i}_{a}.jpg")))?;
+                // NP1_177 of "calibrated" has an empty mask.
+                let empty = object == "calibrated" && i == 1 && a == 177;
+                let mask = pbm_p4(|x, y| !empty && inside(x, y));
+                std::fs::write(dir.join("masks").join(format!("NP{i}_{a}_mask.pbm")), mask)?;
             }
         }
         if calibrated {
@@ -175,5 +210,75 @@ fn the_shipped_class_map_reads() -> TestResult {
     )?;
     assert_eq!(map.classes.len(), 5);
     assert!(map.objects.values().all(|c| map.classes.contains(c)));
+    Ok(())
+}
+
+#[test]
+fn pbm_masks_give_the_object_box() -> TestResult {
+    use eusbsp::prep::bigbird::Mask;
+    let plain = Mask::parse(b"P1\n# c\n4 3\n0 0 0 0\n0 1 1 0\n0 0 1 0\n")?;
+    assert_eq!(plain.bounding_box(), Some([1, 1, 3, 3]));
+    let raw = Mask::parse(&pbm_p4(|x, y| (20..31).contains(&x) && y == 7))?;
+    assert_eq!(raw.bounding_box(), Some([20, 7, 31, 8]));
+    assert_eq!(Mask::parse(b"P1 2 2 0 0 0 0")?.bounding_box(), None);
+    let truncated = pbm_p4(|_, _| true);
+    let err = Mask::parse(&truncated[..truncated.len() - 1])
+        .err()
+        .ok_or("accepted")?;
+    assert!(err.contains("truncated"), "{err}");
+    assert!(Mask::parse(b"P5 2 2 255")
+        .err()
+        .ok_or("accepted")?
+        .contains("not a PBM"));
+    Ok(())
+}
+
+#[test]
+fn classified_views_make_a_training_set() -> TestResult {
+    use eusbsp::classifier::{ClassifierConfig, MonteCarloClassifier};
+    if std::env::var_os("ORT_DYLIB_PATH").is_none() {
+        eprintln!(
+            "skipped: set ORT_DYLIB_PATH (scripts/test does) to run the ONNX classifier tests"
+        );
+        return Ok(());
+    }
+    let dir = tempfile::tempdir()?;
+    fixture(dir.path())?;
+    let found = viewpoints(dir.path(), &classes(), 0.05)?;
+    let mut config = ClassifierConfig::read(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/classifier/split.toml"),
+    )?;
+    config.candidates = vec![3, 7];
+    let mut classifier = MonteCarloClassifier::load(&config)?;
+    let (set, empty) = eusbsp::prep::bigbird::classify_views(
+        dir.path(),
+        &found.rows,
+        &classes(),
+        &mut classifier,
+        0.1,
+        &indicatif::ProgressBar::hidden(),
+    )?;
+    assert_eq!(empty, 1);
+    assert_eq!(set.samples.len(), found.rows.len() - 1);
+    for (sample, row) in set.samples.iter().zip(
+        found
+            .rows
+            .iter()
+            .filter(|r| r.image != "NP1_177.jpg" || r.object != "calibrated"),
+    ) {
+        assert_eq!((&sample.object, &sample.image), (&row.object, &row.image));
+        assert_eq!(
+            (sample.viewpoint.psi, sample.viewpoint.theta),
+            (row.psi, row.theta)
+        );
+        assert_eq!(sample.cloud_size, 10);
+        assert_eq!(set.classes[sample.class], row.class);
+        assert!(sample.lgamma_cov[(0, 0)] > 0.0);
+    }
+    // Different views give different clouds.
+    assert_ne!(set.samples[0].lgamma_mean, set.samples[1].lgamma_mean);
+    let out = dir.path().join("d.csv");
+    set.write_csv(&out)?;
+    assert_eq!(eusbsp::training_set::TrainingSet::read_csv(&out)?, set);
     Ok(())
 }

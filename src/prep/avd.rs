@@ -783,6 +783,9 @@ pub enum ClassifierSource {
     None,
     /// Precomputed summaries in the format of `classification_data_vgg.json`.
     Summaries(PathBuf),
+    /// An ONNX classifier run on every box's crop of `jpg_rgb/` (one cloud
+    /// per detection, `gamma`).
+    Onnx(crate::classifier::ClassifierConfig),
 }
 
 /// Where object positions come from.
@@ -841,6 +844,59 @@ pub fn check_moves(
 
 /// Prepares a scene: poses, moves, detections with viewpoints, objects.
 pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
+    prepare_with_progress(options, &indicatif::ProgressBar::hidden())
+}
+
+/// The crops of an image's boxes, classified: one cloud per box.
+fn classify_boxes(
+    classifier: &mut crate::classifier::MonteCarloClassifier,
+    margin: f64,
+    dir: &Path,
+    image: &str,
+    boxes: &[BoundingBox],
+) -> Result<Vec<Vec<Vec<f64>>>> {
+    let path = dir.join("jpg_rgb").join(image);
+    let rgb = image::open(&path)
+        .map_err(|e| Error::File {
+            path: path.clone(),
+            message: format!(
+                "cannot read the RGB image of {} boxes (jpg_rgb/ is needed to classify): {e}",
+                boxes.len()
+            ),
+        })?
+        .into_rgb8();
+    let clamp = |v: i64| u32::try_from(v.max(0)).unwrap_or(u32::MAX);
+    let crops = boxes
+        .iter()
+        .map(|b| {
+            crate::classifier::crop(
+                &rgb,
+                [clamp(b.xmin), clamp(b.ymin), clamp(b.xmax), clamp(b.ymax)],
+                margin,
+            )
+            .ok_or_else(|| Error::File {
+                path: path.clone(),
+                message: format!(
+                    "the box [{}, {}, {}, {}] of instance {} lies outside the {}×{} image",
+                    b.xmin,
+                    b.ymin,
+                    b.xmax,
+                    b.ymax,
+                    b.instance,
+                    rgb.width(),
+                    rgb.height()
+                ),
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    classifier.classify(&crops)
+}
+
+/// [`prepare`], advancing `progress` by one per image.
+pub fn prepare_with_progress(
+    options: &AvdOptions,
+    progress: &indicatif::ProgressBar,
+) -> Result<SceneFile> {
     let dir = &options.scene_dir;
     let structs = ImageStructs::read(&dir.join("image_structs.mat"))?;
     let annotations = read_annotations(&dir.join("annotations.json"))?;
@@ -849,8 +905,25 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
     let m = options.config.classes.len();
     let classified = match &options.classifier {
         ClassifierSource::Summaries(path) => Some(read_classifications(path, m)?),
-        ClassifierSource::None => None,
+        ClassifierSource::None | ClassifierSource::Onnx(_) => None,
     };
+    let mut onnx = match &options.classifier {
+        ClassifierSource::Onnx(config) => {
+            let classifier = crate::classifier::MonteCarloClassifier::load(config)?;
+            if classifier.num_classes() != m {
+                return Err(Error::invalid(
+                    "classifier candidates",
+                    format!(
+                        "the classifier has {} candidate classes, the scene config {m}",
+                        classifier.num_classes()
+                    ),
+                ));
+            }
+            Some((classifier, config.preprocess.margin))
+        }
+        ClassifierSource::None | ClassifierSource::Summaries(_) => None,
+    };
+    progress.set_length(structs.cameras.len() as u64);
     if options.positions != PositionSource::Depth && classified.is_none() {
         return Err(Error::invalid(
             "positions",
@@ -921,6 +994,14 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
             }
             _ => None,
         };
+        let mut clouds = match &mut onnx {
+            Some((classifier, margin)) if !ann.boxes.is_empty() => {
+                classify_boxes(classifier, *margin, dir, &cam.name, &ann.boxes)?
+            }
+            _ => Vec::new(),
+        }
+        .into_iter();
+        progress.inc(1);
         let mut detections = Vec::with_capacity(ann.boxes.len());
         for b in &ann.boxes {
             let summary = summaries.and_then(|s| s.iter().find(|d| d.instance == b.instance));
@@ -959,7 +1040,7 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
                 bbox: [b.xmin, b.ymin, b.xmax, b.ymax],
                 difficulty: b.difficulty,
                 viewpoint: None,
-                gamma: None,
+                gamma: clouds.next(),
                 lgamma_mean: summary.map(|s| s.lgamma_mean.clone()),
                 lgamma_cov: summary.map(|s| s.lgamma_cov.clone()),
                 cpv: summary.map(|s| s.cpv.clone()),
@@ -1086,13 +1167,14 @@ pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
 }
 
 /// A training set (the training stage's CSV) from a prepared scene's own
-/// detections: per detection with a classifier summary, a viewpoint and a
-/// ground-truth class, one row for the model of that class. The summaries
-/// do not record their cloud size, so `cloud_size` states it. Fitting on
-/// the scene that is replayed is optimistic; hold out part of it.
+/// detections: per detection with class evidence (a cloud `gamma`, or a
+/// classifier summary), a viewpoint and a ground-truth class, one row for
+/// the model of that class. The summaries do not record their cloud size,
+/// so `cloud_size` states it for them. Fitting on the scene that is
+/// replayed is optimistic; hold out part of it.
 pub fn training_set(
     scene: &SceneFile,
-    cloud_size: usize,
+    cloud_size: Option<usize>,
 ) -> Result<crate::training_set::TrainingSet> {
     use crate::training_set::{TrainingSample, TrainingSet};
     let d = scene.classes.len().saturating_sub(1);
@@ -1103,11 +1185,27 @@ pub fn training_set(
             let class = object
                 .and_then(|o| o.class.as_ref())
                 .and_then(|c| scene.classes.iter().position(|k| k == c));
-            let (Some(class), Some(vp), Some(mean), Some(cov)) =
-                (class, det.viewpoint, &det.lgamma_mean, &det.lgamma_cov)
-            else {
+            let (Some(class), Some(vp)) = (class, det.viewpoint) else {
                 continue;
             };
+            let (cloud_size, lgamma_mean, lgamma_cov) =
+                match (&det.gamma, &det.lgamma_mean, &det.lgamma_cov) {
+                    (Some(cloud), _, _) => {
+                        let (mean, cov) = crate::infer::cloud_statistics(cloud);
+                        (cloud.len(), mean, cov)
+                    }
+                    (None, Some(mean), Some(cov)) => (
+                        cloud_size.ok_or_else(|| {
+                            Error::invalid(
+                                "cloud_size",
+                                "the detections carry summaries, which do not record their cloud size |W|: state it",
+                            )
+                        })?,
+                        nalgebra::DVector::from_column_slice(mean),
+                        nalgebra::DMatrix::from_fn(d, d, |i, j| cov[i][j]),
+                    ),
+                    _ => continue,
+                };
             samples.push(TrainingSample {
                 object: det.instance.to_string(),
                 image: img.name.clone(),
@@ -1117,8 +1215,8 @@ pub fn training_set(
                     theta: vp[1],
                 },
                 cloud_size,
-                lgamma_mean: nalgebra::DVector::from_column_slice(mean),
-                lgamma_cov: nalgebra::DMatrix::from_fn(d, d, |i, j| cov[i][j]),
+                lgamma_mean,
+                lgamma_cov,
             });
         }
     }

@@ -215,3 +215,211 @@ pub fn write_viewpoints(path: &Path, rows: &[ImageViewpoint]) -> Result<()> {
         out.flush()
     })
 }
+
+/// A PBM mask (`masks/NP{i}_{a}_mask.pbm`, plain P1 or raw P4): `true`
+/// where the pixel is black, which in BigBIRD's masks is the object.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mask {
+    pub width: u32,
+    pub height: u32,
+    /// Row-major.
+    pub object: Vec<bool>,
+}
+
+impl Mask {
+    pub fn read(path: &Path) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        Self::parse(&bytes).map_err(|message| Error::File {
+            path: path.to_path_buf(),
+            message,
+        })
+    }
+
+    /// Parses P1/P4 (netpbm: 1 is black; `#` comments in the header).
+    pub fn parse(bytes: &[u8]) -> std::result::Result<Self, String> {
+        let mut pos = 0;
+        // Header tokens: magic, width, height; then one whitespace byte (P4).
+        let mut token = || -> std::result::Result<String, String> {
+            loop {
+                match bytes.get(pos) {
+                    Some(b'#') => {
+                        while bytes.get(pos).is_some_and(|b| *b != b'\n') {
+                            pos += 1;
+                        }
+                    }
+                    Some(b) if b.is_ascii_whitespace() => pos += 1,
+                    Some(_) => break,
+                    None => return Err("the PBM header ends early".into()),
+                }
+            }
+            let start = pos;
+            while bytes.get(pos).is_some_and(|b| !b.is_ascii_whitespace()) {
+                pos += 1;
+            }
+            Ok(String::from_utf8_lossy(&bytes[start..pos]).into_owned())
+        };
+        let magic = token()?;
+        let dim = |t: String| {
+            t.parse::<u32>()
+                .ok()
+                .filter(|v| *v > 0)
+                .ok_or_else(|| format!("expected a positive PBM width/height, got {t:?}"))
+        };
+        let width = dim(token()?)?;
+        let height = dim(token()?)?;
+        let n = width as usize * height as usize;
+        let object = match magic.as_str() {
+            "P4" => {
+                let data = bytes.get(pos + 1..).unwrap_or_default();
+                let row = (width as usize).div_ceil(8);
+                if data.len() < row * height as usize {
+                    return Err(format!(
+                        "truncated P4 data: {} bytes for {width}×{height} (need {})",
+                        data.len(),
+                        row * height as usize
+                    ));
+                }
+                (0..n)
+                    .map(|k| {
+                        let (y, x) = (k / width as usize, k % width as usize);
+                        data[y * row + x / 8] & (0x80 >> (x % 8)) != 0
+                    })
+                    .collect()
+            }
+            "P1" => {
+                let bits: Vec<bool> = bytes[pos..]
+                    .iter()
+                    .filter(|b| !b.is_ascii_whitespace())
+                    .map(|b| match b {
+                        b'0' => Ok(false),
+                        b'1' => Ok(true),
+                        _ => Err(format!("unexpected byte {:?} in P1 data", char::from(*b))),
+                    })
+                    .take(n)
+                    .collect::<std::result::Result<_, _>>()?;
+                if bits.len() < n {
+                    return Err(format!("truncated P1 data: {} of {n} pixels", bits.len()));
+                }
+                bits
+            }
+            other => {
+                return Err(format!(
+                    "not a PBM file (magic {other:?}, expected P1 or P4)"
+                ))
+            }
+        };
+        Ok(Mask {
+            width,
+            height,
+            object,
+        })
+    }
+
+    /// The object's bounding box [xmin, ymin, xmax, ymax) in pixels; `None`
+    /// when the mask is empty.
+    pub fn bounding_box(&self) -> Option<[u32; 4]> {
+        let w = self.width as usize;
+        let mut b: Option<[u32; 4]> = None;
+        for (k, _) in self.object.iter().enumerate().filter(|(_, o)| **o) {
+            let (x, y) = ((k % w) as u32, (k / w) as u32);
+            b = Some(match b {
+                None => [x, y, x + 1, y + 1],
+                Some([x0, y0, x1, y1]) => [x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1)],
+            });
+        }
+        b
+    }
+}
+
+/// The training set of the training stage from the viewpoint rows: each
+/// image's object crop (the mask's bounding box with the spec's margin)
+/// classified with |W| realizations, one row per image for its class.
+/// Images with an empty mask are skipped and counted.
+pub fn classify_views(
+    root: &Path,
+    rows: &[ImageViewpoint],
+    classes: &BigbirdClasses,
+    classifier: &mut crate::classifier::MonteCarloClassifier,
+    margin: f64,
+    progress: &indicatif::ProgressBar,
+) -> Result<(crate::training_set::TrainingSet, usize)> {
+    use crate::training_set::{TrainingSample, TrainingSet};
+    let m = classes.classes.len();
+    if classifier.num_classes() != m {
+        return Err(Error::invalid(
+            "classifier candidates",
+            format!(
+                "the classifier has {} candidate classes, the class map {m}",
+                classifier.num_classes()
+            ),
+        ));
+    }
+    progress.set_length(rows.len() as u64);
+    let mut samples = Vec::with_capacity(rows.len());
+    let mut empty = 0;
+    // Crops go to the classifier in batches (the trunk batches them).
+    const BATCH: usize = 16;
+    for chunk in rows.chunks(BATCH) {
+        let mut crops = Vec::with_capacity(chunk.len());
+        let mut kept = Vec::with_capacity(chunk.len());
+        for row in chunk {
+            let folder = root.join(&row.object);
+            let stem = row.image.strip_suffix(".jpg").unwrap_or(&row.image);
+            let mask_path = folder.join("masks").join(format!("{stem}_mask.pbm"));
+            let Some(bbox) = Mask::read(&mask_path)?.bounding_box() else {
+                empty += 1;
+                continue;
+            };
+            let path = folder.join(&row.image);
+            let rgb = image::open(&path)
+                .map_err(|e| Error::File {
+                    path: path.clone(),
+                    message: format!("cannot read the image: {e}"),
+                })?
+                .into_rgb8();
+            let crop = crate::classifier::crop(&rgb, bbox, margin).ok_or_else(|| Error::File {
+                path: mask_path.clone(),
+                message: format!(
+                    "the mask's box {bbox:?} lies outside the {}×{} image",
+                    rgb.width(),
+                    rgb.height()
+                ),
+            })?;
+            crops.push(crop);
+            kept.push(row);
+        }
+        for (row, cloud) in kept.into_iter().zip(classifier.classify(&crops)?) {
+            let class = classes
+                .classes
+                .iter()
+                .position(|c| *c == row.class)
+                .ok_or_else(|| {
+                    Error::invalid(
+                        format!("objects.{}", row.object),
+                        format!("class {:?} is not a candidate class", row.class),
+                    )
+                })?;
+            let (lgamma_mean, lgamma_cov) = crate::infer::cloud_statistics(&cloud);
+            samples.push(TrainingSample {
+                object: row.object.clone(),
+                image: row.image.clone(),
+                class,
+                viewpoint: crate::geometry::Viewpoint {
+                    psi: row.psi,
+                    theta: row.theta,
+                },
+                cloud_size: cloud.len(),
+                lgamma_mean,
+                lgamma_cov,
+            });
+        }
+        progress.inc(chunk.len() as u64);
+    }
+    Ok((
+        TrainingSet {
+            classes: classes.classes.clone(),
+            samples,
+        },
+        empty,
+    ))
+}
