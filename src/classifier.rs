@@ -480,7 +480,9 @@ impl MonteCarloClassifier {
     /// over the candidates. The split set-up runs the trunk once for all
     /// crops and the head once for all crops × |W|.
     pub fn classify(&mut self, crops: &[RgbImage]) -> Result<Vec<Vec<Vec<f64>>>> {
-        let inputs: Vec<f32> = crops.iter().flat_map(|c| self.input_tensor(c)).collect();
+        use rayon::prelude::*;
+        let tensors: Vec<Vec<f32>> = crops.par_iter().map(|c| self.input_tensor(c)).collect();
+        let inputs = tensors.concat();
         self.classify_tensors(&inputs, crops.len())
     }
 
@@ -655,37 +657,86 @@ pub fn crop(image: &RgbImage, bbox: [u32; 4], margin: f64) -> Option<RgbImage> {
     Some(image::imageops::crop_imm(image, left, top, right - left, bottom - top).to_image())
 }
 
-/// The network input of a crop: resized (bilinear), then
+/// Weights of a triangle-filter (bilinear, antialiased when shrinking: the
+/// filter widens by the shrink factor, as PIL's and the `image` crate's
+/// Triangle do) resize of `n_in` samples to `n_out`, for the outputs
+/// `first..first + count`: per output, its first tap and normalised weights.
+fn triangle_weights(n_in: u32, n_out: u32, first: u32, count: u32) -> Vec<(usize, Vec<f32>)> {
+    let ratio = n_in as f32 / n_out as f32;
+    let widen = ratio.max(1.0);
+    (first..first + count)
+        .map(|o| {
+            let centre = (o as f32 + 0.5) * ratio;
+            let left = ((centre - widen).floor().max(0.0) as u32).min(n_in - 1);
+            let right = ((centre + widen).ceil() as u32).clamp(left + 1, n_in);
+            let mut w: Vec<f32> = (left..right)
+                .map(|i| (1.0 - ((i as f32 - (centre - 0.5)) / widen).abs()).max(0.0))
+                .collect();
+            let sum: f32 = w.iter().sum();
+            if sum > 0.0 {
+                w.iter_mut().for_each(|v| *v /= sum);
+            }
+            (left as usize, w)
+        })
+        .collect()
+}
+
+/// The network input of a crop: resized with a triangle filter, then
 /// (scale·v − mean) / std per channel, channel-major [3, height, width].
+/// Separable, straight into the f32 planes (the `image` crate's generic
+/// resize took 0.9 ms per crop, 6× the classification itself).
 pub fn preprocess(p: &Preprocess, crop: &RgbImage) -> Vec<f32> {
-    use image::imageops::{resize, FilterType};
-    let resized = match p.resize {
-        Resize::Stretch if crop.width() == p.width && crop.height() == p.height => crop.clone(),
-        Resize::Stretch => resize(crop, p.width, p.height, FilterType::Triangle),
+    let (w, h) = (crop.width().max(1), crop.height().max(1));
+    // The resized size and the window of it that becomes the input.
+    let (rw, rh) = match p.resize {
+        Resize::Stretch => (p.width, p.height),
         Resize::ShorterSide => {
             let target = p.resize_shorter_to.unwrap_or(p.width.max(p.height));
-            let (w, h) = (crop.width().max(1), crop.height().max(1));
             let s = f64::from(target) / f64::from(w.min(h));
-            let (rw, rh) = (
+            (
                 ((f64::from(w) * s).round() as u32).max(p.width),
                 ((f64::from(h) * s).round() as u32).max(p.height),
-            );
-            let big = resize(crop, rw, rh, FilterType::Triangle);
-            image::imageops::crop_imm(
-                &big,
-                (rw - p.width) / 2,
-                (rh - p.height) / 2,
-                p.width,
-                p.height,
             )
-            .to_image()
         }
     };
-    let plane = (p.width * p.height) as usize;
+    let (plane, width) = ((p.width * p.height) as usize, p.width as usize);
     let mut out = vec![0.0f32; 3 * plane];
-    for (i, px) in resized.pixels().enumerate() {
-        for c in 0..3 {
-            out[c * plane + i] = (p.scale * f32::from(px[c]) - p.mean[c]) / p.std[c];
+    if crop.width() == 0 || crop.height() == 0 {
+        return out;
+    }
+    let xs = triangle_weights(w, rw, (rw - p.width) / 2, p.width);
+    let ys = triangle_weights(h, rh, (rh - p.height) / 2, p.height);
+    // Horizontal pass over every source row: [h][width][3].
+    let src = crop.as_raw();
+    let mut rows = vec![0.0f32; h as usize * width * 3];
+    for y in 0..h as usize {
+        let line = &src[y * w as usize * 3..(y + 1) * w as usize * 3];
+        for (x, (left, weights)) in xs.iter().enumerate() {
+            let mut acc = [0.0f32; 3];
+            for (k, wt) in weights.iter().enumerate() {
+                let px = &line[(left + k) * 3..(left + k) * 3 + 3];
+                for c in 0..3 {
+                    acc[c] += wt * f32::from(px[c]);
+                }
+            }
+            rows[(y * width + x) * 3..(y * width + x) * 3 + 3].copy_from_slice(&acc);
+        }
+    }
+    // Vertical pass and normalisation.
+    let factor: [f32; 3] = std::array::from_fn(|c| p.scale / p.std[c]);
+    let offset: [f32; 3] = std::array::from_fn(|c| p.mean[c] / p.std[c]);
+    for (y, (top, weights)) in ys.iter().enumerate() {
+        for x in 0..width {
+            let mut acc = [0.0f32; 3];
+            for (k, wt) in weights.iter().enumerate() {
+                let i = ((top + k) * width + x) * 3;
+                for c in 0..3 {
+                    acc[c] += wt * rows[i + c];
+                }
+            }
+            for c in 0..3 {
+                out[c * plane + y * width + x] = acc[c] * factor[c] - offset[c];
+            }
         }
     }
     out
@@ -720,6 +771,34 @@ mod tests {
         assert_eq!(&t[4..8], &[-1.0, -1.0, 3.0, 3.0]);
         // B: 51/255 = 0.2, /2 = 0.1.
         assert!(t[8..].iter().all(|v| (v - 0.1).abs() < 1e-6));
+    }
+
+    /// Against the `image` crate's Triangle resize (which rounds to u8:
+    /// within half a grey level), shrinking, growing and mixed.
+    #[test]
+    fn resize_matches_the_image_crates_triangle_filter() {
+        let mut p = plain();
+        (p.mean, p.std, p.scale) = ([0.0; 3], [1.0; 3], 1.0);
+        let img = RgbImage::from_fn(97, 41, |x, y| {
+            image::Rgb([
+                (x * 7 + y * 3) as u8,
+                ((x * x + y) % 251) as u8,
+                ((x as f32 * 0.3).sin() * 120.0 + 128.0) as u8,
+            ])
+        });
+        for (w, h) in [(32, 32), (64, 20), (200, 90), (97, 41), (10, 100)] {
+            (p.width, p.height) = (w, h);
+            let ours = preprocess(&p, &img);
+            let theirs = image::imageops::resize(&img, w, h, image::imageops::FilterType::Triangle);
+            let plane = (w * h) as usize;
+            let worst = theirs
+                .pixels()
+                .enumerate()
+                .flat_map(|(i, px)| (0..3).map(move |c| (c, i, px[c])))
+                .map(|(c, i, v)| (ours[c * plane + i] - f32::from(v)).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst <= 0.51, "{w}×{h}: off by {worst}");
+        }
     }
 
     #[test]

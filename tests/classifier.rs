@@ -224,3 +224,25 @@ fn bad_specs_and_missing_models_name_the_file() -> TestResult {
     assert!(err.contains("missing.onnx"), "{err}");
     Ok(())
 }
+
+#[test]
+fn the_shipped_vgg16_spec_reads() -> TestResult {
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-prep/classifier-vgg16.toml");
+    let config = ClassifierConfig::read(&spec)?;
+    assert_eq!(config.candidates, vec![921, 692, 737, 530, 804]);
+    let eusbsp::classifier::Networks::Split {
+        trunk,
+        realizations,
+        ..
+    } = &config.networks
+    else {
+        return Err("the VGG16 spec is not a split model".into());
+    };
+    assert!(
+        trunk.ends_with("data-prep/vgg16/trunk.onnx"),
+        "{}",
+        trunk.display()
+    );
+    assert_eq!(*realizations, 10);
+    Ok(())
+}
