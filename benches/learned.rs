@@ -6,7 +6,8 @@
 //! simulated m = 5 set gives the weights; the query cost does not depend on
 //! their values.
 
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use std::hint::black_box;
+use criterion::{criterion_group, criterion_main, Criterion};
 use eusbsp::classifier_model::{ClassifierUncertaintyModel, SimMClass};
 use eusbsp::geometry::Viewpoint;
 use eusbsp::learned::{train_to_folder, TrainingConfig};

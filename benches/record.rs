@@ -9,7 +9,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use eusbsp::planning::Planner;
 use eusbsp::record::{Recorder, RecordingTarget};
 use eusbsp::study::{closed_loop, MethodSpec};
-use eusbsp::world::{simulate, ExperimentConfig};
+use eusbsp::world::{simulate, ExperimentConfig, Simulation};
 
 fn recording(c: &mut Criterion) {
     let mut group = c.benchmark_group("recording");
@@ -30,7 +30,10 @@ fn recording(c: &mut Criterion) {
         let header = simulate(&config, 1).expect("simulate").header;
         let names = [method.name()];
         group.bench_function(BenchmarkId::new("no-rrd", label), |b| {
-            b.iter(|| closed_loop(&config, &method, 1, &mut ()).expect("closed loop"))
+            b.iter(|| {
+                let mut world = Simulation::new(&config, 1).expect("world");
+                closed_loop(&config.study, &mut world, &method, 1, &mut ()).expect("closed loop")
+            })
         });
         let target = RecordingTarget::File(dir.path().join("bench-{seed}.rrd"));
         group.bench_function(BenchmarkId::new("rrd", label), |b| {
@@ -38,7 +41,9 @@ fn recording(c: &mut Criterion) {
                 let mut recorder = Recorder::open(&target, "bench", 1, &header, &names)
                     .expect("open")
                     .expect("a file target records");
-                let run = closed_loop(&config, &method, 1, &mut recorder).expect("closed loop");
+                let mut world = Simulation::new(&config, 1).expect("world");
+                let run = closed_loop(&config.study, &mut world, &method, 1, &mut recorder)
+                    .expect("closed loop");
                 recorder.finish().expect("finish");
                 run
             })

@@ -45,6 +45,7 @@ pub mod plot;
 pub mod posterior_log;
 pub mod prep;
 pub mod record;
+pub mod replay;
 pub mod scene_file;
 pub mod simplex;
 pub mod study;

@@ -292,6 +292,19 @@ enum PrepCommand {
         /// with (the file does not say; a classifier run knows its own).
         #[arg(long)]
         cloud_size: Option<usize>,
+        /// Training set: θ = 0 in every row (a model over ψ alone, as planar
+        /// inference evaluates it).
+        #[arg(long)]
+        planar_viewpoints: bool,
+        /// Training set: leave out the capture points p with p mod N = 0
+        /// (held out from the model that replays the scene).
+        #[arg(long, value_name = "N")]
+        hold_out_every: Option<u32>,
+        /// Training set: rows for a class the scene never shows, borrowed
+        /// from a present class with the two exchanged (an assumption), as
+        /// "ABSENT=PRESENT"; repeatable.
+        #[arg(long, value_name = "ABSENT=PRESENT")]
+        stand_in: Vec<String>,
     },
 }
 
@@ -332,9 +345,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             recording,
         } => {
-            let experiment = match &study {
-                Some(path) => ExperimentConfig::load(path)?,
-                None => ExperimentConfig::embedded_study()?,
+            let experiment: Box<dyn eusbsp::study::StudySource> = match &study {
+                Some(path) => eusbsp::study::load(path)?,
+                None => Box::new(ExperimentConfig::embedded_study()?),
             };
             let overrides = eusbsp::study::StudyOverrides {
                 runs,
@@ -343,11 +356,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 progress: true,
                 recording: recording.target(),
             };
-            let report = eusbsp::study::run_study(&experiment, &overrides)
-                .with_context(|| format!("running the study {}", experiment.name))?;
+            let report = eusbsp::study::run_study(experiment.as_ref(), &overrides)
+                .with_context(|| format!("running the study {}", experiment.name()))?;
             say!(
                 "{}: wrote {} files to {}",
-                experiment.name,
+                experiment.name(),
                 report.files.len(),
                 report.out.display()
             );
@@ -556,6 +569,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     out,
                     training_set,
                     cloud_size,
+                    planar_viewpoints,
+                    hold_out_every,
+                    stand_in,
                 },
         } => {
             use eusbsp::prep::avd::{AvdOptions, ClassifierSource, PositionSource, SceneConfig};
@@ -585,7 +601,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             prepared.write(&out)?;
             say!("wrote {}\n{prepared}", out.display());
             if let Some(csv) = training_set {
-                let set = eusbsp::prep::avd::training_set(&prepared, cloud_size)?;
+                let stand_ins = stand_in
+                    .iter()
+                    .map(|pair| {
+                        pair.split_once('=')
+                            .map(|(a, p)| (a.trim().to_string(), p.trim().to_string()))
+                            .ok_or_else(|| {
+                                anyhow::anyhow!("--stand-in {pair:?}: expected ABSENT=PRESENT")
+                            })
+                    })
+                    .collect::<anyhow::Result<_>>()?;
+                let options = eusbsp::prep::avd::SceneTrainingOptions {
+                    cloud_size,
+                    planar: planar_viewpoints,
+                    hold_out_every,
+                    stand_ins,
+                };
+                let set = eusbsp::prep::avd::training_set(&prepared, &options)?;
                 set.write_csv(&csv)?;
                 say!("wrote {} ({} rows)", csv.display(), set.samples.len());
             }

@@ -22,6 +22,19 @@ pub struct Series {
     pub markers_only: bool,
     /// Vertical error bars: ± this at each point.
     pub errors: Option<Vec<f64>>,
+    /// How each point is drawn.
+    pub marker: Marker,
+}
+
+/// The mark at each point of a series.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Marker {
+    #[default]
+    Dot,
+    /// An X (e.g. "never observed").
+    Cross,
+    /// Nothing: the line alone (outlines such as covariance ellipses).
+    None,
 }
 
 impl Series {
@@ -32,6 +45,16 @@ impl Series {
             points,
             markers_only: false,
             errors: None,
+            marker: Marker::Dot,
+        }
+    }
+
+    /// An outline without markers or legend entry, drawn in the colour of
+    /// the last labelled series before it.
+    pub fn outline(points: Vec<(f64, f64)>) -> Self {
+        Self {
+            marker: Marker::None,
+            ..Self::line("", points)
         }
     }
 
@@ -173,8 +196,13 @@ fn draw(
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(plot_error)?;
+    // Outlines take the colour of the labelled series before them.
+    let mut colour_index = 0;
     for (i, series) in plot.series.iter().enumerate() {
-        let colour = COLOURS[i % COLOURS.len()].stroke_width(2);
+        if !series.label.is_empty() || i == 0 {
+            colour_index = i;
+        }
+        let colour = COLOURS[colour_index % COLOURS.len()].stroke_width(2);
         let radius = if series.markers_only { 6 } else { 3 };
         if let Some(errors) = &series.errors {
             chart
@@ -185,24 +213,48 @@ fn draw(
                 )
                 .map_err(plot_error)?;
         }
-        let markers = chart
-            .draw_series(
-                series
-                    .points
-                    .iter()
-                    .map(|&p| Circle::new(p, radius, colour.filled())),
-            )
-            .map_err(plot_error)?;
-        if series.markers_only {
-            markers
-                .label(&series.label)
-                .legend(move |(x, y)| Circle::new((x + 9, y), 5, colour.filled()));
-        } else {
-            chart
+        let labelled = !series.label.is_empty();
+        match series.marker {
+            Marker::Dot => {
+                let markers = chart
+                    .draw_series(
+                        series
+                            .points
+                            .iter()
+                            .map(|&p| Circle::new(p, radius, colour.filled())),
+                    )
+                    .map_err(plot_error)?;
+                if series.markers_only && labelled {
+                    markers
+                        .label(&series.label)
+                        .legend(move |(x, y)| Circle::new((x + 9, y), 5, colour.filled()));
+                }
+            }
+            Marker::Cross => {
+                let markers = chart
+                    .draw_series(
+                        series
+                            .points
+                            .iter()
+                            .map(|&p| Cross::new(p, radius + 1, colour)),
+                    )
+                    .map_err(plot_error)?;
+                if series.markers_only && labelled {
+                    markers
+                        .label(&series.label)
+                        .legend(move |(x, y)| Cross::new((x + 9, y), 5, colour));
+                }
+            }
+            Marker::None => {}
+        }
+        if !series.markers_only {
+            let line = chart
                 .draw_series(LineSeries::new(series.points.iter().copied(), colour))
-                .map_err(plot_error)?
-                .label(&series.label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour));
+                .map_err(plot_error)?;
+            if labelled {
+                line.label(&series.label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour));
+            }
         }
     }
     chart

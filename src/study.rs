@@ -17,7 +17,7 @@ use crate::planning::{
 };
 use crate::posterior_log::PosteriorStep;
 use crate::record::{MethodStep, PlanRecord, Recorder, RecordingTarget, StepObserver};
-use crate::world::{simulate, ActionSet, ExperimentConfig, Simulation};
+use crate::world::{simulate, ClosedLoopWorld, ExperimentConfig, Simulation};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -516,15 +516,15 @@ impl LoopInference for HybridLoop {
     }
 }
 
-/// Drives the simulated robot with `method`'s planner for `study.steps`
+/// Drives the robot of `world` with `method`'s planner for `study.steps`
 /// steps; planning draws from its own RNG, seeded from `seed`.
 pub fn closed_loop(
-    config: &ExperimentConfig,
+    study: &StudyConfig,
+    world: &mut dyn ClosedLoopWorld,
     method: &MethodSpec,
     seed: u64,
     observer: &mut dyn StepObserver,
 ) -> Result<ClosedLoop> {
-    let study = &config.study;
     let (reward, planner) = match *method {
         MethodSpec::JlpBsp { reward, planner }
         | MethodSpec::MhBsp {
@@ -540,8 +540,7 @@ pub fn closed_loop(
     };
     let planner = planner.unwrap_or(study.planner);
     let reward = reward.build(study.r_max);
-    let sim = Simulation::new(config, seed)?;
-    let header = sim.header().clone();
+    let header = world.header().clone();
     let objects: Vec<u32> = header.prior.objects.iter().map(|o| o.id).collect();
     let model: Arc<dyn crate::classifier_model::ClassifierUncertaintyModel> = Arc::from(
         header
@@ -565,7 +564,7 @@ pub fn closed_loop(
             let context = Arc::new(JlpContext::of(
                 &inference,
                 &header.noise,
-                config.world.camera,
+                world.camera(),
                 options.epsilon,
                 2,
             ));
@@ -575,7 +574,7 @@ pub fn closed_loop(
                 objects,
                 step: 0,
             };
-            drive(sim, inference, &settings, observer)
+            drive(world, inference, &settings, observer)
         }
         _ => {
             let hybrid_method = match *method {
@@ -589,24 +588,24 @@ pub fn closed_loop(
             let llambda0_cov =
                 nalgebra::DMatrix::from_fn(d, d, |i, j| header.prior.llambda.cov[i][j]);
             if let HybridMethod::Mh { beliefs } = hybrid_method {
-                if beliefs == 0 || beliefs > config.world.cloud_size {
+                if beliefs == 0 || beliefs > world.cloud_size() {
                     return Err(Error::invalid(
                         "study.methods",
                         format!(
                             "{} has beliefs = {beliefs}: it needs 1 ≤ beliefs ≤ world.cloud_size ({}); \
                              lower beliefs or raise cloud_size",
                             method.name(),
-                            config.world.cloud_size
+                            world.cloud_size()
                         ),
                     ));
                 }
             }
             let context = Arc::new(HybridContext {
                 model,
-                cloud_size: config.world.cloud_size,
+                cloud_size: world.cloud_size(),
                 llambda0,
                 llambda0_cov,
-                camera: config.world.camera,
+                camera: world.camera(),
                 motion_sigmas: header.noise.motion_sigmas,
                 geometric_sigmas: header.noise.geometric_sigmas,
             });
@@ -615,7 +614,7 @@ pub fn closed_loop(
                 context,
                 objects,
             };
-            drive(sim, inference, &settings, observer)
+            drive(world, inference, &settings, observer)
         }
     }
 }
@@ -631,7 +630,7 @@ struct LoopSettings<'a> {
 }
 
 fn drive<I: LoopInference>(
-    mut sim: Simulation,
+    world: &mut dyn ClosedLoopWorld,
     mut inference: I,
     settings: &LoopSettings<'_>,
     observer: &mut dyn StepObserver,
@@ -644,36 +643,34 @@ fn drive<I: LoopInference>(
         seed,
         ref name,
     } = *settings;
-    let names = sim.actions().names();
-    let motions: Vec<Pose2> = names
-        .iter()
-        .map(|n| sim.actions().motion(n))
-        .collect::<Result<_>>()?;
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
     let mut out = ClosedLoop {
         log: MeasurementLog {
-            header: sim.header().clone(),
+            header: world.header().clone(),
             steps: Vec::new(),
         },
         posterior: Vec::new(),
         rewards: Vec::new(),
         actions: Vec::new(),
     };
-    let mut robot = Pose2::from(sim.header().prior.robot.mean);
+    let mut robot = Pose2::from(world.header().prior.robot.mean);
     for _ in 0..steps {
         let started = std::time::Instant::now();
+        // The world's actions here: its primitives, or the moves of the
+        // current image on real data.
+        let (names, motions): (Vec<String>, Vec<Pose2>) = world.actions()?.into_iter().unzip();
         let belief = inference.planning_belief()?;
-        // The simulator moves by its named primitives; a belief with moves
-        // of its own (an image graph) needs a world that names them.
+        // The world names the actions; a belief with moves of its own
+        // could not be executed by it.
         if belief.available_actions().is_some() {
             return Err(Error::invalid(
                 "planning",
-                "this belief brings its own actions, which the simulated world cannot execute",
+                "this belief brings its own actions, which the world cannot execute",
             ));
         }
         let decision = decide(&belief, &motions, reward, planner, &mut rng)?;
         let action = &names[decision.action];
-        let step = sim.step(action)?;
+        let step = world.step(action)?;
         let mut posterior = inference.step(&step)?;
         posterior.step_seconds = started.elapsed().as_secs_f64();
         posterior.method = name.to_string();
@@ -721,9 +718,57 @@ pub fn observe_log(
     Ok(())
 }
 
+/// Where a study's runs come from: the simulated world of an experiment
+/// file, or a replayed AVD scene ([`crate::replay::ReplayExperiment`]).
+pub trait StudySource {
+    /// The study's name; results go to `results/<name>/`.
+    fn name(&self) -> &str;
+    fn study(&self) -> &StudyConfig;
+    /// A fresh world for one run (priors drawn from `seed`).
+    fn world(&self, seed: u64) -> Result<Box<dyn ClosedLoopWorld>>;
+    /// The measurement log that the inference-only methods share; `None`
+    /// where there is no fixed path (a replayed scene).
+    fn shared_log(&self, seed: u64) -> Result<Option<MeasurementLog>>;
+    /// Points drawn under the trajectories (a scene's capture positions).
+    fn floor_plan(&self) -> Vec<(f64, f64)> {
+        Vec::new()
+    }
+}
+
+impl StudySource for ExperimentConfig {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn study(&self) -> &StudyConfig {
+        &self.study
+    }
+    fn world(&self, seed: u64) -> Result<Box<dyn ClosedLoopWorld>> {
+        Ok(Box::new(Simulation::new(self, seed)?))
+    }
+    fn shared_log(&self, seed: u64) -> Result<Option<MeasurementLog>> {
+        simulate(self, seed).map(Some)
+    }
+}
+
+/// Loads a study file: a replayed scene when it has a `[scene]` table
+/// ([`crate::replay::ReplayExperiment`]), else a simulated world.
+pub fn load(path: &Path) -> Result<Box<dyn StudySource>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let table: toml::Table = toml::from_str(&text).map_err(|e| Error::File {
+        path: path.to_path_buf(),
+        message: format!("invalid experiment config: {e}"),
+    })?;
+    if table.contains_key("scene") {
+        Ok(Box::new(crate::replay::ReplayExperiment::load(path)?))
+    } else {
+        Ok(Box::new(ExperimentConfig::from_toml(&text, path)?))
+    }
+}
+
 /// Runs the study: every run's log, every method on it, then the files.
-pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Result<StudyReport> {
-    let study = &config.study;
+pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result<StudyReport> {
+    let study = source.study();
+    let name = source.name();
     let runs = overrides.runs.unwrap_or(study.runs);
     let seed = overrides.seed.unwrap_or(study.seed);
     if runs == 0 {
@@ -747,7 +792,7 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
     let out = overrides
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from("results").join(&config.name));
+        .unwrap_or_else(|| PathBuf::from("results").join(name));
     let hybrid: HybridOptions = study.hybrid.into();
     let bar = if overrides.progress {
         indicatif::ProgressBar::new(runs.saturating_mul(study.methods.len()) as u64)
@@ -767,20 +812,24 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
     let mut first_truth = BTreeMap::new();
     let mut rows: BTreeMap<usize, Vec<StepRow>> = BTreeMap::new();
     let mut object_rows = Vec::new();
+    // Per method (first run): the objects it observed, for the final plot.
+    let mut observed: BTreeMap<String, std::collections::BTreeSet<u32>> = BTreeMap::new();
     for r in 0..runs as u64 {
         let run_seed = seed.wrapping_add(r);
-        let log = simulate(config, run_seed)?;
-        let path = out.join(format!("run-{run_seed}.measurements.jsonl"));
-        log.write(&path)?;
-        files.push(path);
-        let truth = log.header.true_classes();
+        let header = source.world(run_seed)?.header().clone();
+        let log = source.shared_log(run_seed)?;
+        if let Some(log) = &log {
+            let path = out.join(format!("run-{run_seed}.measurements.jsonl"));
+            log.write(&path)?;
+            files.push(path);
+        }
+        let truth = header.true_classes();
         let method_names: Vec<String> = study.methods.iter().map(|m| m.name()).collect();
         let target = match &overrides.recording {
             Some(t) => t.clone(),
             None => RecordingTarget::File(out.join("run-{seed}.rrd")),
         };
-        let mut recorder =
-            Recorder::open(&target, &config.name, run_seed, &log.header, &method_names)?;
+        let mut recorder = Recorder::open(&target, name, run_seed, &header, &method_names)?;
         for (i, method) in study.methods.iter().enumerate() {
             let name = method.name();
             bar.set_message(format!("seed {run_seed}: {name}"));
@@ -792,7 +841,9 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
                     Some(r) => r,
                     None => &mut (),
                 };
-                let run = closed_loop(config, method, run_seed, observer).map_err(context)?;
+                let mut world = source.world(run_seed)?;
+                let run = closed_loop(study, world.as_mut(), method, run_seed, observer)
+                    .map_err(context)?;
                 let path = out.join(format!("run-{run_seed}.{name}.measurements.jsonl"));
                 run.log.write(&path)?;
                 files.push(path);
@@ -806,12 +857,25 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
                             .filter_map(|s| s.gt_robot.map(|p| (p[0], p[1]))),
                     );
                     paths.push(crate::plot::Series::line(name.clone(), path));
+                    observed.insert(name.clone(), observed_objects(&run.log));
                 }
                 (run.posterior, Some(run.rewards))
             } else {
-                let posterior = method.infer(&log, &hybrid).map_err(context)?;
+                let log = log.as_ref().ok_or_else(|| {
+                    Error::invalid(
+                        format!("study.methods[{i}]"),
+                        format!(
+                            "{name} infers along a fixed path, and this study has none (a \
+                             replayed scene): use planning methods (jlp-bsp, weu-bsp, mh-bsp)"
+                        ),
+                    )
+                })?;
+                let posterior = method.infer(log, &hybrid).map_err(context)?;
                 if let Some(r) = recorder.as_mut() {
-                    observe_log(r, &name, &log, &posterior)?;
+                    observe_log(r, &name, log, &posterior)?;
+                }
+                if r == 0 {
+                    observed.insert(name.clone(), observed_objects(log));
                 }
                 (posterior, None)
             };
@@ -864,13 +928,20 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
     }
     bar.finish_and_clear();
     if !paths.is_empty() {
-        let sim = Simulation::new(config, seed)?;
-        let poses: Vec<Pose2> = sim
+        let world = source.world(seed)?;
+        let poses: Vec<Pose2> = world
             .header()
             .ground_truth
             .iter()
             .flat_map(|g| g.objects.iter().map(|o| Pose2::from(o.pose)))
             .collect();
+        let floor_plan = source.floor_plan();
+        if !floor_plan.is_empty() {
+            paths.insert(
+                0,
+                crate::plot::Series::markers("capture points", floor_plan),
+            );
+        }
         paths.push(crate::plot::Series::markers(
             "objects",
             poses.iter().map(|p| (p.x, p.y)).collect(),
@@ -884,8 +955,27 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
                 .map(|p| (p.x + 2.0 * p.yaw.cos(), p.y + 2.0 * p.yaw.sin()))
                 .collect(),
         ));
+        // Each planning method's final object estimates with 3σ ellipses.
+        for (method, last) in finals.iter().filter(|(m, _)| observed.contains_key(m)) {
+            let estimates: Vec<&crate::posterior_log::PosePosterior> =
+                last.objects.iter().filter_map(|o| o.pose.as_ref()).collect();
+            if estimates.is_empty() || !study.methods.iter().any(|m| m.plans() && &m.name() == method) {
+                continue;
+            }
+            paths.push(crate::plot::Series::markers(
+                format!("{method}: estimates, 3σ"),
+                estimates.iter().map(|p| (p.mean[0], p.mean[1])).collect(),
+            ));
+            for pose in estimates {
+                if let Some(e) = crate::record::covariance_ellipse(pose, 3.0, 48) {
+                    paths.push(crate::plot::Series::outline(
+                        e.iter().map(|p| (f64::from(p[0]), f64::from(p[1]))).collect(),
+                    ));
+                }
+            }
+        }
         let plot = crate::plot::LinePlot {
-            title: format!("{}: true trajectories, run seed {seed}", config.name),
+            title: format!("{name}: true trajectories, run seed {seed}"),
             x_label: "x (m)".into(),
             y_label: "y (m)".into(),
             series: paths,
@@ -984,11 +1074,11 @@ pub fn run_study(config: &ExperimentConfig, overrides: &StudyOverrides) -> Resul
     )?;
     files.push(path);
     let path = out.join("msde.png");
-    let panels = summary_plots(&config.name, &summary, runs);
+    let panels = summary_plots(name, &summary, runs);
     plot_or_warn(&path, &panels, &mut files, &mut warnings);
     if !first_truth.is_empty() {
         let path = out.join(format!("final-probabilities-run-{seed}.png"));
-        let panel = final_probabilities(&config.name, &finals, &first_truth);
+        let panel = final_probabilities(name, &finals, &first_truth, &observed);
         plot_or_warn(&path, &[panel], &mut files, &mut warnings);
     }
     Ok(StudyReport {
@@ -1053,31 +1143,51 @@ fn summary_plots(study: &str, summary: &[SummaryRow], runs: usize) -> [crate::pl
 
 /// E(λ) of each object's true class at the last step, ± σ, one series per
 /// method (offset along x so they do not overlap).
+/// The objects a log observed at least once.
+fn observed_objects(log: &MeasurementLog) -> std::collections::BTreeSet<u32> {
+    log.steps
+        .iter()
+        .flat_map(|s| s.observations.iter().map(|o| o.object))
+        .collect()
+}
+
+/// E(λ) of the true class ± σ per object at the last step, one series per
+/// method; an X at 0 marks an object the method never observed.
 fn final_probabilities(
     study: &str,
     finals: &[(String, PosteriorStep)],
     truth: &BTreeMap<u32, usize>,
+    observed: &BTreeMap<String, std::collections::BTreeSet<u32>>,
 ) -> crate::plot::LinePlot {
     let n = finals.len().max(1) as f64;
-    let series = finals
-        .iter()
-        .enumerate()
-        .map(|(i, (name, last))| {
-            let offset = (i as f64 - (n - 1.0) / 2.0) * 0.6 / n;
-            let mut points = Vec::new();
-            let mut errors = Vec::new();
-            for o in &last.objects {
-                if let Some(&c) = truth.get(&o.id) {
-                    points.push((o.id as f64 + offset, o.expected_lambda[c]));
+    let mut series = Vec::new();
+    for (i, (name, last)) in finals.iter().enumerate() {
+        let offset = (i as f64 - (n - 1.0) / 2.0) * 0.6 / n;
+        let seen = observed.get(name);
+        let mut points = Vec::new();
+        let mut errors = Vec::new();
+        let mut unseen = Vec::new();
+        for (&id, &c) in truth {
+            let estimate = last.objects.iter().find(|o| o.id == id);
+            match estimate {
+                Some(o) if seen.is_none_or(|s| s.contains(&id)) => {
+                    points.push((id as f64 + offset, o.expected_lambda[c]));
                     errors.push(o.lambda_sigmas().get(c).copied().unwrap_or(f64::NAN));
                 }
+                _ => unseen.push((id as f64 + offset, 0.0)),
             }
-            crate::plot::Series {
-                errors: Some(errors),
-                ..crate::plot::Series::markers(name.clone(), points)
-            }
-        })
-        .collect();
+        }
+        series.push(crate::plot::Series {
+            errors: Some(errors),
+            ..crate::plot::Series::markers(name.clone(), points)
+        });
+        if !unseen.is_empty() {
+            series.push(crate::plot::Series {
+                marker: crate::plot::Marker::Cross,
+                ..crate::plot::Series::markers(format!("{name}: never seen"), unseen)
+            });
+        }
+    }
     crate::plot::LinePlot {
         title: format!("{study}: E(λ) of the true class ± σ at the last step (first run)"),
         x_label: "object".into(),

@@ -123,6 +123,54 @@ impl TrainingSet {
         Ok(())
     }
 
+    /// Adds rows for class `absent` borrowed from the rows of class
+    /// `present`, with the two classes exchanged: each cloud's γ has its
+    /// `absent` and `present` entries swapped, so its logit statistics map
+    /// linearly (6.14, last class the reference), E' = A E, Σ' = A Σ Aᵀ with
+    /// lγ'_i = lγ_{π(i)} − lγ_{π(m−1)}, lγ_{m−1} = 0. This assumes the
+    /// classifier treats the two classes alike; it stands in for data of a
+    /// class that the source (e.g. one AVD scene) never shows. Returns the
+    /// number of rows added.
+    pub fn stand_in(&mut self, absent: usize, present: usize) -> Result<usize> {
+        let m = self.classes.len();
+        if absent >= m || present >= m || absent == present {
+            return Err(Error::invalid(
+                "stand-in",
+                format!("expected two different class indices below {m}, got {absent} and {present}"),
+            ));
+        }
+        let d = m - 1;
+        let swap = |k: usize| match k {
+            k if k == absent => present,
+            k if k == present => absent,
+            k => k,
+        };
+        let mut a = DMatrix::zeros(d, d);
+        for i in 0..d {
+            if swap(i) < d {
+                a[(i, swap(i))] += 1.0;
+            }
+            if swap(d) < d {
+                a[(i, swap(d))] -= 1.0;
+            }
+        }
+        let borrowed: Vec<TrainingSample> = self
+            .samples
+            .iter()
+            .filter(|s| s.class == present)
+            .map(|s| TrainingSample {
+                object: format!("{} (stand-in for {})", s.object, self.classes[absent]),
+                class: absent,
+                lgamma_mean: &a * &s.lgamma_mean,
+                lgamma_cov: &a * &s.lgamma_cov * a.transpose(),
+                ..s.clone()
+            })
+            .collect();
+        let n = borrowed.len();
+        self.samples.extend(borrowed);
+        Ok(n)
+    }
+
     /// Writes the CSV atomically (a temporary file renamed into place).
     pub fn write_csv(&self, path: &Path) -> Result<()> {
         self.validate()?;
@@ -374,6 +422,46 @@ mod tests {
     use std::error::Error as _;
 
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
+    /// Stand-in rows equal the statistics of the clouds with the two γ
+    /// entries swapped, computed directly; with and without the reference class.
+    #[test]
+    fn stand_in_rows_are_the_swapped_clouds() -> TestResult {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+        let model = SimMClass::new(4)?;
+        let vp = Viewpoint { psi: 0.4, theta: 0.0 };
+        let cloud = model.sample_cloud(1, &vp, 30, &mut rng)?;
+        let (mean, cov) = crate::infer::cloud_statistics(&cloud);
+        for (absent, present) in [(0, 1), (3, 1), (1, 3)] {
+            let mut set = TrainingSet {
+                classes: vec!["a".into(), "b".into(), "c".into(), "d".into()],
+                samples: vec![TrainingSample {
+                    object: "o".into(),
+                    image: "i".into(),
+                    class: present,
+                    viewpoint: vp,
+                    cloud_size: 30,
+                    lgamma_mean: mean.clone(),
+                    lgamma_cov: cov.clone(),
+                }],
+            };
+            assert_eq!(set.stand_in(absent, present)?, 1);
+            let swapped: Vec<Vec<f64>> = cloud
+                .iter()
+                .map(|g| {
+                    let mut g = g.clone();
+                    g.swap(absent, present);
+                    g
+                })
+                .collect();
+            let (m2, c2) = crate::infer::cloud_statistics(&swapped);
+            let row = &set.samples[1];
+            assert_eq!(row.class, absent);
+            assert!((&row.lgamma_mean - m2).amax() < 1e-12, "{absent}, {present}");
+            assert!((&row.lgamma_cov - c2).amax() < 1e-12, "{absent}, {present}");
+        }
+        Ok(())
+    }
 
     #[test]
     fn round_trip_keeps_every_value() -> TestResult {

@@ -427,13 +427,16 @@ impl WorldConfig {
     /// The lλ prior of every object, N(0, I) unless configured (checked by
     /// [`Self::validate`]).
     pub fn llambda_prior(&self) -> LlambdaPrior {
-        let d = self.classes.len().saturating_sub(1);
-        let mean = self
-            .prior
-            .llambda_mean
-            .clone()
-            .unwrap_or_else(|| vec![0.0; d]);
-        let cov = self.prior.llambda_cov.clone().unwrap_or_else(|| {
+        self.prior.llambda_prior(self.classes.len())
+    }
+}
+
+impl PriorConfig {
+    /// The lλ prior of every object for `m` classes, N(0, I) unless configured.
+    pub fn llambda_prior(&self, m: usize) -> LlambdaPrior {
+        let d = m.saturating_sub(1);
+        let mean = self.llambda_mean.clone().unwrap_or_else(|| vec![0.0; d]);
+        let cov = self.llambda_cov.clone().unwrap_or_else(|| {
             (0..d)
                 .map(|i| (0..d).map(|j| if i == j { 1.0 } else { 0.0 }).collect())
                 .collect()
@@ -529,13 +532,30 @@ impl World {
 }
 
 /// `pose` plus independent Gaussian noise on x, y and yaw.
-fn perturb(pose: &Pose2, sigmas: &[f64; 3], rng: &mut dyn Rng) -> Pose2 {
+/// `pose` with Gaussian noise of `sigmas` on x, y and the yaw.
+pub(crate) fn perturb(pose: &Pose2, sigmas: &[f64; 3], rng: &mut dyn Rng) -> Pose2 {
     let mut n = [0.0; 3];
     for (v, &s) in n.iter_mut().zip(sigmas) {
         let z: f64 = StandardNormal.sample(&mut *rng);
         *v = s * z;
     }
     Pose2::new(pose.x + n[0], pose.y + n[1], wrap_angle(pose.yaw + n[2]))
+}
+
+/// A world a closed loop acts in, one action at a time: the simulation, or
+/// a replayed AVD scene ([`crate::replay`]).
+pub trait ClosedLoopWorld {
+    /// The log header: classes, model, noise, priors, ground truth.
+    fn header(&self) -> &MeasurementHeader;
+    /// The camera planning predicts visibility with.
+    fn camera(&self) -> CameraConfig;
+    /// |W| of the clouds planning predicts.
+    fn cloud_size(&self) -> usize;
+    /// The actions available now, each with its motion in the robot frame
+    /// (the motion primitives; an image's moves on real data).
+    fn actions(&self) -> Result<Vec<(String, Pose2)>>;
+    /// Takes `action`: the step's odometry and observations.
+    fn step(&mut self, action: &str) -> Result<Step>;
 }
 
 /// A simulated run driven one action at a time (planning picks them; a
@@ -630,6 +650,29 @@ impl Simulation {
             gt_robot: Some(self.robot.to_array()),
             observations,
         })
+    }
+}
+
+impl ClosedLoopWorld for Simulation {
+    fn header(&self) -> &MeasurementHeader {
+        &self.header
+    }
+    fn camera(&self) -> CameraConfig {
+        self.config.camera
+    }
+    fn cloud_size(&self) -> usize {
+        self.config.cloud_size
+    }
+    fn actions(&self) -> Result<Vec<(String, Pose2)>> {
+        let primitives = &self.config.actions;
+        primitives
+            .names()
+            .into_iter()
+            .map(|n| Ok((n.clone(), primitives.motion(&n)?)))
+            .collect()
+    }
+    fn step(&mut self, action: &str) -> Result<Step> {
+        Simulation::step(self, action)
     }
 }
 

@@ -213,7 +213,7 @@ fn real_scene_prepares_with_object_positions() -> TestResult {
     }
     // The scene's detections cover three of the five classes: no training
     // set can be made from it alone, and the error says which are missing.
-    let err = eusbsp::prep::avd::training_set(&scene, Some(10))
+    let err = eusbsp::prep::avd::training_set(&scene, &summaries(10))
         .err()
         .ok_or("a training set without two classes")?;
     assert!(
@@ -783,7 +783,7 @@ fn a_scene_gives_a_training_set_of_its_classified_detections() -> TestResult {
         }],
         objects: vec![object(1, Some("a")), object(2, Some("b")), object(3, None)],
     };
-    let set = eusbsp::prep::avd::training_set(&scene, Some(12))?;
+    let set = eusbsp::prep::avd::training_set(&scene, &summaries(12))?;
     assert_eq!(set.samples.len(), 2);
     assert_eq!((set.samples[0].class, set.samples[1].class), (0, 1));
     assert_eq!(set.samples[1].viewpoint.psi, -0.5);
@@ -856,7 +856,7 @@ fn fixture_crops_are_classified_into_clouds() -> TestResult {
         config: with_class,
         ..options
     })?;
-    let set = eusbsp::prep::avd::training_set(&scene, None)?;
+    let set = eusbsp::prep::avd::training_set(&scene, &Default::default())?;
     assert_eq!(set.samples.len(), detections.len());
     assert!(set.samples.iter().all(|s| s.cloud_size == 10));
     Ok(())
@@ -887,4 +887,11 @@ fn an_image_missing_from_jpg_rgb_names_the_file() -> TestResult {
         "{msg}"
     );
     Ok(())
+}
+
+fn summaries(cloud_size: usize) -> eusbsp::prep::avd::SceneTrainingOptions {
+    eusbsp::prep::avd::SceneTrainingOptions {
+        cloud_size: Some(cloud_size),
+        ..Default::default()
+    }
 }

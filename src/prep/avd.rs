@@ -771,7 +771,8 @@ impl SceneConfig {
         Ok(config)
     }
 
-    fn instance(&self, id: u32) -> Option<&InstanceConfig> {
+    /// The configuration of instance `id`, if any.
+    pub fn instance(&self, id: u32) -> Option<&InstanceConfig> {
         self.instances.get(&id.to_string())
     }
 }
@@ -1166,20 +1167,45 @@ pub fn prepare_with_progress(
     })
 }
 
+/// How [`training_set`] draws rows from a scene.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SceneTrainingOptions {
+    /// |W| of summaries, which do not record it (a cloud knows its own).
+    pub cloud_size: Option<usize>,
+    /// θ = 0 in every row: a model over ψ alone, matching planar inference.
+    pub planar: bool,
+    /// Leave out the capture points p with p mod N = 0 (p = (index − 1) / 12).
+    pub hold_out_every: Option<u32>,
+    /// (absent, present): rows for a class the scene never shows, borrowed
+    /// from a present one ([`crate::training_set::TrainingSet::stand_in`]).
+    pub stand_ins: Vec<(String, String)>,
+}
+
+/// Whether `image` is at a capture point that `hold_out_every` leaves out.
+pub fn held_out(image: &str, hold_out_every: Option<u32>) -> Result<bool> {
+    Ok(match hold_out_every {
+        Some(n) if n > 0 => ((ImageName::parse(image)?.index.saturating_sub(1)) / 12) % n == 0,
+        _ => false,
+    })
+}
+
 /// A training set (the training stage's CSV) from a prepared scene's own
 /// detections: per detection with class evidence (a cloud `gamma`, or a
 /// classifier summary), a viewpoint and a ground-truth class, one row for
-/// the model of that class. The summaries do not record their cloud size,
-/// so `cloud_size` states it for them. Fitting on the scene that is
-/// replayed is optimistic; hold out part of it.
+/// the model of that class. Fitting on the scene that is replayed is
+/// optimistic: hold out part of it.
 pub fn training_set(
     scene: &SceneFile,
-    cloud_size: Option<usize>,
+    options: &SceneTrainingOptions,
 ) -> Result<crate::training_set::TrainingSet> {
     use crate::training_set::{TrainingSample, TrainingSet};
     let d = scene.classes.len().saturating_sub(1);
+    let cloud_size = options.cloud_size;
     let mut samples = Vec::new();
     for img in &scene.images {
+        if held_out(&img.name, options.hold_out_every)? {
+            continue;
+        }
         for det in &img.detections {
             let object = scene.objects.iter().find(|o| o.instance == det.instance);
             let class = object
@@ -1212,7 +1238,7 @@ pub fn training_set(
                 class,
                 viewpoint: crate::geometry::Viewpoint {
                     psi: vp[0],
-                    theta: vp[1],
+                    theta: if options.planar { 0.0 } else { vp[1] },
                 },
                 cloud_size,
                 lgamma_mean,
@@ -1220,10 +1246,28 @@ pub fn training_set(
             });
         }
     }
-    let set = TrainingSet {
+    let mut set = TrainingSet {
         classes: scene.classes.clone(),
         samples,
     };
+    let index = |name: &str| {
+        scene.classes.iter().position(|c| c == name).ok_or_else(|| {
+            Error::invalid(
+                "stand-in",
+                format!("{name:?} is not a class of the scene ({:?})", scene.classes),
+            )
+        })
+    };
+    for (absent, present) in &options.stand_ins {
+        let (a, p) = (index(absent)?, index(present)?);
+        if set.samples.iter().any(|s| s.class == a) {
+            return Err(Error::invalid(
+                "stand-in",
+                format!("the scene has rows for {absent:?}: it needs no stand-in"),
+            ));
+        }
+        set.stand_in(a, p)?;
+    }
     set.validate()?;
     Ok(set)
 }
