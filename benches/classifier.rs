@@ -4,9 +4,9 @@
 //! head for all |W| masks in one batch) against |W| full passes per crop.
 //! Needs ORT_DYLIB_PATH (`export ORT_DYLIB_PATH=$(scripts/onnxruntime)`).
 
-use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use eusbsp::classifier::{ClassifierConfig, MonteCarloClassifier};
+use std::hint::black_box;
 use std::path::Path;
 
 fn throughput(c: &mut Criterion) {

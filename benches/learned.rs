@@ -6,13 +6,13 @@
 //! simulated m = 5 set gives the weights; the query cost does not depend on
 //! their values.
 
-use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion};
 use eusbsp::classifier_model::{ClassifierUncertaintyModel, SimMClass};
 use eusbsp::geometry::Viewpoint;
 use eusbsp::learned::{train_to_folder, TrainingConfig};
 use eusbsp::training_set::{simulate, ViewpointLayout};
 use rand::SeedableRng;
+use std::hint::black_box;
 
 fn query(c: &mut Criterion) {
     let dir = tempfile::tempdir().expect("temporary folder");

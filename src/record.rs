@@ -384,6 +384,19 @@ impl Recorder {
         Ok(())
     }
 
+    /// Static points under the map: a scene's capture points.
+    pub fn floor_plan(&self, points: &[(f64, f64)]) -> Result<()> {
+        if points.is_empty() {
+            return Ok(());
+        }
+        self.log_static(
+            "world/floor_plan",
+            &rerun::Points2D::new(points.iter().map(|&(x, y)| [x as f32, y as f32]))
+                .with_radii([0.04])
+                .with_colors([rerun::Color::from_rgb(170, 170, 170)]),
+        )
+    }
+
     fn class_name(&self, class: usize) -> String {
         self.classes
             .get(class)

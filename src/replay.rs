@@ -188,7 +188,11 @@ impl ReplayExperiment {
         if !index.contains_key(&c.start_image) {
             return Err(at(Error::invalid(
                 "scene.start_image",
-                format!("{:?} is not an image of {}", c.start_image, c.scene.display()),
+                format!(
+                    "{:?} is not an image of {}",
+                    c.start_image,
+                    c.scene.display()
+                ),
             )));
         }
         let mut objects = Vec::new();
@@ -297,10 +301,7 @@ impl StudySource for ReplayExperiment {
         let mut points: Vec<(f64, f64)> = Vec::new();
         for img in &self.scene.images {
             let p = (img.pose[0], img.pose[1]);
-            if !points
-                .iter()
-                .any(|q| (q.0 - p.0).hypot(q.1 - p.1) < 0.15)
-            {
+            if !points.iter().any(|q| (q.0 - p.0).hypot(q.1 - p.1) < 0.15) {
                 points.push(p);
             }
         }
@@ -411,7 +412,11 @@ impl ClosedLoopWorld for AvdReplay {
                 )?,
                 _ => continue,
             };
-            let z = perturb(&to.between(&object.pose), &noise.geometric_sigmas, &mut self.rng);
+            let z = perturb(
+                &to.between(&object.pose),
+                &noise.geometric_sigmas,
+                &mut self.rng,
+            );
             observations.push(Observation {
                 object: det.instance,
                 relative_pose: z.to_array(),
@@ -482,7 +487,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn clouds_have_exactly_the_summary_moments() -> std::result::Result<(), Box<dyn std::error::Error>> {
+    fn clouds_have_exactly_the_summary_moments(
+    ) -> std::result::Result<(), Box<dyn std::error::Error>> {
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
         let mean = DVector::from_vec(vec![1.5, -0.3, 0.2, -2.0]);
         let a = DMatrix::from_fn(4, 4, |i, j| ((i * 3 + j * 5) % 7) as f64 / 7.0 - 0.4);

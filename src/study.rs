@@ -830,6 +830,9 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
             None => RecordingTarget::File(out.join("run-{seed}.rrd")),
         };
         let mut recorder = Recorder::open(&target, name, run_seed, &header, &method_names)?;
+        if let Some(r) = &recorder {
+            r.floor_plan(&source.floor_plan())?;
+        }
         for (i, method) in study.methods.iter().enumerate() {
             let name = method.name();
             bar.set_message(format!("seed {run_seed}: {name}"));
@@ -957,9 +960,17 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
         ));
         // Each planning method's final object estimates with 3σ ellipses.
         for (method, last) in finals.iter().filter(|(m, _)| observed.contains_key(m)) {
-            let estimates: Vec<&crate::posterior_log::PosePosterior> =
-                last.objects.iter().filter_map(|o| o.pose.as_ref()).collect();
-            if estimates.is_empty() || !study.methods.iter().any(|m| m.plans() && &m.name() == method) {
+            let estimates: Vec<&crate::posterior_log::PosePosterior> = last
+                .objects
+                .iter()
+                .filter_map(|o| o.pose.as_ref())
+                .collect();
+            if estimates.is_empty()
+                || !study
+                    .methods
+                    .iter()
+                    .any(|m| m.plans() && &m.name() == method)
+            {
                 continue;
             }
             paths.push(crate::plot::Series::markers(
@@ -969,7 +980,9 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
             for pose in estimates {
                 if let Some(e) = crate::record::covariance_ellipse(pose, 3.0, 48) {
                     paths.push(crate::plot::Series::outline(
-                        e.iter().map(|p| (f64::from(p[0]), f64::from(p[1]))).collect(),
+                        e.iter()
+                            .map(|p| (f64::from(p[0]), f64::from(p[1])))
+                            .collect(),
                     ));
                 }
             }

@@ -136,7 +136,9 @@ impl TrainingSet {
         if absent >= m || present >= m || absent == present {
             return Err(Error::invalid(
                 "stand-in",
-                format!("expected two different class indices below {m}, got {absent} and {present}"),
+                format!(
+                    "expected two different class indices below {m}, got {absent} and {present}"
+                ),
             ));
         }
         let d = m - 1;
@@ -429,7 +431,10 @@ mod tests {
     fn stand_in_rows_are_the_swapped_clouds() -> TestResult {
         let mut rng = rand::rngs::StdRng::seed_from_u64(9);
         let model = SimMClass::new(4)?;
-        let vp = Viewpoint { psi: 0.4, theta: 0.0 };
+        let vp = Viewpoint {
+            psi: 0.4,
+            theta: 0.0,
+        };
         let cloud = model.sample_cloud(1, &vp, 30, &mut rng)?;
         let (mean, cov) = crate::infer::cloud_statistics(&cloud);
         for (absent, present) in [(0, 1), (3, 1), (1, 3)] {
@@ -457,7 +462,10 @@ mod tests {
             let (m2, c2) = crate::infer::cloud_statistics(&swapped);
             let row = &set.samples[1];
             assert_eq!(row.class, absent);
-            assert!((&row.lgamma_mean - m2).amax() < 1e-12, "{absent}, {present}");
+            assert!(
+                (&row.lgamma_mean - m2).amax() < 1e-12,
+                "{absent}, {present}"
+            );
             assert!((&row.lgamma_cov - c2).amax() < 1e-12, "{absent}, {present}");
         }
         Ok(())
