@@ -49,8 +49,9 @@ impl Series {
         }
     }
 
-    /// An outline without markers or legend entry, drawn in the colour of
-    /// the last labelled series before it.
+    /// An outline without markers or legend entry. Like every series with
+    /// an empty label, it is drawn in the colour of the last labelled
+    /// series before it.
     pub fn outline(points: Vec<(f64, f64)>) -> Self {
         Self {
             marker: Marker::None,

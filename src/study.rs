@@ -1195,14 +1195,17 @@ fn final_probabilities(
             ..crate::plot::Series::markers(name.clone(), points)
         });
         if !unseen.is_empty() {
+            // Unlabelled: drawn in the method's colour (see plot::Series::outline).
             series.push(crate::plot::Series {
                 marker: crate::plot::Marker::Cross,
-                ..crate::plot::Series::markers(format!("{name}: never seen"), unseen)
+                ..crate::plot::Series::markers("", unseen)
             });
         }
     }
     crate::plot::LinePlot {
-        title: format!("{study}: E(λ) of the true class ± σ at the last step (first run)"),
+        title: format!(
+            "{study}: E(λ) of the true class ± σ at the last step (first run; X: never seen)"
+        ),
         x_label: "object".into(),
         y_label: "E(λ_true)".into(),
         series,
