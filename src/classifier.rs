@@ -440,6 +440,21 @@ impl MonteCarloClassifier {
         self.candidates.len()
     }
 
+    /// Checks that the classifier has the `m` candidate classes of `source`
+    /// (a scene config, a class map).
+    pub fn expect_classes(&self, m: usize, source: &str) -> Result<()> {
+        if self.num_classes() == m {
+            return Ok(());
+        }
+        Err(Error::invalid(
+            "classifier candidates",
+            format!(
+                "the classifier has {} candidate classes, {source} {m}",
+                self.num_classes()
+            ),
+        ))
+    }
+
     /// The split set-up's masks (`None` for an ensemble).
     pub fn masks(&self) -> Option<&DropoutMasks> {
         match &self.realizations {

@@ -700,34 +700,6 @@ fn fixture_round_trip_recovers_positions_from_depth() -> TestResult {
 }
 
 #[test]
-fn a_missing_depth_image_names_the_file() -> TestResult {
-    let fx = fixture()?;
-    let victim = fx
-        .dir
-        .path()
-        .join("high_res_depth")
-        .join(image_name(1).replace("01.jpg", "03.png"));
-    std::fs::remove_file(&victim)?;
-    let options = AvdOptions {
-        scene_dir: fx.dir.path().to_path_buf(),
-        config: fixture_config(),
-        classifier: ClassifierSource::None,
-        positions: PositionSource::Depth,
-        cameras: None,
-        fusion_floor: 0.1,
-    };
-    let msg = prepare(&options)
-        .err()
-        .ok_or("prepared without a depth image")?
-        .to_string();
-    assert!(
-        msg.contains(&victim.display().to_string()) && msg.contains("cannot read the depth image"),
-        "{msg}"
-    );
-    Ok(())
-}
-
-#[test]
 fn a_scene_gives_a_training_set_of_its_classified_detections() -> TestResult {
     use eusbsp::scene_file::{
         FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject,
@@ -862,13 +834,14 @@ fn fixture_crops_are_classified_into_clouds() -> TestResult {
     Ok(())
 }
 
-#[test]
-fn an_image_missing_from_jpg_rgb_names_the_file() -> TestResult {
-    let Some(classifier) = onnx_classifier()? else {
-        return Ok(());
-    };
+/// The error of preparing the fixture without `missing` (a path inside
+/// it), and that path.
+fn prepared_without(
+    missing: &Path,
+    classifier: ClassifierSource,
+) -> Result<(String, String), Box<dyn Error>> {
     let fx = fixture()?;
-    let victim = fx.dir.path().join("jpg_rgb").join(image_name(1));
+    let victim = fx.dir.path().join(missing);
     std::fs::remove_file(&victim)?;
     let options = AvdOptions {
         scene_dir: fx.dir.path().to_path_buf(),
@@ -880,10 +853,31 @@ fn an_image_missing_from_jpg_rgb_names_the_file() -> TestResult {
     };
     let msg = prepare(&options)
         .err()
-        .ok_or("prepared without the image")?
+        .ok_or(format!("prepared without {}", missing.display()))?
         .to_string();
+    Ok((msg, victim.display().to_string()))
+}
+
+#[test]
+fn a_missing_depth_image_names_the_file() -> TestResult {
+    let depth = Path::new("high_res_depth").join(image_name(1).replace("01.jpg", "03.png"));
+    let (msg, victim) = prepared_without(&depth, ClassifierSource::None)?;
     assert!(
-        msg.contains(&victim.display().to_string()) && msg.contains("jpg_rgb/ is needed"),
+        msg.contains(&victim) && msg.contains("cannot read the depth image"),
+        "{msg}"
+    );
+    Ok(())
+}
+
+#[test]
+fn an_image_missing_from_jpg_rgb_names_the_file() -> TestResult {
+    let Some(classifier) = onnx_classifier()? else {
+        return Ok(());
+    };
+    let rgb = Path::new("jpg_rgb").join(image_name(1));
+    let (msg, victim) = prepared_without(&rgb, classifier)?;
+    assert!(
+        msg.contains(&victim) && msg.contains("jpg_rgb/ is needed"),
         "{msg}"
     );
     Ok(())

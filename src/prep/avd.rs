@@ -911,15 +911,7 @@ pub fn prepare_with_progress(
     let mut onnx = match &options.classifier {
         ClassifierSource::Onnx(config) => {
             let classifier = crate::classifier::MonteCarloClassifier::load(config)?;
-            if classifier.num_classes() != m {
-                return Err(Error::invalid(
-                    "classifier candidates",
-                    format!(
-                        "the classifier has {} candidate classes, the scene config {m}",
-                        classifier.num_classes()
-                    ),
-                ));
-            }
+            classifier.expect_classes(m, "the scene config")?;
             Some((classifier, config.preprocess.margin))
         }
         ClassifierSource::None | ClassifierSource::Summaries(_) => None,

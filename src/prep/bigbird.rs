@@ -344,16 +344,7 @@ pub fn classify_views(
     progress: &indicatif::ProgressBar,
 ) -> Result<(crate::training_set::TrainingSet, usize)> {
     use crate::training_set::{TrainingSample, TrainingSet};
-    let m = classes.classes.len();
-    if classifier.num_classes() != m {
-        return Err(Error::invalid(
-            "classifier candidates",
-            format!(
-                "the classifier has {} candidate classes, the class map {m}",
-                classifier.num_classes()
-            ),
-        ));
-    }
+    classifier.expect_classes(classes.classes.len(), "the class map")?;
     progress.set_length(rows.len() as u64);
     let mut samples = Vec::with_capacity(rows.len());
     let mut empty = 0;
