@@ -95,10 +95,13 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Run a study: simulate its runs and infer with each of its methods;
-    /// writes CSV, PNG plots and logs to results/<study>/.
+    /// Run a study: simulate its runs (or replay a prepared AVD scene) and
+    /// infer with each of its methods; writes CSV, PNG plots, logs and
+    /// recordings to results/<study>/.
     Run {
-        /// Study TOML (default: the embedded sim-planning-multi-object study).
+        /// Study TOML: a `[world]` to simulate or a `[scene]` to replay (e.g.
+        /// experiments/avd-home005.toml); default: the embedded
+        /// sim-planning-multi-object study.
         study: Option<PathBuf>,
         /// Number of runs (default: the study's).
         #[arg(long)]

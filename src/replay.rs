@@ -146,6 +146,15 @@ impl ReplayExperiment {
             )));
         }
         let m = scene.classes.len();
+        if m < 2 {
+            return Err(at(Error::invalid(
+                "scene.scene",
+                format!(
+                    "{} has {m} classes; at least 2 are needed",
+                    c.scene.display()
+                ),
+            )));
+        }
         let model = c
             .classifier_model
             .build_for(m, "scene.classifier_model")
@@ -233,7 +242,12 @@ impl ReplayExperiment {
     pub fn replay(&self, seed: u64) -> Result<AvdReplay> {
         let c = &self.config;
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-        let start = self.index[&c.start_image];
+        let start = *self.index.get(&c.start_image).ok_or_else(|| {
+            Error::invalid(
+                "scene.start_image",
+                format!("{:?} is not in the scene", c.start_image),
+            )
+        })?;
         let robot = Pose2::from(self.scene.images[start].pose);
         let header = MeasurementHeader {
             format: FORMAT.to_string(),
