@@ -889,3 +889,69 @@ fn summaries(cloud_size: usize) -> eusbsp::prep::avd::SceneTrainingOptions {
         ..Default::default()
     }
 }
+
+/// `eusbsp prep avd --classifier SPEC` on the fixture: with every image it
+/// writes the scene and the training set; without one it fails naming the
+/// image and leaves neither file (nor a temporary one) behind.
+#[test]
+fn the_command_writes_all_or_nothing() -> TestResult {
+    if onnx_classifier()?.is_none() {
+        return Ok(());
+    }
+    let fx = fixture()?;
+    let work = tempfile::tempdir()?;
+    let classifiers = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/classifier");
+    let spec = work.path().join("classifier.toml");
+    let fixture_spec = std::fs::read_to_string(classifiers.join("split.toml"))?
+        .replace(
+            "trunk.onnx",
+            &classifiers.join("trunk.onnx").display().to_string(),
+        )
+        .replace(
+            "head.onnx",
+            &classifiers.join("head.onnx").display().to_string(),
+        )
+        .replace("candidates = [3, 7, 1, 10, 5]", "candidates = [3, 7]");
+    std::fs::write(&spec, fixture_spec)?;
+    let config = work.path().join("scene.toml");
+    std::fs::write(
+        &config,
+        "scene = \"Home_005_1\"\nclasses = [\"a\", \"b\"]\n[instances]\n1 = { class = \"a\" }\n2 = { class = \"b\" }\n",
+    )?;
+    let out = work.path().join("out");
+    std::fs::create_dir_all(&out)?;
+    let run = || {
+        std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+            .arg("prep")
+            .arg("avd")
+            .arg(fx.dir.path())
+            .arg("--config")
+            .arg(&config)
+            .arg("--classifier")
+            .arg(&spec)
+            .arg("--out")
+            .arg(out.join("s.scene.json"))
+            .arg("--training-set")
+            .arg(out.join("t.csv"))
+            .output()
+    };
+    let ok = run()?;
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert!(out.join("s.scene.json").exists() && out.join("t.csv").exists());
+    for f in ["s.scene.json", "t.csv"] {
+        std::fs::remove_file(out.join(f))?;
+    }
+    let victim = fx.dir.path().join("jpg_rgb").join(image_name(13));
+    std::fs::remove_file(&victim)?;
+    let failed = run()?;
+    let stderr = String::from_utf8_lossy(&failed.stderr);
+    assert!(!failed.status.success());
+    assert!(stderr.contains(&victim.display().to_string()), "{stderr}");
+    let left: Vec<_> = std::fs::read_dir(&out)?.collect();
+    assert!(left.is_empty(), "files left behind: {left:?}");
+    Ok(())
+}
