@@ -627,6 +627,18 @@ fn fixture() -> Result<Fixture, Box<dyn Error>> {
     })
 }
 
+/// Preparing the fixture `fx` from depth with `classifier`.
+fn fixture_options(fx: &Fixture, classifier: ClassifierSource) -> AvdOptions {
+    AvdOptions {
+        scene_dir: fx.dir.path().to_path_buf(),
+        config: fixture_config(),
+        classifier,
+        positions: PositionSource::Depth,
+        cameras: None,
+        fusion_floor: 0.1,
+    }
+}
+
 fn fixture_config() -> SceneConfig {
     SceneConfig {
         scene: "Home_005_1".into(),
@@ -638,14 +650,7 @@ fn fixture_config() -> SceneConfig {
 #[test]
 fn fixture_round_trip_recovers_positions_from_depth() -> TestResult {
     let fx = fixture()?;
-    let options = AvdOptions {
-        scene_dir: fx.dir.path().to_path_buf(),
-        config: fixture_config(),
-        classifier: ClassifierSource::None,
-        positions: PositionSource::Depth,
-        cameras: None,
-        fusion_floor: 0.1,
-    };
+    let options = fixture_options(&fx, ClassifierSource::None);
     let scene = prepare(&options)?;
     assert_eq!(scene.images.len(), 24);
     assert!((scene.floor_frame.metres_per_unit - 0.5).abs() < 1e-15);
@@ -786,14 +791,7 @@ fn fixture_crops_are_classified_into_clouds() -> TestResult {
         return Ok(());
     };
     let fx = fixture()?;
-    let options = AvdOptions {
-        scene_dir: fx.dir.path().to_path_buf(),
-        config: fixture_config(),
-        classifier,
-        positions: PositionSource::Depth,
-        cameras: None,
-        fusion_floor: 0.1,
-    };
+    let options = fixture_options(&fx, classifier);
     let scene = prepare(&options)?;
     let detections: Vec<_> = scene.images.iter().flat_map(|i| &i.detections).collect();
     assert!(!detections.is_empty());
@@ -843,14 +841,7 @@ fn prepared_without(
     let fx = fixture()?;
     let victim = fx.dir.path().join(missing);
     std::fs::remove_file(&victim)?;
-    let options = AvdOptions {
-        scene_dir: fx.dir.path().to_path_buf(),
-        config: fixture_config(),
-        classifier,
-        positions: PositionSource::Depth,
-        cameras: None,
-        fusion_floor: 0.1,
-    };
+    let options = fixture_options(&fx, classifier);
     let msg = prepare(&options)
         .err()
         .ok_or(format!("prepared without {}", missing.display()))?
