@@ -66,7 +66,7 @@ pub enum Resize {
     ShorterSide,
 }
 
-/// What the last ONNX output holds.
+/// What the model's (first) output holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Output {
@@ -142,7 +142,67 @@ impl ClassifierConfig {
         if let Some(lib) = &mut config.onnxruntime {
             resolve(lib);
         }
+        config.validate().map_err(|e| Error::File {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         Ok(config)
+    }
+
+    /// Checks what the spec alone decides (the networks are checked when loaded).
+    pub fn validate(&self) -> Result<()> {
+        if self.candidates.len() < 2 {
+            return Err(Error::invalid(
+                "candidates",
+                "at least two candidate classes are needed",
+            ));
+        }
+        let p = &self.preprocess;
+        if p.width == 0 || p.height == 0 || p.std.iter().any(|s| !(*s > 0.0)) {
+            return Err(Error::invalid(
+                "preprocess",
+                "width and height must be positive and std entries > 0",
+            ));
+        }
+        if p.resize == Resize::ShorterSide
+            && p.resize_shorter_to
+                .is_none_or(|s| s < p.width.max(p.height))
+        {
+            return Err(Error::invalid(
+                "preprocess.resize_shorter_to",
+                "shorter-side resizing needs resize_shorter_to ≥ width and height",
+            ));
+        }
+        if !(0.0..=1.0).contains(&p.margin) {
+            return Err(Error::invalid(
+                "preprocess.margin",
+                "expected 0 ≤ margin ≤ 1",
+            ));
+        }
+        match &self.networks {
+            Networks::Split {
+                dropout,
+                realizations,
+                ..
+            } => {
+                // p = 0 would make every realization the same network.
+                if !(*dropout > 0.0 && *dropout < 1.0) || *realizations < 2 {
+                    return Err(Error::invalid(
+                        "dropout, realizations",
+                        "need 0 < dropout < 1 and at least 2 realizations",
+                    ));
+                }
+            }
+            Networks::Ensemble { members } => {
+                if members.len() < 2 {
+                    return Err(Error::invalid(
+                        "members",
+                        "an ensemble needs at least two members",
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 }
 
@@ -298,28 +358,7 @@ impl MonteCarloClassifier {
     /// Loads the networks of a spec and checks them against it.
     pub fn load(config: &ClassifierConfig) -> Result<Self> {
         let lib = config.onnxruntime.as_deref();
-        if config.candidates.len() < 2 {
-            return Err(Error::invalid(
-                "candidates",
-                "at least two candidate classes are needed",
-            ));
-        }
-        let p = &config.preprocess;
-        if p.width == 0 || p.height == 0 || p.std.iter().any(|s| *s <= 0.0) {
-            return Err(Error::invalid(
-                "preprocess",
-                "width and height must be positive and std entries > 0",
-            ));
-        }
-        if p.resize == Resize::ShorterSide
-            && p.resize_shorter_to
-                .is_none_or(|s| s < p.width.max(p.height))
-        {
-            return Err(Error::invalid(
-                "preprocess.resize_shorter_to",
-                "shorter-side resizing needs resize_shorter_to ≥ width and height",
-            ));
-        }
+        config.validate()?;
         let realizations = match &config.networks {
             Networks::Split {
                 trunk,
@@ -329,12 +368,6 @@ impl MonteCarloClassifier {
                 realizations,
                 seed,
             } => {
-                if !(0.0..1.0).contains(dropout) || *realizations < 2 {
-                    return Err(Error::invalid(
-                        "dropout, realizations",
-                        "need 0 ≤ dropout < 1 and at least 2 realizations",
-                    ));
-                }
                 let trunk = Model::load(trunk, config.threads, lib)?;
                 let head = Model::load(head, config.threads, lib)?;
                 let features_input = features_input
@@ -347,18 +380,18 @@ impl MonteCarloClassifier {
                         found = true;
                         continue;
                     }
+                    // Masks of fully connected layers: [N, k].
                     let dims = head.dims(input.dtype());
-                    let size = dims
-                        .iter()
-                        .map(|d| usize::try_from(*d).ok())
-                        .product::<Option<usize>>()
-                        .filter(|_| !dims.is_empty())
-                        .ok_or_else(|| {
-                            head.error(format!(
-                                "mask input {:?} needs a fixed shape after the batch axis, got {dims:?}",
-                                input.name()
-                            ))
-                        })?;
+                    let size = match dims.as_slice() {
+                        [k] => usize::try_from(*k).ok().filter(|k| *k > 0),
+                        _ => None,
+                    }
+                    .ok_or_else(|| {
+                        head.error(format!(
+                            "mask input {:?} must have the shape [N, k] with a fixed k, got [N, {dims:?}]",
+                            input.name()
+                        ))
+                    })?;
                     mask_inputs.push((input.name().to_string(), size));
                 }
                 if !found {
@@ -377,20 +410,12 @@ impl MonteCarloClassifier {
                     masks,
                 }
             }
-            Networks::Ensemble { members } => {
-                if members.len() < 2 {
-                    return Err(Error::invalid(
-                        "members",
-                        "an ensemble needs at least two members",
-                    ));
-                }
-                Realizations::Ensemble(
-                    members
-                        .iter()
-                        .map(|m| Model::load(m, config.threads, lib))
-                        .collect::<Result<_>>()?,
-                )
-            }
+            Networks::Ensemble { members } => Realizations::Ensemble(
+                members
+                    .iter()
+                    .map(|m| Model::load(m, config.threads, lib))
+                    .collect::<Result<_>>()?,
+            ),
         };
         let classifier = MonteCarloClassifier {
             realizations,
@@ -525,6 +550,11 @@ impl MonteCarloClassifier {
                 let (shape, features) =
                     trunk.run(vec![(trunk_input, image_shape, inputs.to_vec())])?;
                 let f = features.len() / count;
+                if shape.first() != Some(&(count as i64)) || f == 0 || f * count != features.len() {
+                    return Err(trunk.error(format!(
+                        "expected features of {count} crops, got an output of shape {shape:?}"
+                    )));
+                }
                 let batch = count * w_count;
                 let mut feature_rows = Vec::with_capacity(batch * f);
                 for row in features.chunks(f) {
@@ -558,6 +588,14 @@ impl MonteCarloClassifier {
                     )])?);
                 }
                 let n = per_member[0].1.len() / count;
+                for (member, (_, data)) in members.iter().zip(&per_member) {
+                    if n == 0 || data.len() != count * n {
+                        return Err(member.error(format!(
+                            "expected {count} rows of {n} outputs like the first member, got {} values",
+                            data.len()
+                        )));
+                    }
+                }
                 let mut out = Vec::with_capacity(count * w_count * n);
                 for i in 0..count {
                     for (_, data) in &per_member {
@@ -668,7 +706,10 @@ pub fn crop(image: &RgbImage, bbox: [u32; 4], margin: f64) -> Option<RgbImage> {
     let mx = (f64::from(x1 - x0) * margin).round() as u32;
     let my = (f64::from(y1 - y0) * margin).round() as u32;
     let (left, top) = (x0.saturating_sub(mx), y0.saturating_sub(my));
-    let (right, bottom) = ((x1 + mx).min(w), (y1 + my).min(h));
+    let (right, bottom) = (
+        x1.min(w).saturating_add(mx).min(w),
+        y1.min(h).saturating_add(my).min(h),
+    );
     Some(image::imageops::crop_imm(image, left, top, right - left, bottom - top).to_image())
 }
 
@@ -705,22 +746,29 @@ pub fn preprocess(p: &Preprocess, crop: &RgbImage) -> Vec<f32> {
     // The resized size and the window of it that becomes the input.
     let (rw, rh) = match p.resize {
         Resize::Stretch => (p.width, p.height),
+        // As torchvision's Resize(int): the shorter side becomes `target`,
+        // the longer one int(target · long / short).
         Resize::ShorterSide => {
             let target = p.resize_shorter_to.unwrap_or(p.width.max(p.height));
-            let s = f64::from(target) / f64::from(w.min(h));
-            (
-                ((f64::from(w) * s).round() as u32).max(p.width),
-                ((f64::from(h) * s).round() as u32).max(p.height),
-            )
+            let long = |a: u32, b: u32| (u64::from(target) * u64::from(a) / u64::from(b)) as u32;
+            let (rw, rh) = if w <= h {
+                (target, long(h, w))
+            } else {
+                (long(w, h), target)
+            };
+            (rw.max(p.width), rh.max(p.height))
         }
     };
+    // CenterCrop's offsets: int(round((size − crop) / 2)), Python's round
+    // halving to even.
+    let offset = |size: u32, crop: u32| (f64::from(size - crop) / 2.0).round_ties_even() as u32;
     let (plane, width) = ((p.width * p.height) as usize, p.width as usize);
     let mut out = vec![0.0f32; 3 * plane];
     if crop.width() == 0 || crop.height() == 0 {
         return out;
     }
-    let xs = triangle_weights(w, rw, (rw - p.width) / 2, p.width);
-    let ys = triangle_weights(h, rh, (rh - p.height) / 2, p.height);
+    let xs = triangle_weights(w, rw, offset(rw, p.width), p.width);
+    let ys = triangle_weights(h, rh, offset(rh, p.height), p.height);
     // Horizontal pass over every source row: [h][width][3].
     let src = crop.as_raw();
     let mut rows = vec![0.0f32; h as usize * width * 3];

@@ -297,16 +297,16 @@ enum PrepCommand {
         cloud_size: Option<usize>,
         /// Training set: θ = 0 in every row (a model over ψ alone, as planar
         /// inference evaluates it).
-        #[arg(long)]
+        #[arg(long, requires = "training_set")]
         planar_viewpoints: bool,
         /// Training set: leave out the capture points p with p mod N = 0
         /// (held out from the model that replays the scene).
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", requires = "training_set")]
         hold_out_every: Option<u32>,
         /// Training set: rows for a class the scene never shows, borrowed
         /// from a present class with the two exchanged (an assumption), as
         /// "ABSENT=PRESENT"; repeatable.
-        #[arg(long, value_name = "ABSENT=PRESENT")]
+        #[arg(long, value_name = "ABSENT=PRESENT", requires = "training_set")]
         stand_in: Vec<String>,
     },
 }
@@ -597,30 +597,36 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 },
                 fusion_floor,
             };
-            let bar = progress_bar("classifying images");
+            let bar = progress_bar("preparing images");
             let prepared = eusbsp::prep::avd::prepare_with_progress(&options, &bar)
                 .with_context(|| format!("preparing {}", scene.display()))?;
             bar.finish_and_clear();
+            // The training set first: a bad option then leaves no scene file.
+            let set = match &training_set {
+                None => None,
+                Some(_) => {
+                    let stand_ins = stand_in
+                        .iter()
+                        .map(|pair| {
+                            pair.split_once('=')
+                                .map(|(a, p)| (a.trim().to_string(), p.trim().to_string()))
+                                .ok_or_else(|| {
+                                    anyhow::anyhow!("--stand-in {pair:?}: expected ABSENT=PRESENT")
+                                })
+                        })
+                        .collect::<anyhow::Result<_>>()?;
+                    let options = eusbsp::prep::avd::SceneTrainingOptions {
+                        cloud_size,
+                        planar: planar_viewpoints,
+                        hold_out_every,
+                        stand_ins,
+                    };
+                    Some(eusbsp::prep::avd::training_set(&prepared, &options)?)
+                }
+            };
             prepared.write(&out)?;
             say!("wrote {}\n{prepared}", out.display());
-            if let Some(csv) = training_set {
-                let stand_ins = stand_in
-                    .iter()
-                    .map(|pair| {
-                        pair.split_once('=')
-                            .map(|(a, p)| (a.trim().to_string(), p.trim().to_string()))
-                            .ok_or_else(|| {
-                                anyhow::anyhow!("--stand-in {pair:?}: expected ABSENT=PRESENT")
-                            })
-                    })
-                    .collect::<anyhow::Result<_>>()?;
-                let options = eusbsp::prep::avd::SceneTrainingOptions {
-                    cloud_size,
-                    planar: planar_viewpoints,
-                    hold_out_every,
-                    stand_ins,
-                };
-                let set = eusbsp::prep::avd::training_set(&prepared, &options)?;
+            if let (Some(csv), Some(set)) = (training_set, set) {
                 set.write_csv(&csv)?;
                 say!("wrote {} ({} rows)", csv.display(), set.samples.len());
             }

@@ -204,6 +204,38 @@ impl ReplayExperiment {
                 ),
             )));
         }
+        // Every move leads to an image of the scene, and every summary's
+        // Σ(lγ) can colour a cloud: checked now, not mid-run.
+        for img in &scene.images {
+            for (m, target) in img.moves.iter().filter_map(|(m, t)| Some((m, t.as_ref()?))) {
+                if !index.contains_key(target) {
+                    return Err(at(Error::invalid(
+                        "scene.scene",
+                        format!(
+                            "{}: move {m} leads to {target}, which is not in the scene",
+                            img.name
+                        ),
+                    )));
+                }
+            }
+            for det in img.detections.iter().filter(|d| d.gamma.is_none()) {
+                if let Some(cov) = &det.lgamma_cov {
+                    let d = cov.len();
+                    if DMatrix::from_fn(d, d, |i, j| cov[i][j])
+                        .cholesky()
+                        .is_none()
+                    {
+                        return Err(at(Error::invalid(
+                            "scene.scene",
+                            format!(
+                                "{}, instance {}: Σ(lγ) is not positive definite",
+                                img.name, det.instance
+                            ),
+                        )));
+                    }
+                }
+            }
+        }
         let mut objects = Vec::new();
         let mut unmapped = Vec::new();
         for o in &scene.objects {
@@ -309,6 +341,9 @@ impl StudySource for ReplayExperiment {
     }
     fn shared_log(&self, _seed: u64) -> Result<Option<MeasurementLog>> {
         Ok(None)
+    }
+    fn has_shared_log(&self) -> bool {
+        false
     }
     /// The capture points: the distinct positions of the scene's images.
     fn floor_plan(&self) -> Vec<(f64, f64)> {

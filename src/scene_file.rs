@@ -156,7 +156,45 @@ impl SceneFile {
                 message: format!("format {:?}, expected {SCENE_FORMAT:?}", scene.format),
             });
         }
+        scene.check_evidence().map_err(|message| Error::File {
+            path: path.to_path_buf(),
+            message,
+        })?;
         Ok(scene)
+    }
+
+    /// Every detection's class evidence has the scene's dimensions: m
+    /// entries per cloud member, E(lγ) of m − 1, Σ(lγ) of (m − 1)².
+    fn check_evidence(&self) -> std::result::Result<(), String> {
+        let m = self.classes.len();
+        if m < 2 {
+            return Err(format!("{m} classes; at least 2 are needed"));
+        }
+        let d = m - 1;
+        for img in &self.images {
+            for det in &img.detections {
+                let at = || format!("image {}, instance {}", img.name, det.instance);
+                if det
+                    .gamma
+                    .as_ref()
+                    .is_some_and(|g| g.iter().any(|v| v.len() != m))
+                {
+                    return Err(format!("{}: a gamma vector without {m} entries", at()));
+                }
+                if det.lgamma_mean.as_ref().is_some_and(|v| v.len() != d)
+                    || det
+                        .lgamma_cov
+                        .as_ref()
+                        .is_some_and(|c| c.len() != d || c.iter().any(|r| r.len() != d))
+                {
+                    return Err(format!(
+                        "{}: lgamma_mean/lgamma_cov are not of {d} dimensions",
+                        at()
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 }
 

@@ -729,6 +729,8 @@ pub trait StudySource {
     /// The measurement log that the inference-only methods share; `None`
     /// where there is no fixed path (a replayed scene).
     fn shared_log(&self, seed: u64) -> Result<Option<MeasurementLog>>;
+    /// Whether [`Self::shared_log`] gives a log.
+    fn has_shared_log(&self) -> bool;
     /// Points drawn under the trajectories (a scene's capture positions).
     fn floor_plan(&self) -> Vec<(f64, f64)> {
         Vec::new()
@@ -747,6 +749,9 @@ impl StudySource for ExperimentConfig {
     }
     fn shared_log(&self, seed: u64) -> Result<Option<MeasurementLog>> {
         simulate(self, seed).map(Some)
+    }
+    fn has_shared_log(&self) -> bool {
+        true
     }
 }
 
@@ -784,6 +789,20 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
                 format!("study.methods[{i}]"),
                 format!(
                     "{} is listed twice (its results would overwrite each other)",
+                    m.name()
+                ),
+            ));
+        }
+    }
+    // Inference-only methods follow the shared path: a source without one
+    // (a replayed scene) cannot run them; say so before any run.
+    if !source.has_shared_log() {
+        if let Some((i, m)) = study.methods.iter().enumerate().find(|(_, m)| !m.plans()) {
+            return Err(Error::invalid(
+                format!("study.methods[{i}]"),
+                format!(
+                    "{} infers along a fixed path, and this study has none (a replayed \
+                     scene): use planning methods (jlp-bsp, weu-bsp, mh-bsp)",
                     m.name()
                 ),
             ));
@@ -865,13 +884,7 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
                 (run.posterior, Some(run.rewards))
             } else {
                 let log = log.as_ref().ok_or_else(|| {
-                    Error::invalid(
-                        format!("study.methods[{i}]"),
-                        format!(
-                            "{name} infers along a fixed path, and this study has none (a \
-                             replayed scene): use planning methods (jlp-bsp, weu-bsp, mh-bsp)"
-                        ),
-                    )
+                    Error::invalid(format!("study.methods[{i}]"), "no shared log")
                 })?;
                 let posterior = method.infer(log, &hybrid).map_err(context)?;
                 if let Some(r) = recorder.as_mut() {
@@ -1154,8 +1167,6 @@ fn summary_plots(study: &str, summary: &[SummaryRow], runs: usize) -> [crate::pl
     ]
 }
 
-/// E(λ) of each object's true class at the last step, ± σ, one series per
-/// method (offset along x so they do not overlap).
 /// The objects a log observed at least once.
 fn observed_objects(log: &MeasurementLog) -> std::collections::BTreeSet<u32> {
     log.steps

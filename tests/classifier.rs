@@ -210,6 +210,17 @@ fn bad_specs_and_missing_models_name_the_file() -> TestResult {
         .ok_or("accepted")?
         .to_string();
     assert!(err.contains("c.toml"), "{err}");
+    // Dropout 0 would make every realization the same network.
+    let split = std::fs::read_to_string(fixture("split.toml"))?;
+    std::fs::write(&spec, split.replace("dropout = 0.5", "dropout = 0.0"))?;
+    let err = ClassifierConfig::read(&spec)
+        .err()
+        .ok_or("dropout 0 accepted")?
+        .to_string();
+    assert!(
+        err.contains("c.toml") && err.contains("0 < dropout < 1"),
+        "{err}"
+    );
     let Some(()) = onnxruntime() else {
         return Ok(());
     };

@@ -270,7 +270,7 @@ fn the_committed_model_was_fit_on_this_scene() -> TestResult {
     let Some(scene) = prepared_scene(dir.path())? else {
         return Ok(());
     };
-    // scripts/prepare-avd-home005 --train: even capture points, θ = 0,
+    // scripts/prepare-avd-home005 --train: odd capture points, θ = 0,
     // two classes borrowed.
     let options = eusbsp::prep::avd::SceneTrainingOptions {
         cloud_size: Some(10),

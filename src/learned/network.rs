@@ -114,9 +114,26 @@ pub struct UncertaintyNetworks {
 /// A batch of Σ_c as its d×d entries, each a [B, 1] column (row-major).
 pub type MatrixColumns = Vec<Tensor<2>>;
 
+/// burn's generator is one per process: trainings in parallel threads would
+/// interleave their draws (and a seed would not fix a model), so every
+/// seeding and initialisation holds this lock.
+static GENERATOR: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 impl UncertaintyNetworks {
-    /// Fresh networks (weights from the device's seeded generator).
+    /// Fresh networks, weights drawn from burn's generator as it stands.
     pub fn new(arch: &Architecture, device: &Device) -> Self {
+        let _guard = GENERATOR.lock().unwrap_or_else(|e| e.into_inner());
+        Self::initialised(arch, device)
+    }
+
+    /// Fresh networks whose weights depend on `seed` alone.
+    pub fn seeded(arch: &Architecture, device: &Device, seed: u64) -> Self {
+        let _guard = GENERATOR.lock().unwrap_or_else(|e| e.into_inner());
+        device.seed(seed);
+        Self::initialised(arch, device)
+    }
+
+    fn initialised(arch: &Architecture, device: &Device) -> Self {
         let widths = |out: usize| {
             let mut w = vec![INPUT_WIDTH];
             w.extend(&arch.hidden);

@@ -309,9 +309,8 @@ pub fn train(
     };
     let start = Instant::now();
     let device = Device::flex().autodiff();
-    device.seed(config.seed);
     let plain = device.clone().inner();
-    let mut nets = UncertaintyNetworks::new(&arch, &device);
+    let mut nets = UncertaintyNetworks::seeded(&arch, &device, config.seed);
     let mut optim = AdamConfig::new().init();
     let mut rng = rand::rngs::StdRng::seed_from_u64(config.seed ^ 0x5eed_ba7c);
     // The Frobenius term is always reported; it is only differentiated when it counts.
@@ -404,13 +403,12 @@ mod tests {
         // nalgebra's inverse: ‖h_c − E(lγ)‖², ‖Σ_c − Σ(lγ)‖²_F/d², and
         // Σ_{i<m−1} ‖Σ_i⁻¹ − Σ_{m−1}⁻¹‖²_F, each averaged over the rows.
         let device = Device::flex();
-        device.seed(1);
         let arch = Architecture {
             classes: 3,
             hidden: vec![8],
             activation: Activation::Tanh,
         };
-        let nets = UncertaintyNetworks::new(&arch, &device);
+        let nets = UncertaintyNetworks::seeded(&arch, &device, 1);
         let mut rng = rand::rngs::StdRng::seed_from_u64(2);
         let set = simulate(
             &SimMClass::new(3)?,

@@ -357,7 +357,8 @@ pub fn classify_views(
             let folder = root.join(&row.object);
             let stem = row.image.strip_suffix(".jpg").unwrap_or(&row.image);
             let mask_path = folder.join("masks").join(format!("{stem}_mask.pbm"));
-            let Some(bbox) = Mask::read(&mask_path)?.bounding_box() else {
+            let mask = Mask::read(&mask_path)?;
+            let Some(bbox) = mask.bounding_box() else {
                 empty += 1;
                 continue;
             };
@@ -368,6 +369,19 @@ pub fn classify_views(
                     message: format!("cannot read the image: {e}"),
                 })?
                 .into_rgb8();
+            if (mask.width, mask.height) != rgb.dimensions() {
+                return Err(Error::File {
+                    path: mask_path.clone(),
+                    message: format!(
+                        "the mask is {}×{} but {} is {}×{}",
+                        mask.width,
+                        mask.height,
+                        path.display(),
+                        rgb.width(),
+                        rgb.height()
+                    ),
+                });
+            }
             let crop = crate::classifier::crop(&rgb, bbox, margin).ok_or_else(|| Error::File {
                 path: mask_path.clone(),
                 message: format!(
