@@ -207,7 +207,8 @@ impl ClassifierConfig {
 }
 
 /// The process-wide ONNX Runtime environment (ort allows one per process):
-/// the first classifier loaded picks the library.
+/// the first classifier loaded picks the library, and a failure to load it
+/// stays the answer for the rest of the process.
 fn environment(library: Option<&Path>) -> Result<ort::environment::Environment> {
     static ENVIRONMENT: OnceLock<std::result::Result<ort::environment::Environment, String>> =
         OnceLock::new();

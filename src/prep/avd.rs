@@ -908,6 +908,12 @@ pub fn prepare_with_progress(
         ClassifierSource::Summaries(path) => Some(read_classifications(path, m)?),
         ClassifierSource::None | ClassifierSource::Onnx(_) => None,
     };
+    if options.positions != PositionSource::Depth && classified.is_none() {
+        return Err(Error::invalid(
+            "positions",
+            "bearings and ranges come with classifier summaries (--classifications); without them place the objects from depth",
+        ));
+    }
     let mut onnx = match &options.classifier {
         ClassifierSource::Onnx(config) => {
             let classifier = crate::classifier::MonteCarloClassifier::load(config)?;
@@ -917,12 +923,6 @@ pub fn prepare_with_progress(
         ClassifierSource::None | ClassifierSource::Summaries(_) => None,
     };
     progress.set_length(structs.cameras.len() as u64);
-    if options.positions != PositionSource::Depth && classified.is_none() {
-        return Err(Error::invalid(
-            "positions",
-            "bearings and ranges come with classifier summaries (--classifications); without them place the objects from depth",
-        ));
-    }
     let intrinsics = match options.positions {
         PositionSource::Depth => {
             let path = options
