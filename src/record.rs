@@ -361,18 +361,30 @@ impl Recorder {
         let Some(truth) = &header.ground_truth else {
             return Ok(());
         };
+        // Arrows and cones to the map's scale: full size (1 m, 1.5 m) on
+        // maps of 10 m and more (the simulations), smaller in a room (AVD).
+        let span = |axis: usize| {
+            let (lo, hi) = truth
+                .objects
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), o| {
+                    (lo.min(o.pose[axis]), hi.max(o.pose[axis]))
+                });
+            (hi - lo).max(0.0)
+        };
+        let scale = (span(0).max(span(1)) / 10.0).clamp(0.2, 1.0);
         for o in &truth.objects {
             let pose = Pose2::from(o.pose);
             let class = self.class_name(o.class);
             self.log_static(
                 format!("world/ground_truth/objects/{}", o.id),
-                &rerun::Arrows2D::from_vectors([heading(&pose, 1.0)])
+                &rerun::Arrows2D::from_vectors([heading(&pose, scale)])
                     .with_origins([point(&pose)])
                     .with_colors([rerun::Color::from_rgb(TRUTH[0], TRUTH[1], TRUTH[2])])
                     .with_labels([format!("{}: {class}", o.id)]),
             )?;
             let psi = low_uncertainty_psi(model.as_ref(), o.class, 72)?;
-            let cones = cone_strips(&pose, &psi, 72, 1.5);
+            let cones = cone_strips(&pose, &psi, 72, 1.5 * scale);
             if !cones.is_empty() {
                 self.log_static(
                     format!("world/ground_truth/objects/{}/viewpoint_cone", o.id),
