@@ -132,6 +132,22 @@ fn plot_error(e: impl std::fmt::Display) -> Error {
     Error::invalid("plot", e.to_string())
 }
 
+/// The size of map decorations (object arrows, fronts, viewpoint cones)
+/// relative to the simulations' maps: 1 when the points span 10 m or more,
+/// down to 0.2 in a small room (AVD).
+pub fn map_scale(points: &[(f64, f64)]) -> f64 {
+    let span = |f: fn(&(f64, f64)) -> f64| {
+        let (lo, hi) = points
+            .iter()
+            .map(f)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+        (hi - lo).max(0.0)
+    };
+    (span(|p| p.0).max(span(|p| p.1)) / 10.0).clamp(0.2, 1.0)
+}
+
 /// Draws `panels` one above the other into a PNG at `path`.
 pub fn write_png(path: &Path, panels: &[LinePlot]) -> Result<()> {
     ensure_font()?;
@@ -323,4 +339,15 @@ pub fn classification_curves(posterior: &[PosteriorStep]) -> Result<[LinePlot; 2
             y_range: None,
         },
     ])
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn map_scale_follows_the_span() {
+        assert_eq!(super::map_scale(&[(0.0, 0.0), (20.0, 3.0)]), 1.0);
+        assert!((super::map_scale(&[(0.0, 0.0), (1.0, 3.0)]) - 0.3).abs() < 1e-12);
+        assert_eq!(super::map_scale(&[(5.0, 5.0)]), 0.2);
+        assert_eq!(super::map_scale(&[]), 0.2);
+    }
 }

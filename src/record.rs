@@ -363,16 +363,12 @@ impl Recorder {
         };
         // Arrows and cones to the map's scale: full size (1 m, 1.5 m) on
         // maps of 10 m and more (the simulations), smaller in a room (AVD).
-        let span = |axis: usize| {
-            let (lo, hi) = truth
-                .objects
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), o| {
-                    (lo.min(o.pose[axis]), hi.max(o.pose[axis]))
-                });
-            (hi - lo).max(0.0)
-        };
-        let scale = (span(0).max(span(1)) / 10.0).clamp(0.2, 1.0);
+        let points: Vec<(f64, f64)> = truth
+            .objects
+            .iter()
+            .map(|o| (o.pose[0], o.pose[1]))
+            .collect();
+        let scale = crate::plot::map_scale(&points);
         for o in &truth.objects {
             let pose = Pose2::from(o.pose);
             let class = self.class_name(o.class);

@@ -951,48 +951,31 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
             .iter()
             .flat_map(|g| g.objects.iter().map(|o| Pose2::from(o.pose)))
             .collect();
+        let mut series = Vec::new();
         let floor_plan = source.floor_plan();
         if !floor_plan.is_empty() {
-            paths.insert(
-                0,
-                crate::plot::Series::markers("capture points", floor_plan),
-            );
+            series.push(crate::plot::Series::markers("capture points", floor_plan));
         }
-        paths.push(crate::plot::Series::markers(
-            "objects",
-            poses.iter().map(|p| (p.x, p.y)).collect(),
-        ));
-        // 2 m along each object's front: the direction ψ = 0, where the
-        // simulation models classify best with the least uncertainty.
-        paths.push(crate::plot::Series::markers(
-            "ψ = 0 (front)",
-            poses
-                .iter()
-                .map(|p| (p.x + 2.0 * p.yaw.cos(), p.y + 2.0 * p.yaw.sin()))
-                .collect(),
-        ));
-        // Each planning method's final object estimates with 3σ ellipses.
-        for (method, last) in finals.iter().filter(|(m, _)| observed.contains_key(m)) {
+        for trajectory in paths {
+            let method = trajectory.label.clone();
+            series.push(trajectory);
+            // The method's final object estimates with 3σ ellipses, unlabelled
+            // so that they take the colour of its trajectory.
+            let Some((_, last)) = finals.iter().find(|(m, _)| *m == method) else {
+                continue;
+            };
             let estimates: Vec<&crate::posterior_log::PosePosterior> = last
                 .objects
                 .iter()
                 .filter_map(|o| o.pose.as_ref())
                 .collect();
-            if estimates.is_empty()
-                || !study
-                    .methods
-                    .iter()
-                    .any(|m| m.plans() && &m.name() == method)
-            {
-                continue;
-            }
-            paths.push(crate::plot::Series::markers(
-                format!("{method}: estimates, 3σ"),
+            series.push(crate::plot::Series::markers(
+                "",
                 estimates.iter().map(|p| (p.mean[0], p.mean[1])).collect(),
             ));
             for pose in estimates {
                 if let Some(e) = crate::record::covariance_ellipse(pose, 3.0, 48) {
-                    paths.push(crate::plot::Series::outline(
+                    series.push(crate::plot::Series::outline(
                         e.iter()
                             .map(|p| (f64::from(p[0]), f64::from(p[1])))
                             .collect(),
@@ -1000,11 +983,29 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
                 }
             }
         }
+        series.push(crate::plot::Series::markers(
+            "objects",
+            poses.iter().map(|p| (p.x, p.y)).collect(),
+        ));
+        // Along each object's front, the direction ψ = 0 (where the
+        // simulation models classify best): 2 m on maps of 10 m and more,
+        // less in a room.
+        let points: Vec<(f64, f64)> = poses.iter().map(|p| (p.x, p.y)).collect();
+        let front = 2.0 * crate::plot::map_scale(&points);
+        series.push(crate::plot::Series::markers(
+            format!("ψ = 0 (front, {front:.1} m)"),
+            poses
+                .iter()
+                .map(|p| (p.x + front * p.yaw.cos(), p.y + front * p.yaw.sin()))
+                .collect(),
+        ));
         let plot = crate::plot::LinePlot {
-            title: format!("{name}: true trajectories, run seed {seed}"),
+            title: format!(
+                "{name}: true trajectories and final object estimates (3σ), run seed {seed}"
+            ),
             x_label: "x (m)".into(),
             y_label: "y (m)".into(),
-            series: paths,
+            series,
             y_range: None,
         };
         let path = out.join(format!("trajectories-run-{seed}.png"));
