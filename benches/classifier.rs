@@ -5,7 +5,7 @@
 //! Needs ORT_DYLIB_PATH (`export ORT_DYLIB_PATH=$(scripts/onnxruntime)`).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use eusbsp::classifier::{ClassifierConfig, MonteCarloClassifier};
+use eusbsp::prep::classifier::{ClassifierConfig, MonteCarloClassifier};
 use std::hint::black_box;
 use std::path::Path;
 

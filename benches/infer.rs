@@ -15,9 +15,10 @@
 //! while the belief holds all of them. Throughput is in steps.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use eusbsp::hybrid::HybridOptions;
-use eusbsp::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpOptions};
-use eusbsp::world::{simulate, ExperimentConfig};
+use eusbsp::beliefs::hybrid::HybridOptions;
+use eusbsp::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpOptions};
+use eusbsp::experiment::ExperimentConfig;
+use eusbsp::worlds::sim::simulate;
 use std::path::Path;
 
 fn study(objects: u32, m: usize) -> ExperimentConfig {
@@ -48,7 +49,7 @@ fn inference(c: &mut Criterion) {
     group.sample_size(10);
     for m in [2usize, 5] {
         for objects in [5u32, 15, 50] {
-            let log = simulate(&study(objects, m), 1).expect("simulate");
+            let log = simulate(&study(objects, m).world, 1).expect("simulate");
             for (form, name) in [
                 (BeliefForm::Latest, "latest"),
                 (BeliefForm::Smoothing, "smoothing"),
@@ -81,7 +82,7 @@ fn growth(c: &mut Criterion) {
     for objects in [5u32, 15, 50, 100] {
         let length = 8.6 * objects as f64;
         let steps = length.round() as usize;
-        let log = simulate(&corridor(objects, 2, length, steps), 1).expect("simulate");
+        let log = simulate(&corridor(objects, 2, length, steps).world, 1).expect("simulate");
         group.throughput(criterion::Throughput::Elements(steps as u64));
         group.bench_with_input(BenchmarkId::new("latest-m2", objects), &log, |b, log| {
             b.iter(|| infer_jlp(log, &options).expect("inference"))
@@ -100,7 +101,7 @@ fn methods(c: &mut Criterion) {
     let hybrid = HybridOptions::default();
     for m in [2usize, 5] {
         for objects in [5u32, 15] {
-            let log = simulate(&study(objects, m), 1).expect("simulate");
+            let log = simulate(&study(objects, m).world, 1).expect("simulate");
             let id = |name: &str| BenchmarkId::new(format!("{name}-m{m}"), objects);
             group.bench_with_input(id("jlp-latest"), &log, |b, log| {
                 b.iter(|| infer_jlp(log, &jlp).expect("inference"))

@@ -5,30 +5,29 @@
 //! beliefs, R1) at 1 000. One decision per iteration.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use eusbsp::infer::{BeliefForm, HybridInference, HybridMethod, JlpInference, JlpOptions};
+use eusbsp::beliefs::infer::{BeliefForm, HybridInference, HybridMethod, JlpInference, JlpOptions};
 use eusbsp::planning::{
     decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, RewardSpec,
 };
-use eusbsp::world::{simulate, ActionSet, ExperimentConfig, MotionPrimitives, DEFAULT_EXPERIMENT};
+use eusbsp::experiment::ExperimentConfig;
+use eusbsp::models::ClassifierModelSpec;
+use eusbsp::worlds::sim::{simulate, ActionSet, MotionPrimitives};
 use rand::SeedableRng;
 use std::path::Path;
 use std::sync::Arc;
 
 fn study(m: usize) -> ExperimentConfig {
-    let mut text = DEFAULT_EXPERIMENT.replace("cloud_size = 100", "cloud_size = 10");
+    let mut config = ExperimentConfig::embedded_default().expect("the embedded study");
+    config.world.cloud_size = 10;
     if m != 2 {
-        let classes: Vec<String> = (0..m).map(|c| format!("\"class-{c}\"")).collect();
-        text = text
-            .replace(
-                "classes = [\"class-1\", \"class-2\"]",
-                &format!("classes = [{}]", classes.join(", ")),
-            )
-            .replace(
-                "name = \"sim-equal-cov\"",
-                &format!("name = \"sim-mclass\", m = {m}"),
-            );
+        config.world.classes = (0..m).map(|c| format!("class-{c}")).collect();
+        config.world.classifier_model = ClassifierModelSpec::Analytic {
+            name: "sim-mclass".into(),
+            m: Some(m),
+        };
     }
-    ExperimentConfig::from_toml(&text, Path::new("bench.toml")).expect("valid bench config")
+    config.world.validate().expect("valid bench config");
+    config
 }
 
 fn mcts(simulations: usize) -> Planner {
@@ -51,7 +50,7 @@ fn planning(c: &mut Criterion) {
         .collect();
     for m in [2usize, 5] {
         let config = study(m);
-        let log = simulate(&config, 3).expect("simulate");
+        let log = simulate(&config.world, 3).expect("simulate");
         let objects: Vec<u32> = log.header.prior.objects.iter().map(|o| o.id).collect();
         let options = JlpOptions {
             form: BeliefForm::Latest,

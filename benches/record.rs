@@ -7,9 +7,10 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use eusbsp::planning::Planner;
-use eusbsp::record::{Recorder, RecordingTarget};
-use eusbsp::study::{closed_loop, MethodSpec};
-use eusbsp::world::{simulate, ExperimentConfig, Simulation};
+use eusbsp::viz::record::{Recorder, RecordingTarget};
+use eusbsp::experiment::config::MethodEntry;
+use eusbsp::experiment::{closed_loop, ExperimentConfig, MethodSpec};
+use eusbsp::worlds::sim::{simulate, Simulation};
 
 fn recording(c: &mut Criterion) {
     let mut group = c.benchmark_group("recording");
@@ -23,15 +24,15 @@ fn recording(c: &mut Criterion) {
         if let Some(p) = planner {
             config.study.planner = p;
         }
-        let method = MethodSpec::JlpBsp {
+        let method = MethodSpec::from(MethodEntry::JlpBsp {
             reward: eusbsp::planning::RewardSpec::R2,
             planner: None,
-        };
-        let header = simulate(&config, 1).expect("simulate").header;
+        });
+        let header = simulate(&config.world, 1).expect("simulate").header;
         let names = [method.name()];
         group.bench_function(BenchmarkId::new("no-rrd", label), |b| {
             b.iter(|| {
-                let mut world = Simulation::new(&config, 1).expect("world");
+                let mut world = Simulation::new(&config.world, 1).expect("world");
                 closed_loop(&config.study, &mut world, &method, 1, &mut ()).expect("closed loop")
             })
         });
@@ -41,7 +42,7 @@ fn recording(c: &mut Criterion) {
                 let mut recorder = Recorder::open(&target, "bench", 1, &header, &names)
                     .expect("open")
                     .expect("a file target records");
-                let mut world = Simulation::new(&config, 1).expect("world");
+                let mut world = Simulation::new(&config.world, 1).expect("world");
                 let run = closed_loop(&config.study, &mut world, &method, 1, &mut recorder)
                     .expect("closed loop");
                 recorder.finish().expect("finish");

@@ -3,8 +3,8 @@
 //! at Σ = I and Σ = 100·I, and the Dirichlet maximum-likelihood fit (6.100).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use eusbsp::simplex::dirichlet::{Dirichlet, FitOptions};
-use eusbsp::simplex::lg::LogisticGaussian;
+use eusbsp::math::simplex::dirichlet::{Dirichlet, FitOptions};
+use eusbsp::math::simplex::lg::LogisticGaussian;
 use nalgebra::DMatrix;
 use rand::SeedableRng;
 use std::hint::black_box;

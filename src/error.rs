@@ -24,9 +24,32 @@ pub enum Error {
     /// A whole file (a TOML config, a model) is invalid.
     #[error("{}: {message}", path.display())]
     File { path: PathBuf, message: String },
-    /// A value handed to a function is invalid; `field` names it.
+    /// Bad input: a value (from a file, a flag or a caller) is invalid;
+    /// `field` names it.
     #[error("{field}: {message}")]
     Invalid { field: String, message: String },
+    /// A numerical failure on valid input: `what` failed, `why` says how
+    /// (a covariance that lost positive definiteness, a singular system).
+    #[error("{what}: {why}")]
+    Numerical { what: String, why: String },
+    /// An error with where it happened (`step 3: object 2`), the error kept
+    /// as the source (its message repeated, as for [`Error::InFile`]).
+    #[error("{context}: {source}")]
+    Context {
+        context: String,
+        #[source]
+        source: Box<Error>,
+    },
+    /// An error found while checking a file: the file named, the error kept
+    /// as the source. (The message repeats the source's, so a printer that
+    /// walks the chain skips a source its parent already says, as the
+    /// binary does.)
+    #[error("{}: {source}", path.display())]
+    InFile {
+        path: PathBuf,
+        #[source]
+        source: Box<Error>,
+    },
 }
 
 impl Error {
@@ -35,6 +58,39 @@ impl Error {
         Error::Invalid {
             field: field.into(),
             message: message.into(),
+        }
+    }
+
+    /// Shorthand for [`Error::Numerical`].
+    pub fn numerical(what: impl Into<String>, why: impl Into<String>) -> Self {
+        Error::Numerical {
+            what: what.into(),
+            why: why.into(),
+        }
+    }
+
+    /// `self`, found in `path` (see [`Error::InFile`]).
+    pub fn in_file(self, path: impl Into<PathBuf>) -> Self {
+        Error::InFile {
+            path: path.into(),
+            source: Box::new(self),
+        }
+    }
+
+    /// `self`, with where it happened (see [`Error::Context`]).
+    pub fn context(self, context: impl Into<String>) -> Self {
+        Error::Context {
+            context: context.into(),
+            source: Box::new(self),
+        }
+    }
+
+    /// Whether this is a numerical failure rather than bad input.
+    pub fn is_numerical(&self) -> bool {
+        match self {
+            Error::Numerical { .. } => true,
+            Error::InFile { source, .. } | Error::Context { source, .. } => source.is_numerical(),
+            _ => false,
         }
     }
 

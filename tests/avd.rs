@@ -2,6 +2,10 @@
 //! (`$EUSBSP_SHARED_DATA/avd-home005/`: image_structs.mat, annotations.json,
 //! classification_data_vgg.json) and on small files in the real formats.
 
+mod common;
+use common::TestResult;
+
+
 use eusbsp::prep::avd::{
     check_moves, fuse_points, prepare, read_annotations, AvdOptions, ClassifierSource, FloorFrame,
     ImageName, ImageStructs, PositionSource, SceneConfig, MOVES,
@@ -10,16 +14,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
-type TestResult = Result<(), Box<dyn Error>>;
 
 fn home005() -> Option<PathBuf> {
-    match std::env::var_os("EUSBSP_SHARED_DATA") {
-        Some(p) => Some(PathBuf::from(p).join("avd-home005")),
-        None => {
-            eprintln!("skipped: set EUSBSP_SHARED_DATA to the shared/data folder to run the real-data tests");
-            None
-        }
-    }
+    common::shared_data("avd-home005", "the real-data tests")
 }
 
 fn config() -> Result<SceneConfig, Box<dyn Error>> {
@@ -156,7 +153,7 @@ fn real_scene_prepares_with_object_positions() -> TestResult {
         .images
         .iter()
         .flat_map(|i| &i.detections)
-        .filter(|d| d.lgamma_mean.is_some())
+        .filter(|d| d.logit_gamma_mean.is_some())
         .count();
     assert_eq!(summarised, 1861, "every summary matched to its box");
     assert!(detections >= summarised);
@@ -250,8 +247,8 @@ fn real_scene_prepares_with_object_positions() -> TestResult {
     let out = tempfile::tempdir()?;
     let path = out.path().join("Home_005_1.scene.json");
     scene.write(&path)?;
-    assert_eq!(eusbsp::scene_file::SceneFile::read(&path)?, scene);
-    let summary = eusbsp::inspect::inspect(&path)?;
+    assert_eq!(eusbsp::io::scene_file::SceneFile::read(&path)?, scene);
+    let summary = eusbsp::io::inspect::inspect(&path)?;
     assert!(
         summary.contains("images: 744 (713 registered)"),
         "{summary}"
@@ -706,7 +703,7 @@ fn fixture_round_trip_recovers_positions_from_depth() -> TestResult {
 
 #[test]
 fn a_scene_gives_a_training_set_of_its_classified_detections() -> TestResult {
-    use eusbsp::scene_file::{
+    use eusbsp::io::scene_file::{
         FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject,
     };
     let detection = |instance: u32, psi: f64, mean: f64| SceneDetection {
@@ -715,8 +712,8 @@ fn a_scene_gives_a_training_set_of_its_classified_detections() -> TestResult {
         difficulty: 1,
         viewpoint: Some([psi, 0.1]),
         gamma: None,
-        lgamma_mean: Some(vec![mean]),
-        lgamma_cov: Some(vec![vec![0.2]]),
+        logit_gamma_mean: Some(vec![mean]),
+        logit_gamma_cov: Some(vec![vec![0.2]]),
         cpv: None,
         bearing: None,
         elevation: None,
@@ -734,7 +731,7 @@ fn a_scene_gives_a_training_set_of_its_classified_detections() -> TestResult {
         range_ratio: None,
     };
     let scene = SceneFile {
-        format: eusbsp::scene_file::SCENE_FORMAT.into(),
+        format: eusbsp::io::scene_file::SCENE_FORMAT.into(),
         version: 1,
         scene: "Home_005_1".into(),
         classes: vec!["a".into(), "b".into()],
@@ -764,7 +761,7 @@ fn a_scene_gives_a_training_set_of_its_classified_detections() -> TestResult {
     assert_eq!(set.samples.len(), 2);
     assert_eq!((set.samples[0].class, set.samples[1].class), (0, 1));
     assert_eq!(set.samples[1].viewpoint.psi, -0.5);
-    assert_eq!(set.samples[0].lgamma_mean[0], 1.5);
+    assert_eq!(set.samples[0].logit_gamma_mean[0], 1.5);
     assert_eq!(set.samples[0].cloud_size, 12);
     Ok(())
 }
@@ -778,7 +775,7 @@ fn onnx_classifier() -> Result<Option<ClassifierSource>, Box<dyn Error>> {
         );
         return Ok(None);
     }
-    let mut config = eusbsp::classifier::ClassifierConfig::read(
+    let mut config = eusbsp::prep::classifier::ClassifierConfig::read(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/classifier/split.toml"),
     )?;
     config.candidates = vec![3, 7];

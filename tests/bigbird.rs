@@ -5,6 +5,9 @@
 //! NP{i}_{a}.jpg images and their masks/NP{i}_{a}_mask.pbm (raw P4, object
 //! black).
 
+mod common;
+use common::TestResult;
+
 use eusbsp::prep::bigbird::{
     parse_image_name, viewpoints, write_viewpoints, BigbirdClasses, NOMINAL_ELEVATION_DEG,
 };
@@ -13,7 +16,6 @@ use std::collections::BTreeMap;
 use std::error::Error;
 use std::path::Path;
 
-type TestResult = Result<(), Box<dyn Error>>;
 
 fn write_matrix(path: &Path, name: &str, m: &Matrix4<f64>) -> TestResult {
     let file = if path.exists() {
@@ -235,7 +237,7 @@ fn pbm_masks_give_the_object_box() -> TestResult {
 
 #[test]
 fn classified_views_make_a_training_set() -> TestResult {
-    use eusbsp::classifier::{ClassifierConfig, MonteCarloClassifier};
+    use eusbsp::prep::classifier::{ClassifierConfig, MonteCarloClassifier};
     if std::env::var_os("ORT_DYLIB_PATH").is_none() {
         eprintln!(
             "skipped: set ORT_DYLIB_PATH (scripts/test does) to run the ONNX classifier tests"
@@ -273,12 +275,12 @@ fn classified_views_make_a_training_set() -> TestResult {
         );
         assert_eq!(sample.cloud_size, 10);
         assert_eq!(set.classes[sample.class], row.class);
-        assert!(sample.lgamma_cov[(0, 0)] > 0.0);
+        assert!(sample.logit_gamma_cov[(0, 0)] > 0.0);
     }
     // Different views give different clouds.
-    assert_ne!(set.samples[0].lgamma_mean, set.samples[1].lgamma_mean);
+    assert_ne!(set.samples[0].logit_gamma_mean, set.samples[1].logit_gamma_mean);
     let out = dir.path().join("d.csv");
     set.write_csv(&out)?;
-    assert_eq!(eusbsp::training_set::TrainingSet::read_csv(&out)?, set);
+    assert_eq!(eusbsp::models::training_set::TrainingSet::read_csv(&out)?, set);
     Ok(())
 }

@@ -3,11 +3,14 @@
 //! with numpy's forward pass in reference.json). ONNX Runtime is loaded from
 //! ORT_DYLIB_PATH, which scripts/test sets up.
 
-use eusbsp::classifier::{candidate_probabilities, ClassifierConfig, MonteCarloClassifier, Output};
+mod common;
+use common::TestResult;
+
+
+use eusbsp::prep::classifier::{candidate_probabilities, ClassifierConfig, MonteCarloClassifier, Output};
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
-type TestResult = Result<(), Box<dyn Error>>;
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -151,7 +154,7 @@ fn the_same_seed_gives_the_same_realizations_across_loads() -> TestResult {
     let b = load("split.toml")?;
     assert_eq!(a.masks(), b.masks());
     let mut config = ClassifierConfig::read(&fixture("split.toml"))?;
-    if let eusbsp::classifier::Networks::Split { seed, .. } = &mut config.networks {
+    if let eusbsp::prep::classifier::Networks::Split { seed, .. } = &mut config.networks {
         *seed = 1;
     }
     let c = MonteCarloClassifier::load(&config)?;
@@ -168,7 +171,7 @@ fn crops_are_classified_through_preprocessing() -> TestResult {
     let img = image::RgbImage::from_fn(200, 120, |x, y| {
         image::Rgb([(x % 256) as u8, (y * 2) as u8, 90])
     });
-    let crop = eusbsp::classifier::crop(&img, [20, 10, 120, 90], 0.1).ok_or("no crop")?;
+    let crop = eusbsp::prep::classifier::crop(&img, [20, 10, 120, 90], 0.1).ok_or("no crop")?;
     let clouds = classifier.classify(&[crop.clone(), crop])?;
     assert_eq!(clouds.len(), 2);
     assert_eq!(clouds[0], clouds[1]);
@@ -225,7 +228,7 @@ fn bad_specs_and_missing_models_name_the_file() -> TestResult {
         return Ok(());
     };
     let mut config = ClassifierConfig::read(&fixture("split.toml"))?;
-    if let eusbsp::classifier::Networks::Split { trunk, .. } = &mut config.networks {
+    if let eusbsp::prep::classifier::Networks::Split { trunk, .. } = &mut config.networks {
         *trunk = dir.path().join("missing.onnx");
     }
     let err = MonteCarloClassifier::load(&config)
@@ -241,7 +244,7 @@ fn the_shipped_vgg16_spec_reads() -> TestResult {
     let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("data-prep/classifier-vgg16.toml");
     let config = ClassifierConfig::read(&spec)?;
     assert_eq!(config.candidates, vec![921, 692, 737, 530, 804]);
-    let eusbsp::classifier::Networks::Split {
+    let eusbsp::prep::classifier::Networks::Split {
         trunk,
         realizations,
         ..

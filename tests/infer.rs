@@ -1,48 +1,39 @@
 //! JLP inference against its closed form: with exactly known poses, the l-λ
 //! posterior is N(μ₀ + Σ_t (Φ_t E(lγ_t) − φ_t/2), Σ₀ + Σ_t (Φ_t Σ(lγ_t) Φ_tᵀ + εI)).
 
-use eusbsp::classifier_model::ClassifierUncertaintyModel;
-use eusbsp::geometry::{Pose2, Viewpoint};
-use eusbsp::infer::{cloud_statistics, infer_jlp, BeliefForm, JlpOptions};
-use eusbsp::jlp::phi;
-use eusbsp::world::{simulate, ExperimentConfig, DEFAULT_EXPERIMENT};
+use eusbsp::models::ClassifierUncertaintyModel;
+use eusbsp::math::geometry::{Pose2, Viewpoint};
+use eusbsp::beliefs::infer::{infer_jlp, BeliefForm, JlpOptions};
+use eusbsp::math::simplex::cloud::cloud_statistics;
+use eusbsp::beliefs::jlp::phi;
+use eusbsp::experiment::ExperimentConfig;
+use eusbsp::models::ClassifierModelSpec;
+use eusbsp::worlds::sim::simulate;
 use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The five-object study with every pose noise and prior sigma at 1e-7, the
-/// analytic model `model` and `m` classes.
-fn nearly_known_poses(model: &str, m: usize) -> ExperimentConfig {
-    let classes: Vec<String> = (0..m).map(|c| format!("\"class-{c}\"")).collect();
-    let replacements = [
-        (
-            "classes = [\"class-1\", \"class-2\"]",
-            format!("classes = [{}]", classes.join(", ")),
-        ),
-        (
-            "motion_sigmas = [0.05, 0.05, 0.01]",
-            "motion_sigmas = [1e-7, 1e-7, 1e-7]".into(),
-        ),
-        (
-            "geometric_sigmas = [0.1, 0.1, 0.02]",
-            "geometric_sigmas = [1e-7, 1e-7, 1e-7]".into(),
-        ),
-        (
-            "robot_sigmas = [0.01, 0.01, 0.001]",
-            "robot_sigmas = [1e-7, 1e-7, 1e-7]".into(),
-        ),
-        (
-            "object_sigmas = [1.0, 1.0, 0.1]",
-            "object_sigmas = [1e-7, 1e-7, 1e-7]".into(),
-        ),
-        ("name = \"sim-equal-cov\"", model.to_string()),
-    ];
-    let mut text = DEFAULT_EXPERIMENT.to_string();
-    for (from, to) in replacements {
-        assert!(text.contains(from), "the default study lacks {from:?}");
-        text = text.replace(from, &to);
+/// analytic model `model` and its classes.
+fn nearly_known_poses(model: ClassifierModelSpec) -> ExperimentConfig {
+    let m = model.build().expect("an analytic model").num_classes();
+    let mut config = ExperimentConfig::embedded_default().expect("the embedded study");
+    let w = &mut config.world;
+    w.classes = (0..m).map(|c| format!("class-{c}")).collect();
+    w.classifier_model = model;
+    w.noise.motion_sigmas = [1e-7; 3];
+    w.noise.geometric_sigmas = [1e-7; 3];
+    w.prior.robot_sigmas = [1e-7; 3];
+    w.prior.object_sigmas = [1e-7; 3];
+    w.validate().expect("valid world");
+    config
+}
+
+fn analytic(name: &str, m: Option<usize>) -> ClassifierModelSpec {
+    ClassifierModelSpec::Analytic {
+        name: name.into(),
+        m,
     }
-    ExperimentConfig::from_toml(&text, Path::new("known-poses.toml")).expect("valid config")
 }
 
 /// ψ of the camera in the object frame, written out by hand: rotate the
@@ -70,9 +61,9 @@ fn logit_stats_by_hand(cloud: &[Vec<f64>]) -> (DVector<f64>, DMatrix<f64>) {
 
 /// Every observation of the log with its viewpoint at the true poses.
 fn true_viewpoints<'a>(
-    log: &'a eusbsp::measurement_log::MeasurementLog,
+    log: &'a eusbsp::io::measurement_log::MeasurementLog,
     objects: &'a BTreeMap<u32, Pose2>,
-) -> impl Iterator<Item = (&'a eusbsp::measurement_log::Observation, Viewpoint)> + 'a {
+) -> impl Iterator<Item = (&'a eusbsp::io::measurement_log::Observation, Viewpoint)> + 'a {
     log.steps.iter().flat_map(move |step| {
         let robot = Pose2::from(
             step.gt_robot
@@ -85,9 +76,9 @@ fn true_viewpoints<'a>(
     })
 }
 
-fn check_closed_form(model_spec: &str, m: usize, form: BeliefForm) {
-    let config = nearly_known_poses(model_spec, m);
-    let log = simulate(&config, 5).unwrap();
+fn check_closed_form(model: ClassifierModelSpec, form: BeliefForm) {
+    let config = nearly_known_poses(model);
+    let log = simulate(&config.world, 5).unwrap();
     let options = JlpOptions {
         form,
         ..JlpOptions::default()
@@ -100,7 +91,7 @@ fn check_closed_form(model_spec: &str, m: usize, form: BeliefForm) {
         .iter()
         .map(|o| (o.id, Pose2::from(o.pose)))
         .collect();
-    let d = m - 1;
+    let d = log.header.classes.len() - 1;
     let mut mean: BTreeMap<u32, DVector<f64>> = BTreeMap::new();
     let mut cov: BTreeMap<u32, DMatrix<f64>> = BTreeMap::new();
     for (obs, vp) in true_viewpoints(&log, &objects) {
@@ -145,20 +136,20 @@ fn check_closed_form(model_spec: &str, m: usize, form: BeliefForm) {
 
 #[test]
 fn jlp_matches_the_closed_form_with_known_poses_m2() {
-    check_closed_form("name = \"sim-equal-cov\"", 2, BeliefForm::Smoothing);
-    check_closed_form("name = \"sim-equal-cov\"", 2, BeliefForm::Latest);
+    check_closed_form(analytic("sim-equal-cov", None), BeliefForm::Smoothing);
+    check_closed_form(analytic("sim-equal-cov", None), BeliefForm::Latest);
 }
 
 #[test]
 fn jlp_matches_the_closed_form_with_known_poses_m3() {
-    check_closed_form("name = \"sim-mclass\", m = 3", 3, BeliefForm::Smoothing);
-    check_closed_form("name = \"sim-mclass\", m = 3", 3, BeliefForm::Latest);
+    check_closed_form(analytic("sim-mclass", Some(3)), BeliefForm::Smoothing);
+    check_closed_form(analytic("sim-mclass", Some(3)), BeliefForm::Latest);
 }
 
 #[test]
 fn latest_form_agrees_with_smoothing_under_pose_noise() {
     let config = ExperimentConfig::embedded_default().unwrap();
-    let log = simulate(&config, 11).unwrap();
+    let log = simulate(&config.world, 11).unwrap();
     let smooth = infer_jlp(&log, &JlpOptions::default()).unwrap();
     let latest = infer_jlp(
         &log,
@@ -209,9 +200,9 @@ fn latest_form_agrees_with_smoothing_under_pose_noise() {
 /// refused with a reason.
 #[test]
 fn classification_curves_are_drawn_and_need_ground_truth() {
-    let log = simulate(&ExperimentConfig::embedded_default().unwrap(), 3).unwrap();
+    let log = simulate(&ExperimentConfig::embedded_default().unwrap().world, 3).unwrap();
     let posterior = infer_jlp(&log, &JlpOptions::default()).unwrap();
-    let panels = eusbsp::plot::classification_curves(&posterior).unwrap();
+    let panels = eusbsp::viz::plot::classification_curves(&posterior).unwrap();
     assert_eq!(panels[0].series.len(), 5);
     let first_seen = posterior
         .iter()
@@ -221,7 +212,7 @@ fn classification_curves_are_drawn_and_need_ground_truth() {
     assert_eq!(panels[0].series[0].points[0].0, first_seen as f64);
     let dir = tempfile::tempdir().unwrap();
     let png = dir.path().join("curves.png");
-    eusbsp::plot::write_png(&png, &panels).unwrap();
+    eusbsp::viz::plot::write_png(&png, &panels).unwrap();
     let image = image::open(&png).unwrap().to_rgb8();
     assert_eq!(image.dimensions(), (1000, 840));
     let blue = image.pixels().filter(|p| p.0 == [31, 119, 180]).count();
@@ -235,7 +226,7 @@ fn classification_curves_are_drawn_and_need_ground_truth() {
             o.msde = None;
         }
     }
-    let err = eusbsp::plot::classification_curves(&no_truth).unwrap_err();
+    let err = eusbsp::viz::plot::classification_curves(&no_truth).unwrap_err();
     assert!(err.to_string().contains("no ground truth"), "{err}");
 }
 
@@ -244,9 +235,9 @@ fn classification_curves_are_drawn_and_need_ground_truth() {
 /// computed here directly (m = 2, scalar normals written out).
 #[test]
 fn mh_particles_are_the_per_member_bayes_update_with_known_poses() {
-    use eusbsp::hybrid::HybridOptions;
-    use eusbsp::infer::{infer_hybrid, HybridMethod};
-    let log = simulate(&nearly_known_poses("name = \"sim-equal-cov\"", 2), 8).unwrap();
+    use eusbsp::beliefs::hybrid::HybridOptions;
+    use eusbsp::beliefs::infer::{infer_hybrid, HybridMethod};
+    let log = simulate(&nearly_known_poses(analytic("sim-equal-cov", None)).world, 8).unwrap();
     let options = HybridOptions {
         prune_ratio: 0.0,
         ..HybridOptions::default()
@@ -343,9 +334,9 @@ fn mh_particles_are_the_per_member_bayes_update_with_known_poses() {
 /// more beliefs than cloud members is refused.
 #[test]
 fn weu_runs_under_pose_noise_and_mh_needs_enough_members() {
-    use eusbsp::hybrid::HybridOptions;
-    use eusbsp::infer::{infer_hybrid, HybridMethod};
-    let log = simulate(&ExperimentConfig::embedded_default().unwrap(), 2).unwrap();
+    use eusbsp::beliefs::hybrid::HybridOptions;
+    use eusbsp::beliefs::infer::{infer_hybrid, HybridMethod};
+    let log = simulate(&ExperimentConfig::embedded_default().unwrap().world, 2).unwrap();
     for method in [HybridMethod::Weu, HybridMethod::WeuSingle { member: 3 }] {
         let posterior = infer_hybrid(&log, method, &HybridOptions::default()).unwrap();
         assert_eq!(posterior.len(), log.steps.len());

@@ -2,16 +2,19 @@
 //! recovery of the analytic model, the effect of κ, saving and reloading,
 //! bad model folders, and a study driven by a learned model.
 
-use eusbsp::classifier_model::{ClassifierModelSpec, ClassifierUncertaintyModel};
-use eusbsp::geometry::Viewpoint;
-use eusbsp::learned::evaluate::evaluate;
-use eusbsp::learned::{train_to_folder, LearnedModel, TrainingConfig};
-use eusbsp::training_set::{simulate, ViewpointLayout};
+mod common;
+use common::TestResult;
+
+
+use eusbsp::models::{ClassifierModelSpec, ClassifierUncertaintyModel};
+use eusbsp::math::geometry::Viewpoint;
+use eusbsp::models::learned::evaluate::evaluate;
+use eusbsp::models::learned::{train_to_folder, LearnedModel, TrainingConfig};
+use eusbsp::models::training_set::{simulate, ViewpointLayout};
 use rand::{RngExt, SeedableRng};
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
-type TestResult = Result<(), Box<dyn Error>>;
 
 /// A simulated training set written to `dir/name.csv`.
 fn simulated_set(
@@ -78,7 +81,7 @@ fn training_recovers_the_analytic_model() -> TestResult {
         &hidden_bar(),
     )?;
     let truth = reference("sim-equal-cov")?;
-    let set = eusbsp::training_set::TrainingSet::read_csv(&data)?;
+    let set = eusbsp::models::training_set::TrainingSet::read_csv(&data)?;
     let report = evaluate(&model, &set, &std::fs::read(&data)?, Some(truth.as_ref()))?;
     let r = report.reference.as_ref().ok_or("no reference error")?;
     // h ranges over [−1, 1] and Σ over [0.25, 1.56]; clouds of 10 make
@@ -100,7 +103,7 @@ fn a_larger_kappa_closes_the_lemma_gap() -> TestResult {
     // covariances apart, κ = 0.5 pulls them together.
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-unequal-cov", 300, 2)?;
-    let set = eusbsp::training_set::TrainingSet::read_csv(&data)?;
+    let set = eusbsp::models::training_set::TrainingSet::read_csv(&data)?;
     let bytes = std::fs::read(&data)?;
     let truth = reference("sim-unequal-cov")?;
     let mut gaps = Vec::new();
@@ -257,29 +260,21 @@ fn a_learned_model_drives_simulation_and_inference() -> TestResult {
     let data = simulated_set(dir.path(), "d", "sim-equal-cov", 200, 8)?;
     let model_dir = dir.path().join("m");
     train_to_folder(&data, &quick_config(0.005, 60), &model_dir, &hidden_bar())?;
-    let text = eusbsp::world::DEFAULT_EXPERIMENT.replace(
-        "classifier_model = { kind = \"analytic\", name = \"sim-equal-cov\" }",
-        &format!(
-            "classifier_model = {{ kind = \"file\", path = {:?} }}",
-            model_dir.display().to_string()
-        ),
-    );
-    assert_ne!(
-        text,
-        eusbsp::world::DEFAULT_EXPERIMENT,
-        "the default experiment changed"
-    );
-    let config = eusbsp::world::ExperimentConfig::from_toml(&text, Path::new("learned.toml"))?;
-    let log = eusbsp::world::simulate(&config, 1)?;
+    let mut config = eusbsp::experiment::ExperimentConfig::embedded_default()?;
+    config.world.classifier_model = ClassifierModelSpec::File {
+        path: model_dir.clone(),
+    };
+    let log = eusbsp::worlds::sim::simulate(&config.world, 1)?;
     assert_eq!(
         log.header.classifier_model,
         ClassifierModelSpec::File {
             path: model_dir.clone()
         }
     );
-    let posterior = eusbsp::study::MethodSpec::Jlp {
-        form: eusbsp::study::FormSpec::Latest,
-    }
+    use eusbsp::experiment::config::{InferenceSpec, MethodSpec};
+    let posterior = MethodSpec::inference(InferenceSpec::Jlp {
+        form: eusbsp::beliefs::infer::BeliefForm::Latest,
+    })
     .infer(&log, &Default::default())?;
     let last = posterior.last().ok_or("no steps")?;
     assert!(!last.objects.is_empty());

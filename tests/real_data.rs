@@ -4,19 +4,13 @@
 //! environment variable `EUSBSP_SHARED_DATA` (the `shared/data` folder),
 //! which `.ci/run` sets; without it the test says it is skipped.
 
-use eusbsp::simplex::lg::LogisticGaussian;
+mod common;
+
+
+use eusbsp::math::simplex::lg::LogisticGaussian;
 use nalgebra::DMatrix;
 use std::path::PathBuf;
 
-fn shared_data() -> Option<PathBuf> {
-    match std::env::var_os("EUSBSP_SHARED_DATA") {
-        Some(p) => Some(PathBuf::from(p)),
-        None => {
-            eprintln!("skipped: set EUSBSP_SHARED_DATA to the shared/data folder to run the real-data tests");
-            None
-        }
-    }
-}
 
 /// The 4×4 Σ(lγ) from its upper triangle, row by row (the file's layout).
 fn from_upper(u: &[f64]) -> DMatrix<f64> {
@@ -34,7 +28,7 @@ fn from_upper(u: &[f64]) -> DMatrix<f64> {
 
 #[test]
 fn real_classifier_clouds_as_logistic_gaussians() {
-    let Some(root) = shared_data() else { return };
+    let Some(root) = common::shared_data("", "the real-data tests") else { return };
     let path = root.join("avd-home005/classification_data_vgg.json");
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let data: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");

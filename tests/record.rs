@@ -1,14 +1,17 @@
 //! Rerun recordings: a short study writes `run-<seed>.rrd`, and
 //! `eusbsp inspect` reads it back, consistent with the CSV results.
 
-use eusbsp::record::RecordingTarget;
-use eusbsp::study::{run_study, StudyOverrides, StudyReport};
-use eusbsp::world::{ExperimentConfig, DEFAULT_STUDY};
+mod common;
+use common::TestResult;
+
+
+use eusbsp::viz::record::RecordingTarget;
+use eusbsp::experiment::{run_study, StudyOverrides, StudyReport};
+use eusbsp::experiment::{ExperimentConfig, StudyConfig};
 use std::error::Error;
 use std::path::Path;
 use std::process::Command;
 
-type TestResult = Result<(), Box<dyn Error>>;
 
 const STEPS: usize = 4;
 
@@ -22,17 +25,17 @@ fn short_study() -> Result<ExperimentConfig, Box<dyn Error>> {
 }
 
 /// The default study's world (its fixed path cut to `STEPS`) with `study`
-/// as its `[study]` table.
+/// (a `[study]` table) as its study.
 fn default_world_with(study: &str) -> Result<ExperimentConfig, Box<dyn Error>> {
-    let mut text = DEFAULT_STUDY.to_string();
-    let start = text.find("[study]").ok_or("the default has a study")?;
-    text.truncate(start);
-    text.push_str(study);
-    text = text.replace(
-        "trajectory = [\"forward*20\"]",
-        &format!("trajectory = [\"forward*{STEPS}\"]"),
-    );
-    Ok(ExperimentConfig::from_toml(&text, Path::new("short.toml"))?)
+    #[derive(serde::Deserialize)]
+    struct StudyTable {
+        study: StudyConfig,
+    }
+    let mut config = ExperimentConfig::embedded_study()?;
+    config.world.trajectory = vec![format!("forward*{STEPS}")];
+    config.study = toml::from_str::<StudyTable>(study)?.study;
+    config.study.validate()?;
+    Ok(config)
 }
 
 /// Runs `config` into `out`, its recording going to `recording` (default:
@@ -220,7 +223,7 @@ fn inspect_rejects_a_damaged_recording_with_the_file_name() -> TestResult {
     ] {
         let path = dir.path().join(name);
         std::fs::write(&path, content)?;
-        let err = eusbsp::record::inspect_rrd(&path)
+        let err = eusbsp::io::rrd::inspect_rrd(&path)
             .err()
             .ok_or(format!("{name} was accepted"))?;
         assert!(err.to_string().contains(name), "{err}");

@@ -3,28 +3,24 @@
 //! image_structs.mat, annotations.json and classifier summaries, then
 //! replayed with the committed model models/home005-scene.
 
+mod common;
+use common::{TestResult, repo};
+
+
 use eusbsp::prep::avd::{prepare, AvdOptions, ClassifierSource, PositionSource, SceneConfig};
-use eusbsp::replay::ReplayExperiment;
-use eusbsp::study::{run_study, StudyOverrides};
-use eusbsp::world::ClosedLoopWorld;
+use eusbsp::experiment::ReplayExperiment;
+use eusbsp::experiment::{run_study, StudyOverrides};
+use eusbsp::worlds::ClosedLoopWorld;
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
-type TestResult = Result<(), Box<dyn Error>>;
 
-fn repo(path: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
-}
 
 /// Prepares Home_005_1 into `dir`; `None` (and a note) without the shared data.
 fn prepared_scene(dir: &Path) -> Result<Option<PathBuf>, Box<dyn Error>> {
-    let Some(data) = std::env::var_os("EUSBSP_SHARED_DATA") else {
-        eprintln!(
-            "skipped: set EUSBSP_SHARED_DATA to the shared/data folder to run the AVD replay"
-        );
+    let Some(scene_dir) = common::shared_data("avd-home005", "the AVD replay") else {
         return Ok(None);
     };
-    let scene_dir = PathBuf::from(data).join("avd-home005");
     let options = AvdOptions {
         scene_dir: scene_dir.clone(),
         config: SceneConfig::read(&repo("data-prep/avd-home005.toml"))?,
@@ -95,8 +91,8 @@ fn the_replay_is_deterministic_and_recorded() -> TestResult {
     };
     let config = experiment(dir.path(), &scene, &learned_model(), 3, METHODS)?;
     let study = ReplayExperiment::load(&config)?;
-    assert_eq!(study.objects.len(), 11);
-    assert_eq!(study.unmapped, vec![10]);
+    assert_eq!(study.scene.objects.len(), 11);
+    assert_eq!(study.scene.unmapped, vec![10]);
     let a = run_study(&study, &overrides(dir.path().join("a")))?;
     let b = run_study(&study, &overrides(dir.path().join("b")))?;
     for file in [
@@ -123,7 +119,7 @@ fn the_replay_is_deterministic_and_recorded() -> TestResult {
     let log = std::fs::read_to_string(a.out.join("run-3.jlp-bsp-r1.measurements.jsonl"))?;
     assert_eq!(log.lines().count(), 1 + 3);
     // The recording reads back with the study's steps and final metrics.
-    let summary = eusbsp::record::inspect_rrd(&a.out.join("run-3.rrd"))?;
+    let summary = eusbsp::io::rrd::inspect_rrd(&a.out.join("run-3.rrd"))?;
     let json = serde_json::to_value(&summary)?;
     assert!(json["entities"]
         .as_object()
@@ -153,9 +149,9 @@ fn moves_follow_the_image_graph() -> TestResult {
     };
     let config = experiment(dir.path(), &scene, &learned_model(), 1, METHODS)?;
     let study = ReplayExperiment::load(&config)?;
-    let mut world = study.replay(1)?;
+    let mut world = study.scene.replay(1)?;
     let names: Vec<String> = world.actions()?.into_iter().map(|(n, _)| n).collect();
-    let file = eusbsp::scene_file::SceneFile::read(&scene)?;
+    let file = eusbsp::io::scene_file::SceneFile::read(&scene)?;
     let expected: Vec<String> = file
         .available_moves("000510000010101.jpg")
         .ok_or("no start image")?
@@ -200,7 +196,7 @@ fn a_missing_scene_file_is_rejected_up_front() -> TestResult {
         1,
         METHODS,
     )?;
-    let err = eusbsp::study::load(&config)
+    let err = eusbsp::experiment::load(&config)
         .err()
         .ok_or("loaded without a scene")?
         .to_string();
@@ -277,19 +273,19 @@ fn the_committed_model_was_fit_on_this_scene() -> TestResult {
         planar: true,
         hold_out_every: Some(2),
         stand_ins: vec![
-            ("book jacket".into(), "packet".into()),
-            ("digital clock".into(), "pop bottle".into()),
+            "book jacket=packet".parse()?,
+            "digital clock=pop bottle".parse()?,
         ],
     };
     let set =
-        eusbsp::prep::avd::training_set(&eusbsp::scene_file::SceneFile::read(&scene)?, &options)?;
+        eusbsp::prep::avd::training_set(&eusbsp::io::scene_file::SceneFile::read(&scene)?, &options)?;
     assert!(set.samples.iter().all(|s| s.viewpoint.theta == 0.0));
     let csv = dir.path().join("home005-train.csv");
     set.write_csv(&csv)?;
     let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo(
         "models/home005-scene/manifest.json",
     ))?)?;
-    let hash = eusbsp::learned::model::data_hash(&std::fs::read(&csv)?);
+    let hash = eusbsp::models::learned::store::data_hash(&std::fs::read(&csv)?);
     assert_eq!(
         manifest["data"]["hash"].as_str(),
         Some(hash.as_str()),

@@ -3,9 +3,10 @@
 //! from the intended viewpoint, and corrupted copies are rejected by
 //! `eusbsp inspect` with a clear message and a non-zero exit.
 
-use eusbsp::geometry::{relative_pose, Pose2, Viewpoint};
-use eusbsp::measurement_log::MeasurementLog;
-use eusbsp::world::{simulate, ExperimentConfig};
+use eusbsp::math::geometry::{relative_pose, Pose2, Viewpoint};
+use eusbsp::io::measurement_log::MeasurementLog;
+use eusbsp::experiment::ExperimentConfig;
+use eusbsp::worlds::sim::simulate;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -117,11 +118,11 @@ fn mean_viewpoints(log: &MeasurementLog) -> Vec<(u32, f64)> {
 
 #[test]
 fn objects_are_seen_from_the_thesis_viewpoints() {
-    let log = simulate(&experiment("sim-inference-five-objects.toml"), 1).unwrap();
+    let log = simulate(&experiment("sim-inference-five-objects.toml").world, 1).unwrap();
     let wanted = [(1, 180.0), (2, 180.0), (3, 0.0), (4, 90.0), (5, -90.0)];
     for ((id, psi), (wid, want)) in mean_viewpoints(&log).into_iter().zip(wanted) {
         assert_eq!(id, wid);
-        let diff = eusbsp::geometry::wrap_angle((psi - want).to_radians()).to_degrees();
+        let diff = eusbsp::math::geometry::wrap_angle((psi - want).to_radians()).to_degrees();
         assert!(
             diff.abs() < 15.0,
             "object {id}: mean ψ {psi:.1}°, wanted {want}°"
@@ -141,9 +142,9 @@ fn objects_are_seen_from_the_thesis_viewpoints() {
 #[test]
 fn random_variant_draws_poses_from_the_seed() {
     let cfg = experiment("sim-inference-random.toml");
-    let a = simulate(&cfg, 3).unwrap();
-    let b = simulate(&cfg, 3).unwrap();
-    let c = simulate(&cfg, 4).unwrap();
+    let a = simulate(&cfg.world, 3).unwrap();
+    let b = simulate(&cfg.world, 3).unwrap();
+    let c = simulate(&cfg.world, 4).unwrap();
     assert_eq!(a, b);
     let poses = |l: &MeasurementLog| l.header.ground_truth.clone().unwrap().objects;
     assert_ne!(poses(&a), poses(&c));
@@ -179,7 +180,7 @@ fn corrupt(
 fn inspect_rejects_corrupted_copies() {
     let dir = tempfile::tempdir().unwrap();
     let good = dir.path().join("good.measurements.jsonl");
-    let log = simulate(&experiment("sim-inference-five-objects.toml"), 2).unwrap();
+    let log = simulate(&experiment("sim-inference-five-objects.toml").world, 2).unwrap();
     log.write(&good).unwrap();
     // Step 2 has observations (objects 1 and 2 are in view from the start).
     let step2 = std::fs::read_to_string(&good)

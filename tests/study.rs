@@ -1,22 +1,26 @@
 //! Studies: files, formats, aggregation and reproducibility of `eusbsp run`.
 
-use eusbsp::study::{run_study, StudyOverrides};
-use eusbsp::world::{ExperimentConfig, DEFAULT_EXPERIMENT};
+use eusbsp::experiment::{run_study, StudyOverrides};
+use eusbsp::beliefs::infer::{BeliefForm, HybridMethod};
+use eusbsp::experiment::config::{InferenceSpec, MethodSpec};
+use eusbsp::experiment::ExperimentConfig;
 use std::path::Path;
 
 /// The five-object study, shortened, with three methods and two runs.
 fn small_study() -> ExperimentConfig {
-    let mut text = DEFAULT_EXPERIMENT.to_string();
-    text = text.replace(
-        "trajectory = [\"forward*20\"]",
-        "trajectory = [\"forward*10\"]",
-    );
-    let start = text.find("[study]").expect("the default has a study");
-    text.truncate(start);
-    text.push_str(
-        "[study]\nruns = 2\nseed = 4\nmethods = [{ kind = \"jlp\", form = \"latest\" }, { kind = \"weu\" }, { kind = \"mh\", beliefs = 3 }]\n",
-    );
-    ExperimentConfig::from_toml(&text, Path::new("small.toml")).unwrap()
+    let mut config = ExperimentConfig::embedded_default().unwrap();
+    config.world.trajectory = vec!["forward*10".into()];
+    config.study.runs = 2;
+    config.study.seed = 4;
+    config.study.methods = vec![
+        MethodSpec::inference(InferenceSpec::Jlp {
+            form: BeliefForm::Latest,
+        }),
+        MethodSpec::inference(InferenceSpec::Hybrid(HybridMethod::Weu)),
+        MethodSpec::inference(InferenceSpec::Hybrid(HybridMethod::Mh { beliefs: 3 })),
+    ];
+    config.study.validate().unwrap();
+    config
 }
 
 fn read(path: &Path) -> String {
@@ -92,7 +96,7 @@ fn a_study_writes_its_results_and_reproduces_them() {
     assert!((row.msde_mean - (x + y) / 2.0).abs() < 1e-12);
     assert!((row.msde_std - (x - y).abs() / 2f64.sqrt()).abs() < 1e-12);
     assert!(a.warnings.is_empty(), "{:?}", a.warnings);
-    let table = eusbsp::study::final_table(&a);
+    let table = eusbsp::experiment::final_table(&a);
     assert!(
         table.contains("mh-3") && table.contains("jlp-latest"),
         "{table}"
@@ -114,7 +118,7 @@ fn a_study_writes_its_results_and_reproduces_them() {
 
 #[test]
 fn bad_study_settings_are_refused_with_the_field() {
-    let base = DEFAULT_EXPERIMENT.to_string();
+    let base = eusbsp::experiment::config::DEFAULT_EXPERIMENT.to_string();
     let start = base.find("[study]").unwrap();
     for (study, needle) in [
         ("[study]\nmethods = [{ kind = \"magic\" }]\n", "magic"),
@@ -181,15 +185,16 @@ fn bad_study_settings_are_refused_with_the_field() {
 fn eusbsp_run_drives_a_study_from_the_command_line() {
     let dir = tempfile::tempdir().unwrap();
     let study = dir.path().join("small.toml");
-    let mut text = DEFAULT_EXPERIMENT.to_string();
-    let start = text.find("[study]").unwrap();
-    text.truncate(start);
-    text = text.replace(
-        "trajectory = [\"forward*20\"]",
-        "trajectory = [\"forward*6\"]",
-    );
-    text.push_str("[study]\nruns = 3\nmethods = [{ kind = \"jlp\" }, { kind = \"weu-single\" }]\n");
-    std::fs::write(&study, text).unwrap();
+    let mut config = ExperimentConfig::embedded_default().unwrap();
+    config.world.trajectory = vec!["forward*6".into()];
+    config.study.runs = 3;
+    config.study.methods = vec![
+        MethodSpec::inference(InferenceSpec::Jlp {
+            form: BeliefForm::Smoothing,
+        }),
+        MethodSpec::inference(InferenceSpec::Hybrid(HybridMethod::WeuSingle { member: 0 })),
+    ];
+    std::fs::write(&study, toml::to_string(&config).unwrap()).unwrap();
     let out = dir.path().join("results");
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
         .args([
@@ -238,13 +243,17 @@ fn eusbsp_run_drives_a_study_from_the_command_line() {
 /// the embedded default study parses.
 #[test]
 fn planning_methods_drive_their_own_runs() {
-    let mut text = eusbsp::world::DEFAULT_STUDY.to_string();
-    let start = text.find("[study]").unwrap();
-    text.truncate(start);
-    text.push_str(
+    #[derive(serde::Deserialize)]
+    struct StudyTable {
+        study: eusbsp::experiment::StudyConfig,
+    }
+    let mut config = ExperimentConfig::embedded_study().unwrap();
+    let table: StudyTable = toml::from_str(
         "[study]\nsteps = 4\nr_max = 5.0\nplanner = { kind = \"myopic\", samples = 2 }\nmethods = [\n  { kind = \"jlp-bsp\", reward = \"r1\" },\n  { kind = \"jlp-bsp\", reward = \"r2\", planner = { kind = \"mcts\", horizon = 3, samples = 2, simulations = 20 } },\n  { kind = \"mh-bsp\", reward = \"r1\", beliefs = 3 },\n  { kind = \"weu-bsp\" },\n  { kind = \"jlp\" },\n]\n",
-    );
-    let config = ExperimentConfig::from_toml(&text, Path::new("plan.toml")).unwrap();
+    )
+    .unwrap();
+    config.study = table.study;
+    config.study.validate().unwrap();
     let dir = tempfile::tempdir().unwrap();
     let run = |out: &str| {
         run_study(
@@ -269,7 +278,7 @@ fn planning_methods_drive_their_own_runs() {
             rows.iter().all(|r| r[3].parse::<f64>().is_ok()),
             "{name}: reward column"
         );
-        let log = eusbsp::measurement_log::MeasurementLog::read(
+        let log = eusbsp::io::measurement_log::MeasurementLog::read(
             &a.out.join(format!("run-1.{name}.measurements.jsonl")),
         )
         .unwrap();
@@ -285,7 +294,7 @@ fn planning_methods_drive_their_own_runs() {
     assert!(a.out.join("trajectories-run-1.png").is_file());
     assert!(a.out.join("final-probabilities-run-1.png").is_file());
     let on_a_log = config.study.methods[0].infer(
-        &eusbsp::world::simulate(&config, 1).unwrap(),
+        &eusbsp::worlds::sim::simulate(&config.world, 1).unwrap(),
         &Default::default(),
     );
     assert!(on_a_log

@@ -211,7 +211,7 @@ impl GaussianBelief {
         // P_aa⁻¹ explicitly: |a| is small, and every product with the n
         // rows of the belief then runs as one matrix multiplication.
         let not_pd =
-            |what: &str| Error::invalid("belief", format!("{what} is not positive definite"));
+            |what: &str| Error::numerical("belief", format!("{what} is not positive definite"));
         let p_aa_chol = p_aa
             .clone()
             .cholesky()
@@ -355,7 +355,7 @@ mod tests {
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
     use super::*;
-    use crate::geometry::Pose2;
+    use crate::math::geometry::Pose2;
     use crate::graph::factors::{PosePrior, RelativePose};
     use nalgebra::DVector;
     use rand::{RngExt, SeedableRng};

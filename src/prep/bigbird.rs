@@ -6,7 +6,7 @@
 //! C: `C_rgb_K`, `H_C_from_NP5`, …) and `poses/NP5_{a}_pose.h5`
 //! (`H_table_from_reference_camera`: NP5 → table/object frame at angle a).
 
-use crate::atomic_file::write_atomic;
+use crate::fs::write_atomic;
 use crate::{Error, Result};
 use nalgebra::Matrix4;
 use serde::Deserialize;
@@ -30,7 +30,7 @@ pub struct BigbirdClasses {
 
 impl BigbirdClasses {
     pub fn read(path: &Path) -> Result<Self> {
-        let c: BigbirdClasses = crate::toml_file::read_toml(path)?;
+        let c: BigbirdClasses = crate::fs::read_toml(path)?;
         for (object, class) in &c.objects {
             if !c.classes.contains(class) {
                 return Err(Error::File {
@@ -339,11 +339,11 @@ pub fn classify_views(
     root: &Path,
     rows: &[ImageViewpoint],
     classes: &BigbirdClasses,
-    classifier: &mut crate::classifier::MonteCarloClassifier,
+    classifier: &mut crate::prep::classifier::MonteCarloClassifier,
     margin: f64,
     progress: &indicatif::ProgressBar,
-) -> Result<(crate::training_set::TrainingSet, usize)> {
-    use crate::training_set::{TrainingSample, TrainingSet};
+) -> Result<(crate::models::training_set::TrainingSet, usize)> {
+    use crate::models::training_set::{TrainingSample, TrainingSet};
     classifier.expect_classes(classes.classes.len(), "the class map")?;
     progress.set_length(rows.len() as u64);
     let mut samples = Vec::with_capacity(rows.len());
@@ -382,7 +382,7 @@ pub fn classify_views(
                     ),
                 });
             }
-            let crop = crate::classifier::crop(&rgb, bbox, margin).ok_or_else(|| Error::File {
+            let crop = crate::prep::classifier::crop(&rgb, bbox, margin).ok_or_else(|| Error::File {
                 path: mask_path.clone(),
                 message: format!(
                     "the mask's box {bbox:?} lies outside the {}×{} image",
@@ -404,18 +404,18 @@ pub fn classify_views(
                         format!("class {:?} is not a candidate class", row.class),
                     )
                 })?;
-            let (lgamma_mean, lgamma_cov) = crate::infer::cloud_statistics(&cloud);
+            let (logit_gamma_mean, logit_gamma_cov) = crate::math::simplex::cloud::cloud_statistics(&cloud);
             samples.push(TrainingSample {
                 object: row.object.clone(),
                 image: row.image.clone(),
                 class,
-                viewpoint: crate::geometry::Viewpoint {
+                viewpoint: crate::math::geometry::Viewpoint {
                     psi: row.psi,
                     theta: row.theta,
                 },
                 cloud_size: cloud.len(),
-                lgamma_mean,
-                lgamma_cov,
+                logit_gamma_mean,
+                logit_gamma_cov,
             });
         }
         progress.inc(chunk.len() as u64);

@@ -1,0 +1,86 @@
+//! Inference from a measurement log: JLP ([`jlp`]) and the hybrid-belief
+//! methods WEU and MH ([`hybrid`]), each step by step or over a whole log,
+//! and what they share (the per-object table, pose covariances, MSDE).
+
+use crate::models::ClassifierUncertaintyModel;
+use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
+use crate::graph::belief::GaussianBelief;
+use crate::graph::factors::{GaussianPrior, RelativePose};
+use crate::graph::{FactorGraph, Key, Solver, Value, Values};
+use crate::math::simplex::cloud::{cloud_statistics, particle_entropies};
+use crate::beliefs::hybrid::{HybridBelief, HybridOptions, SemanticObservation};
+use crate::beliefs::jlp::{pairwise_information_gap, JlpFactor};
+use crate::io::measurement_log::{MeasurementHeader, MeasurementLog, Step};
+use crate::io::posterior_log::{ComponentCount, ObjectPosterior, PosePosterior, PosteriorStep};
+use crate::math::simplex::lg::LogisticGaussian;
+use crate::math::simplex::{logit_into, msde};
+use crate::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+mod hybrid;
+mod jlp;
+
+pub use hybrid::{infer_hybrid, HybridInference, HybridMethod};
+pub use jlp::{infer_jlp, BeliefForm, JlpInference, JlpOptions};
+
+pub(super) fn pose_cov(sigmas: [f64; 3]) -> DMatrix<f64> {
+    DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+        3,
+        sigmas.iter().map(|s| s * s),
+    ))
+}
+
+/// MSDE (6.102) of an object whose true class is known.
+pub(super) fn msde_of(truth: &BTreeMap<u32, usize>, id: u32, expected: &[f64]) -> Result<Option<f64>> {
+    truth.get(&id).map(|&c| msde(c, expected)).transpose()
+}
+
+pub(super) fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| m.row(i).iter().copied().collect())
+        .collect()
+}
+
+/// A per-object table of the last step: true class, E(λ) of the true class,
+/// its σ (from Cov(λ) when available), H(λ) and MSDE.
+pub fn summary_table(log: &MeasurementLog, posterior: &[PosteriorStep]) -> String {
+    use std::fmt::Write;
+    let truth = log.header.true_classes();
+    let mut s = String::new();
+    let Some(last) = posterior.last() else {
+        return "no steps\n".into();
+    };
+    let _ = writeln!(s, "step {} ({}):", last.step, last.method);
+    let _ = writeln!(
+        s,
+        "{:>6}  {:<16} {:>10} {:>8} {:>10} {:>8}",
+        "object", "true class", "E(λ_true)", "σ", "H(λ)", "MSDE"
+    );
+    for o in &last.objects {
+        let (class, e, sigma) = match truth.get(&o.id) {
+            Some(&c) => {
+                let sigma = match (&o.mean_llambda, &o.cov_llambda) {
+                    (Some(mean), Some(cov)) => LogisticGaussian::from_rows(mean.clone(), cov)
+                        .map(|lg| lg.moments().1[(c, c)].max(0.0).sqrt())
+                        .unwrap_or(f64::NAN),
+                    _ => f64::NAN,
+                };
+                (
+                    log.header.classes.get(c).cloned().unwrap_or_default(),
+                    o.expected_lambda[c],
+                    sigma,
+                )
+            }
+            None => ("?".into(), f64::NAN, f64::NAN),
+        };
+        let msde = o.msde.map_or("-".to_string(), |v| format!("{v:.4}"));
+        let _ = writeln!(
+            s,
+            "{:>6}  {:<16} {:>10.4} {:>8.4} {:>10.4} {:>8}",
+            o.id, class, e, sigma, o.entropy, msde
+        );
+    }
+    s
+}

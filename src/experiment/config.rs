@@ -1,0 +1,553 @@
+//! The experiment file: a name, a simulated `[world]` or a replayed `[scene]`,
+//! and the `[study]` (runs, seeds, methods), and where a study's runs come
+//! from ([`StudySource`]).
+
+use crate::fs::write_atomic;
+use crate::math::geometry::Pose2;
+use crate::beliefs::hybrid::HybridOptions;
+use crate::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpInference, JlpOptions};
+use crate::io::measurement_log::MeasurementLog;
+use crate::planning::{
+    decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, PlanningBelief,
+    RewardSpec,
+};
+use crate::io::posterior_log::PosteriorStep;
+use crate::viz::record::{MethodStep, PlanRecord, Recorder, RecordingTarget, StepObserver};
+use crate::worlds::avd_replay::{AvdScene, SceneWorldConfig};
+use crate::worlds::sim::{simulate, Simulation, WorldConfig};
+use crate::worlds::ClosedLoopWorld;
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+
+/// The five-object inference study, embedded so that `eusbsp simulate` runs
+/// without any file.
+pub const DEFAULT_EXPERIMENT: &str = include_str!("../../experiments/sim-inference-five-objects.toml");
+
+/// The embedded default study of `eusbsp run`: planning among nine objects
+/// with three overlapping low-uncertainty zones (JLP-BSP against WEU).
+pub const DEFAULT_STUDY: &str = include_str!("../../experiments/sim-planning-multi-object.toml");
+
+/// A simulated experiment file: its name, `[world]` and `[study]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExperimentConfig {
+    /// Study name; results go to `results/<name>/`.
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub world: WorldConfig,
+    /// Runs, seeds and methods of `eusbsp run` (defaults: one run, seed 1, JLP).
+    #[serde(default)]
+    pub study: StudyConfig,
+}
+
+impl ExperimentConfig {
+    /// Parses and validates an experiment from TOML text; `origin` names the
+    /// source in errors.
+    pub fn from_toml(text: &str, origin: &Path) -> Result<Self> {
+        let config: ExperimentConfig = toml::from_str(text).map_err(|e| Error::File {
+            path: origin.to_path_buf(),
+            message: format!("invalid experiment config: {e}"),
+        })?;
+        let name_ok = !config.name.starts_with('.')
+            && !config.name.is_empty()
+            && config
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c));
+        if !name_ok {
+            return Err(Error::File {
+                path: origin.to_path_buf(),
+                message: format!(
+                    "name {:?}: expected letters, digits, '.', '_' or '-' (it names the folder results/<name>/)",
+                    config.name
+                ),
+            });
+        }
+        config.world.validate().map_err(|e| e.in_file(origin))?;
+        config.study.validate().map_err(|e| e.in_file(origin))?;
+        Ok(config)
+    }
+
+    /// Reads, parses and validates an experiment file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_toml(&text, path)
+    }
+
+    /// The embedded default study ([`DEFAULT_EXPERIMENT`]).
+    pub fn embedded_default() -> Result<Self> {
+        Self::from_toml(
+            DEFAULT_EXPERIMENT,
+            Path::new("<embedded sim-inference-five-objects.toml>"),
+        )
+    }
+
+    /// The embedded default of `eusbsp run` ([`DEFAULT_STUDY`]).
+    pub fn embedded_study() -> Result<Self> {
+        Self::from_toml(
+            DEFAULT_STUDY,
+            Path::new("<embedded sim-planning-multi-object.toml>"),
+        )
+    }
+}
+
+/// The `[study]` table of an experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyConfig {
+    /// Number of runs; run r simulates with seed `seed + r`.
+    #[serde(default = "one")]
+    pub runs: usize,
+    #[serde(default = "one_u64")]
+    pub seed: u64,
+    #[serde(default = "default_methods")]
+    pub methods: Vec<MethodSpec>,
+    /// Pruning of the hybrid beliefs (WEU, MH).
+    #[serde(default)]
+    pub hybrid: HybridOptions,
+    /// Closed-loop steps T of the planning methods.
+    #[serde(default = "default_steps")]
+    pub steps: usize,
+    /// R_max of R1 (6.108).
+    #[serde(default = "default_r_max")]
+    pub r_max: f64,
+    /// The planner of planning methods that name none.
+    #[serde(default = "default_planner")]
+    pub planner: Planner,
+}
+
+fn default_steps() -> usize {
+    20
+}
+fn default_r_max() -> f64 {
+    500.0
+}
+fn default_planner() -> Planner {
+    Planner::Myopic { samples: 5 }
+}
+
+fn one() -> usize {
+    1
+}
+fn one_u64() -> u64 {
+    1
+}
+fn default_methods() -> Vec<MethodSpec> {
+    vec![MethodSpec::inference(InferenceSpec::Jlp {
+        form: BeliefForm::Smoothing,
+    })]
+}
+
+impl StudyConfig {
+    /// Checks every number a user sets, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: String, what: &str| Err(Error::invalid(field, what.to_string()));
+        if self.runs == 0 {
+            return bad("study.runs".into(), "at least one run is needed");
+        }
+        if self.steps == 0 && self.methods.iter().any(MethodSpec::plans) {
+            return bad(
+                "study.steps".into(),
+                "planning methods need at least one step",
+            );
+        }
+        if !(self.r_max.is_finite() && self.r_max > 0.0) {
+            return bad("study.r_max".into(), "expected a finite number > 0");
+        }
+        let h = &self.hybrid;
+        if !(0.0..=1.0).contains(&h.prune_ratio) {
+            return bad(
+                "study.hybrid.prune_ratio".into(),
+                "expected a number in [0, 1]",
+            );
+        }
+        if h.max_components == 0 {
+            return bad("study.hybrid.max_components".into(), "expected at least 1");
+        }
+        if !(1..=crate::math::simplex::quadrature::MAX_ORDER).contains(&h.psi_nodes) {
+            return bad(
+                "study.hybrid.psi_nodes".into(),
+                &format!("expected 1 to {}", crate::math::simplex::quadrature::MAX_ORDER),
+            );
+        }
+        let mut planners = vec![("study.planner".to_string(), self.planner)];
+        for (i, m) in self.methods.iter().enumerate() {
+            if let InferenceSpec::Hybrid(HybridMethod::Mh { beliefs: 0 }) = m.inference {
+                return bad(format!("study.methods[{i}].beliefs"), "expected at least 1");
+            }
+            if let Some(PlanSpec {
+                planner: Some(p), ..
+            }) = m.plan
+            {
+                planners.push((format!("study.methods[{i}].planner"), p));
+            }
+        }
+        for (field, planner) in planners {
+            match planner {
+                Planner::Myopic { samples: 0 } => {
+                    return bad(format!("{field}.samples"), "expected at least 1")
+                }
+                Planner::Mcts {
+                    horizon,
+                    samples,
+                    simulations,
+                    exploration,
+                } => {
+                    for (name, v) in [
+                        ("horizon", horizon),
+                        ("samples", samples),
+                        ("simulations", simulations),
+                    ] {
+                        if v == 0 {
+                            return bad(format!("{field}.{name}"), "expected at least 1");
+                        }
+                    }
+                    if !(exploration.is_finite() && exploration >= 0.0) {
+                        return bad(
+                            format!("{field}.exploration"),
+                            "expected a finite number ≥ 0",
+                        );
+                    }
+                }
+                Planner::Myopic { .. } => {}
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Default for StudyConfig {
+    fn default() -> Self {
+        Self {
+            runs: 1,
+            seed: 1,
+            methods: default_methods(),
+            hybrid: HybridOptions::default(),
+            steps: default_steps(),
+            r_max: default_r_max(),
+            planner: default_planner(),
+        }
+    }
+}
+
+/// How a method infers: JLP in one of its forms, or a hybrid belief (WEU, MH).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum InferenceSpec {
+    Jlp { form: BeliefForm },
+    Hybrid(HybridMethod),
+}
+
+/// How a planning method chooses the robot's actions: its reward, and its
+/// planner when it is not the study's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanSpec {
+    pub reward: RewardSpec,
+    pub planner: Option<Planner>,
+}
+
+/// One method of a study: an inference and, for a planning method, its plan.
+/// Files write it flat, as a [`MethodEntry`] (`{ kind = "jlp-bsp", reward = "r1" }`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(from = "MethodEntry", into = "MethodEntry")]
+pub struct MethodSpec {
+    pub inference: InferenceSpec,
+    /// `None`: the method infers on the study's shared log.
+    pub plan: Option<PlanSpec>,
+}
+
+/// A method as written in a study file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum MethodEntry {
+    Jlp {
+        #[serde(default)]
+        form: BeliefForm,
+    },
+    Weu,
+    WeuSingle {
+        #[serde(default)]
+        member: usize,
+    },
+    Mh {
+        beliefs: usize,
+    },
+    /// JLP-BSP: the robot moves by the planner's choices, JLP (latest form)
+    /// infers, the planner predicts with JLP (Alg. 6.3).
+    JlpBsp {
+        reward: RewardSpec,
+        #[serde(default)]
+        planner: Option<Planner>,
+    },
+    /// MH-BSP: MH inference with `beliefs` hybrid beliefs, planning with
+    /// predicted clouds (Alg. 6.1).
+    MhBsp {
+        reward: RewardSpec,
+        #[serde(default = "default_mh_beliefs")]
+        beliefs: usize,
+        #[serde(default)]
+        planner: Option<Planner>,
+    },
+    /// WEU planning over R2 (R1 needs epistemic uncertainty, which WEU
+    /// does not model).
+    WeuBsp {
+        #[serde(default)]
+        planner: Option<Planner>,
+    },
+}
+
+fn default_mh_beliefs() -> usize {
+    10
+}
+
+impl From<MethodEntry> for MethodSpec {
+    fn from(entry: MethodEntry) -> Self {
+        let infer = |inference| MethodSpec {
+            inference,
+            plan: None,
+        };
+        let plan = |inference, reward, planner| MethodSpec {
+            inference,
+            plan: Some(PlanSpec { reward, planner }),
+        };
+        match entry {
+            MethodEntry::Jlp { form } => infer(InferenceSpec::Jlp { form }),
+            MethodEntry::Weu => infer(InferenceSpec::Hybrid(HybridMethod::Weu)),
+            MethodEntry::WeuSingle { member } => {
+                infer(InferenceSpec::Hybrid(HybridMethod::WeuSingle { member }))
+            }
+            MethodEntry::Mh { beliefs } => infer(InferenceSpec::Hybrid(HybridMethod::Mh { beliefs })),
+            // Planning predicts on the latest form (Alg. 6.3).
+            MethodEntry::JlpBsp { reward, planner } => plan(
+                InferenceSpec::Jlp {
+                    form: BeliefForm::Latest,
+                },
+                reward,
+                planner,
+            ),
+            MethodEntry::MhBsp {
+                reward,
+                beliefs,
+                planner,
+            } => plan(
+                InferenceSpec::Hybrid(HybridMethod::Mh { beliefs }),
+                reward,
+                planner,
+            ),
+            MethodEntry::WeuBsp { planner } => plan(
+                InferenceSpec::Hybrid(HybridMethod::Weu),
+                RewardSpec::R2,
+                planner,
+            ),
+        }
+    }
+}
+
+impl From<MethodSpec> for MethodEntry {
+    fn from(spec: MethodSpec) -> Self {
+        match (spec.inference, spec.plan) {
+            (InferenceSpec::Jlp { form }, None) => MethodEntry::Jlp { form },
+            (InferenceSpec::Hybrid(HybridMethod::Weu), None) => MethodEntry::Weu,
+            (InferenceSpec::Hybrid(HybridMethod::WeuSingle { member }), None) => {
+                MethodEntry::WeuSingle { member }
+            }
+            (InferenceSpec::Hybrid(HybridMethod::Mh { beliefs }), None) => MethodEntry::Mh { beliefs },
+            (InferenceSpec::Jlp { .. }, Some(p)) => MethodEntry::JlpBsp {
+                reward: p.reward,
+                planner: p.planner,
+            },
+            (InferenceSpec::Hybrid(HybridMethod::Mh { beliefs }), Some(p)) => MethodEntry::MhBsp {
+                reward: p.reward,
+                beliefs,
+                planner: p.planner,
+            },
+            // WEU plans over R2 only, with the cloud mean (see MethodEntry::WeuBsp).
+            (InferenceSpec::Hybrid(_), Some(p)) => MethodEntry::WeuBsp { planner: p.planner },
+        }
+    }
+}
+
+impl MethodSpec {
+    /// An inference-only method.
+    pub fn inference(inference: InferenceSpec) -> Self {
+        MethodSpec {
+            inference,
+            plan: None,
+        }
+    }
+
+    /// Whether the method chooses the robot's actions (closed loop).
+    pub fn plans(&self) -> bool {
+        self.plan.is_some()
+    }
+
+    /// The name in results and posterior logs.
+    pub fn name(&self) -> String {
+        match (self.inference, self.plan) {
+            (InferenceSpec::Jlp { form: BeliefForm::Smoothing }, None) => "jlp".into(),
+            (InferenceSpec::Jlp { form: BeliefForm::Latest }, None) => "jlp-latest".into(),
+            (InferenceSpec::Hybrid(method), None) => method.name(),
+            (InferenceSpec::Jlp { .. }, Some(p)) => format!("jlp-bsp-{}", p.reward.name()),
+            // The thesis' 10 beliefs keep the plain name; others say how many.
+            (InferenceSpec::Hybrid(HybridMethod::Mh { beliefs: 10 }), Some(p)) => {
+                format!("mh-bsp-{}", p.reward.name())
+            }
+            (InferenceSpec::Hybrid(HybridMethod::Mh { beliefs }), Some(p)) => {
+                format!("mh-bsp-{beliefs}-{}", p.reward.name())
+            }
+            (InferenceSpec::Hybrid(_), Some(_)) => "weu-r2".into(),
+        }
+    }
+
+    /// Runs an inference-only method over a log.
+    pub fn infer(&self, log: &MeasurementLog, hybrid: &HybridOptions) -> Result<Vec<PosteriorStep>> {
+        if self.plans() {
+            return Err(Error::invalid(
+                "method",
+                format!(
+                    "{} plans its own path: it runs in a study (eusbsp run), not on a log",
+                    self.name()
+                ),
+            ));
+        }
+        match self.inference {
+            InferenceSpec::Jlp { form } => {
+                let options = JlpOptions {
+                    form,
+                    ..JlpOptions::default()
+                };
+                let mut posterior = infer_jlp(log, &options)?;
+                let name = self.name();
+                for step in &mut posterior {
+                    step.method.clone_from(&name);
+                }
+                Ok(posterior)
+            }
+            InferenceSpec::Hybrid(method) => infer_hybrid(log, method, hybrid),
+        }
+    }
+}
+
+/// Overrides of a study's own settings.
+#[derive(Debug, Clone, Default)]
+pub struct StudyOverrides {
+    pub runs: Option<usize>,
+    pub seed: Option<u64>,
+    /// Default `results/<study>/`.
+    pub out: Option<PathBuf>,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+    /// Where each run's recording goes; default `<out>/run-<seed>.rrd`.
+    pub recording: Option<RecordingTarget>,
+}
+
+/// A replay experiment file: name, `[scene]`, `[study]` (as in simulation).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplayFile {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub scene: SceneWorldConfig,
+    #[serde(default)]
+    pub study: StudyConfig,
+}
+
+/// A loaded replay experiment: the scene to replay and the study.
+pub struct ReplayExperiment {
+    pub name: String,
+    pub description: String,
+    pub scene: AvdScene,
+    pub study: StudyConfig,
+}
+
+impl ReplayExperiment {
+    /// Reads an experiment file with a `[scene]` table and checks it whole.
+    pub fn load(path: &Path) -> Result<Self> {
+        let file: ReplayFile = crate::fs::read_toml(path)?;
+        file.study.validate().map_err(|e| e.in_file(path))?;
+        Ok(ReplayExperiment {
+            name: file.name,
+            description: file.description,
+            scene: AvdScene::load(file.scene, path)?,
+            study: file.study,
+        })
+    }
+}
+
+impl StudySource for ReplayExperiment {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn study(&self) -> &StudyConfig {
+        &self.study
+    }
+    fn world(&self, seed: u64) -> Result<Box<dyn ClosedLoopWorld>> {
+        Ok(Box::new(self.scene.replay(seed)?))
+    }
+    fn shared_log(&self, _seed: u64) -> Result<Option<MeasurementLog>> {
+        Ok(None)
+    }
+    fn has_shared_log(&self) -> bool {
+        false
+    }
+    fn floor_plan(&self) -> Vec<(f64, f64)> {
+        self.scene.floor_plan()
+    }
+}
+
+/// Where a study's runs come from: the simulated world of an experiment
+/// file, or a replayed AVD scene ([`ReplayExperiment`]).
+pub trait StudySource {
+    /// The study's name; results go to `results/<name>/`.
+    fn name(&self) -> &str;
+    fn study(&self) -> &StudyConfig;
+    /// A fresh world for one run (priors drawn from `seed`).
+    fn world(&self, seed: u64) -> Result<Box<dyn ClosedLoopWorld>>;
+    /// The measurement log that the inference-only methods share; `None`
+    /// where there is no fixed path (a replayed scene).
+    fn shared_log(&self, seed: u64) -> Result<Option<MeasurementLog>>;
+    /// Whether [`Self::shared_log`] gives a log.
+    fn has_shared_log(&self) -> bool;
+    /// Points drawn under the trajectories (a scene's capture positions).
+    fn floor_plan(&self) -> Vec<(f64, f64)> {
+        Vec::new()
+    }
+}
+
+impl StudySource for ExperimentConfig {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn study(&self) -> &StudyConfig {
+        &self.study
+    }
+    fn world(&self, seed: u64) -> Result<Box<dyn ClosedLoopWorld>> {
+        Ok(Box::new(Simulation::new(&self.world, seed)?))
+    }
+    fn shared_log(&self, seed: u64) -> Result<Option<MeasurementLog>> {
+        simulate(&self.world, seed).map(Some)
+    }
+    fn has_shared_log(&self) -> bool {
+        true
+    }
+}
+
+/// Loads a study file: a replayed scene when it has a `[scene]` table
+/// ([`ReplayExperiment`]), else a simulated world.
+pub fn load(path: &Path) -> Result<Box<dyn StudySource>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let table: toml::Table = toml::from_str(&text).map_err(|e| Error::File {
+        path: path.to_path_buf(),
+        message: format!("invalid experiment config: {e}"),
+    })?;
+    if table.contains_key("scene") {
+        Ok(Box::new(ReplayExperiment::load(path)?))
+    } else {
+        Ok(Box::new(ExperimentConfig::from_toml(&text, path)?))
+    }
+}

@@ -1,0 +1,145 @@
+//! Every file name a study or an inference writes, in one place
+//! (docs/design.md#results).
+
+use std::path::{Path, PathBuf};
+
+/// The files of a study's folder (`results/<study>/` or `--out`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunPaths {
+    pub out: PathBuf,
+}
+
+impl RunPaths {
+    pub fn new(out: impl Into<PathBuf>) -> Self {
+        RunPaths { out: out.into() }
+    }
+
+    /// `results/<study>/`, where a study writes unless told otherwise.
+    pub fn of_study(study: &str) -> Self {
+        RunPaths::new(Path::new("results").join(study))
+    }
+
+    /// The log the inference-only methods share: `run-<seed>.measurements.jsonl`.
+    pub fn shared_log(&self, seed: u64) -> PathBuf {
+        self.out.join(format!("run-{seed}.measurements.jsonl"))
+    }
+
+    /// The path a planning method chose: `run-<seed>.<method>.measurements.jsonl`.
+    pub fn method_log(&self, seed: u64, method: &str) -> PathBuf {
+        self.out.join(format!("run-{seed}.{method}.measurements.jsonl"))
+    }
+
+    /// `run-<seed>.<method>.posterior.jsonl`.
+    pub fn posterior(&self, seed: u64, method: &str) -> PathBuf {
+        self.out.join(format!("run-{seed}.{method}.posterior.jsonl"))
+    }
+
+    /// The recording of each run, `{seed}` standing for the run's seed.
+    pub fn recording_template(&self) -> PathBuf {
+        self.out.join("run-{seed}.rrd")
+    }
+
+    /// `<method>.csv`.
+    pub fn method_csv(&self, method: &str) -> PathBuf {
+        self.out.join(format!("{method}.csv"))
+    }
+
+    pub fn summary_csv(&self) -> PathBuf {
+        self.out.join("summary.csv")
+    }
+
+    pub fn objects_csv(&self) -> PathBuf {
+        self.out.join("objects.csv")
+    }
+
+    pub fn summary_plot(&self) -> PathBuf {
+        self.out.join("msde.png")
+    }
+
+    /// `objects-<method>-run-<seed>.png`.
+    pub fn objects_plot(&self, method: &str, seed: u64) -> PathBuf {
+        self.out.join(format!("objects-{method}-run-{seed}.png"))
+    }
+
+    /// `trajectories-run-<seed>.png`.
+    pub fn trajectories_plot(&self, seed: u64) -> PathBuf {
+        self.out.join(format!("trajectories-run-{seed}.png"))
+    }
+
+    /// `final-probabilities-run-<seed>.png`.
+    pub fn final_probabilities_plot(&self, seed: u64) -> PathBuf {
+        self.out.join(format!("final-probabilities-run-{seed}.png"))
+    }
+}
+
+/// What `eusbsp infer` writes beside a measurement log `<stem>.measurements.jsonl`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogPaths {
+    log: PathBuf,
+    stem: String,
+}
+
+impl LogPaths {
+    pub fn of(log: &Path) -> Self {
+        let name = log
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let stem = name
+            .strip_suffix(".measurements.jsonl")
+            .unwrap_or(&name)
+            .to_string();
+        LogPaths {
+            log: log.to_path_buf(),
+            stem,
+        }
+    }
+
+    /// `<stem>.posterior.jsonl`.
+    pub fn posterior(&self) -> PathBuf {
+        self.log.with_file_name(format!("{}.posterior.jsonl", self.stem))
+    }
+
+    /// `<stem>.<method>.rrd`.
+    pub fn recording(&self, method: &str) -> PathBuf {
+        self.log.with_file_name(format!("{}.{method}.rrd", self.stem))
+    }
+
+    /// The study a recording is named after: the log's folder
+    /// (`results/<study>/`), else the stem.
+    pub fn study(&self) -> String {
+        self.log
+            .parent()
+            .and_then(|p| p.file_name())
+            .map_or_else(|| self.stem.clone(), |n| n.to_string_lossy().into_owned())
+    }
+
+    /// The run's seed of a log a study wrote (`run-<seed>`), else 0.
+    pub fn seed(&self) -> u64 {
+        self.stem
+            .strip_prefix("run-")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip() {
+        let run = RunPaths::new("results/x");
+        let log = run.shared_log(7);
+        assert_eq!(log, Path::new("results/x/run-7.measurements.jsonl"));
+        let paths = LogPaths::of(&log);
+        assert_eq!(paths.seed(), 7);
+        assert_eq!(paths.study(), "x");
+        assert_eq!(paths.posterior(), Path::new("results/x/run-7.posterior.jsonl"));
+        assert_eq!(paths.recording("jlp"), Path::new("results/x/run-7.jlp.rrd"));
+        assert_eq!(
+            run.final_probabilities_plot(3),
+            Path::new("results/x/final-probabilities-run-3.png")
+        );
+    }
+}

@@ -1,0 +1,10 @@
+//! Files: the measurement log, the posterior log, scene files
+//! and `inspect`. Beside the pipeline: may use `math` and
+//! `models` (a log's header names its classifier model); used by `beliefs`
+//! and every layer above.
+
+pub mod inspect;
+pub mod measurement_log;
+pub mod posterior_log;
+pub mod rrd;
+pub mod scene_file;

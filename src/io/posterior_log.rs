@@ -1,0 +1,253 @@
+//! The posterior-log interchange format (`*.posterior.jsonl`, docs/design.md#posterior-log):
+//! one line per step and method.
+
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+
+/// A pose's marginal at a step: (x, y, yaw) and its 3×3 covariance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PosePosterior {
+    pub mean: [f64; 3],
+    pub cov: Vec<Vec<f64>>,
+}
+
+/// One object's classification posterior at a step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObjectPosterior {
+    pub id: u32,
+    pub expected_lambda: Vec<f64>,
+    /// H(λ) (Lemma 6.4.1) for JLP and MH; H(E(λ)) for WEU.
+    pub entropy: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub msde: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_llambda: Option<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cov_llambda: Option<Vec<Vec<f64>>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lambda_samples: Option<Vec<Vec<f64>>>,
+    /// MH only: H(λ) of a Dirichlet fitted to `lambda_samples` (`entropy`
+    /// is then that of a logistic-Gaussian fit).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub entropy_dirichlet: Option<f64>,
+    /// The object's pose estimate (hybrid methods: that of the heaviest
+    /// component).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<PosePosterior>,
+}
+
+impl ObjectPosterior {
+    /// σ of each λ_c: from Cov(λ) of JLP's logistic-Gaussian (one
+    /// quadrature for all classes), the spread of MH's particles, 0 for WEU
+    /// (no epistemic model); NaN for an invalid LG.
+    pub fn lambda_sigmas(&self) -> Vec<f64> {
+        let m = self.expected_lambda.len();
+        if let (Some(mean), Some(cov)) = (&self.mean_llambda, &self.cov_llambda) {
+            return match crate::math::simplex::lg::LogisticGaussian::from_rows(mean.clone(), cov) {
+                Ok(lg) => {
+                    let cov = lg.moments().1;
+                    (0..m).map(|c| cov[(c, c)].max(0.0).sqrt()).collect()
+                }
+                Err(_) => vec![f64::NAN; m],
+            };
+        }
+        match &self.lambda_samples {
+            Some(p) if p.len() > 1 => (0..m)
+                .map(|c| {
+                    let n = p.len() as f64;
+                    let mean = p.iter().map(|v| v[c]).sum::<f64>() / n;
+                    let var = p.iter().map(|v| (v[c] - mean).powi(2)).sum::<f64>() / (n - 1.0);
+                    var.sqrt()
+                })
+                .collect(),
+            _ => vec![0.0; m],
+        }
+    }
+}
+
+/// A hybrid belief's components after a step, summed over its beliefs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ComponentCount {
+    pub kept: usize,
+    /// Dropped by the pruning of this step.
+    pub pruned: usize,
+}
+
+/// One line: a method's posterior after a step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PosteriorStep {
+    pub step: usize,
+    pub method: String,
+    pub step_seconds: f64,
+    pub robot: PosePosterior,
+    /// Objects seen so far.
+    pub objects: Vec<ObjectPosterior>,
+    /// JLP's approximation monitor (see [`crate::beliefs::jlp::pairwise_information_gap`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jlp_gap: Option<f64>,
+    /// Hybrid methods (WEU, MH) only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub components: Option<ComponentCount>,
+}
+
+impl PosteriorStep {
+    /// The mean MSDE over the objects seen whose true class is known; NaN
+    /// when there are none.
+    pub fn msde_mean(&self) -> f64 {
+        let msdes: Vec<f64> = self.objects.iter().filter_map(|o| o.msde).collect();
+        if msdes.is_empty() {
+            f64::NAN
+        } else {
+            msdes.iter().sum::<f64>() / msdes.len() as f64
+        }
+    }
+
+    /// ΣH(λ) over the objects seen.
+    pub fn entropy_sum(&self) -> f64 {
+        self.objects.iter().map(|o| o.entropy).sum()
+    }
+}
+
+/// Writes the lines to `path` atomically (temporary file, then rename).
+pub fn write(path: &Path, lines: &[PosteriorStep]) -> Result<()> {
+    crate::fs::write_atomic(path, |w| {
+        for line in lines {
+            serde_json::to_writer(&mut *w, line)?;
+            w.write_all(b"\n")?;
+        }
+        Ok(())
+    })
+}
+
+/// Reads a posterior log; errors name the file and line.
+pub fn read(path: &Path) -> Result<Vec<PosteriorStep>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let step: PosteriorStep = serde_json::from_str(line).map_err(|e| Error::Line {
+            path: path.to_path_buf(),
+            line: i + 1,
+            message: format!("expected a posterior line (step, method, robot, objects): {e}"),
+        })?;
+        if let Some(o) = step.objects.iter().find(|o| o.expected_lambda.len() < 2) {
+            return Err(Error::Line {
+                path: path.to_path_buf(),
+                line: i + 1,
+                message: format!(
+                    "object {}: expected_lambda has {} entries, expected a probability vector of m ≥ 2",
+                    o.id,
+                    o.expected_lambda.len()
+                ),
+            });
+        }
+        out.push(step);
+    }
+    if out.is_empty() {
+        return Err(Error::Line {
+            path: path.to_path_buf(),
+            line: 1,
+            message: "empty posterior log".into(),
+        });
+    }
+    Ok(out)
+}
+
+/// A summary for people: methods, steps, and each method's last line per object.
+pub fn summary(lines: &[PosteriorStep]) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let mut methods: Vec<&str> = lines.iter().map(|l| l.method.as_str()).collect();
+    methods.dedup();
+    methods.sort_unstable();
+    methods.dedup();
+    let _ = writeln!(s, "lines: {}, methods: {}", lines.len(), methods.join(", "));
+    for method in methods {
+        let of: Vec<&PosteriorStep> = lines.iter().filter(|l| l.method == method).collect();
+        let Some(last) = of.last() else { continue };
+        let mut times: Vec<f64> = of.iter().map(|l| l.step_seconds).collect();
+        times.sort_by(f64::total_cmp);
+        let _ = writeln!(
+            s,
+            "{method}: steps {}..{}, median step {:.3} ms; after step {}:",
+            of[0].step,
+            last.step,
+            1e3 * times[times.len() / 2],
+            last.step
+        );
+        for o in &last.objects {
+            let best = (0..o.expected_lambda.len())
+                .max_by(|&a, &b| o.expected_lambda[a].total_cmp(&o.expected_lambda[b]))
+                .unwrap_or(0);
+            let msde = o.msde.map_or("-".into(), |v| format!("{v:.4}"));
+            let _ = writeln!(
+                s,
+                "  object {}: most likely class {best} (E(λ) = {:.4}), H = {:.4}, MSDE {msde}",
+                o.id, o.expected_lambda[best], o.entropy
+            );
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn object(expected_lambda: Vec<f64>) -> ObjectPosterior {
+        ObjectPosterior {
+            id: 1,
+            expected_lambda,
+            entropy: 0.0,
+            msde: None,
+            mean_llambda: None,
+            cov_llambda: None,
+            lambda_samples: None,
+            entropy_dirichlet: None,
+            pose: None,
+        }
+    }
+
+    /// JLP: σ(λ_c) from the LG moments against the spread of 2·10⁵ draws
+    /// (standard error of σ ≈ σ/√(2n) ≈ 0.16 %; tolerance 1 %).
+    #[test]
+    fn lg_sigmas_agree_with_monte_carlo() -> crate::Result<()> {
+        let mean = vec![0.4, -0.3];
+        let cov = vec![vec![0.8, 0.2], vec![0.2, 0.5]];
+        let lg = crate::math::simplex::lg::LogisticGaussian::from_rows(mean.clone(), &cov)?;
+        let mut o = object(lg.expected_lambda());
+        o.mean_llambda = Some(mean);
+        o.cov_llambda = Some(cov);
+        let sigmas = o.lambda_sigmas();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let draws: Vec<Vec<f64>> = (0..200_000).map(|_| lg.sample(&mut rng)).collect();
+        for (c, sigma) in sigmas.iter().enumerate() {
+            let n = draws.len() as f64;
+            let m = draws.iter().map(|d| d[c]).sum::<f64>() / n;
+            let v = draws.iter().map(|d| (d[c] - m).powi(2)).sum::<f64>() / (n - 1.0);
+            assert!(
+                (sigma - v.sqrt()).abs() < 0.01 * v.sqrt(),
+                "class {c}: {sigma} vs {}",
+                v.sqrt()
+            );
+        }
+        Ok(())
+    }
+
+    /// MH: the sample standard deviation of the particles, by hand; WEU: 0.
+    #[test]
+    fn particle_sigmas_are_the_sample_spread() {
+        let mut o = object(vec![0.4, 0.6]);
+        o.lambda_samples = Some(vec![vec![0.2, 0.8], vec![0.4, 0.6], vec![0.6, 0.4]]);
+        // Deviations ∓0.2, 0: variance 0.08 / 2.
+        for s in o.lambda_sigmas() {
+            assert!((s - 0.2).abs() < 1e-12, "{s}");
+        }
+        assert_eq!(object(vec![0.4, 0.6]).lambda_sigmas(), vec![0.0, 0.0]);
+    }
+}

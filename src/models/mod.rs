@@ -1,0 +1,21 @@
+//! Layer 3, classifier uncertainty models (6.15), viewpoint-dependent:
+//! `P(lγ | c, x_rel) = N(h_c(ψ, θ), Σ_c(ψ, θ))`, one Gaussian over the logit
+//! (6.14) of the classifier's output per class c and viewpoint (ψ, θ).
+//!
+//! One trait, [`ClassifierUncertaintyModel`], and the analytic models of the
+//! simulation section: [`SimEqualCov`] (6.103)-(6.105), [`SimUnequalCov`]
+//! (6.106)-(6.107) and the m-class family [`SimMClass`]. Root-information R
+//! gives Σ = (RᵀR)⁻¹ (docs/design.md#classifier-uncertainty-models: for one logit, variance 1/R²; the printed
+//! (6.105) is wrong). Learned models, their training sets and the factory
+//! [`ClassifierModelSpec::build`]. May use `math` only.
+
+mod analytic;
+mod build;
+pub mod learned;
+mod spec;
+pub mod training_set;
+mod uncertainty_model;
+
+pub use analytic::{SimEqualCov, SimMClass, SimUnequalCov};
+pub use spec::{ClassifierModelSpec, ANALYTIC_MODELS};
+pub use uncertainty_model::{class_informations, ClassifierUncertaintyModel, LogitLikelihood};

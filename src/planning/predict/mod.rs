@@ -1,0 +1,78 @@
+//! Predicting a belief after an action: the interface a planner rolls
+//! forward, and its JLP and hybrid (WEU, MH) implementations.
+
+use crate::models::ClassifierUncertaintyModel;
+use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
+use crate::graph::belief::GaussianBelief;
+use crate::graph::factors::RelativePose;
+use crate::graph::{FactorGraph, Key, Solver, SolverOptions, Value, Values};
+use crate::beliefs::jlp::JlpFactor;
+use crate::math::simplex::lg::LogisticGaussian;
+use crate::math::simplex::{inverse_logit, shannon_entropy};
+use crate::math::camera::CameraConfig;
+use crate::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, RngExt};
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use crate::planning::reward::ClassPosterior;
+
+pub mod hybrid;
+pub mod jlp;
+
+/// What every prediction needs besides the belief: the classifier
+/// uncertainty model, the camera, the noise of motion and of geometric
+/// measurements, and the l-λ prior N(l-λ₀, Σ₀) (which scores objects not
+/// seen yet).
+pub struct PredictionContext {
+    pub model: Arc<dyn ClassifierUncertaintyModel>,
+    pub camera: CameraConfig,
+    pub motion_sigmas: [f64; 3],
+    pub geometric_sigmas: [f64; 3],
+    pub llambda0: DVector<f64>,
+    pub llambda0_cov: DMatrix<f64>,
+}
+
+/// A belief a planner can roll forward.
+pub trait PlanningBelief: Sized + Send + Sync {
+    /// The belief after `motion` with measurements sampled from the belief
+    /// itself and the classifier uncertainty model.
+    fn predict(&self, motion: &Pose2, rng: &mut dyn Rng) -> Result<Self>;
+    /// The class posteriors of every object of the map, the objects not
+    /// seen yet at their prior: a reward must not gain by looking away.
+    fn class_posteriors(&self) -> Result<Vec<Box<dyn ClassPosterior>>>;
+    /// The motions available from this belief, when they depend on where
+    /// it is (the moves of an image-graph node, for AVD); `None`: the
+    /// planner's whole action set (the simulation's motion primitives).
+    fn available_actions(&self) -> Option<Vec<Pose2>> {
+        None
+    }
+}
+
+/// A draw from Cat(p).
+pub(crate) fn sample_categorical(p: &[f64], rng: &mut dyn Rng) -> usize {
+    let u: f64 = rng.random();
+    let mut acc = 0.0;
+    for (c, v) in p.iter().enumerate() {
+        acc += v;
+        if u < acc {
+            return c;
+        }
+    }
+    p.len() - 1
+}
+
+
+/// A draw from N(0, cov) by its Cholesky factor.
+pub(crate) fn sample_normal(cov: &DMatrix<f64>, rng: &mut dyn Rng) -> Result<DVector<f64>> {
+    let l = cov
+        .clone()
+        .cholesky()
+        .ok_or_else(|| Error::numerical("planning", "a marginal is not positive definite"))?
+        .l();
+    let z = DVector::from_fn(cov.nrows(), |_, _| StandardNormal.sample(&mut *rng));
+    Ok(l * z)
+}
+

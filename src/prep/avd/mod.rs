@@ -1,0 +1,30 @@
+//! Active Vision Dataset scenes (data preparation, Sec. 5.C): camera poses
+//! from `image_structs.mat`, boxes and moves from `annotations.json`,
+//! precomputed classifier summaries, the floor plane, the action graph, the
+//! objects' positions fused across views, and each detection's viewpoint.
+//!
+//! A scene folder `<Scene>_<NNN>_<scan>/` holds `annotations.json` and
+//! `image_structs.mat` (and `jpg_rgb/`, `high_res_depth/`, which this
+//! stage reads only to classify crops or measure depth).
+
+mod files;
+mod floor;
+mod positions;
+mod prepare;
+mod training;
+
+pub use files::*;
+pub use floor::*;
+pub use positions::*;
+pub use prepare::*;
+pub use training::*;
+
+/// The six moves of the image graph, with their `image_structs.mat` fields.
+pub const MOVES: [(&str, &str); 6] = [
+    ("rotate_ccw", "rotate_ccw"),
+    ("rotate_cw", "rotate_cw"),
+    ("forward", "translate_forward"),
+    ("backward", "translate_backward"),
+    ("left", "translate_left"),
+    ("right", "translate_right"),
+];

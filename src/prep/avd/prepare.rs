@@ -1,0 +1,457 @@
+//! `eusbsp prep avd`: a scene folder into a prepared scene file.
+
+use super::positions::median;
+use crate::prep::mat::{self, MatFile};
+use crate::io::scene_file::{
+    FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject, SCENE_FORMAT,
+};
+use crate::{Error, Result};
+use matrw::MatVariable;
+use nalgebra::{Matrix3, Vector3};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use super::files::*;
+use super::floor::FloorFrame;
+use super::positions::*;
+use super::MOVES;
+
+
+/// `data-prep/avd-<scene>.toml`: the candidate classes and the ground truth.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneConfig {
+    pub scene: String,
+    pub classes: Vec<String>,
+    #[serde(default)]
+    pub instances: BTreeMap<String, InstanceConfig>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InstanceConfig {
+    pub class: String,
+    pub name: Option<String>,
+    /// The image whose camera the object's front faces.
+    pub reference_image: Option<String>,
+}
+
+impl SceneConfig {
+    pub fn read(path: &Path) -> Result<Self> {
+        let config: SceneConfig = crate::fs::read_toml(path)?;
+        for (id, inst) in &config.instances {
+            let bad = |m: String| Error::File {
+                path: path.to_path_buf(),
+                message: format!("instances.{id}: {m}"),
+            };
+            id.parse::<u32>()
+                .map_err(|_| bad("the key must be an instance id".into()))?;
+            if !config.classes.contains(&inst.class) {
+                return Err(bad(format!(
+                    "class {:?} is not one of {:?}",
+                    inst.class, config.classes
+                )));
+            }
+        }
+        Ok(config)
+    }
+
+    /// The configuration of instance `id`, if any.
+    pub fn instance(&self, id: u32) -> Option<&InstanceConfig> {
+        self.instances.get(&id.to_string())
+    }
+}
+
+/// Where `prep avd` gets each detection's class evidence.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ClassifierSource {
+    /// No classification: geometry only (positions then need depth or ranges).
+    None,
+    /// Precomputed summaries in the format of `classification_data_vgg.json`.
+    Summaries(PathBuf),
+    /// An ONNX classifier run on every box's crop of `jpg_rgb/` (one cloud
+    /// per detection, `gamma`).
+    Onnx(crate::prep::classifier::ClassifierConfig),
+}
+
+/// Where object positions come from (`--positions`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PositionSource {
+    /// Triangulation of the summaries' bearings across views, heights from
+    /// their elevations ([`triangulate_bearings`]).
+    Bearings,
+    /// The summaries' `Range` along each detection's ray (detections
+    /// without depth skipped).
+    Ranges,
+    /// The median depth inside each box (`high_res_depth/`, `cameras.txt`).
+    Depth,
+}
+
+impl PositionSource {
+    /// `chosen`, else the default: the summaries' bearings when there are
+    /// summaries, the depth images when there are none.
+    pub fn or_default(chosen: Option<Self>, has_summaries: bool) -> Self {
+        match (chosen, has_summaries) {
+            (Some(source), _) => source,
+            (None, true) => PositionSource::Bearings,
+            (None, false) => PositionSource::Depth,
+        }
+    }
+}
+
+/// Options of `eusbsp prep avd`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AvdOptions {
+    pub scene_dir: PathBuf,
+    pub config: SceneConfig,
+    pub classifier: ClassifierSource,
+    pub positions: PositionSource,
+    /// `cameras.txt` for depth (default: the scene folder's).
+    pub cameras: Option<PathBuf>,
+    /// Fusion: the inlier radius never drops below this (metres).
+    pub fusion_floor: f64,
+}
+
+/// The action graph's consistency with the .mat: every move of
+/// `annotations.json` must equal the .mat's `translate_*`/`rotate_*` field.
+pub fn check_moves(
+    structs: &ImageStructs,
+    annotations: &BTreeMap<String, Annotation>,
+) -> Result<()> {
+    for cam in &structs.cameras {
+        let ann = annotations.get(&cam.name).ok_or_else(|| {
+            Error::invalid(
+                "annotations.json",
+                format!("no entry for {} of image_structs.mat", cam.name),
+            )
+        })?;
+        for (k, (key, field)) in MOVES.iter().enumerate() {
+            if ann.moves[k] != cam.moves[k] {
+                return Err(Error::invalid(
+                    "annotations.json",
+                    format!(
+                        "{}: move {key} is {:?} but image_structs.mat's {field} is {:?}",
+                        cam.name, ann.moves[k], cam.moves[k]
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Prepares a scene: poses, moves, detections with viewpoints, objects.
+pub fn prepare(options: &AvdOptions) -> Result<SceneFile> {
+    prepare_with_progress(options, &indicatif::ProgressBar::hidden())
+}
+
+/// The crops of an image's boxes, classified: one cloud per box.
+fn classify_boxes(
+    classifier: &mut crate::prep::classifier::MonteCarloClassifier,
+    margin: f64,
+    dir: &Path,
+    image: &str,
+    boxes: &[BoundingBox],
+) -> Result<Vec<Vec<Vec<f64>>>> {
+    let path = dir.join("jpg_rgb").join(image);
+    let rgb = image::open(&path)
+        .map_err(|e| Error::File {
+            path: path.clone(),
+            message: format!(
+                "cannot read the RGB image of {} boxes (jpg_rgb/ is needed to classify): {e}",
+                boxes.len()
+            ),
+        })?
+        .into_rgb8();
+    let clamp = |v: i64| u32::try_from(v.max(0)).unwrap_or(u32::MAX);
+    let crops = boxes
+        .iter()
+        .map(|b| {
+            crate::prep::classifier::crop(
+                &rgb,
+                [clamp(b.xmin), clamp(b.ymin), clamp(b.xmax), clamp(b.ymax)],
+                margin,
+            )
+            .ok_or_else(|| Error::File {
+                path: path.clone(),
+                message: format!(
+                    "the box [{}, {}, {}, {}] of instance {} lies outside the {}×{} image",
+                    b.xmin,
+                    b.ymin,
+                    b.xmax,
+                    b.ymax,
+                    b.instance,
+                    rgb.width(),
+                    rgb.height()
+                ),
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    classifier.classify(&crops)
+}
+
+/// [`prepare`], advancing `progress` by one per image.
+pub fn prepare_with_progress(
+    options: &AvdOptions,
+    progress: &indicatif::ProgressBar,
+) -> Result<SceneFile> {
+    let dir = &options.scene_dir;
+    let structs = ImageStructs::read(&dir.join("image_structs.mat"))?;
+    let annotations = read_annotations(&dir.join("annotations.json"))?;
+    check_moves(&structs, &annotations)?;
+    let floor = FloorFrame::from_cameras(&structs)?;
+    let m = options.config.classes.len();
+    let classified = match &options.classifier {
+        ClassifierSource::Summaries(path) => Some(read_classifications(path, m)?),
+        ClassifierSource::None | ClassifierSource::Onnx(_) => None,
+    };
+    if options.positions != PositionSource::Depth && classified.is_none() {
+        return Err(Error::invalid(
+            "positions",
+            "bearings and ranges come with classifier summaries (--classifications); without them place the objects from depth",
+        ));
+    }
+    let mut onnx = match &options.classifier {
+        ClassifierSource::Onnx(config) => {
+            let classifier = crate::prep::classifier::MonteCarloClassifier::load(config)?;
+            classifier.expect_classes(m, "the scene config")?;
+            Some((classifier, config.preprocess.margin))
+        }
+        ClassifierSource::None | ClassifierSource::Summaries(_) => None,
+    };
+    progress.set_length(structs.cameras.len() as u64);
+    let intrinsics = match options.positions {
+        PositionSource::Depth => {
+            let path = options
+                .cameras
+                .clone()
+                .unwrap_or_else(|| dir.join("cameras.txt"));
+            Some(read_cameras(&path)?)
+        }
+        PositionSource::Ranges | PositionSource::Bearings => None,
+    };
+    let scene = structs
+        .cameras
+        .first()
+        .map(|c| ImageName::parse(&c.name))
+        .transpose()?
+        .map_or_else(|| options.config.scene.clone(), |n| n.scene());
+    if scene != options.config.scene {
+        return Err(Error::invalid(
+            "scene config",
+            format!(
+                "names scene {:?} but the images are of {scene:?}",
+                options.config.scene
+            ),
+        ));
+    }
+
+    // Poses, and each detection's world point where a range is known.
+    let mut points: BTreeMap<u32, Vec<[f64; 3]>> = BTreeMap::new();
+    let mut rays: BTreeMap<u32, Vec<BearingRay>> = BTreeMap::new();
+    // (camera position, height, range) of every ranged detection, to
+    // compare the ranges with the fused positions.
+    let mut ranged: BTreeMap<u32, Vec<([f64; 2], f64, f64)>> = BTreeMap::new();
+    let mut seen_from: BTreeMap<u32, Vec<[f64; 2]>> = BTreeMap::new();
+    let mut images = Vec::with_capacity(structs.cameras.len());
+    let mut heights = Vec::new();
+    for cam in &structs.cameras {
+        let (pose, height) = floor.camera_pose(cam);
+        if cam.rotation.is_some() {
+            heights.push(height);
+        }
+        let ann = &annotations[&cam.name];
+        let summaries = classified.as_ref().and_then(|c| c.get(&cam.name));
+        // Depth is read only for registered images that have boxes.
+        let depth = match &intrinsics {
+            Some(k) if !ann.boxes.is_empty() && cam.rotation.is_some() => {
+                let path = depth_path(dir, &cam.name)?;
+                let img = image::open(&path).map_err(|e| Error::File {
+                    path: path.clone(),
+                    message: format!(
+                        "cannot read the depth image of {} (a 16-bit PNG in millimetres): {e}",
+                        cam.name
+                    ),
+                })?;
+                let id = ImageName::parse(&cam.name)?.camera as u32;
+                let k = k
+                    .get(&id)
+                    .or_else(|| (k.len() == 1).then(|| k.values().next()).flatten())
+                    .ok_or_else(|| {
+                        Error::invalid("cameras.txt", format!("no camera {id} for {}", cam.name))
+                    })?;
+                Some((img.into_luma16(), *k))
+            }
+            _ => None,
+        };
+        let mut clouds = match &mut onnx {
+            Some((classifier, margin)) if !ann.boxes.is_empty() => {
+                classify_boxes(classifier, *margin, dir, &cam.name, &ann.boxes)?
+            }
+            _ => Vec::new(),
+        }
+        .into_iter();
+        progress.inc(1);
+        let mut detections = Vec::with_capacity(ann.boxes.len());
+        for b in &ann.boxes {
+            let summary = summaries.and_then(|s| s.iter().find(|d| d.instance == b.instance));
+            if let Some(s) = summary {
+                rays.entry(b.instance).or_default().push(BearingRay {
+                    origin: [pose[0], pose[1]],
+                    height,
+                    heading: pose[2] + s.bearing,
+                    elevation: s.elevation,
+                });
+                if let Some(r) = s.range {
+                    ranged
+                        .entry(b.instance)
+                        .or_default()
+                        .push(([pose[0], pose[1]], height, r));
+                }
+            }
+            let point = match (options.positions, summary, &depth) {
+                (PositionSource::Ranges, Some(s), _) => s
+                    .range
+                    .map(|r| floor.detection_point(cam, s.bearing, s.elevation, r)),
+                (PositionSource::Depth, _, Some((img, k))) => {
+                    median_depth(img, b).and_then(|mm| depth_point(&floor, cam, k, b, mm / 1000.0))
+                }
+                _ => None,
+            };
+            if let Some(p) = point {
+                points.entry(b.instance).or_default().push(p);
+            }
+            seen_from
+                .entry(b.instance)
+                .or_default()
+                .push([pose[0], pose[1]]);
+            detections.push(SceneDetection {
+                instance: b.instance,
+                bbox: [b.xmin, b.ymin, b.xmax, b.ymax],
+                difficulty: b.difficulty,
+                viewpoint: None,
+                gamma: clouds.next(),
+                logit_gamma_mean: summary.map(|s| s.logit_gamma_mean.clone()),
+                logit_gamma_cov: summary.map(|s| s.logit_gamma_cov.clone()),
+                cpv: summary.map(|s| s.cpv.clone()),
+                bearing: summary.map(|s| s.bearing),
+                elevation: summary.map(|s| s.elevation),
+                range: summary.and_then(|s| s.range),
+            });
+        }
+        let moves = MOVES
+            .iter()
+            .zip(&cam.moves)
+            .map(|((key, _), target)| (key.to_string(), target.clone()))
+            .collect();
+        images.push(SceneImage {
+            name: cam.name.clone(),
+            pose,
+            camera_height: height,
+            registered: cam.rotation.is_some(),
+            moves,
+            detections,
+        });
+    }
+
+    // Objects: fused positions; front toward the reference image's camera
+    // or the mean camera position of the views that saw the object.
+    let mut objects = Vec::new();
+    let instances: std::collections::BTreeSet<u32> =
+        points.keys().chain(rays.keys()).copied().collect();
+    for instance in instances {
+        let fused = match options.positions {
+            PositionSource::Bearings => rays
+                .get(&instance)
+                .and_then(|r| triangulate_bearings(r, options.fusion_floor)),
+            PositionSource::Ranges | PositionSource::Depth => points
+                .get(&instance)
+                .and_then(|p| fuse_points(p, options.fusion_floor)),
+        };
+        let Some(fused) = fused else { continue };
+        let range_ratio = ranged.get(&instance).map(|r| {
+            median(
+                r.iter()
+                    .map(|(c, h, range)| {
+                        let p = fused.position;
+                        range
+                            / ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - h).powi(2))
+                                .sqrt()
+                    })
+                    .collect(),
+            )
+        });
+        let config = options.config.instance(instance);
+        let target = match config.and_then(|c| c.reference_image.as_ref()) {
+            Some(reference) => {
+                let img = images
+                    .iter()
+                    .find(|i| &i.name == reference)
+                    .ok_or_else(|| {
+                        Error::invalid(
+                            format!("instances.{instance}.reference_image"),
+                            format!("{reference:?} is not an image of the scene"),
+                        )
+                    })?;
+                [img.pose[0], img.pose[1]]
+            }
+            None => {
+                let views = &seen_from[&instance];
+                let n = views.len() as f64;
+                [
+                    views.iter().map(|v| v[0]).sum::<f64>() / n,
+                    views.iter().map(|v| v[1]).sum::<f64>() / n,
+                ]
+            }
+        };
+        let yaw = (target[1] - fused.position[1]).atan2(target[0] - fused.position[0]);
+        objects.push(SceneObject {
+            instance,
+            name: config.and_then(|c| c.name.clone()),
+            position: fused.position,
+            yaw,
+            class: config.map(|c| c.class.clone()),
+            views: fused.inliers,
+            outliers: fused.outliers,
+            spread: fused.spread,
+            range_ratio,
+        });
+    }
+
+    // Viewpoints (docs/design.md#viewpoints): the camera in the object's frame.
+    for img in &mut images {
+        for det in &mut img.detections {
+            if let Some(o) = objects.iter().find(|o| o.instance == det.instance) {
+                let (dx, dy) = (img.pose[0] - o.position[0], img.pose[1] - o.position[1]);
+                let (s, c) = o.yaw.sin_cos();
+                let (x, y) = (c * dx + s * dy, -s * dx + c * dy);
+                let planar = (x * x + y * y).sqrt();
+                det.viewpoint = Some([
+                    y.atan2(x),
+                    (img.camera_height - o.position[2]).atan2(planar),
+                ]);
+            }
+        }
+    }
+
+    let (lo, hi) = heights
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
+            (a.min(*h), b.max(*h))
+        });
+    Ok(SceneFile {
+        format: SCENE_FORMAT.into(),
+        version: 1,
+        scene,
+        classes: options.config.classes.clone(),
+        floor_frame: FloorFrameRecord {
+            up: floor.up.into(),
+            x_axis: floor.x_axis.into(),
+            y_axis: floor.y_axis.into(),
+            metres_per_unit: floor.metres_per_unit,
+            camera_height_range: hi - lo,
+        },
+        images,
+        objects,
+    })
+}

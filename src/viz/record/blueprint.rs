@@ -1,0 +1,76 @@
+//! The recording's layout (Rerun blueprint).
+
+use crate::models::ClassifierUncertaintyModel;
+use crate::math::geometry::{Pose2, Viewpoint};
+use crate::io::rrd::{APPLICATION_ID, TIMELINE};
+use crate::io::measurement_log::{MeasurementHeader, Step};
+use crate::io::posterior_log::{PosePosterior, PosteriorStep};
+use crate::{Error, Result};
+use rand::SeedableRng;
+use std::collections::{BTreeMap, BTreeSet, HashSet};
+use std::path::{Path, PathBuf};
+
+/// The viewer layout: the map beside the metrics and the events, and one
+/// tab per method with every object's E(λ) bars.
+pub(super) fn blueprint(header: &MeasurementHeader, methods: &[String]) -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::{
+        BarChartView, Blueprint, ContainerLike, Grid, Horizontal, Spatial2DView, Tabs, TextLogView,
+        TimeSeriesView, Vertical,
+    };
+    let objects: Vec<u32> = header.prior.objects.iter().map(|o| o.id).collect();
+    let bars: Vec<ContainerLike> = methods
+        .iter()
+        .map(|m| {
+            Grid::new(
+                objects
+                    .iter()
+                    .map(|id| {
+                        BarChartView::new(format!("{m}: object {id}, E(λ)"))
+                            .with_origin(format!("classification/{m}/objects/{id}/expected_lambda"))
+                            .into()
+                    })
+                    .collect::<Vec<ContainerLike>>(),
+            )
+            .with_name(format!("{m}: E(λ)"))
+            .into()
+        })
+        .collect();
+    let metric = |name: &str| -> Vec<String> {
+        methods
+            .iter()
+            .map(|m| format!("+ /metrics/{m}/{name}"))
+            .collect()
+    };
+    Blueprint::new(
+        Vertical::new([
+            Horizontal::new([
+                // Origin at the root, so that the flip logged at `world`
+                // applies.
+                Spatial2DView::new("map")
+                    .with_origin("/")
+                    .with_contents(["+ /world/**"])
+                    .into(),
+                Vertical::new([
+                    TimeSeriesView::new("MSDE")
+                        .with_contents(metric("msde"))
+                        .into(),
+                    TimeSeriesView::new("ΣH(λ)")
+                        .with_contents(metric("entropy_sum"))
+                        .into(),
+                    TextLogView::new("events").with_origin("events").into(),
+                ])
+                .into(),
+            ])
+            .with_column_shares([3.0, 2.0])
+            .into(),
+            Tabs::new(bars).into(),
+        ])
+        .with_row_shares([3.0, 1.0]),
+    )
+    .with_blueprint_panel(rerun::blueprint::BlueprintPanel::from_state(
+        rerun::blueprint::components::PanelState::Collapsed,
+    ))
+    .with_selection_panel(rerun::blueprint::SelectionPanel::from_state(
+        rerun::blueprint::components::PanelState::Collapsed,
+    ))
+}

@@ -1,0 +1,27 @@
+//! Layer 6, worlds a robot acts in: the simulated world and the replayed AVD
+//! scene, behind one closed-loop interface. May use every layer below
+//! (`planning` and lower, `io`, `prep`'s scene configuration).
+
+pub mod avd_replay;
+pub mod sim;
+
+use crate::io::measurement_log::{MeasurementHeader, Step};
+use crate::math::camera::CameraConfig;
+use crate::math::geometry::Pose2;
+use crate::Result;
+
+/// A world a closed loop acts in, one action at a time: the simulation, or
+/// a replayed AVD scene ([`crate::worlds::avd_replay`]).
+pub trait ClosedLoopWorld {
+    /// The log header: classes, model, noise, priors, ground truth.
+    fn header(&self) -> &MeasurementHeader;
+    /// The camera planning predicts visibility with.
+    fn camera(&self) -> CameraConfig;
+    /// |W| of the clouds planning predicts.
+    fn cloud_size(&self) -> usize;
+    /// The actions available now, each with its motion in the robot frame
+    /// (the motion primitives; an image's moves on real data).
+    fn actions(&self) -> Result<Vec<(String, Pose2)>>;
+    /// Takes `action`: the step's odometry and observations.
+    fn step(&mut self, action: &str) -> Result<Step>;
+}
