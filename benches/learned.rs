@@ -7,10 +7,10 @@
 //! their values.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use eusbsp::models::{ClassifierUncertaintyModel, SimMClass};
 use eusbsp::math::geometry::Viewpoint;
 use eusbsp::models::learned::{train_to_folder, TrainingConfig};
 use eusbsp::models::training_set::{simulate, ViewpointLayout};
+use eusbsp::models::{ClassifierUncertaintyModel, SimMClass};
 use rand::SeedableRng;
 use std::hint::black_box;
 

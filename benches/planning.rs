@@ -6,14 +6,14 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use eusbsp::beliefs::infer::{BeliefForm, HybridInference, HybridMethod, JlpInference, JlpOptions};
-use eusbsp::planning::{
-    decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, RewardSpec,
-};
 use eusbsp::experiment::ExperimentConfig;
 use eusbsp::models::ClassifierModelSpec;
+use eusbsp::planning::{
+    decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, PredictionContext,
+    RewardSpec,
+};
 use eusbsp::worlds::sim::{simulate, ActionSet, MotionPrimitives};
 use rand::SeedableRng;
-use std::path::Path;
 use std::sync::Arc;
 
 fn study(m: usize) -> ExperimentConfig {
@@ -104,12 +104,14 @@ fn planning(c: &mut Criterion) {
                 beliefs: hybrid.beliefs().to_vec(),
                 objects: objects.clone(),
                 context: Arc::new(HybridContext {
-                    model: jlp.model().clone(),
-                    llambda0: llambda0.clone(),
-                    llambda0_cov: llambda0_cov.clone(),
-                    camera: config.world.camera,
-                    motion_sigmas: log.header.noise.motion_sigmas,
-                    geometric_sigmas: log.header.noise.geometric_sigmas,
+                    shared: PredictionContext {
+                        model: jlp.model().clone(),
+                        camera: config.world.camera,
+                        motion_sigmas: log.header.noise.motion_sigmas,
+                        geometric_sigmas: log.header.noise.geometric_sigmas,
+                        llambda0: llambda0.clone(),
+                        llambda0_cov: llambda0_cov.clone(),
+                    },
                     cloud_size: config.world.cloud_size,
                 }),
             };

@@ -6,10 +6,10 @@
 //! renamed into place inside the timed part.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use eusbsp::planning::Planner;
-use eusbsp::viz::record::{Recorder, RecordingTarget};
 use eusbsp::experiment::config::MethodEntry;
 use eusbsp::experiment::{closed_loop, ExperimentConfig, MethodSpec};
+use eusbsp::planning::Planner;
+use eusbsp::viz::record::{Recorder, RecordingTarget};
 use eusbsp::worlds::sim::{simulate, Simulation};
 
 fn recording(c: &mut Criterion) {

@@ -25,8 +25,8 @@
 
 pub mod beliefs;
 pub mod error;
-mod fs;
 pub mod experiment;
+mod fs;
 pub mod graph;
 pub mod io;
 pub mod math;

@@ -5,9 +5,9 @@
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use eusbsp::models::ClassifierUncertaintyModel as _;
 use eusbsp::beliefs::infer::BeliefForm;
 use eusbsp::experiment::{ExperimentConfig, LogPaths, RunPaths};
+use eusbsp::models::ClassifierUncertaintyModel as _;
 use eusbsp::worlds::sim::simulate;
 use std::path::PathBuf;
 
@@ -386,7 +386,13 @@ fn simulate_log(args: SimulateArgs) -> anyhow::Result<()> {
 }
 
 fn run_study(args: RunArgs) -> anyhow::Result<()> {
-    let RunArgs { study, runs, seed, out, recording } = args;
+    let RunArgs {
+        study,
+        runs,
+        seed,
+        out,
+        recording,
+    } = args;
     let experiment: Box<dyn eusbsp::experiment::StudySource> = match &study {
         Some(path) => eusbsp::experiment::load(path)?,
         None => Box::new(ExperimentConfig::embedded_study()?),
@@ -414,7 +420,16 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
 }
 
 fn infer(args: InferArgs) -> anyhow::Result<()> {
-    let InferArgs { method, beliefs, log, out, summary, form, plot, recording } = args;
+    let InferArgs {
+        method,
+        beliefs,
+        log,
+        out,
+        summary,
+        form,
+        plot,
+        recording,
+    } = args;
     use eusbsp::beliefs::infer::HybridMethod;
     use eusbsp::experiment::config::{InferenceSpec, MethodSpec};
     let spec = MethodSpec::inference(match method {
@@ -437,13 +452,9 @@ fn infer(args: InferArgs) -> anyhow::Result<()> {
     let study = paths.study();
     let methods = [spec.name()];
     let seed = paths.seed();
-    if let Some(mut recorder) = eusbsp::viz::record::Recorder::open(
-        &target,
-        &study,
-        seed,
-        &measurements.header,
-        &methods,
-    )? {
+    if let Some(mut recorder) =
+        eusbsp::viz::record::Recorder::open(&target, &study, seed, &measurements.header, &methods)?
+    {
         eusbsp::experiment::observe_log(&mut recorder, &methods[0], &measurements, &posterior)?;
         if let Some(path) = recorder.finish()? {
             say!("wrote {}", path.display());
@@ -464,7 +475,16 @@ fn infer(args: InferArgs) -> anyhow::Result<()> {
 }
 
 fn simulate_training_set(args: SimulateTrainingSetArgs) -> anyhow::Result<()> {
-    let SimulateTrainingSetArgs { model, m, viewpoints, grid, theta_max, cloud_size, seed, out } = args;
+    let SimulateTrainingSetArgs {
+        model,
+        m,
+        viewpoints,
+        grid,
+        theta_max,
+        cloud_size,
+        seed,
+        out,
+    } = args;
     use eusbsp::models::training_set::{simulate, ViewpointLayout};
     use rand::SeedableRng;
     let spec = eusbsp::models::ClassifierModelSpec::Analytic { name: model, m };
@@ -493,7 +513,13 @@ fn simulate_training_set(args: SimulateTrainingSetArgs) -> anyhow::Result<()> {
 }
 
 fn train(args: TrainArgs) -> anyhow::Result<()> {
-    let TrainArgs { data, config, kappa, seed, out } = args;
+    let TrainArgs {
+        data,
+        config,
+        kappa,
+        seed,
+        out,
+    } = args;
     let mut training = match &config {
         Some(path) => eusbsp::models::learned::TrainingConfig::read_toml(path)?,
         None => Default::default(),
@@ -526,7 +552,13 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
 }
 
 fn evaluate_model(args: EvaluateModelArgs) -> anyhow::Result<()> {
-    let EvaluateModelArgs { model, data, reference, plot, json } = args;
+    let EvaluateModelArgs {
+        model,
+        data,
+        reference,
+        plot,
+        json,
+    } = args;
     let learned = eusbsp::models::learned::LearnedModel::load(&model)?;
     let bytes = std::fs::read(&data).with_context(|| data.display().to_string())?;
     let set = eusbsp::models::training_set::TrainingSet::read_csv(&data)?;
@@ -555,7 +587,21 @@ fn evaluate_model(args: EvaluateModelArgs) -> anyhow::Result<()> {
 }
 
 fn prep_avd(args: PrepAvdArgs) -> anyhow::Result<()> {
-    let PrepAvdArgs { scene, config, classifications, classifier, positions, cameras, fusion_floor, out, training_set, cloud_size, planar_viewpoints, hold_out_every, stand_in } = args;
+    let PrepAvdArgs {
+        scene,
+        config,
+        classifications,
+        classifier,
+        positions,
+        cameras,
+        fusion_floor,
+        out,
+        training_set,
+        cloud_size,
+        planar_viewpoints,
+        hold_out_every,
+        stand_in,
+    } = args;
     use eusbsp::prep::avd::{AvdOptions, ClassifierSource, PositionSource, SceneConfig};
     let positions = PositionSource::or_default(positions, classifications.is_some());
     let options = AvdOptions {
@@ -612,7 +658,6 @@ fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-
 /// A bar for work counted in items (images, crops); its length is set by the work.
 fn progress_bar(message: &'static str) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(0);
@@ -643,7 +688,8 @@ fn prep_bigbird(args: PrepBigbirdArgs) -> anyhow::Result<()> {
         write_viewpoints(out, &found.rows)?;
         say!("wrote {} ({} images)", out.display(), found.rows.len());
     } else {
-        let config = eusbsp::prep::classifier::ClassifierConfig::read(std::path::Path::new(&classifier))?;
+        let config =
+            eusbsp::prep::classifier::ClassifierConfig::read(std::path::Path::new(&classifier))?;
         let mut model = eusbsp::prep::classifier::MonteCarloClassifier::load(&config)?;
         let bar = progress_bar("classifying crops");
         let (set, empty) = classify_views(

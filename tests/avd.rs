@@ -5,7 +5,6 @@
 mod common;
 use common::TestResult;
 
-
 use eusbsp::prep::avd::{
     check_moves, fuse_points, prepare, read_annotations, AvdOptions, ClassifierSource, FloorFrame,
     ImageName, ImageStructs, PositionSource, SceneConfig, MOVES,
@@ -13,7 +12,6 @@ use eusbsp::prep::avd::{
 use std::collections::{BTreeMap, BTreeSet};
 use std::error::Error;
 use std::path::{Path, PathBuf};
-
 
 fn home005() -> Option<PathBuf> {
     common::shared_data("avd-home005", "the real-data tests")

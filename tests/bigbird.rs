@@ -13,9 +13,7 @@ use eusbsp::prep::bigbird::{
 };
 use nalgebra::{Matrix4, Rotation3, Translation3, Vector3};
 use std::collections::BTreeMap;
-use std::error::Error;
 use std::path::Path;
-
 
 fn write_matrix(path: &Path, name: &str, m: &Matrix4<f64>) -> TestResult {
     let file = if path.exists() {
@@ -278,9 +276,15 @@ fn classified_views_make_a_training_set() -> TestResult {
         assert!(sample.logit_gamma_cov[(0, 0)] > 0.0);
     }
     // Different views give different clouds.
-    assert_ne!(set.samples[0].logit_gamma_mean, set.samples[1].logit_gamma_mean);
+    assert_ne!(
+        set.samples[0].logit_gamma_mean,
+        set.samples[1].logit_gamma_mean
+    );
     let out = dir.path().join("d.csv");
     set.write_csv(&out)?;
-    assert_eq!(eusbsp::models::training_set::TrainingSet::read_csv(&out)?, set);
+    assert_eq!(
+        eusbsp::models::training_set::TrainingSet::read_csv(&out)?,
+        set
+    );
     Ok(())
 }

@@ -6,11 +6,11 @@
 mod common;
 use common::TestResult;
 
-
-use eusbsp::prep::classifier::{candidate_probabilities, ClassifierConfig, MonteCarloClassifier, Output};
+use eusbsp::prep::classifier::{
+    candidate_probabilities, ClassifierConfig, MonteCarloClassifier, Output,
+};
 use std::error::Error;
 use std::path::{Path, PathBuf};
-
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

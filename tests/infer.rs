@@ -1,17 +1,16 @@
 //! JLP inference against its closed form: with exactly known poses, the l-λ
 //! posterior is N(μ₀ + Σ_t (Φ_t E(lγ_t) − φ_t/2), Σ₀ + Σ_t (Φ_t Σ(lγ_t) Φ_tᵀ + εI)).
 
-use eusbsp::models::ClassifierUncertaintyModel;
-use eusbsp::math::geometry::{Pose2, Viewpoint};
 use eusbsp::beliefs::infer::{infer_jlp, BeliefForm, JlpOptions};
-use eusbsp::math::simplex::cloud::cloud_statistics;
 use eusbsp::beliefs::jlp::phi;
 use eusbsp::experiment::ExperimentConfig;
+use eusbsp::math::geometry::{Pose2, Viewpoint};
+use eusbsp::math::simplex::cloud::cloud_statistics;
 use eusbsp::models::ClassifierModelSpec;
+use eusbsp::models::ClassifierUncertaintyModel;
 use eusbsp::worlds::sim::simulate;
 use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
-use std::path::Path;
 
 /// The five-object study with every pose noise and prior sigma at 1e-7, the
 /// analytic model `model` and its classes.
@@ -237,7 +236,11 @@ fn classification_curves_are_drawn_and_need_ground_truth() {
 fn mh_particles_are_the_per_member_bayes_update_with_known_poses() {
     use eusbsp::beliefs::hybrid::HybridOptions;
     use eusbsp::beliefs::infer::{infer_hybrid, HybridMethod};
-    let log = simulate(&nearly_known_poses(analytic("sim-equal-cov", None)).world, 8).unwrap();
+    let log = simulate(
+        &nearly_known_poses(analytic("sim-equal-cov", None)).world,
+        8,
+    )
+    .unwrap();
     let options = HybridOptions {
         prune_ratio: 0.0,
         ..HybridOptions::default()

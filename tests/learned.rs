@@ -5,16 +5,14 @@
 mod common;
 use common::TestResult;
 
-
-use eusbsp::models::{ClassifierModelSpec, ClassifierUncertaintyModel};
 use eusbsp::math::geometry::Viewpoint;
 use eusbsp::models::learned::evaluate::evaluate;
 use eusbsp::models::learned::{train_to_folder, LearnedModel, TrainingConfig};
 use eusbsp::models::training_set::{simulate, ViewpointLayout};
+use eusbsp::models::{ClassifierModelSpec, ClassifierUncertaintyModel};
 use rand::{RngExt, SeedableRng};
 use std::error::Error;
 use std::path::{Path, PathBuf};
-
 
 /// A simulated training set written to `dir/name.csv`.
 fn simulated_set(

@@ -1,8 +1,8 @@
 //! The measurement-log file format through the public API: round trips, and
 //! one corrupted file per rejection rule (a good file with one line edited).
 
-use eusbsp::models::ClassifierModelSpec;
 use eusbsp::io::measurement_log::*;
+use eusbsp::models::ClassifierModelSpec;
 use eusbsp::Error;
 use std::fs;
 use std::path::PathBuf;

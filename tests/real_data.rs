@@ -6,11 +6,8 @@
 
 mod common;
 
-
 use eusbsp::math::simplex::lg::LogisticGaussian;
 use nalgebra::DMatrix;
-use std::path::PathBuf;
-
 
 /// The 4×4 Σ(lγ) from its upper triangle, row by row (the file's layout).
 fn from_upper(u: &[f64]) -> DMatrix<f64> {
@@ -28,7 +25,9 @@ fn from_upper(u: &[f64]) -> DMatrix<f64> {
 
 #[test]
 fn real_classifier_clouds_as_logistic_gaussians() {
-    let Some(root) = common::shared_data("", "the real-data tests") else { return };
+    let Some(root) = common::shared_data("", "the real-data tests") else {
+        return;
+    };
     let path = root.join("avd-home005/classification_data_vgg.json");
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let data: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");

@@ -4,14 +4,12 @@
 mod common;
 use common::TestResult;
 
-
-use eusbsp::viz::record::RecordingTarget;
 use eusbsp::experiment::{run_study, StudyOverrides, StudyReport};
 use eusbsp::experiment::{ExperimentConfig, StudyConfig};
+use eusbsp::viz::record::RecordingTarget;
 use std::error::Error;
 use std::path::Path;
 use std::process::Command;
-
 
 const STEPS: usize = 4;
 

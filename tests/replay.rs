@@ -4,17 +4,14 @@
 //! replayed with the committed model models/home005-scene.
 
 mod common;
-use common::{TestResult, repo};
+use common::{repo, TestResult};
 
-
-use eusbsp::prep::avd::{prepare, AvdOptions, ClassifierSource, PositionSource, SceneConfig};
 use eusbsp::experiment::ReplayExperiment;
 use eusbsp::experiment::{run_study, StudyOverrides};
+use eusbsp::prep::avd::{prepare, AvdOptions, ClassifierSource, PositionSource, SceneConfig};
 use eusbsp::worlds::ClosedLoopWorld;
 use std::error::Error;
 use std::path::{Path, PathBuf};
-
-
 
 /// Prepares Home_005_1 into `dir`; `None` (and a note) without the shared data.
 fn prepared_scene(dir: &Path) -> Result<Option<PathBuf>, Box<dyn Error>> {
@@ -277,8 +274,10 @@ fn the_committed_model_was_fit_on_this_scene() -> TestResult {
             "digital clock=pop bottle".parse()?,
         ],
     };
-    let set =
-        eusbsp::prep::avd::training_set(&eusbsp::io::scene_file::SceneFile::read(&scene)?, &options)?;
+    let set = eusbsp::prep::avd::training_set(
+        &eusbsp::io::scene_file::SceneFile::read(&scene)?,
+        &options,
+    )?;
     assert!(set.samples.iter().all(|s| s.viewpoint.theta == 0.0));
     let csv = dir.path().join("home005-train.csv");
     set.write_csv(&csv)?;

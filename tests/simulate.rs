@@ -3,9 +3,9 @@
 //! from the intended viewpoint, and corrupted copies are rejected by
 //! `eusbsp inspect` with a clear message and a non-zero exit.
 
-use eusbsp::math::geometry::{relative_pose, Pose2, Viewpoint};
-use eusbsp::io::measurement_log::MeasurementLog;
 use eusbsp::experiment::ExperimentConfig;
+use eusbsp::io::measurement_log::MeasurementLog;
+use eusbsp::math::geometry::{relative_pose, Pose2, Viewpoint};
 use eusbsp::worlds::sim::simulate;
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -1,9 +1,9 @@
 //! Studies: files, formats, aggregation and reproducibility of `eusbsp run`.
 
-use eusbsp::experiment::{run_study, StudyOverrides};
 use eusbsp::beliefs::infer::{BeliefForm, HybridMethod};
 use eusbsp::experiment::config::{InferenceSpec, MethodSpec};
 use eusbsp::experiment::ExperimentConfig;
+use eusbsp::experiment::{run_study, StudyOverrides};
 use std::path::Path;
 
 /// The five-object study, shortened, with three methods and two runs.

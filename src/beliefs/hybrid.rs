@@ -31,13 +31,13 @@
 //! observed are not expanded: a component is split over the m classes of an
 //! object only when that object is first seen.
 
-use crate::models::ClassifierUncertaintyModel;
-use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
+use crate::beliefs::jlp::viewpoint_jacobians;
 use crate::graph::belief::GaussianBelief;
 use crate::graph::factors::RelativePose;
 use crate::graph::{Factor, FactorGraph, Key, Linearized, Solver, Value, Values};
-use crate::beliefs::jlp::viewpoint_jacobians;
+use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
 use crate::math::simplex::quadrature::gauss_hermite;
+use crate::models::ClassifierUncertaintyModel;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
@@ -98,9 +98,9 @@ impl SemanticFactor {
             .cov
             .cholesky()
             .ok_or_else(|| Error::numerical("semantic factor", "Σ_c is not positive definite"))?;
-        Ok(l.l()
+        l.l()
             .solve_lower_triangular(&(&self.logit_gamma - lik.mean))
-            .ok_or_else(|| Error::numerical("semantic factor", "singular Σ_c"))?)
+            .ok_or_else(|| Error::numerical("semantic factor", "singular Σ_c"))
     }
 }
 
@@ -693,5 +693,28 @@ mod tests {
             "{err}"
         );
         Ok(())
+    }
+
+    proptest::proptest! {
+        /// The semantic factor's pose Jacobians (through ψ) against finite
+        /// differences, for a 2-class and a 3-class model.
+        #[test]
+        fn semantic_jacobians_match_finite_differences(
+            rx in -5.0f64..5.0, ry in -5.0f64..5.0, rt in -3.0f64..3.0,
+            ox in 6.0f64..9.0, oy in -3.0f64..3.0, ot in -3.0f64..3.0,
+            g0 in -2.0f64..2.0, g1 in -2.0f64..2.0, class in 0usize..2,
+        ) {
+            use crate::graph::testing::assert_jacobians;
+            use crate::graph::Value;
+            let (robot, object) = (Key::Robot(1), Key::Object(1));
+            let mut values = Values::new();
+            values.insert(robot, Value::Pose(Pose2::new(rx, ry, rt)));
+            values.insert(object, Value::Pose(Pose2::new(ox, oy, ot)));
+            let two = SemanticFactor::new(robot, object, DVector::from_element(1, g0), class, Arc::new(SimEqualCov));
+            assert_jacobians(&two, &values)?;
+            let three = crate::models::SimMClass::new(3).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            let three = SemanticFactor::new(robot, object, DVector::from_vec(vec![g0, g1]), class, Arc::new(three));
+            assert_jacobians(&three, &values)?;
+        }
     }
 }

@@ -6,9 +6,9 @@
 //! N(lλ_k; lλ_{k−1} + Φ E(lγ_k) − φ/2, Φ Σ(lγ_k) Φᵀ + εI) over
 //! (lλ_k, lλ_{k−1}, x, x^o), Φ and φ depending on the viewpoint ψ of x_rel.
 
-use crate::models::{class_informations, ClassifierUncertaintyModel};
-use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
 use crate::graph::{Factor, Key, Linearized, Values};
+use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
+use crate::models::{class_informations, ClassifierUncertaintyModel};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use std::sync::Arc;
@@ -209,9 +209,9 @@ mod tests {
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
     use super::*;
-    use crate::models::{SimEqualCov, SimMClass, SimUnequalCov};
     use crate::graph::testing::assert_jacobians;
     use crate::graph::Value;
+    use crate::models::{SimEqualCov, SimMClass, SimUnequalCov};
     use proptest::prelude::*;
 
     #[test]

@@ -1,30 +1,20 @@
 //! The closed loop of a planning method: plan, move, measure, infer, score.
 //! It lives here, above `worlds`, because it drives a world.
 
-use crate::experiment::config::{MethodSpec, StudyConfig};
-use crate::fs::write_atomic;
-use crate::math::geometry::Pose2;
-use crate::beliefs::hybrid::HybridOptions;
-use crate::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpInference, JlpOptions};
-use crate::io::measurement_log::MeasurementLog;
+use crate::beliefs::infer::{BeliefForm, HybridMethod, JlpInference, JlpOptions};
 use crate::experiment::config::InferenceSpec;
-use crate::planning::{
-    PredictionContext,
-    decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, PlanningBelief,
-    RewardSpec,
-};
+use crate::experiment::config::{MethodSpec, StudyConfig};
+use crate::io::measurement_log::MeasurementLog;
 use crate::io::posterior_log::PosteriorStep;
-use crate::viz::record::{MethodStep, PlanRecord, Recorder, RecordingTarget, StepObserver};
-use crate::experiment::config::ExperimentConfig;
-use crate::worlds::sim::{simulate, Simulation};
+use crate::math::geometry::Pose2;
+use crate::planning::{
+    decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, PlanningBelief,
+    PredictionContext,
+};
+use crate::viz::record::{MethodStep, PlanRecord, StepObserver};
 use crate::worlds::ClosedLoopWorld;
 use crate::{Error, Result};
-use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
-use std::io::Write;
-use std::path::{Path, PathBuf};
 use std::sync::Arc;
-
 
 /// A closed-loop run of a planning method: its own measurement log (the
 /// path it chose), its posterior, and the reward of the belief after each

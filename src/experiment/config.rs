@@ -2,31 +2,23 @@
 //! and the `[study]` (runs, seeds, methods), and where a study's runs come
 //! from ([`StudySource`]).
 
-use crate::fs::write_atomic;
-use crate::math::geometry::Pose2;
 use crate::beliefs::hybrid::HybridOptions;
-use crate::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpInference, JlpOptions};
+use crate::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpOptions};
 use crate::io::measurement_log::MeasurementLog;
-use crate::planning::{
-    decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, PlanningBelief,
-    RewardSpec,
-};
 use crate::io::posterior_log::PosteriorStep;
-use crate::viz::record::{MethodStep, PlanRecord, Recorder, RecordingTarget, StepObserver};
+use crate::planning::{Planner, RewardSpec};
+use crate::viz::record::RecordingTarget;
 use crate::worlds::avd_replay::{AvdScene, SceneWorldConfig};
 use crate::worlds::sim::{simulate, Simulation, WorldConfig};
 use crate::worlds::ClosedLoopWorld;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-
 
 /// The five-object inference study, embedded so that `eusbsp simulate` runs
 /// without any file.
-pub const DEFAULT_EXPERIMENT: &str = include_str!("../../experiments/sim-inference-five-objects.toml");
+pub const DEFAULT_EXPERIMENT: &str =
+    include_str!("../../experiments/sim-inference-five-objects.toml");
 
 /// The embedded default study of `eusbsp run`: planning among nine objects
 /// with three overlapping low-uncertainty zones (JLP-BSP against WEU).
@@ -172,7 +164,10 @@ impl StudyConfig {
         if !(1..=crate::math::simplex::quadrature::MAX_ORDER).contains(&h.psi_nodes) {
             return bad(
                 "study.hybrid.psi_nodes".into(),
-                &format!("expected 1 to {}", crate::math::simplex::quadrature::MAX_ORDER),
+                &format!(
+                    "expected 1 to {}",
+                    crate::math::simplex::quadrature::MAX_ORDER
+                ),
             );
         }
         let mut planners = vec![("study.planner".to_string(), self.planner)];
@@ -320,7 +315,9 @@ impl From<MethodEntry> for MethodSpec {
             MethodEntry::WeuSingle { member } => {
                 infer(InferenceSpec::Hybrid(HybridMethod::WeuSingle { member }))
             }
-            MethodEntry::Mh { beliefs } => infer(InferenceSpec::Hybrid(HybridMethod::Mh { beliefs })),
+            MethodEntry::Mh { beliefs } => {
+                infer(InferenceSpec::Hybrid(HybridMethod::Mh { beliefs }))
+            }
             // Planning predicts on the latest form (Alg. 6.3).
             MethodEntry::JlpBsp { reward, planner } => plan(
                 InferenceSpec::Jlp {
@@ -355,7 +352,9 @@ impl From<MethodSpec> for MethodEntry {
             (InferenceSpec::Hybrid(HybridMethod::WeuSingle { member }), None) => {
                 MethodEntry::WeuSingle { member }
             }
-            (InferenceSpec::Hybrid(HybridMethod::Mh { beliefs }), None) => MethodEntry::Mh { beliefs },
+            (InferenceSpec::Hybrid(HybridMethod::Mh { beliefs }), None) => {
+                MethodEntry::Mh { beliefs }
+            }
             (InferenceSpec::Jlp { .. }, Some(p)) => MethodEntry::JlpBsp {
                 reward: p.reward,
                 planner: p.planner,
@@ -388,8 +387,18 @@ impl MethodSpec {
     /// The name in results and posterior logs.
     pub fn name(&self) -> String {
         match (self.inference, self.plan) {
-            (InferenceSpec::Jlp { form: BeliefForm::Smoothing }, None) => "jlp".into(),
-            (InferenceSpec::Jlp { form: BeliefForm::Latest }, None) => "jlp-latest".into(),
+            (
+                InferenceSpec::Jlp {
+                    form: BeliefForm::Smoothing,
+                },
+                None,
+            ) => "jlp".into(),
+            (
+                InferenceSpec::Jlp {
+                    form: BeliefForm::Latest,
+                },
+                None,
+            ) => "jlp-latest".into(),
             (InferenceSpec::Hybrid(method), None) => method.name(),
             (InferenceSpec::Jlp { .. }, Some(p)) => format!("jlp-bsp-{}", p.reward.name()),
             // The thesis' 10 beliefs keep the plain name; others say how many.
@@ -404,7 +413,11 @@ impl MethodSpec {
     }
 
     /// Runs an inference-only method over a log.
-    pub fn infer(&self, log: &MeasurementLog, hybrid: &HybridOptions) -> Result<Vec<PosteriorStep>> {
+    pub fn infer(
+        &self,
+        log: &MeasurementLog,
+        hybrid: &HybridOptions,
+    ) -> Result<Vec<PosteriorStep>> {
         if self.plans() {
             return Err(Error::invalid(
                 "method",

@@ -26,12 +26,14 @@ impl RunPaths {
 
     /// The path a planning method chose: `run-<seed>.<method>.measurements.jsonl`.
     pub fn method_log(&self, seed: u64, method: &str) -> PathBuf {
-        self.out.join(format!("run-{seed}.{method}.measurements.jsonl"))
+        self.out
+            .join(format!("run-{seed}.{method}.measurements.jsonl"))
     }
 
     /// `run-<seed>.<method>.posterior.jsonl`.
     pub fn posterior(&self, seed: u64, method: &str) -> PathBuf {
-        self.out.join(format!("run-{seed}.{method}.posterior.jsonl"))
+        self.out
+            .join(format!("run-{seed}.{method}.posterior.jsonl"))
     }
 
     /// The recording of each run, `{seed}` standing for the run's seed.
@@ -97,12 +99,14 @@ impl LogPaths {
 
     /// `<stem>.posterior.jsonl`.
     pub fn posterior(&self) -> PathBuf {
-        self.log.with_file_name(format!("{}.posterior.jsonl", self.stem))
+        self.log
+            .with_file_name(format!("{}.posterior.jsonl", self.stem))
     }
 
     /// `<stem>.<method>.rrd`.
     pub fn recording(&self, method: &str) -> PathBuf {
-        self.log.with_file_name(format!("{}.{method}.rrd", self.stem))
+        self.log
+            .with_file_name(format!("{}.{method}.rrd", self.stem))
     }
 
     /// The study a recording is named after: the log's folder
@@ -135,7 +139,10 @@ mod tests {
         let paths = LogPaths::of(&log);
         assert_eq!(paths.seed(), 7);
         assert_eq!(paths.study(), "x");
-        assert_eq!(paths.posterior(), Path::new("results/x/run-7.posterior.jsonl"));
+        assert_eq!(
+            paths.posterior(),
+            Path::new("results/x/run-7.posterior.jsonl")
+        );
         assert_eq!(paths.recording("jlp"), Path::new("results/x/run-7.jlp.rrd"));
         assert_eq!(
             run.final_probabilities_plot(3),

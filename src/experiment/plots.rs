@@ -1,30 +1,16 @@
 //! A study's PNG figures and its final table.
 
 use crate::experiment::results::{median, StudyReport, SummaryRow};
-use crate::fs::write_atomic;
-use crate::math::geometry::Pose2;
-use crate::beliefs::hybrid::HybridOptions;
-use crate::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpInference, JlpOptions};
 use crate::io::measurement_log::MeasurementLog;
-use crate::planning::{
-    decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, PlanningBelief,
-    RewardSpec,
-};
 use crate::io::posterior_log::PosteriorStep;
-use crate::viz::record::{MethodStep, PlanRecord, Recorder, RecordingTarget, StepObserver};
-use crate::experiment::config::ExperimentConfig;
-use crate::worlds::sim::{simulate, Simulation};
-use crate::worlds::ClosedLoopWorld;
-use crate::{Error, Result};
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
-
 
 /// Mean MSDE per step and median step time, one curve per method.
-pub(super) fn summary_plots(study: &str, summary: &[SummaryRow], runs: usize) -> [crate::viz::plot::LinePlot; 3] {
+pub(super) fn summary_plots(
+    study: &str,
+    summary: &[SummaryRow],
+    runs: usize,
+) -> [crate::viz::plot::LinePlot; 3] {
     let mut msde: Vec<crate::viz::plot::Series> = Vec::new();
     let mut entropy: Vec<crate::viz::plot::Series> = Vec::new();
     let mut time: Vec<crate::viz::plot::Series> = Vec::new();

@@ -1,26 +1,10 @@
 //! The result rows of a study and the CSV files they are written to.
 
 use crate::fs::write_atomic;
-use crate::math::geometry::Pose2;
-use crate::beliefs::hybrid::HybridOptions;
-use crate::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpInference, JlpOptions};
-use crate::io::measurement_log::MeasurementLog;
-use crate::planning::{
-    decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, PlanningBelief,
-    RewardSpec,
-};
 use crate::io::posterior_log::PosteriorStep;
-use crate::viz::record::{MethodStep, PlanRecord, Recorder, RecordingTarget, StepObserver};
-use crate::experiment::config::ExperimentConfig;
-use crate::worlds::sim::{simulate, Simulation};
-use crate::worlds::ClosedLoopWorld;
-use crate::{Error, Result};
-use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use crate::Result;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-
 
 /// One row of `summary.csv`.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,31 +1,19 @@
 //! Running a study: every run's log, every method on it, then the files.
 
+use crate::beliefs::hybrid::HybridOptions;
 use crate::experiment::closed_loop::{closed_loop, observe_log};
 use crate::experiment::config::{StudyOverrides, StudySource};
-use crate::experiment::plots::{final_probabilities, observed_objects, summary_plots};
-use crate::experiment::results::{csv_number, mean_std, median, plot_or_warn, step_row, write_csv, StepRow, StudyReport, SummaryRow};
 use crate::experiment::paths::RunPaths;
-use crate::fs::write_atomic;
-use crate::math::geometry::Pose2;
-use crate::beliefs::hybrid::HybridOptions;
-use crate::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpInference, JlpOptions};
-use crate::io::measurement_log::MeasurementLog;
-use crate::planning::{
-    decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, PlanningBelief,
-    RewardSpec,
+use crate::experiment::plots::{final_probabilities, observed_objects, summary_plots};
+use crate::experiment::results::{
+    csv_number, mean_std, median, plot_or_warn, step_row, write_csv, StepRow, StudyReport,
+    SummaryRow,
 };
 use crate::io::posterior_log::PosteriorStep;
-use crate::viz::record::{MethodStep, PlanRecord, Recorder, RecordingTarget, StepObserver};
-use crate::experiment::config::ExperimentConfig;
-use crate::worlds::sim::{simulate, Simulation};
-use crate::worlds::ClosedLoopWorld;
+use crate::math::geometry::Pose2;
+use crate::viz::record::{Recorder, RecordingTarget, StepObserver};
 use crate::{Error, Result};
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
-
 
 /// Runs the study: every run's log, every method on it, then the files.
 pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result<StudyReport> {
@@ -210,7 +198,10 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
         let mut series = Vec::new();
         let floor_plan = source.floor_plan();
         if !floor_plan.is_empty() {
-            series.push(crate::viz::plot::Series::markers("capture points", floor_plan));
+            series.push(crate::viz::plot::Series::markers(
+                "capture points",
+                floor_plan,
+            ));
         }
         for trajectory in paths {
             let method = trajectory.label.clone();

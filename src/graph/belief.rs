@@ -355,8 +355,8 @@ mod tests {
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
     use super::*;
-    use crate::math::geometry::Pose2;
     use crate::graph::factors::{PosePrior, RelativePose};
+    use crate::math::geometry::Pose2;
     use nalgebra::DVector;
     use rand::{RngExt, SeedableRng};
 

@@ -3,13 +3,12 @@
 //! covariances of chosen variables without inverting the whole information
 //! matrix.
 
-use super::{Factor, FactorGraph, Hessian, Key, Linearized, Value, Values};
-use crate::math::geometry::Pose2;
+use super::{FactorGraph, Key, Value, Values};
 use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector};
 use faer::linalg::solvers::Solve;
 use faer::sparse::{SparseColMat, SymbolicSparseColMat, Triplet};
 use faer::Side;
+use nalgebra::{DMatrix, DVector};
 use std::collections::{BTreeMap, HashMap};
 
 /// Options of the Levenberg–Marquardt solver.
@@ -567,8 +566,9 @@ fn singular(normal: &Normal, ordering: &Ordering) -> Error {
 mod tests {
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
-    use crate::graph::factors::{PosePrior, RelativePose};
     use super::*;
+    use crate::graph::factors::{PosePrior, RelativePose};
+    use crate::math::geometry::Pose2;
 
     /// A chain of poses with odometry and a loop of relative measurements.
     fn chain(n: u32) -> (FactorGraph, Values) {

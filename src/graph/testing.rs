@@ -58,7 +58,10 @@ pub enum JacobianError {
 
 /// Checks every Jacobian of `factor` at `values` against finite differences
 /// within [`TOLERANCE`].
-pub fn assert_jacobians(factor: &dyn Factor, values: &Values) -> std::result::Result<(), JacobianError> {
+pub fn assert_jacobians(
+    factor: &dyn Factor,
+    values: &Values,
+) -> std::result::Result<(), JacobianError> {
     let lin = factor.linearize(values)?;
     for (index, (a, n)) in lin
         .jacobians

@@ -4,7 +4,7 @@
 
 use crate::math::geometry::Pose2;
 use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 use std::collections::BTreeMap;
 
 /// A typed variable key.

@@ -53,7 +53,7 @@ pub fn inspect_rrd(path: &Path) -> Result<RecordingSummary> {
     let scalars = rerun::ComponentIdentifier::from("Scalars:scalars");
     let mut messages = 0usize;
     let mut decoder = DecoderApp::decode_lazy(std::io::BufReader::new(file));
-    while let Some(msg) = decoder.next() {
+    for msg in decoder.by_ref() {
         let msg = msg.map_err(|e| {
             bad(format!(
                 "not a readable Rerun recording (after {messages} messages): {e}"

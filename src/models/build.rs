@@ -42,9 +42,7 @@ impl ClassifierModelSpec {
                     format!("unknown analytic model {name:?}; expected one of {ANALYTIC_MODELS:?}"),
                 )),
             },
-            ClassifierModelSpec::File { path } => {
-                Ok(Box::new(LearnedModel::load(path)?))
-            }
+            ClassifierModelSpec::File { path } => Ok(Box::new(LearnedModel::load(path)?)),
         }
     }
 }

@@ -16,9 +16,9 @@
 //! triangle, row by row.
 
 use crate::fs::write_atomic;
-use crate::models::ClassifierUncertaintyModel;
 use crate::math::geometry::Viewpoint;
 use crate::math::simplex::cloud::cloud_statistics;
+use crate::models::ClassifierUncertaintyModel;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, RngExt};
@@ -466,7 +466,10 @@ mod tests {
                 (&row.logit_gamma_mean - m2).amax() < 1e-12,
                 "{absent}, {present}"
             );
-            assert!((&row.logit_gamma_cov - c2).amax() < 1e-12, "{absent}, {present}");
+            assert!(
+                (&row.logit_gamma_cov - c2).amax() < 1e-12,
+                "{absent}, {present}"
+            );
         }
         Ok(())
     }

@@ -65,12 +65,16 @@ pub fn class_informations(
 ) -> Result<Vec<DMatrix<f64>>> {
     (0..model.num_classes())
         .map(|c| {
-            model.likelihood(c, viewpoint)?.cov.try_inverse().ok_or_else(|| {
-                Error::numerical(
-                    "classifier model",
-                    format!("Σ_{c} is singular at {viewpoint:?}"),
-                )
-            })
+            model
+                .likelihood(c, viewpoint)?
+                .cov
+                .try_inverse()
+                .ok_or_else(|| {
+                    Error::numerical(
+                        "classifier model",
+                        format!("Σ_{c} is singular at {viewpoint:?}"),
+                    )
+                })
         })
         .collect()
 }

@@ -1,21 +1,8 @@
 //! Rewards over the objects' class posteriors: R1 (6.108) and R2 (6.109).
 
-use crate::models::ClassifierUncertaintyModel;
-use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
-use crate::graph::belief::GaussianBelief;
-use crate::graph::factors::RelativePose;
-use crate::graph::{FactorGraph, Key, Solver, SolverOptions, Value, Values};
-use crate::beliefs::jlp::JlpFactor;
 use crate::math::simplex::lg::LogisticGaussian;
-use crate::math::simplex::{inverse_logit, shannon_entropy};
-use crate::math::camera::CameraConfig;
-use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector};
-use rand::{Rng, RngExt};
-use rand_distr::{Distribution, StandardNormal};
+use crate::math::simplex::shannon_entropy;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
-use std::sync::Arc;
 
 /// An object's class posterior as a reward sees it.
 pub trait ClassPosterior {

@@ -1,24 +1,12 @@
 //! Choosing an action: exhaustive myopic search and Monte-Carlo tree search
 //! (UCT), maximising the expected cumulative reward (Alg. 6.2/6.4).
 
-use crate::models::ClassifierUncertaintyModel;
-use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
-use crate::graph::belief::GaussianBelief;
-use crate::graph::factors::RelativePose;
-use crate::graph::{FactorGraph, Key, Solver, SolverOptions, Value, Values};
-use crate::beliefs::jlp::JlpFactor;
-use crate::math::simplex::lg::LogisticGaussian;
-use crate::math::simplex::{inverse_logit, shannon_entropy};
-use crate::math::camera::CameraConfig;
-use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector};
-use rand::{Rng, RngExt};
-use rand_distr::{Distribution, StandardNormal};
-use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
-use std::sync::Arc;
+use crate::math::geometry::Pose2;
 use crate::planning::predict::PlanningBelief;
 use crate::planning::reward::Reward;
+use crate::{Error, Result};
+use rand::{Rng, RngExt};
+use serde::{Deserialize, Serialize};
 
 /// A planner as configured.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -3,17 +3,17 @@
 type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
 use super::*;
+use crate::graph::Key;
 use crate::math::geometry::{Pose2, Viewpoint};
+use crate::math::simplex::inverse_logit;
 use crate::math::simplex::lg::LogisticGaussian;
 use crate::models::ClassifierUncertaintyModel;
-use crate::Result;
-use rand::Rng;
 use crate::planning::predict::{sample_categorical, sample_normal};
-use crate::graph::Key;
-use crate::math::simplex::inverse_logit;
+use crate::Result;
 use nalgebra::{DMatrix, DVector};
-use std::sync::Arc;
+use rand::Rng;
 use rand::SeedableRng;
+use std::sync::Arc;
 
 /// ∫ f(x) N(x; μ, s²) dx by the trapezoid rule on ±12 s (error far
 /// below the tolerances used).
@@ -112,8 +112,8 @@ fn predicted_vectors_have_the_model_moments() -> TestResult {
             lik.mean
         );
         for j in 0..2 {
-            let se = ((lik.cov[(i, i)] * lik.cov[(j, j)] + lik.cov[(i, j)].powi(2)) / n as f64)
-                .sqrt();
+            let se =
+                ((lik.cov[(i, i)] * lik.cov[(j, j)] + lik.cov[(i, j)].powi(2)) / n as f64).sqrt();
             assert!(
                 (cov[(i, j)] - lik.cov[(i, j)]).abs() < 4.0 * se,
                 "cov {cov} vs {}",
@@ -125,9 +125,7 @@ fn predicted_vectors_have_the_model_moments() -> TestResult {
 }
 
 /// A belief 6 steps into the five-object study, for prediction tests.
-fn jlp_state(
-    iterations: usize,
-) -> std::result::Result<JlpPrediction, Box<dyn std::error::Error>> {
+fn jlp_state(iterations: usize) -> std::result::Result<JlpPrediction, Box<dyn std::error::Error>> {
     use crate::beliefs::infer::{BeliefForm, JlpInference, JlpOptions};
     let config = crate::experiment::ExperimentConfig::embedded_default()?;
     let log = crate::worlds::sim::simulate(&config.world, 3)?;

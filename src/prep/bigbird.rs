@@ -382,14 +382,15 @@ pub fn classify_views(
                     ),
                 });
             }
-            let crop = crate::prep::classifier::crop(&rgb, bbox, margin).ok_or_else(|| Error::File {
-                path: mask_path.clone(),
-                message: format!(
-                    "the mask's box {bbox:?} lies outside the {}×{} image",
-                    rgb.width(),
-                    rgb.height()
-                ),
-            })?;
+            let crop =
+                crate::prep::classifier::crop(&rgb, bbox, margin).ok_or_else(|| Error::File {
+                    path: mask_path.clone(),
+                    message: format!(
+                        "the mask's box {bbox:?} lies outside the {}×{} image",
+                        rgb.width(),
+                        rgb.height()
+                    ),
+                })?;
             crops.push(crop);
             kept.push(row);
         }
@@ -404,7 +405,8 @@ pub fn classify_views(
                         format!("class {:?} is not a candidate class", row.class),
                     )
                 })?;
-            let (logit_gamma_mean, logit_gamma_cov) = crate::math::simplex::cloud::cloud_statistics(&cloud);
+            let (logit_gamma_mean, logit_gamma_cov) =
+                crate::math::simplex::cloud::cloud_statistics(&cloud);
             samples.push(TrainingSample {
                 object: row.object.clone(),
                 image: row.image.clone(),

@@ -6,7 +6,7 @@
 //! runs an ONNX classifier with MC-dropout on crops.
 
 pub mod avd;
-pub mod classifier;
 #[cfg(feature = "bigbird")]
 pub mod bigbird;
+pub mod classifier;
 pub mod mat;

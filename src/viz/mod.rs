@@ -4,5 +4,5 @@
 
 pub mod model_plots;
 pub mod plot;
-pub mod shapes;
 pub mod record;
+pub mod shapes;

@@ -22,13 +22,12 @@ pub fn model_plots(
     let deg = |psi: f64| psi.to_degrees();
     let mut panels = Vec::new();
     for (c, name) in model.manifest().classes.iter().enumerate() {
-        let curve =
-            |m: &dyn ClassifierUncertaintyModel,
-             pick: &dyn Fn(&crate::models::LogitLikelihood) -> f64| {
-                grid.iter()
-                    .map(|&psi| Ok((deg(psi), pick(&m.likelihood(c, &Viewpoint { psi, theta })?))))
-                    .collect::<Result<Vec<_>>>()
-            };
+        let curve = |m: &dyn ClassifierUncertaintyModel,
+                     pick: &dyn Fn(&crate::models::LogitLikelihood) -> f64| {
+            grid.iter()
+                .map(|&psi| Ok((deg(psi), pick(&m.likelihood(c, &Viewpoint { psi, theta })?))))
+                .collect::<Result<Vec<_>>>()
+        };
         let rows: Vec<&TrainingSample> = set.samples.iter().filter(|s| s.class == c).collect();
         let mut mean_series = Vec::new();
         let mut cov_series = Vec::new();

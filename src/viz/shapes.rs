@@ -1,15 +1,10 @@
 //! Shapes shared by the PNG plots and the recordings: covariance ellipses,
 //! low-uncertainty viewpoint cones, points on the simplex, the map scale.
 
-use crate::models::ClassifierUncertaintyModel;
+use crate::io::posterior_log::PosePosterior;
 use crate::math::geometry::{Pose2, Viewpoint};
-use crate::io::rrd::{APPLICATION_ID, TIMELINE};
-use crate::io::measurement_log::{MeasurementHeader, Step};
-use crate::io::posterior_log::{PosePosterior, PosteriorStep};
-use crate::{Error, Result};
-use rand::SeedableRng;
-use std::collections::{BTreeMap, BTreeSet, HashSet};
-use std::path::{Path, PathBuf};
+use crate::models::ClassifierUncertaintyModel;
+use crate::Result;
 
 /// The 2-σ ellipse of a pose's (x, y) marginal as a closed polyline, or
 /// `None` when that block is not positive definite.
@@ -97,7 +92,12 @@ pub fn simplex_point(lambda: &[f64]) -> Option<[f32; 2]> {
 }
 /// Closed polygons (object, arc, object) over the runs of consecutive grid
 /// angles in `psi` (a grid of `n` over (−π, π]), `radius` metres long.
-pub(crate) fn cone_strips(object: &Pose2, psi: &[f64], n: usize, radius: f64) -> Vec<Vec<[f32; 2]>> {
+pub(crate) fn cone_strips(
+    object: &Pose2,
+    psi: &[f64],
+    n: usize,
+    radius: f64,
+) -> Vec<Vec<[f32; 2]>> {
     let step = std::f64::consts::TAU / n as f64;
     let mut runs: Vec<Vec<f64>> = Vec::new();
     for &p in psi {

@@ -15,15 +15,15 @@
 //! - **Ground truth**: the objects with a class in the ground-truth config;
 //!   the others are left out of the map.
 
-use crate::models::ClassifierModelSpec;
-use crate::math::geometry::Pose2;
 use crate::io::measurement_log::{
-    check_llambda_prior, check_sigmas, GroundTruth, GroundTruthObject, MeasurementHeader,
-    MeasurementLog, Noise, ObjectPrior, Observation, PosePrior, Prior, Step, FORMAT, VERSION,
+    check_llambda_prior, check_sigmas, GroundTruth, GroundTruthObject, MeasurementHeader, Noise,
+    ObjectPrior, Observation, PosePrior, Prior, Step, FORMAT, VERSION,
 };
 use crate::io::scene_file::SceneFile;
 use crate::math::camera::CameraConfig;
 use crate::math::geometry::perturb;
+use crate::math::geometry::Pose2;
+use crate::models::ClassifierModelSpec;
 use crate::worlds::sim::{PriorConfig, WorldObject};
 use crate::worlds::ClosedLoopWorld;
 use crate::{Error, Result};

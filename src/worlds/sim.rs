@@ -8,20 +8,18 @@
 //! `experiments/` ([`crate::experiment::config`]); [`simulate`] turns one
 //! into a measurement log.
 
-use crate::models::{ClassifierModelSpec, ClassifierUncertaintyModel};
-use crate::math::camera::CameraConfig;
-use crate::math::geometry::{perturb, relative_pose, Pose2, Viewpoint};
+use super::ClosedLoopWorld;
 use crate::io::measurement_log::{
     check_llambda_prior, check_sigmas, GroundTruth, GroundTruthObject, LlambdaPrior,
     MeasurementHeader, MeasurementLog, Noise, ObjectPrior, Observation, PosePrior, Prior, Step,
     FORMAT, VERSION,
 };
-use super::ClosedLoopWorld;
+use crate::math::camera::CameraConfig;
+use crate::math::geometry::{perturb, relative_pose, Pose2, Viewpoint};
+use crate::models::{ClassifierModelSpec, ClassifierUncertaintyModel};
 use crate::{Error, Result};
 use rand::{Rng, RngExt, SeedableRng};
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 
 /// The `[world]` table of an experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -426,8 +424,6 @@ impl World {
     }
 }
 
-
-
 /// A simulated run driven one action at a time (planning picks them; a
 /// fixed trajectory is [`simulate`]). One seeded RNG draws everything.
 pub struct Simulation {
@@ -567,6 +563,7 @@ mod tests {
 
     use super::*;
     use crate::experiment::config::{ExperimentConfig, DEFAULT_EXPERIMENT};
+    use std::path::Path;
 
     #[test]
     fn motion_primitives_are_arcs() -> TestResult {

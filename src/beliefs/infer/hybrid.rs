@@ -1,23 +1,19 @@
 //! WEU and MH inference over a measurement log: one hybrid belief fed the
 //! cloud's mean logit or one member, or |W| beliefs fed one member each.
 
-use crate::models::ClassifierUncertaintyModel;
-use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
-use crate::graph::belief::GaussianBelief;
-use crate::graph::factors::{GaussianPrior, RelativePose};
-use crate::graph::{FactorGraph, Key, Solver, Value, Values};
-use crate::math::simplex::cloud::{cloud_statistics, particle_entropies};
+use super::{msde_of, pose_cov, rows};
 use crate::beliefs::hybrid::{HybridBelief, HybridOptions, SemanticObservation};
-use crate::beliefs::jlp::{pairwise_information_gap, JlpFactor};
 use crate::io::measurement_log::{MeasurementHeader, MeasurementLog, Step};
 use crate::io::posterior_log::{ComponentCount, ObjectPosterior, PosePosterior, PosteriorStep};
+use crate::math::geometry::Pose2;
+use crate::math::simplex::cloud::{cloud_statistics, particle_entropies};
 use crate::math::simplex::lg::LogisticGaussian;
-use crate::math::simplex::{logit_into, msde};
+use crate::math::simplex::logit_into;
+use crate::models::ClassifierUncertaintyModel;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use super::{msde_of, pose_cov, rows};
 
 /// The hybrid-belief methods (Sec. 3.A–B).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

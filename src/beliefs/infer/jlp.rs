@@ -2,19 +2,17 @@
 //! object poses and a chain of l-λ nodes per object, linked by JLP factors
 //! (6.49), in the smoothing form (6.50) or the latest form (6.51).
 
-use crate::models::ClassifierUncertaintyModel;
-use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
+use crate::beliefs::jlp::{pairwise_information_gap, JlpFactor};
 use crate::graph::belief::GaussianBelief;
 use crate::graph::factors::{GaussianPrior, RelativePose};
 use crate::graph::{FactorGraph, Key, Solver, Value, Values};
-use crate::math::simplex::cloud::{cloud_statistics, particle_entropies};
-use crate::beliefs::hybrid::{HybridBelief, HybridOptions, SemanticObservation};
-use crate::beliefs::jlp::{pairwise_information_gap, JlpFactor};
 use crate::io::measurement_log::{MeasurementHeader, MeasurementLog, Step};
-use crate::io::posterior_log::{ComponentCount, ObjectPosterior, PosePosterior, PosteriorStep};
+use crate::io::posterior_log::{ObjectPosterior, PosePosterior, PosteriorStep};
+use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
+use crate::math::simplex::cloud::cloud_statistics;
 use crate::math::simplex::lg::LogisticGaussian;
-use crate::math::simplex::{logit_into, msde};
-use crate::{Error, Result};
+use crate::models::ClassifierUncertaintyModel;
+use crate::Result;
 use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -24,7 +22,15 @@ use super::{msde_of, pose_cov, rows};
 /// Which variables JLP's belief keeps: the one definition of the form, in
 /// configs (`form = "latest"`) and on the command line (`--form latest`).
 #[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
 )]
 #[serde(rename_all = "kebab-case")]
 pub enum BeliefForm {

@@ -2,22 +2,13 @@
 //! methods WEU and MH ([`hybrid`]), each step by step or over a whole log,
 //! and what they share (the per-object table, pose covariances, MSDE).
 
-use crate::models::ClassifierUncertaintyModel;
-use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
-use crate::graph::belief::GaussianBelief;
-use crate::graph::factors::{GaussianPrior, RelativePose};
-use crate::graph::{FactorGraph, Key, Solver, Value, Values};
-use crate::math::simplex::cloud::{cloud_statistics, particle_entropies};
-use crate::beliefs::hybrid::{HybridBelief, HybridOptions, SemanticObservation};
-use crate::beliefs::jlp::{pairwise_information_gap, JlpFactor};
-use crate::io::measurement_log::{MeasurementHeader, MeasurementLog, Step};
-use crate::io::posterior_log::{ComponentCount, ObjectPosterior, PosePosterior, PosteriorStep};
+use crate::io::measurement_log::MeasurementLog;
+use crate::io::posterior_log::PosteriorStep;
 use crate::math::simplex::lg::LogisticGaussian;
-use crate::math::simplex::{logit_into, msde};
-use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector};
+use crate::math::simplex::msde;
+use crate::Result;
+use nalgebra::DMatrix;
 use std::collections::BTreeMap;
-use std::sync::Arc;
 
 mod hybrid;
 mod jlp;
@@ -33,7 +24,11 @@ pub(super) fn pose_cov(sigmas: [f64; 3]) -> DMatrix<f64> {
 }
 
 /// MSDE (6.102) of an object whose true class is known.
-pub(super) fn msde_of(truth: &BTreeMap<u32, usize>, id: u32, expected: &[f64]) -> Result<Option<f64>> {
+pub(super) fn msde_of(
+    truth: &BTreeMap<u32, usize>,
+    id: u32,
+    expected: &[f64],
+) -> Result<Option<f64>> {
     truth.get(&id).map(|&c| msde(c, expected)).transpose()
 }
 

@@ -1,11 +1,9 @@
 //! The joint Gaussian prior over several variables (what marginalisation
 //! leaves behind).
 
-use super::{dense, sqrt_information, whitened_pose_error};
 use crate::graph::{Factor, Key, Linearized, Values};
-use crate::math::geometry::Pose2;
 use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector, Matrix3};
+use nalgebra::{DMatrix, DVector};
 
 /// A dense Gaussian prior over several variables, r = U (x ⊖ x̂) with
 /// Λ = UᵀU: what marginalising variables out of a graph leaves on the

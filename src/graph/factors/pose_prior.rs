@@ -3,8 +3,8 @@
 use super::{dense, sqrt_information, whitened_pose_error};
 use crate::graph::{Factor, Key, Linearized, Values};
 use crate::math::geometry::Pose2;
-use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector, Matrix3};
+use crate::Result;
+use nalgebra::Matrix3;
 
 /// A Gaussian prior on a pose: r = diag(1/σ)·(x ⊖ mean), yaw wrapped.
 pub struct PosePrior {

@@ -4,8 +4,8 @@
 use super::{dense, sqrt_information, whitened_pose_error};
 use crate::graph::{Factor, Key, Linearized, Values};
 use crate::math::geometry::Pose2;
-use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector, Matrix3};
+use crate::Result;
+use nalgebra::Matrix3;
 
 /// A relative-pose measurement z of b seen from a: r = diag(1/σ)·(a⁻¹∘b ⊖ z).
 pub struct RelativePose {

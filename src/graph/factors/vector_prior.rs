@@ -1,10 +1,8 @@
 //! The Gaussian prior on a vector (an l-λ node).
 
-use super::{dense, sqrt_information, whitened_pose_error};
 use crate::graph::{Factor, Key, Linearized, Values};
-use crate::math::geometry::Pose2;
 use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector, Matrix3};
+use nalgebra::{DMatrix, DVector};
 
 /// A Gaussian prior N(mean, cov) on a vector: r = L⁻¹(x − mean), cov = L Lᵀ.
 pub struct VectorPrior {

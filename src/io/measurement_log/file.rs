@@ -1,16 +1,13 @@
 //! Reading and writing measurement logs (JSON Lines), whole or not at all.
 
-use crate::models::ClassifierModelSpec;
-use crate::math::simplex::validate_probability_vector;
+use super::validate::*;
+use super::*;
 use crate::{Error, Result};
-use serde::{Deserialize, Serialize};
-use std::collections::{BTreeMap, HashSet};
-use std::fmt;
+use serde::Deserialize;
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
-use super::validate::*;
-use super::*;
 
 /// Minimal view of the header, read before the full header so that a file of
 /// another format or version gets a message about that, not about fields.
@@ -207,11 +204,4 @@ pub(super) fn read_lines<R: BufRead>(reader: R, path: &Path) -> Result<Measureme
             format!("empty file, expected a header line with \"format\": {FORMAT:?}"),
         )),
     }
-}
-
-pub(super) fn unsupported_version(found: u64) -> Error {
-    Error::invalid(
-        "version",
-        format!("found version {found}, this reader supports version {VERSION}"),
-    )
 }

@@ -7,23 +7,14 @@
 //! Every log is validated both when read and before it is written, so a file
 //! this module accepts or produces is always usable by the inference code.
 
-use file::read_lines;
 use crate::models::ClassifierModelSpec;
-use crate::math::simplex::validate_probability_vector;
-use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
-use std::collections::{BTreeMap, HashSet};
-use std::fmt;
-use std::fs::File;
-use std::io::{BufRead, BufReader, Write};
-use std::path::Path;
 mod file;
 mod summary;
 mod validate;
 
 pub use summary::{MeasurementSummary, ObjectSummary};
 pub(crate) use validate::{check_llambda_prior, check_sigmas};
-
 
 /// Value of the header's `format` field.
 pub const FORMAT: &str = "eusbsp-measurements";
@@ -159,8 +150,10 @@ pub struct MeasurementLog {
 
 #[cfg(test)]
 mod tests {
+    use super::file::read_lines;
     use super::*;
     use proptest::prelude::*;
+    use std::path::Path;
 
     /// A valid log: 2 classes, 2 objects, 3 steps, clouds of 4.
     fn log() -> MeasurementLog {

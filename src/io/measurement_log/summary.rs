@@ -1,15 +1,7 @@
 //! The summary `eusbsp simulate` and `inspect` print of a log.
 
 use crate::models::ClassifierModelSpec;
-use crate::math::simplex::validate_probability_vector;
-use crate::{Error, Result};
-use serde::{Deserialize, Serialize};
-use std::collections::{BTreeMap, HashSet};
 use std::fmt;
-use std::fs::File;
-use std::io::{BufRead, BufReader, Write};
-use std::path::Path;
-use super::*;
 
 /// A short description of a log, for people: see its [`fmt::Display`].
 #[derive(Debug, Clone, PartialEq)]

@@ -1,16 +1,10 @@
 //! The checks of a measurement log: header, steps, numbers.
 
-use super::file::unsupported_version;
-use crate::models::ClassifierModelSpec;
-use crate::math::simplex::validate_probability_vector;
-use crate::{Error, Result};
-use serde::{Deserialize, Serialize};
-use std::collections::{BTreeMap, HashSet};
-use std::fmt;
-use std::fs::File;
-use std::io::{BufRead, BufReader, Write};
-use std::path::Path;
 use super::*;
+use crate::math::simplex::validate_probability_vector;
+use crate::models::ClassifierModelSpec;
+use crate::{Error, Result};
+use std::collections::HashSet;
 
 impl MeasurementHeader {
     /// The ground-truth class of every object, when the log has it.
@@ -286,4 +280,12 @@ pub(crate) fn check_llambda_prior(
         }
     }
     Ok(())
+}
+
+/// The error of a log whose `version` this build cannot read.
+pub(super) fn unsupported_version(found: u64) -> Error {
+    Error::invalid(
+        "version",
+        format!("found version {found}, this reader supports version {VERSION}"),
+    )
 }

@@ -61,9 +61,6 @@ pub fn particle_lg_fit(particles: &[Vec<f64>]) -> Result<LogisticGaussian> {
 /// (both degenerate when the particles agree, see [`particle_lg_fit`]).
 pub fn particle_entropies(particles: &[Vec<f64>]) -> Result<(f64, f64)> {
     let lg = particle_lg_fit(particles)?;
-    let dirichlet = Dirichlet::fit_mle(
-        &floored(particles),
-        &FitOptions::default(),
-    )?;
+    let dirichlet = Dirichlet::fit_mle(&floored(particles), &FitOptions::default())?;
     Ok((lg.entropy(), dirichlet.dirichlet.entropy()))
 }

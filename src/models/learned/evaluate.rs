@@ -7,10 +7,10 @@
 
 use super::store::{data_hash, LearnedModel};
 use super::train::split_by_viewpoint;
-use crate::models::{class_informations, ClassifierUncertaintyModel};
 use crate::math::geometry::Viewpoint;
 use crate::math::simplex::special::chi_square_cdf;
 use crate::models::training_set::{TrainingSample, TrainingSet};
+use crate::models::{class_informations, ClassifierUncertaintyModel};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
@@ -241,9 +241,7 @@ fn reference_error(
                 format!("{name} (m = {m})")
             }
             crate::models::ClassifierModelSpec::Analytic { name, m: None } => name,
-            crate::models::ClassifierModelSpec::File { path } => {
-                path.display().to_string()
-            }
+            crate::models::ClassifierModelSpec::File { path } => path.display().to_string(),
         },
         theta,
         rms_mean: (se_mean / n_mean as f64).sqrt(),

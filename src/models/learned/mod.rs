@@ -12,8 +12,8 @@
 
 pub mod dense;
 pub mod evaluate;
-pub mod store;
 pub mod network;
+pub mod store;
 pub mod train;
 
 pub use store::LearnedModel;

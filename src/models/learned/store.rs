@@ -12,8 +12,8 @@
 use super::dense::DenseNetworks;
 use super::network::{tril_index, Architecture, UncertaintyNetworks, INPUT_ENCODING};
 use super::train::{TrainedNetworks, TrainingConfig, TrainingMetrics};
-use crate::models::{ClassifierModelSpec, ClassifierUncertaintyModel, LogitLikelihood};
 use crate::math::geometry::Viewpoint;
+use crate::models::{ClassifierModelSpec, ClassifierUncertaintyModel, LogitLikelihood};
 use crate::{Error, Result};
 use burn::module::Module;
 use burn::tensor::Device;
@@ -97,7 +97,9 @@ pub fn save(
     std::fs::create_dir_all(&parent).map_err(|e| Error::io(&parent, e))?;
     let name = dir
         .file_name()
-        .ok_or_else(|| Error::invalid("model folder", format!("{} names no folder", dir.display())))?
+        .ok_or_else(|| {
+            Error::invalid("model folder", format!("{} names no folder", dir.display()))
+        })?
         .to_string_lossy()
         .into_owned();
     let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));

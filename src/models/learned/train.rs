@@ -390,9 +390,9 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::models::SimMClass;
     use crate::models::learned::dense::DenseNetworks;
     use crate::models::training_set::{simulate, ViewpointLayout};
+    use crate::models::SimMClass;
 
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
 

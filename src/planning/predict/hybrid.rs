@@ -1,25 +1,15 @@
 //! The hybrid beliefs of WEU and MH for planning (Alg. 6.1): predicted
 //! vectors or clouds per belief.
 
-use crate::models::ClassifierUncertaintyModel;
-use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
-use crate::graph::belief::GaussianBelief;
-use crate::graph::factors::RelativePose;
-use crate::graph::{FactorGraph, Key, Solver, SolverOptions, Value, Values};
-use crate::beliefs::jlp::JlpFactor;
-use crate::math::simplex::lg::LogisticGaussian;
-use crate::math::simplex::{inverse_logit, shannon_entropy};
-use crate::math::camera::CameraConfig;
-use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector};
-use rand::{Rng, RngExt};
-use rand_distr::{Distribution, StandardNormal};
-use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
-use std::sync::Arc;
 use super::{sample_categorical, sample_normal, PlanningBelief, PredictionContext};
+use crate::graph::Key;
 use crate::math::geometry::perturb as noisy;
-use crate::planning::reward::{ClassPosterior, Categorical};
+use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
+use crate::math::simplex::lg::LogisticGaussian;
+use crate::planning::reward::{Categorical, ClassPosterior};
+use crate::Result;
+use rand::{Rng, RngExt};
+use std::sync::Arc;
 
 /// What hybrid-belief prediction needs besides the beliefs.
 /// Its l-λ prior scores objects not seen yet: MH's particles of an unseen
@@ -153,4 +143,3 @@ impl PlanningBelief for HybridPrediction {
             .collect()
     }
 }
-

@@ -1,25 +1,21 @@
 //! JLP's belief for planning (Alg. 6.3): prediction on the latest-form
 //! Gaussian with linearised updates.
 
-use crate::models::ClassifierUncertaintyModel;
-use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
+use super::{sample_categorical, sample_normal, PlanningBelief, PredictionContext};
+use crate::beliefs::jlp::JlpFactor;
 use crate::graph::belief::GaussianBelief;
 use crate::graph::factors::RelativePose;
 use crate::graph::{FactorGraph, Key, Solver, SolverOptions, Value, Values};
-use crate::beliefs::jlp::JlpFactor;
-use crate::math::simplex::lg::LogisticGaussian;
-use crate::math::simplex::{inverse_logit, shannon_entropy};
 use crate::math::camera::CameraConfig;
+use crate::math::geometry::perturb as noisy;
+use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
+use crate::math::simplex::inverse_logit;
+use crate::math::simplex::lg::LogisticGaussian;
+use crate::planning::reward::ClassPosterior;
 use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector};
-use rand::{Rng, RngExt};
-use rand_distr::{Distribution, StandardNormal};
-use serde::{Deserialize, Serialize};
+use rand::Rng;
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use super::{sample_categorical, sample_normal, PlanningBelief, PredictionContext};
-use crate::math::geometry::perturb as noisy;
-use crate::planning::reward::{ClassPosterior, Categorical};
 
 /// What JLP prediction needs besides the belief.
 pub struct JlpContext {
@@ -104,7 +100,10 @@ impl JlpPrediction {
     /// pose (jointly), and the class of each object from Cat(E(λ^o)) (6.74)
     /// — drawn as c ~ Cat(softmax(l-λ)) with l-λ sampled from its marginal,
     /// which has the same law.
-    pub(crate) fn sample_world(&self, rng: &mut dyn Rng) -> Result<(Pose2, Vec<Pose2>, Vec<usize>)> {
+    pub(crate) fn sample_world(
+        &self,
+        rng: &mut dyn Rng,
+    ) -> Result<(Pose2, Vec<Pose2>, Vec<usize>)> {
         let robot = Key::Robot(self.step);
         let mut keys = vec![robot];
         keys.extend(self.objects.iter().map(|&o| Key::Object(o)));
@@ -237,4 +236,3 @@ impl PlanningBelief for JlpPrediction {
             .collect()
     }
 }
-

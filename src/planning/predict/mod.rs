@@ -1,23 +1,15 @@
 //! Predicting a belief after an action: the interface a planner rolls
 //! forward, and its JLP and hybrid (WEU, MH) implementations.
 
-use crate::models::ClassifierUncertaintyModel;
-use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
-use crate::graph::belief::GaussianBelief;
-use crate::graph::factors::RelativePose;
-use crate::graph::{FactorGraph, Key, Solver, SolverOptions, Value, Values};
-use crate::beliefs::jlp::JlpFactor;
-use crate::math::simplex::lg::LogisticGaussian;
-use crate::math::simplex::{inverse_logit, shannon_entropy};
 use crate::math::camera::CameraConfig;
+use crate::math::geometry::Pose2;
+use crate::models::ClassifierUncertaintyModel;
+use crate::planning::reward::ClassPosterior;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
-use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::sync::Arc;
-use crate::planning::reward::ClassPosterior;
 
 pub mod hybrid;
 pub mod jlp;
@@ -64,7 +56,6 @@ pub(crate) fn sample_categorical(p: &[f64], rng: &mut dyn Rng) -> usize {
     p.len() - 1
 }
 
-
 /// A draw from N(0, cov) by its Cholesky factor.
 pub(crate) fn sample_normal(cov: &DMatrix<f64>, rng: &mut dyn Rng) -> Result<DVector<f64>> {
     let l = cov
@@ -75,4 +66,3 @@ pub(crate) fn sample_normal(cov: &DMatrix<f64>, rng: &mut dyn Rng) -> Result<DVe
     let z = DVector::from_fn(cov.nrows(), |_, _| StandardNormal.sample(&mut *rng));
     Ok(l * z)
 }
-

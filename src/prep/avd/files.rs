@@ -1,17 +1,14 @@
 //! The files of an AVD scene folder: image names, `image_structs.mat`,
 //! `annotations.json`, classifier summaries, `cameras.txt`, depth images.
 
+use super::MOVES;
 use crate::prep::mat::{self, MatFile};
-use crate::io::scene_file::{
-    FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject, SCENE_FORMAT,
-};
 use crate::{Error, Result};
 use matrw::MatVariable;
 use nalgebra::{Matrix3, Vector3};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use super::MOVES;
 
 /// The fields of an image name: 15 digits, then `.jpg`/`.png`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -199,8 +196,7 @@ pub fn read_annotations(path: &Path) -> Result<BTreeMap<String, Annotation>> {
         for (k, b) in boxes_json.iter().enumerate() {
             let nums: Option<Vec<i64>> = b
                 .as_array()
-                .map(|a| a.iter().map(|v| v.as_i64()).collect::<Option<Vec<_>>>())
-                .flatten();
+                .and_then(|a| a.iter().map(|v| v.as_i64()).collect::<Option<Vec<_>>>());
             let bad = || {
                 item(format!(
                     "bounding_boxes[{k}] = {b}: expected 6 integers [xmin, ymin, xmax, ymax, instance_id, difficulty]"

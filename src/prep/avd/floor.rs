@@ -1,16 +1,8 @@
 //! The floor plane of a scene, fitted to the camera centres.
 
 use super::files::{CameraPose, ImageStructs};
-use crate::prep::mat::{self, MatFile};
-use crate::io::scene_file::{
-    FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject, SCENE_FORMAT,
-};
 use crate::{Error, Result};
-use matrw::MatVariable;
-use nalgebra::{Matrix3, Vector3};
-use serde::Deserialize;
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use nalgebra::Vector3;
 
 /// The floor plane of the reconstruction's (not gravity-aligned) world.
 #[derive(Debug, Clone, PartialEq)]

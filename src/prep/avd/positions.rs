@@ -2,18 +2,9 @@
 //! triangulation, fused points.
 
 use super::files::CameraPose;
-use crate::prep::mat::{self, MatFile};
-use crate::io::scene_file::{
-    FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject, SCENE_FORMAT,
-};
-use crate::{Error, Result};
-use matrw::MatVariable;
-use nalgebra::{Matrix3, Vector3};
-use serde::Deserialize;
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use super::files::{depth_path, BoundingBox, Intrinsics};
+use super::files::{BoundingBox, Intrinsics};
 use super::floor::FloorFrame;
+use nalgebra::Vector3;
 
 /// The median of the valid (non-zero) depths inside a box, millimetres;
 /// `None` when every pixel is missing.

@@ -1,21 +1,17 @@
 //! `eusbsp prep avd`: a scene folder into a prepared scene file.
 
+use super::files::*;
+use super::floor::FloorFrame;
 use super::positions::median;
-use crate::prep::mat::{self, MatFile};
+use super::positions::*;
+use super::MOVES;
 use crate::io::scene_file::{
     FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject, SCENE_FORMAT,
 };
 use crate::{Error, Result};
-use matrw::MatVariable;
-use nalgebra::{Matrix3, Vector3};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use super::files::*;
-use super::floor::FloorFrame;
-use super::positions::*;
-use super::MOVES;
-
 
 /// `data-prep/avd-<scene>.toml`: the candidate classes and the ground truth.
 #[derive(Debug, Clone, PartialEq, Deserialize)]

@@ -1,17 +1,8 @@
 //! Training sets from a prepared scene's own clouds.
 
 use super::files::ImageName;
-use crate::prep::mat::{self, MatFile};
-use crate::io::scene_file::{
-    FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject, SCENE_FORMAT,
-};
+use crate::io::scene_file::SceneFile;
 use crate::{Error, Result};
-use matrw::MatVariable;
-use nalgebra::{Matrix3, Vector3};
-use serde::Deserialize;
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use super::prepare::*;
 
 /// How [`training_set`] draws rows from a scene.
 #[derive(Debug, Clone, PartialEq, Default)]

@@ -1,14 +1,8 @@
 //! The classifier spec (TOML): the networks, preprocessing, candidates, dropout.
 
 use crate::{Error, Result};
-use image::RgbImage;
-use ort::session::Session;
-use ort::value::{Tensor, ValueType};
-use rand::{RngExt, SeedableRng};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
-
 
 /// How a crop becomes the network's input tensor.
 #[derive(Debug, Clone, PartialEq, Deserialize)]

@@ -1,14 +1,7 @@
 //! Crops and torchvision-style preprocessing of images.
 
-use crate::{Error, Result};
-use image::RgbImage;
-use ort::session::Session;
-use ort::value::{Tensor, ValueType};
-use rand::{RngExt, SeedableRng};
-use serde::Deserialize;
-use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 use super::config::{Preprocess, Resize};
+use image::RgbImage;
 
 /// The crop of a detection: its box grown by `margin` of its size on each
 /// side, clamped to the image. `None` for a box outside the image.

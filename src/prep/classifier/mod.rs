@@ -22,7 +22,6 @@ use image::RgbImage;
 use ort::session::Session;
 use ort::value::{Tensor, ValueType};
 use rand::{RngExt, SeedableRng};
-use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 mod config;
@@ -161,6 +160,8 @@ impl DropoutMasks {
     }
 }
 
+// One per classifier, never in a hot collection: the size gap does not matter.
+#[allow(clippy::large_enum_variant)]
 enum Realizations {
     Split {
         trunk: Model,

@@ -1,18 +1,13 @@
 //! The recording's layout (Rerun blueprint).
 
-use crate::models::ClassifierUncertaintyModel;
-use crate::math::geometry::{Pose2, Viewpoint};
-use crate::io::rrd::{APPLICATION_ID, TIMELINE};
-use crate::io::measurement_log::{MeasurementHeader, Step};
-use crate::io::posterior_log::{PosePosterior, PosteriorStep};
-use crate::{Error, Result};
-use rand::SeedableRng;
-use std::collections::{BTreeMap, BTreeSet, HashSet};
-use std::path::{Path, PathBuf};
+use crate::io::measurement_log::MeasurementHeader;
 
 /// The viewer layout: the map beside the metrics and the events, and one
 /// tab per method with every object's E(λ) bars.
-pub(super) fn blueprint(header: &MeasurementHeader, methods: &[String]) -> rerun::blueprint::Blueprint {
+pub(super) fn blueprint(
+    header: &MeasurementHeader,
+    methods: &[String],
+) -> rerun::blueprint::Blueprint {
     use rerun::blueprint::{
         BarChartView, Blueprint, ContainerLike, Grid, Horizontal, Spatial2DView, Tabs, TextLogView,
         TimeSeriesView, Vertical,

@@ -1,15 +1,10 @@
 //! What the experiment loop reports of each method's step; the inference
 //! and planning code never sees Rerun.
 
-use crate::models::ClassifierUncertaintyModel;
-use crate::math::geometry::{Pose2, Viewpoint};
-use crate::io::rrd::{APPLICATION_ID, TIMELINE};
-use crate::io::measurement_log::{MeasurementHeader, Step};
-use crate::io::posterior_log::{PosePosterior, PosteriorStep};
-use crate::{Error, Result};
-use rand::SeedableRng;
-use std::collections::{BTreeMap, BTreeSet, HashSet};
-use std::path::{Path, PathBuf};
+use crate::io::measurement_log::Step;
+use crate::io::posterior_log::PosteriorStep;
+use crate::math::geometry::Pose2;
+use crate::Result;
 
 /// A planner's choice at one step: every root action, the pose it would
 /// reach from the current estimate, its expected cumulative reward (NaN

@@ -1,21 +1,18 @@
 //! The Rerun recorder: method steps into archetypes.
 
-use crate::viz::shapes::CONE_FRACTION;
-use crate::models::ClassifierUncertaintyModel;
-use crate::math::geometry::{Pose2, Viewpoint};
-use crate::io::rrd::{APPLICATION_ID, TIMELINE};
-use crate::io::measurement_log::{MeasurementHeader, Step};
-use crate::io::posterior_log::{PosePosterior, PosteriorStep};
-use crate::{Error, Result};
-use rand::SeedableRng;
-use std::collections::{BTreeMap, BTreeSet, HashSet};
-use std::path::{Path, PathBuf};
 use super::blueprint::blueprint;
 use super::observer::{MethodStep, PlanRecord, StepObserver};
 use super::{JLP_GAP_WARNING, SIMPLEX_SAMPLES};
+use crate::io::measurement_log::MeasurementHeader;
+use crate::io::rrd::{APPLICATION_ID, TIMELINE};
+use crate::math::geometry::Pose2;
 use crate::viz::shapes::{
     cone_strips, covariance_ellipse, heading, low_uncertainty_psi, point, simplex_point,
 };
+use crate::{Error, Result};
+use rand::SeedableRng;
+use std::collections::{BTreeMap, BTreeSet, HashSet};
+use std::path::PathBuf;
 
 /// Where a run's recording goes.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -89,11 +86,6 @@ const PALETTE: [[u8; 3]; 8] = [
 ];
 const TRUTH: [u8; 3] = [40, 40, 40];
 
-
-
-
-
-
 fn rerun_error(what: &str, e: impl std::fmt::Display) -> Error {
     Error::invalid("recording", format!("{what}: {e}"))
 }
@@ -165,7 +157,7 @@ impl Recorder {
             stream,
             file,
             classes: header.classes.clone(),
-            rng: rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed_0f_77),
+            rng: rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed_0f77),
             methods: BTreeMap::new(),
             palette,
             shared_truth: BTreeSet::new(),
@@ -342,7 +334,12 @@ impl StepObserver for Recorder {
 
 impl Recorder {
     /// The method's estimated pose, path and 2σ ellipse.
-    fn log_estimate(&mut self, s: &MethodStep<'_>, robot: &Pose2, track: &MethodTrack) -> Result<()> {
+    fn log_estimate(
+        &mut self,
+        s: &MethodStep<'_>,
+        robot: &Pose2,
+        track: &MethodTrack,
+    ) -> Result<()> {
         let (method, color) = (s.method, self.color(s.method));
         let world = format!("world/{method}");
         self.log(
@@ -404,7 +401,7 @@ impl Recorder {
     fn log_plan(&mut self, s: &MethodStep<'_>, robot: &Pose2, plan: &PlanRecord<'_>) -> Result<()> {
         let (k, method, color) = (s.posterior.step as i64, s.method, self.color(s.method));
         let world = format!("world/{method}");
-            let origin = point(robot);
+        let origin = point(robot);
         let vectors: Vec<[f32; 2]> = plan
             .targets
             .iter()
@@ -451,7 +448,7 @@ impl Recorder {
     ) -> Result<()> {
         let (k, method, color) = (s.posterior.step as i64, s.method, self.color(s.method));
         let world = format!("world/{method}");
-            let entity = format!("classification/{method}/objects/{}", o.id);
+        let entity = format!("classification/{method}/objects/{}", o.id);
         if track.seen.insert(o.id) {
             self.event(
                 "INFO",
@@ -474,8 +471,7 @@ impl Recorder {
         if let Some(msde) = o.msde {
             self.log(format!("{entity}/msde"), &rerun::Scalars::single(msde))?;
         }
-        let samples: Vec<Vec<f64>> = match (&o.lambda_samples, &o.mean_llambda, &o.cov_llambda)
-        {
+        let samples: Vec<Vec<f64>> = match (&o.lambda_samples, &o.mean_llambda, &o.cov_llambda) {
             (Some(p), _, _) => p.clone(),
             (None, Some(mean), Some(cov)) => {
                 match crate::math::simplex::lg::LogisticGaussian::from_rows(mean.clone(), cov) {
@@ -567,7 +563,9 @@ impl Recorder {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::io::posterior_log::PosePosterior;
     use crate::models::SimEqualCov;
+    use crate::viz::shapes::CONE_FRACTION;
     use proptest::prelude::*;
 
     proptest! {
@@ -659,4 +657,3 @@ mod tests {
         assert!(strips[0][1..strips[0].len() - 1].iter().all(|p| p[0] < 0.0));
     }
 }
-
