@@ -66,6 +66,29 @@ impl Default for HybridOptions {
     }
 }
 
+impl HybridOptions {
+    /// Checks the options; `field` names them in errors (`study.hybrid`).
+    pub fn validate(&self, field: &str) -> Result<()> {
+        let bad = |name: &str, what: String| Err(Error::invalid(format!("{field}.{name}"), what));
+        if !(0.0..=1.0).contains(&self.prune_ratio) {
+            return bad("prune_ratio", "expected a number in [0, 1]".into());
+        }
+        if self.max_components == 0 {
+            return bad("max_components", "expected at least 1".into());
+        }
+        if !(1..=crate::math::simplex::quadrature::MAX_ORDER).contains(&self.psi_nodes) {
+            return bad(
+                "psi_nodes",
+                format!(
+                    "expected 1 to {}",
+                    crate::math::simplex::quadrature::MAX_ORDER
+                ),
+            );
+        }
+        Ok(())
+    }
+}
+
 /// The semantic factor (6.15) of one observation under class `class`:
 /// r = L_c(ψ)⁻¹ (lγ − h_c(ψ)) with L_c L_cᵀ = Σ_c(ψ), over (x, x^o).
 pub struct SemanticFactor {

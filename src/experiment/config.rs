@@ -151,25 +151,7 @@ impl StudyConfig {
         if !(self.r_max.is_finite() && self.r_max > 0.0) {
             return bad("study.r_max".into(), "expected a finite number > 0");
         }
-        let h = &self.hybrid;
-        if !(0.0..=1.0).contains(&h.prune_ratio) {
-            return bad(
-                "study.hybrid.prune_ratio".into(),
-                "expected a number in [0, 1]",
-            );
-        }
-        if h.max_components == 0 {
-            return bad("study.hybrid.max_components".into(), "expected at least 1");
-        }
-        if !(1..=crate::math::simplex::quadrature::MAX_ORDER).contains(&h.psi_nodes) {
-            return bad(
-                "study.hybrid.psi_nodes".into(),
-                &format!(
-                    "expected 1 to {}",
-                    crate::math::simplex::quadrature::MAX_ORDER
-                ),
-            );
-        }
+        self.hybrid.validate("study.hybrid")?;
         let mut planners = vec![("study.planner".to_string(), self.planner)];
         for (i, m) in self.methods.iter().enumerate() {
             if let InferenceSpec::Hybrid(HybridMethod::Mh { beliefs: 0 }) = m.inference {
@@ -183,34 +165,7 @@ impl StudyConfig {
             }
         }
         for (field, planner) in planners {
-            match planner {
-                Planner::Myopic { samples: 0 } => {
-                    return bad(format!("{field}.samples"), "expected at least 1")
-                }
-                Planner::Mcts {
-                    horizon,
-                    samples,
-                    simulations,
-                    exploration,
-                } => {
-                    for (name, v) in [
-                        ("horizon", horizon),
-                        ("samples", samples),
-                        ("simulations", simulations),
-                    ] {
-                        if v == 0 {
-                            return bad(format!("{field}.{name}"), "expected at least 1");
-                        }
-                    }
-                    if !(exploration.is_finite() && exploration >= 0.0) {
-                        return bad(
-                            format!("{field}.exploration"),
-                            "expected a finite number ≥ 0",
-                        );
-                    }
-                }
-                Planner::Myopic { .. } => {}
-            }
+            planner.validate(&field)?;
         }
         Ok(())
     }

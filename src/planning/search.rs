@@ -33,6 +33,38 @@ pub enum Planner {
     },
 }
 
+impl Planner {
+    /// Checks the planner's settings; `field` names it in errors
+    /// (`study.planner`, `study.methods[2].planner`).
+    pub fn validate(&self, field: &str) -> Result<()> {
+        let bad = |name: &str, what: &str| Err(Error::invalid(format!("{field}.{name}"), what));
+        match *self {
+            Planner::Myopic { samples: 0 } => bad("samples", "expected at least 1"),
+            Planner::Myopic { .. } => Ok(()),
+            Planner::Mcts {
+                horizon,
+                samples,
+                simulations,
+                exploration,
+            } => {
+                for (name, v) in [
+                    ("horizon", horizon),
+                    ("samples", samples),
+                    ("simulations", simulations),
+                ] {
+                    if v == 0 {
+                        return bad(name, "expected at least 1");
+                    }
+                }
+                if !(exploration.is_finite() && exploration >= 0.0) {
+                    return bad("exploration", "expected a finite number ≥ 0");
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
 fn default_samples() -> usize {
     5
 }

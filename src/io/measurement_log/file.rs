@@ -1,7 +1,9 @@
 //! Reading and writing measurement logs (JSON Lines), whole or not at all.
 
-use super::validate::*;
-use super::*;
+use super::validate::{unsupported_version, StepChecker};
+use super::{
+    MeasurementHeader, MeasurementLog, MeasurementSummary, ObjectSummary, Step, FORMAT, VERSION,
+};
 use crate::{Error, Result};
 use serde::Deserialize;
 use std::collections::BTreeMap;

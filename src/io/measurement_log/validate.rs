@@ -1,6 +1,6 @@
 //! The checks of a measurement log: header, steps, numbers.
 
-use super::*;
+use super::{LlambdaPrior, MeasurementHeader, Step, FORMAT, SYMMETRY_TOLERANCE, VERSION};
 use crate::math::simplex::validate_probability_vector;
 use crate::models::ClassifierModelSpec;
 use crate::{Error, Result};

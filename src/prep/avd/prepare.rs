@@ -1,9 +1,12 @@
 //! `eusbsp prep avd`: a scene folder into a prepared scene file.
 
-use super::files::*;
+use super::files::{
+    depth_path, read_annotations, read_cameras, read_classifications, Annotation, BoundingBox,
+    ImageName, ImageStructs,
+};
 use super::floor::FloorFrame;
 use super::positions::median;
-use super::positions::*;
+use super::positions::{depth_point, fuse_points, median_depth, triangulate_bearings, BearingRay};
 use super::MOVES;
 use crate::io::scene_file::{
     FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject, SCENE_FORMAT,
