@@ -2,13 +2,15 @@
 
 use std::path::PathBuf;
 
-/// Errors returned by the eusbsp library. Each variant names the input it
-/// refers to (a file and line, a file, or a field) so the binary can print
-/// one clear line.
+/// Errors returned by the eusbsp library. Bad input names what it refers to
+/// (a file and line, a file, or a field); a numerical failure names what
+/// failed and why; [`Error::Context`] and [`Error::InFile`] add where, keeping
+/// the error as their source. Each prints as one line.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// Reading or writing a file failed. (The I/O error is part of the
-    /// message, not a separate source, so `{:#}` does not print it twice.)
+    /// message, not a separate source, so a printer of the chain does not
+    /// print it twice.)
     #[error("{}: {error}", path.display())]
     Io {
         path: PathBuf,
@@ -105,3 +107,31 @@ impl Error {
 
 /// Result alias of the library.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::error::Error as _;
+
+    #[test]
+    fn kinds_survive_wrapping_and_sources_chain() -> std::result::Result<(), &'static str> {
+        let numerical = Error::numerical("JLP factor", "singular whitening");
+        assert!(numerical.is_numerical());
+        let wrapped = numerical.context("step 3: object 2").in_file("run.jsonl");
+        assert!(wrapped.is_numerical());
+        assert_eq!(
+            wrapped.to_string(),
+            "run.jsonl: step 3: object 2: JLP factor: singular whitening"
+        );
+        // The chain keeps every level as a source.
+        let context = wrapped.source().ok_or("no source")?;
+        assert_eq!(
+            context.to_string(),
+            "step 3: object 2: JLP factor: singular whitening"
+        );
+        let inner = context.source().ok_or("no inner source")?;
+        assert_eq!(inner.to_string(), "JLP factor: singular whitening");
+        assert!(!Error::invalid("study.runs", "expected at least 1").is_numerical());
+        Ok(())
+    }
+}

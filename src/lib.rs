@@ -15,9 +15,10 @@
 //! - [`beliefs`]: JLP (6.49)–(6.51) and the hybrid belief of WEU and MH, and
 //!   inference over a measurement log;
 //! - [`planning`]: rewards (6.108)/(6.109), belief prediction, myopic and MCTS
-//!   search, the closed loop;
+//!   search;
 //! - [`worlds`]: the simulated world and the replayed AVD scene;
-//! - [`experiment`]: experiment files and studies — runs × methods, results.
+//! - [`experiment`]: experiment files and studies — runs × methods, the
+//!   closed loop of a planning method, results.
 //!
 //! Beside them: [`io`] (log and scene formats), [`viz`] (plots and Rerun
 //! recordings), [`prep`] (AVD and BigBIRD data preparation, the ONNX
@@ -37,3 +38,7 @@ pub mod viz;
 pub mod worlds;
 
 pub use error::{Error, Result};
+
+/// The result of a unit test that uses `?`.
+#[cfg(test)]
+pub(crate) type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;

@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 use eusbsp::beliefs::infer::BeliefForm;
 use eusbsp::experiment::{ExperimentConfig, LogPaths, RunPaths};
 use eusbsp::models::ClassifierUncertaintyModel as _;
+use eusbsp::prep::classifier::ClassifierChoice;
 use eusbsp::worlds::sim::simulate;
 use std::path::PathBuf;
 
@@ -139,7 +140,7 @@ struct RunArgs {
     /// sim-planning-multi-object study.
     study: Option<PathBuf>,
     /// Number of runs (default: the study's).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one)]
     runs: Option<usize>,
     /// Seed of the first run (default: the study's); run r uses seed + r.
     #[arg(long)]
@@ -266,7 +267,7 @@ struct PrepBigbirdArgs {
     /// CSV of `eusbsp train`); `none`: the viewpoints only
     /// (`object,class,image,psi,theta`).
     #[arg(long, value_name = "SPEC|none")]
-    classifier: String,
+    classifier: ClassifierChoice,
     /// Height of the object centre above the table frame's origin, metres.
     #[arg(long, default_value_t = 0.0)]
     object_height: f64,
@@ -290,7 +291,7 @@ struct PrepAvdArgs {
     /// classify every box's crop of jpg_rgb/ (a cloud `gamma` per
     /// detection); `none`: geometry only, no class evidence.
     #[arg(long, value_name = "SPEC|none")]
-    classifier: Option<String>,
+    classifier: Option<ClassifierChoice>,
     /// Place objects by triangulating the summaries' bearings (default
     /// with --classifications), along their ranges, or from the depth
     /// images (high_res_depth/ and cameras.txt; default without).
@@ -348,7 +349,8 @@ fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
     let mut source = e.source();
     while let Some(s) = source {
         let text = s.to_string();
-        if !out.contains(&text) {
+        // The library's errors end with their source's message.
+        if !out.ends_with(&text) {
             out.push_str(": ");
             out.push_str(&text);
         }
@@ -432,7 +434,7 @@ fn infer(args: InferArgs) -> anyhow::Result<()> {
     } = args;
     use eusbsp::beliefs::infer::HybridMethod;
     use eusbsp::experiment::config::{InferenceSpec, MethodSpec};
-    let spec = MethodSpec::inference(match method {
+    let spec = MethodSpec::inference_only(match method {
         Method::Jlp => InferenceSpec::Jlp { form },
         Method::Weu => InferenceSpec::Hybrid(HybridMethod::Weu),
         Method::WeuSingle => InferenceSpec::Hybrid(HybridMethod::WeuSingle { member: 0 }),
@@ -573,7 +575,14 @@ fn evaluate_model(args: EvaluateModelArgs) -> anyhow::Result<()> {
         None => None,
     };
     let reference = reference.as_deref();
-    let report = eusbsp::models::learned::evaluate::evaluate(&learned, &set, &bytes, reference)?;
+    let report = eusbsp::models::learned::evaluate::evaluate(&learned, &set, &bytes, reference)
+        .with_context(|| {
+            format!(
+                "evaluating {} on --data {}",
+                model.display(),
+                data.display()
+            )
+        })?;
     let png = plot.unwrap_or_else(|| model.join("model-over-psi.png"));
     let panels = eusbsp::viz::model_plots::model_plots(&learned, &set, reference)?;
     eusbsp::viz::plot::write_png(&png, &panels)?;
@@ -609,12 +618,12 @@ fn prep_avd(args: PrepAvdArgs) -> anyhow::Result<()> {
         cameras,
         scene_dir: scene.clone(),
         config: SceneConfig::read(&config)?,
-        classifier: match (classifications, classifier.as_deref()) {
+        classifier: match (classifications, classifier) {
             (Some(file), _) => ClassifierSource::Summaries(file),
-            (None, None | Some("none")) => ClassifierSource::None,
-            (None, Some(spec)) => ClassifierSource::Onnx(
-                eusbsp::prep::classifier::ClassifierConfig::read(std::path::Path::new(spec))?,
-            ),
+            (None, None | Some(ClassifierChoice::None)) => ClassifierSource::None,
+            (None, Some(ClassifierChoice::Spec(spec))) => {
+                ClassifierSource::Onnx(eusbsp::prep::classifier::ClassifierConfig::read(&spec)?)
+            }
         },
         fusion_floor,
     };
@@ -658,6 +667,15 @@ fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `--runs`: a count of at least one.
+fn at_least_one(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("at least one run is needed".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
 /// A bar for work counted in items (images, crops); its length is set by the work.
 fn progress_bar(message: &'static str) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(0);
@@ -684,12 +702,8 @@ fn prep_bigbird(args: PrepBigbirdArgs) -> anyhow::Result<()> {
     use eusbsp::prep::bigbird::{classify_views, viewpoints, write_viewpoints, BigbirdClasses};
     let map = BigbirdClasses::read(classes)?;
     let found = viewpoints(objects, &map, object_height)?;
-    if classifier == "none" {
-        write_viewpoints(out, &found.rows)?;
-        say!("wrote {} ({} images)", out.display(), found.rows.len());
-    } else {
-        let config =
-            eusbsp::prep::classifier::ClassifierConfig::read(std::path::Path::new(&classifier))?;
+    if let ClassifierChoice::Spec(spec) = &classifier {
+        let config = eusbsp::prep::classifier::ClassifierConfig::read(spec)?;
         let mut model = eusbsp::prep::classifier::MonteCarloClassifier::load(&config)?;
         let bar = progress_bar("classifying crops");
         let (set, empty) = classify_views(
@@ -708,6 +722,9 @@ fn prep_bigbird(args: PrepBigbirdArgs) -> anyhow::Result<()> {
             set.samples.len(),
             model.realizations()
         );
+    } else {
+        write_viewpoints(out, &found.rows)?;
+        say!("wrote {} ({} images)", out.display(), found.rows.len());
     }
     if !found.approximate_objects.is_empty() {
         eprintln!(

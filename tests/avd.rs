@@ -888,17 +888,19 @@ fn the_command_writes_all_or_nothing() -> TestResult {
     let work = tempfile::tempdir()?;
     let classifiers = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/classifier");
     let spec = work.path().join("classifier.toml");
-    let fixture_spec = std::fs::read_to_string(classifiers.join("split.toml"))?
-        .replace(
-            "trunk.onnx",
-            &classifiers.join("trunk.onnx").display().to_string(),
-        )
-        .replace(
-            "head.onnx",
-            &classifiers.join("head.onnx").display().to_string(),
-        )
-        .replace("candidates = [3, 7, 1, 10, 5]", "candidates = [3, 7]");
-    std::fs::write(&spec, fixture_spec)?;
+    common::edited_toml(&classifiers.join("split.toml"), &spec, |t| {
+        common::set(
+            t,
+            "trunk",
+            classifiers.join("trunk.onnx").display().to_string(),
+        );
+        common::set(
+            t,
+            "head",
+            classifiers.join("head.onnx").display().to_string(),
+        );
+        common::set(t, "candidates", vec![3, 7]);
+    })?;
     let config = work.path().join("scene.toml");
     std::fs::write(
         &config,

@@ -214,8 +214,9 @@ fn bad_specs_and_missing_models_name_the_file() -> TestResult {
         .to_string();
     assert!(err.contains("c.toml"), "{err}");
     // Dropout 0 would make every realization the same network.
-    let split = std::fs::read_to_string(fixture("split.toml"))?;
-    std::fs::write(&spec, split.replace("dropout = 0.5", "dropout = 0.0"))?;
+    common::edited_toml(&fixture("split.toml"), &spec, |t| {
+        common::set(t, "dropout", 0.0)
+    })?;
     let err = ClassifierConfig::read(&spec)
         .err()
         .ok_or("dropout 0 accepted")?

@@ -270,7 +270,7 @@ fn a_learned_model_drives_simulation_and_inference() -> TestResult {
         }
     );
     use eusbsp::experiment::config::{InferenceSpec, MethodSpec};
-    let posterior = MethodSpec::inference(InferenceSpec::Jlp {
+    let posterior = MethodSpec::inference_only(InferenceSpec::Jlp {
         form: eusbsp::beliefs::infer::BeliefForm::Latest,
     })
     .infer(&log, &Default::default())?;

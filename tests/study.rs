@@ -13,11 +13,11 @@ fn small_study() -> ExperimentConfig {
     config.study.runs = 2;
     config.study.seed = 4;
     config.study.methods = vec![
-        MethodSpec::inference(InferenceSpec::Jlp {
+        MethodSpec::inference_only(InferenceSpec::Jlp {
             form: BeliefForm::Latest,
         }),
-        MethodSpec::inference(InferenceSpec::Hybrid(HybridMethod::Weu)),
-        MethodSpec::inference(InferenceSpec::Hybrid(HybridMethod::Mh { beliefs: 3 })),
+        MethodSpec::inference_only(InferenceSpec::Hybrid(HybridMethod::Weu)),
+        MethodSpec::inference_only(InferenceSpec::Hybrid(HybridMethod::Mh { beliefs: 3 })),
     ];
     config.study.validate().unwrap();
     config
@@ -189,10 +189,10 @@ fn eusbsp_run_drives_a_study_from_the_command_line() {
     config.world.trajectory = vec!["forward*6".into()];
     config.study.runs = 3;
     config.study.methods = vec![
-        MethodSpec::inference(InferenceSpec::Jlp {
+        MethodSpec::inference_only(InferenceSpec::Jlp {
             form: BeliefForm::Smoothing,
         }),
-        MethodSpec::inference(InferenceSpec::Hybrid(HybridMethod::WeuSingle { member: 0 })),
+        MethodSpec::inference_only(InferenceSpec::Hybrid(HybridMethod::WeuSingle { member: 0 })),
     ];
     std::fs::write(&study, toml::to_string(&config).unwrap()).unwrap();
     let out = dir.path().join("results");
@@ -302,4 +302,28 @@ fn planning_methods_drive_their_own_runs() {
         .to_string()
         .contains("plans its own path"));
     ExperimentConfig::embedded_study().unwrap();
+}
+
+/// A bad study file is refused by the CLI in one line that names the file
+/// and the field once (the library's errors keep their sources; the binary
+/// does not print a source its parent already says).
+#[test]
+fn the_cli_names_a_bad_field_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("bad.toml");
+    let base = eusbsp::experiment::config::DEFAULT_EXPERIMENT.to_string();
+    let start = base.find("[study]").unwrap();
+    std::fs::write(&study, format!("{}[study]\nruns = 0\n", &base[..start])).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+        .args(["run", study.to_str().unwrap(), "--no-rrd"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.starts_with("error: ") && err.contains("bad.toml"),
+        "{err}"
+    );
+    assert_eq!(err.matches("study.runs").count(), 1, "{err}");
 }

@@ -219,7 +219,7 @@ fn normalise_and_prune(
     let ln_weights: Vec<f64> = components.iter().map(|c| c.ln_weight).collect();
     let total = log_sum_exp(&ln_weights);
     if !total.is_finite() {
-        return Err(Error::invalid(
+        return Err(Error::numerical(
             format!("step {step}"),
             "every component of the hybrid belief has zero (or undefined) weight: \
              the observations are impossible under every class realization",
@@ -499,7 +499,7 @@ impl HybridBelief {
 
 #[cfg(test)]
 mod tests {
-    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+    use crate::TestResult;
 
     use super::*;
     use crate::models::{ClassifierModelSpec, LogitLikelihood, SimEqualCov};

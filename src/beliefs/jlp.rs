@@ -206,7 +206,7 @@ impl Factor for JlpFactor {
 
 #[cfg(test)]
 mod tests {
-    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+    use crate::TestResult;
 
     use super::*;
     use crate::graph::testing::assert_jacobians;

@@ -86,7 +86,7 @@ pub fn closed_loop(
     seed: u64,
     observer: &mut dyn StepObserver,
 ) -> Result<ClosedLoop> {
-    let Some(plan) = method.plan else {
+    let Some(plan) = method.plan() else {
         return Err(Error::invalid(
             "method",
             format!("{} does not plan", method.name()),
@@ -96,11 +96,6 @@ pub fn closed_loop(
     let reward = plan.reward.build(study.r_max);
     let header = world.header().clone();
     let objects: Vec<u32> = header.prior.objects.iter().map(|o| o.id).collect();
-    let model: Arc<dyn crate::models::ClassifierUncertaintyModel> = Arc::from(
-        header
-            .classifier_model
-            .build_for(header.classes.len(), "classifier_model")?,
-    );
     let settings = LoopSettings {
         steps: study.steps,
         reward: reward.as_ref(),
@@ -108,7 +103,7 @@ pub fn closed_loop(
         seed,
         name: method.name(),
     };
-    match method.inference {
+    match method.inference() {
         // JLP-BSP predicts on the latest form (Alg. 6.3).
         InferenceSpec::Jlp { .. } => {
             let options = JlpOptions {
@@ -132,6 +127,11 @@ pub fn closed_loop(
             drive(world, inference, &settings, observer)
         }
         InferenceSpec::Hybrid(hybrid_method) => {
+            let model: Arc<dyn crate::models::ClassifierUncertaintyModel> = Arc::from(
+                header
+                    .classifier_model
+                    .build_for(header.classes.len(), "classifier_model")?,
+            );
             let inference =
                 crate::beliefs::infer::HybridInference::new(&header, hybrid_method, &study.hybrid)?;
             let llambda0 = nalgebra::DVector::from_vec(header.prior.llambda.mean.clone());
@@ -172,7 +172,6 @@ pub fn closed_loop(
     }
 }
 
-/// The loop itself: plan, move, measure, infer, score.
 /// What a closed loop runs with, whichever the inference.
 struct LoopSettings<'a> {
     steps: usize,
@@ -182,6 +181,7 @@ struct LoopSettings<'a> {
     name: String,
 }
 
+/// The loop itself: plan, move, measure, infer, score.
 fn drive<I: LoopInference>(
     world: &mut dyn ClosedLoopWorld,
     mut inference: I,

@@ -24,6 +24,25 @@ pub const DEFAULT_EXPERIMENT: &str =
 /// with three overlapping low-uncertainty zones (JLP-BSP against WEU).
 pub const DEFAULT_STUDY: &str = include_str!("../../experiments/sim-planning-multi-object.toml");
 
+/// An experiment's name names the folder `results/<name>/`: letters, digits,
+/// '.', '_' or '-', not starting with '.'. `origin` names the file in errors.
+fn check_name(name: &str, origin: &Path) -> Result<()> {
+    let ok = !name.starts_with('.')
+        && !name.is_empty()
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c));
+    if ok {
+        return Ok(());
+    }
+    Err(Error::File {
+        path: origin.to_path_buf(),
+        message: format!(
+            "name {name:?}: expected letters, digits, '.', '_' or '-' (it names the folder results/<name>/)"
+        ),
+    })
+}
+
 /// A simulated experiment file: its name, `[world]` and `[study]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ExperimentConfig {
@@ -45,21 +64,7 @@ impl ExperimentConfig {
             path: origin.to_path_buf(),
             message: format!("invalid experiment config: {e}"),
         })?;
-        let name_ok = !config.name.starts_with('.')
-            && !config.name.is_empty()
-            && config
-                .name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c));
-        if !name_ok {
-            return Err(Error::File {
-                path: origin.to_path_buf(),
-                message: format!(
-                    "name {:?}: expected letters, digits, '.', '_' or '-' (it names the folder results/<name>/)",
-                    config.name
-                ),
-            });
-        }
+        check_name(&config.name, origin)?;
         config.world.validate().map_err(|e| e.in_file(origin))?;
         config.study.validate().map_err(|e| e.in_file(origin))?;
         Ok(config)
@@ -120,7 +125,7 @@ fn default_r_max() -> f64 {
     500.0
 }
 fn default_planner() -> Planner {
-    Planner::Myopic { samples: 5 }
+    Planner::default()
 }
 
 fn one() -> usize {
@@ -130,7 +135,7 @@ fn one_u64() -> u64 {
     1
 }
 fn default_methods() -> Vec<MethodSpec> {
-    vec![MethodSpec::inference(InferenceSpec::Jlp {
+    vec![MethodSpec::inference_only(InferenceSpec::Jlp {
         form: BeliefForm::Smoothing,
     })]
 }
@@ -201,13 +206,15 @@ pub struct PlanSpec {
 }
 
 /// One method of a study: an inference and, for a planning method, its plan.
-/// Files write it flat, as a [`MethodEntry`] (`{ kind = "jlp-bsp", reward = "r1" }`).
+/// Files write it flat, as a [`MethodEntry`] (`{ kind = "jlp-bsp", reward = "r1" }`);
+/// a spec is built from an entry or as an inference-only method, so every
+/// spec has its file form (the fields are private for that reason).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(from = "MethodEntry", into = "MethodEntry")]
 pub struct MethodSpec {
-    pub inference: InferenceSpec,
+    inference: InferenceSpec,
     /// `None`: the method infers on the study's shared log.
-    pub plan: Option<PlanSpec>,
+    plan: Option<PlanSpec>,
 }
 
 /// A method as written in a study file.
@@ -319,7 +326,7 @@ impl From<MethodSpec> for MethodEntry {
                 beliefs,
                 planner: p.planner,
             },
-            // WEU plans over R2 only, with the cloud mean (see MethodEntry::WeuBsp).
+            // Only `weu-bsp` plans with WEU (over R2): no other spec is built.
             (InferenceSpec::Hybrid(_), Some(p)) => MethodEntry::WeuBsp { planner: p.planner },
         }
     }
@@ -327,11 +334,22 @@ impl From<MethodSpec> for MethodEntry {
 
 impl MethodSpec {
     /// An inference-only method.
-    pub fn inference(inference: InferenceSpec) -> Self {
+    pub fn inference_only(inference: InferenceSpec) -> Self {
         MethodSpec {
             inference,
             plan: None,
         }
+    }
+
+    /// How the method infers.
+    pub fn inference(&self) -> InferenceSpec {
+        self.inference
+    }
+
+    /// How a planning method chooses its actions; `None` for an
+    /// inference-only method.
+    pub fn plan(&self) -> Option<PlanSpec> {
+        self.plan
     }
 
     /// Whether the method chooses the robot's actions (closed loop).
@@ -416,7 +434,7 @@ pub struct StudyOverrides {
 /// A replay experiment file: name, `[scene]`, `[study]` (as in simulation).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ReplayFile {
+struct ReplayFile {
     pub name: String,
     #[serde(default)]
     pub description: String,
@@ -437,11 +455,13 @@ impl ReplayExperiment {
     /// Reads an experiment file with a `[scene]` table and checks it whole.
     pub fn load(path: &Path) -> Result<Self> {
         let file: ReplayFile = crate::fs::read_toml(path)?;
+        check_name(&file.name, path)?;
+        let scene = AvdScene::load(file.scene, path)?;
         file.study.validate().map_err(|e| e.in_file(path))?;
         Ok(ReplayExperiment {
             name: file.name,
             description: file.description,
-            scene: AvdScene::load(file.scene, path)?,
+            scene,
             study: file.study,
         })
     }

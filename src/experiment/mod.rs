@@ -1,4 +1,4 @@
-//! Layer 7, experiments: an experiment's simulated world run for several seeds, with
+//! Layer 8, experiments: an experiment's simulated world run for several seeds, with
 //! several inference methods side by side on the same measurement logs.
 //! Results go to `results/<study>/` (docs/design.md#results): `<method>.csv` (one row per
 //! run and step), `summary.csv` (per method and step over the runs),
@@ -20,5 +20,5 @@ pub use config::{
 };
 pub use paths::{LogPaths, RunPaths};
 pub use plots::final_table;
-pub use results::{StudyReport, SummaryRow};
+pub use results::{MethodRow, ObjectRow, StudyReport, SummaryRow};
 pub use run::run_study;

@@ -1,9 +1,88 @@
 //! A study's PNG figures and its final table.
 
+use crate::experiment::config::StudySource;
 use crate::experiment::results::{median, StudyReport, SummaryRow};
 use crate::io::measurement_log::MeasurementLog;
+use crate::io::posterior_log::PosePosterior;
 use crate::io::posterior_log::PosteriorStep;
+use crate::math::geometry::Pose2;
+use crate::viz::plot::{LinePlot, Series};
+use crate::Result;
 use std::collections::BTreeMap;
+
+/// The planning methods' true paths (first run), each with its final object
+/// estimates and their 3σ ellipses, over the objects and their fronts.
+pub(super) fn trajectories_plot(
+    source: &dyn StudySource,
+    seed: u64,
+    paths: Vec<Series>,
+    finals: &[(String, PosteriorStep)],
+) -> Result<LinePlot> {
+    let world = source.world(seed)?;
+    let poses: Vec<Pose2> = world
+        .header()
+        .ground_truth
+        .iter()
+        .flat_map(|g| g.objects.iter().map(|o| Pose2::from(o.pose)))
+        .collect();
+    let mut series = Vec::new();
+    let floor_plan = source.floor_plan();
+    if !floor_plan.is_empty() {
+        series.push(Series::markers("capture points", floor_plan));
+    }
+    for trajectory in paths {
+        let method = trajectory.label.clone();
+        series.push(trajectory);
+        // The method's final object estimates with 3σ ellipses, unlabelled
+        // so that they take the colour of its trajectory.
+        let Some((_, last)) = finals.iter().find(|(m, _)| *m == method) else {
+            continue;
+        };
+        let estimates: Vec<&PosePosterior> = last
+            .objects
+            .iter()
+            .filter_map(|o| o.pose.as_ref())
+            .collect();
+        series.push(Series::markers(
+            "",
+            estimates.iter().map(|p| (p.mean[0], p.mean[1])).collect(),
+        ));
+        for pose in estimates {
+            if let Some(e) = crate::viz::shapes::covariance_ellipse(pose, 3.0, 48) {
+                series.push(Series::outline(
+                    e.iter()
+                        .map(|p| (f64::from(p[0]), f64::from(p[1])))
+                        .collect(),
+                ));
+            }
+        }
+    }
+    series.push(Series::markers(
+        "objects",
+        poses.iter().map(|p| (p.x, p.y)).collect(),
+    ));
+    // Along each object's front, the direction ψ = 0 (where the simulation
+    // models classify best): 2 m on maps of 10 m and more, less in a room.
+    let points: Vec<(f64, f64)> = poses.iter().map(|p| (p.x, p.y)).collect();
+    let front = 2.0 * crate::viz::shapes::map_scale(&points);
+    series.push(Series::markers(
+        format!("ψ = 0 (front, {front:.1} m)"),
+        poses
+            .iter()
+            .map(|p| (p.x + front * p.yaw.cos(), p.y + front * p.yaw.sin()))
+            .collect(),
+    ));
+    Ok(LinePlot {
+        title: format!(
+            "{}: true trajectories and final object estimates (3σ), run seed {seed}",
+            source.name()
+        ),
+        x_label: "x (m)".into(),
+        y_label: "y (m)".into(),
+        series,
+        y_range: None,
+    })
+}
 
 /// Mean MSDE per step and median step time, one curve per method.
 pub(super) fn summary_plots(

@@ -2,23 +2,130 @@
 
 use crate::fs::write_atomic;
 use crate::io::posterior_log::PosteriorStep;
-use crate::Result;
+use crate::{Error, Result};
+use serde::Serialize;
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// One row of `summary.csv`.
-#[derive(Debug, Clone, PartialEq)]
+/// One row of `<method>.csv`: a run (its seed) and step of one method.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct MethodRow {
+    pub run: u64,
+    pub step: usize,
+    pub method: String,
+    /// The planner's reward of the belief after the step (planning methods).
+    #[serde(serialize_with = "optional_number")]
+    pub reward: Option<f64>,
+    /// Mean MSDE over the objects seen so far (NaN, written empty, before the first).
+    #[serde(serialize_with = "number")]
+    pub msde: f64,
+    #[serde(serialize_with = "number")]
+    pub entropy_sum: f64,
+    #[serde(serialize_with = "plain")]
+    pub step_seconds: f64,
+    #[serde(serialize_with = "plain")]
+    pub robot_x: f64,
+    #[serde(serialize_with = "plain")]
+    pub robot_y: f64,
+    #[serde(serialize_with = "plain")]
+    pub robot_yaw: f64,
+}
+
+impl MethodRow {
+    /// The row of a posterior step; the reward is set by the caller.
+    pub fn of(run: u64, method: &str, s: &PosteriorStep) -> Self {
+        MethodRow {
+            run,
+            step: s.step,
+            method: method.to_string(),
+            reward: None,
+            msde: s.msde_mean(),
+            entropy_sum: s.entropy_sum(),
+            step_seconds: s.step_seconds,
+            robot_x: s.robot.mean[0],
+            robot_y: s.robot.mean[1],
+            robot_yaw: s.robot.mean[2],
+        }
+    }
+}
+
+/// One row of `summary.csv`: a method's step over the runs.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct SummaryRow {
     pub method: String,
     pub step: usize,
     pub runs: usize,
+    #[serde(serialize_with = "number")]
     pub msde_mean: f64,
+    #[serde(serialize_with = "number")]
     pub msde_std: f64,
+    #[serde(serialize_with = "number")]
     pub entropy_sum_mean: f64,
+    #[serde(serialize_with = "number")]
     pub entropy_sum_std: f64,
+    #[serde(serialize_with = "number")]
     pub reward_mean: f64,
+    #[serde(serialize_with = "number")]
     pub reward_std: f64,
+    #[serde(serialize_with = "plain")]
     pub step_seconds_median: f64,
+}
+
+/// One row of `objects.csv`: an object seen by a method at a run and step.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ObjectRow {
+    pub run: u64,
+    pub step: usize,
+    pub method: String,
+    pub object: u32,
+    pub true_class: Option<usize>,
+    /// E(λ) of the true class.
+    #[serde(serialize_with = "optional_number")]
+    pub expected_lambda_true: Option<f64>,
+    #[serde(serialize_with = "optional_number")]
+    pub msde: Option<f64>,
+    #[serde(serialize_with = "number")]
+    pub entropy: f64,
+    #[serde(serialize_with = "optional_number")]
+    pub entropy_dirichlet: Option<f64>,
+    #[serde(serialize_with = "optional_number")]
+    pub jlp_gap: Option<f64>,
+}
+
+/// The summary rows of one method: per step, mean and σ over the runs.
+pub(super) fn summarise(method: &str, rows: &[MethodRow]) -> Vec<SummaryRow> {
+    let mut by_step: BTreeMap<usize, Vec<&MethodRow>> = BTreeMap::new();
+    for r in rows {
+        by_step.entry(r.step).or_default().push(r);
+    }
+    by_step
+        .into_iter()
+        .map(|(step, rs)| {
+            let (msde_mean, msde_std) = mean_std(&rs.iter().map(|r| r.msde).collect::<Vec<_>>());
+            let (entropy_sum_mean, entropy_sum_std) =
+                mean_std(&rs.iter().map(|r| r.entropy_sum).collect::<Vec<_>>());
+            let (reward_mean, reward_std) = mean_std(
+                &rs.iter()
+                    .map(|r| r.reward.unwrap_or(f64::NAN))
+                    .collect::<Vec<_>>(),
+            );
+            SummaryRow {
+                method: method.to_string(),
+                step,
+                runs: rs.len(),
+                msde_mean,
+                msde_std,
+                entropy_sum_mean,
+                entropy_sum_std,
+                reward_mean,
+                reward_std,
+                step_seconds_median: median(
+                    &mut rs.iter().map(|r| r.step_seconds).collect::<Vec<_>>(),
+                ),
+            }
+        })
+        .collect()
 }
 
 /// What a study wrote.
@@ -42,31 +149,6 @@ pub(super) fn plot_or_warn(
     match crate::viz::plot::write_png(path, panels) {
         Ok(()) => files.push(path.to_path_buf()),
         Err(e) => warnings.push(format!("{} not written: {e}", path.display())),
-    }
-}
-
-/// Per run and step of one method: the mean MSDE over the objects seen so
-/// far (NaN before the first), ΣH(λ), the step time and the robot pose.
-pub(super) struct StepRow {
-    pub(super) run: u64,
-    pub(super) step: usize,
-    /// The planner's reward of the belief after the step (planning methods).
-    pub(super) reward: Option<f64>,
-    pub(super) msde: f64,
-    pub(super) entropy_sum: f64,
-    pub(super) step_seconds: f64,
-    pub(super) robot: [f64; 3],
-}
-
-pub(super) fn step_row(run: u64, s: &PosteriorStep) -> StepRow {
-    StepRow {
-        run,
-        step: s.step,
-        reward: None,
-        msde: s.msde_mean(),
-        entropy_sum: s.entropy_sum(),
-        step_seconds: s.step_seconds,
-        robot: s.robot.mean,
     }
 }
 
@@ -94,20 +176,43 @@ pub(super) fn median(values: &mut [f64]) -> f64 {
     }
 }
 
-pub(super) fn csv_number(v: f64) -> String {
+/// A finite number as Rust prints it; NaN and ±∞ as an empty field.
+fn number<S: serde::Serializer>(v: &f64, s: S) -> std::result::Result<S::Ok, S::Error> {
     if v.is_finite() {
-        format!("{v}")
+        s.serialize_str(&format!("{v}"))
     } else {
-        String::new()
+        s.serialize_str("")
     }
 }
 
-pub(super) fn write_csv(path: &Path, header: &str, rows: &[String]) -> Result<()> {
-    write_atomic(path, |w| {
-        writeln!(w, "{header}")?;
-        for r in rows {
-            writeln!(w, "{r}")?;
-        }
-        Ok(())
-    })
+/// [`number`], and an empty field for `None`.
+fn optional_number<S: serde::Serializer>(
+    v: &Option<f64>,
+    s: S,
+) -> std::result::Result<S::Ok, S::Error> {
+    number(&v.unwrap_or(f64::NAN), s)
+}
+
+/// A number as Rust prints it (csv's own float format is shorter).
+fn plain<S: serde::Serializer>(v: &f64, s: S) -> std::result::Result<S::Ok, S::Error> {
+    s.serialize_str(&format!("{v}"))
+}
+
+/// Writes `rows` as CSV with the header of `T`'s fields, whole or not at
+/// all; no rows give the header alone.
+pub(super) fn write_rows<T: Serialize + Default>(path: &Path, rows: &[T]) -> Result<()> {
+    let failed = |e: csv::Error| Error::io(path, std::io::Error::other(e));
+    let mut w = csv::Writer::from_writer(Vec::new());
+    if rows.is_empty() {
+        w.serialize(T::default()).map_err(failed)?;
+    }
+    for row in rows {
+        w.serialize(row).map_err(failed)?;
+    }
+    let mut bytes = w.into_inner().map_err(|e| failed(e.into_error().into()))?;
+    if rows.is_empty() {
+        let header = bytes.iter().position(|&b| b == b'\n').map_or(0, |i| i + 1);
+        bytes.truncate(header);
+    }
+    write_atomic(path, |f| f.write_all(&bytes))
 }

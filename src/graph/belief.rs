@@ -352,7 +352,7 @@ fn sub_block(cov: &DMatrix<f64>, rows: &[usize]) -> DMatrix<f64> {
 
 #[cfg(test)]
 mod tests {
-    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+    use crate::TestResult;
 
     use super::*;
     use crate::graph::factors::{PosePrior, RelativePose};

@@ -564,7 +564,7 @@ fn singular(normal: &Normal, ordering: &Ordering) -> Error {
 
 #[cfg(test)]
 mod tests {
-    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+    use crate::TestResult;
 
     use super::*;
     use crate::graph::factors::{PosePrior, RelativePose};

@@ -1,7 +1,7 @@
-//! Files: the measurement log, the posterior log, scene files
-//! and `inspect`. Beside the pipeline: may use `math` and
-//! `models` (a log's header names its classifier model); used by `beliefs`
-//! and every layer above.
+//! Layer 4 (after `models`), the file formats: the measurement log, the
+//! posterior log, scene files, reading `.rrd` recordings back, and `inspect`.
+//! May use `math` and `models` (a log's header names its classifier model);
+//! used by `beliefs` and every layer above.
 
 pub mod inspect;
 pub mod measurement_log;

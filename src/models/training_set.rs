@@ -423,7 +423,7 @@ mod tests {
     use rand::SeedableRng;
     use std::error::Error as _;
 
-    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+    use crate::TestResult;
 
     /// Stand-in rows equal the statistics of the clouds with the two γ
     /// entries swapped, computed directly; with and without the reference class.

@@ -45,13 +45,8 @@ pub trait ClassifierUncertaintyModel: Send + Sync {
         rng: &mut dyn rand::Rng,
     ) -> Result<Vec<Vec<f64>>> {
         let lik = self.likelihood(class, viewpoint)?;
-        let lg =
-            LogisticGaussian::new(lik.mean.iter().copied().collect(), lik.cov).map_err(|e| {
-                Error::invalid(
-                    "classifier model",
-                    format!("class {class} at {viewpoint:?}: {e}"),
-                )
-            })?;
+        let lg = LogisticGaussian::new(lik.mean.iter().copied().collect(), lik.cov)
+            .map_err(|e| e.context(format!("classifier model: class {class} at {viewpoint:?}")))?;
         let cloud = (0..size).map(|_| lg.sample(rng)).collect();
         Ok(cloud)
     }

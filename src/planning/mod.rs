@@ -1,4 +1,4 @@
-//! Layer 5, belief space planning (thesis Sec. 6.4): for a candidate action the
+//! Layer 6, belief space planning (thesis Sec. 6.4): for a candidate action the
 //! robot predicts its future measurements from the classifier uncertainty
 //! model and the belief, predicts the future belief, and scores it with a
 //! reward over the objects' class posteriors.

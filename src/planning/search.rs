@@ -68,6 +68,15 @@ impl Planner {
 fn default_samples() -> usize {
     5
 }
+
+impl Default for Planner {
+    /// Myopic, 5 predicted measurement sets per action.
+    fn default() -> Self {
+        Planner::Myopic {
+            samples: default_samples(),
+        }
+    }
+}
 fn default_horizon() -> usize {
     10
 }

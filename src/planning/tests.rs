@@ -1,6 +1,6 @@
 //! Tests of the rewards, the predictions and the search.
 
-type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+use crate::TestResult;
 
 use super::*;
 use crate::graph::Key;

@@ -48,17 +48,13 @@ pub struct SceneWorldConfig {
     /// The image the robot starts at.
     pub start_image: String,
     /// |W| of the clouds made from summaries and of predicted clouds.
-    #[serde(default = "default_cloud_size")]
+    #[serde(default = "super::default_cloud_size")]
     pub cloud_size: usize,
     /// The camera planning predicts visibility with.
     #[serde(default = "avd_camera")]
     pub camera: CameraConfig,
     pub noise: Noise,
     pub prior: PriorConfig,
-}
-
-fn default_cloud_size() -> usize {
-    10
 }
 
 /// AVD's Kinect: ±50° across the image (the summaries' bearing scale);

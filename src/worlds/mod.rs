@@ -1,11 +1,19 @@
-//! Layer 6, worlds a robot acts in: the simulated world and the replayed AVD
-//! scene, behind one closed-loop interface. May use every layer below
-//! (`planning` and lower, `io`, `prep`'s scene configuration).
+//! Layer 7, worlds a robot acts in: the simulated world and the replayed AVD
+//! scene, behind one closed-loop interface. May use the layers below it and
+//! `prep` (the scene's ground-truth manifest); today it uses `math`,
+//! `models`, `io` and `prep`.
 
 pub mod avd_replay;
 pub mod sim;
 
 use crate::io::measurement_log::{MeasurementHeader, Step};
+
+/// |W| of a world's clouds when its file does not say.
+pub const DEFAULT_CLOUD_SIZE: usize = 10;
+
+pub(crate) fn default_cloud_size() -> usize {
+    DEFAULT_CLOUD_SIZE
+}
 use crate::math::camera::CameraConfig;
 use crate::math::geometry::Pose2;
 use crate::Result;

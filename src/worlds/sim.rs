@@ -29,7 +29,7 @@ pub struct WorldConfig {
     pub classes: Vec<String>,
     pub classifier_model: ClassifierModelSpec,
     /// |W|, the number of probability vectors per detection.
-    #[serde(default = "default_cloud_size")]
+    #[serde(default = "super::default_cloud_size")]
     pub cloud_size: usize,
     #[serde(default)]
     pub camera: CameraConfig,
@@ -47,10 +47,6 @@ pub struct WorldConfig {
     /// … or objects drawn at random from the seed.
     #[serde(default)]
     pub random_objects: Option<RandomObjects>,
-}
-
-fn default_cloud_size() -> usize {
-    10
 }
 
 /// Prior uncertainties written into the measurement log.
@@ -559,7 +555,7 @@ pub fn simulate(world: &WorldConfig, seed: u64) -> Result<MeasurementLog> {
 
 #[cfg(test)]
 mod tests {
-    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+    use crate::TestResult;
 
     use super::*;
     use crate::experiment::config::{ExperimentConfig, DEFAULT_EXPERIMENT};

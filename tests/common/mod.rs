@@ -23,3 +23,25 @@ pub fn shared_data(sub: &str, what: &str) -> Option<PathBuf> {
         }
     }
 }
+
+/// A TOML file read as data, with `edit` applied to it, written to `to`: a
+/// test's variant of a fixture config, built by setting fields (a key that
+/// is not in the fixture fails the test rather than doing nothing).
+pub fn edited_toml(
+    from: &Path,
+    to: &Path,
+    edit: impl FnOnce(&mut toml::Table),
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut table: toml::Table = toml::from_str(&std::fs::read_to_string(from)?)?;
+    edit(&mut table);
+    std::fs::write(to, toml::to_string(&table)?)?;
+    Ok(())
+}
+
+/// Sets `key` of `table`, which must already hold it.
+pub fn set(table: &mut toml::Table, key: &str, value: impl Into<toml::Value>) {
+    let slot = table
+        .get_mut(key)
+        .unwrap_or_else(|| panic!("the fixture has no key {key:?}"));
+    *slot = value.into();
+}

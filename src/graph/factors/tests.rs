@@ -1,6 +1,6 @@
 //! Every factor's Jacobians against central finite differences.
 
-type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+use crate::TestResult;
 
 use super::*;
 use crate::graph::testing::assert_jacobians;

@@ -120,7 +120,7 @@ pub(super) fn read_lines<R: BufRead>(reader: R, path: &Path) -> Result<Measureme
     };
     let from_invalid = |line: usize, e: Error| match e {
         Error::Invalid { field, message } => at(line, format!("{field}: {message}")),
-        other => other,
+        other => other.context(format!("{}:{line}", path.display())),
     };
     let mut header: Option<(MeasurementHeader, StepChecker)> = None;
     let mut steps = Vec::new();

@@ -271,7 +271,7 @@ impl LogisticGaussian {
 
 #[cfg(test)]
 mod tests {
-    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+    use crate::TestResult;
 
     use super::*;
     use crate::math::simplex::log_normaliser;

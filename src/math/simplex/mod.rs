@@ -157,7 +157,7 @@ pub fn msde(true_class: usize, expected_lambda: &[f64]) -> Result<f64> {
 
 #[cfg(test)]
 mod tests {
-    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+    use crate::TestResult;
 
     use super::*;
     use proptest::prelude::*;

@@ -8,7 +8,8 @@
 //!   [`store::LearnedModel`], the [`crate::models::ClassifierUncertaintyModel`]
 //!   that inference and planning use;
 //! - [`dense`]: the networks evaluated in f64 without burn;
-//! - [`evaluate`]: held-out NLL, calibration, the Lemma 6.3.1 gap, plots.
+//! - [`evaluate`]: held-out NLL, calibration, the Lemma 6.3.1 gap (the
+//!   plots are drawn by [`crate::viz::model_plots`]).
 
 pub mod dense;
 pub mod evaluate;

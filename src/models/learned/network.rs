@@ -254,7 +254,7 @@ mod tests {
     use nalgebra::DMatrix;
     use rand::{RngExt, SeedableRng};
 
-    type TestResult = Result<(), Box<dyn std::error::Error>>;
+    use crate::TestResult;
 
     fn values(t: Tensor<2>) -> Result<Vec<f32>, Box<dyn std::error::Error>> {
         t.into_data()

@@ -394,7 +394,7 @@ mod tests {
     use crate::models::training_set::{simulate, ViewpointLayout};
     use crate::models::SimMClass;
 
-    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+    use crate::TestResult;
 
     #[test]
     fn batched_loss_matches_a_dense_computation() -> TestResult {

@@ -3,7 +3,7 @@
 
 use super::{sample_categorical, sample_normal, PlanningBelief, PredictionContext};
 use crate::graph::Key;
-use crate::math::geometry::perturb as noisy;
+use crate::math::geometry::perturb;
 use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
 use crate::math::simplex::lg::LogisticGaussian;
 use crate::planning::reward::{Categorical, ClassPosterior};
@@ -72,7 +72,7 @@ impl PlanningBelief for HybridPrediction {
         let d = sample_normal(&belief.joint_marginal(&keys)?, rng)?;
         let values = belief.values();
         let x = values.pose(robot)?.retract(&[d[0], d[1], d[2]]);
-        let moved = x.compose(&noisy(motion, &ctx.motion_sigmas, rng));
+        let moved = x.compose(&perturb(motion, &ctx.motion_sigmas, rng));
         let prior = hybrid.class_prior();
         let mut fed: Vec<Vec<SemanticObservation>> = vec![Vec::new(); self.beliefs.len()];
         for (i, &o) in self.objects.iter().enumerate() {
@@ -87,7 +87,7 @@ impl PlanningBelief for HybridPrediction {
                 Some(&c) => c,
                 None => sample_categorical(&prior, rng),
             };
-            let z = noisy(&moved.between(&pose), &ctx.geometric_sigmas, rng);
+            let z = perturb(&moved.between(&pose), &ctx.geometric_sigmas, rng);
             let vp = Viewpoint::from_relative_pose(&relative_pose(&pose, &moved), 0.0);
             let lik = ctx.model.likelihood(class, &vp)?;
             let spread = if fed.len() == 1 {

@@ -7,7 +7,7 @@ use crate::graph::belief::GaussianBelief;
 use crate::graph::factors::RelativePose;
 use crate::graph::{FactorGraph, Key, Solver, SolverOptions, Value, Values};
 use crate::math::camera::CameraConfig;
-use crate::math::geometry::perturb as noisy;
+use crate::math::geometry::perturb;
 use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
 use crate::math::simplex::inverse_logit;
 use crate::math::simplex::lg::LogisticGaussian;
@@ -139,7 +139,7 @@ impl PlanningBelief for JlpPrediction {
     fn predict(&self, motion: &Pose2, rng: &mut dyn Rng) -> Result<Self> {
         let ctx = &self.context;
         let (x, poses, classes) = self.sample_world(rng)?;
-        let moved = x.compose(&noisy(motion, &ctx.motion_sigmas, rng));
+        let moved = x.compose(&perturb(motion, &ctx.motion_sigmas, rng));
         let (k0, k1) = (Key::Robot(self.step), Key::Robot(self.step + 1));
         let mut next = self.clone();
         let mut factors = FactorGraph::new();
@@ -152,7 +152,7 @@ impl PlanningBelief for JlpPrediction {
             if !ctx.camera.sees(&moved, pose) {
                 continue;
             }
-            let z = noisy(&moved.between(pose), &ctx.geometric_sigmas, rng);
+            let z = perturb(&moved.between(pose), &ctx.geometric_sigmas, rng);
             factors.add(RelativePose::new(
                 k1,
                 Key::Object(o),

@@ -13,11 +13,19 @@ mod positions;
 mod prepare;
 mod training;
 
-pub use files::*;
-pub use floor::*;
-pub use positions::*;
-pub use prepare::*;
-pub use training::*;
+pub use files::{
+    depth_path, read_annotations, read_cameras, read_classifications, Annotation, BoundingBox,
+    CameraPose, ClassifiedDetection, ImageName, ImageStructs, Intrinsics,
+};
+pub use floor::FloorFrame;
+pub use positions::{
+    depth_point, fuse_points, median_depth, triangulate_bearings, BearingRay, FusedPoint,
+};
+pub use prepare::{
+    check_moves, prepare, prepare_with_progress, AvdOptions, ClassifierSource, InstanceConfig,
+    PositionSource, SceneConfig,
+};
+pub use training::{held_out, training_set, SceneTrainingOptions, StandIn};
 
 /// The six moves of the image graph, with their `image_structs.mat` fields.
 pub const MOVES: [(&str, &str); 6] = [

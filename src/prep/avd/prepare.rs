@@ -2,7 +2,7 @@
 
 use super::files::{
     depth_path, read_annotations, read_cameras, read_classifications, Annotation, BoundingBox,
-    ImageName, ImageStructs,
+    CameraPose, ClassifiedDetection, ImageName, ImageStructs, Intrinsics,
 };
 use super::floor::FloorFrame;
 use super::positions::median;
@@ -77,7 +77,7 @@ pub enum ClassifierSource {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum PositionSource {
     /// Triangulation of the summaries' bearings across views, heights from
-    /// their elevations ([`triangulate_bearings`]).
+    /// their elevations.
     Bearings,
     /// The summaries' `Range` along each detection's ray (detections
     /// without depth skipped).
@@ -229,29 +229,10 @@ pub fn prepare_with_progress(
         }
         PositionSource::Ranges | PositionSource::Bearings => None,
     };
-    let scene = structs
-        .cameras
-        .first()
-        .map(|c| ImageName::parse(&c.name))
-        .transpose()?
-        .map_or_else(|| options.config.scene.clone(), |n| n.scene());
-    if scene != options.config.scene {
-        return Err(Error::invalid(
-            "scene config",
-            format!(
-                "names scene {:?} but the images are of {scene:?}",
-                options.config.scene
-            ),
-        ));
-    }
+    let scene = scene_name(&structs, &options.config)?;
 
-    // Poses, and each detection's world point where a range is known.
-    let mut points: BTreeMap<u32, Vec<[f64; 3]>> = BTreeMap::new();
-    let mut rays: BTreeMap<u32, Vec<BearingRay>> = BTreeMap::new();
-    // (camera position, height, range) of every ranged detection, to
-    // compare the ranges with the fused positions.
-    let mut ranged: BTreeMap<u32, Vec<([f64; 2], f64, f64)>> = BTreeMap::new();
-    let mut seen_from: BTreeMap<u32, Vec<[f64; 2]>> = BTreeMap::new();
+    // Poses, and each detection's evidence of where its object is.
+    let mut evidence = Evidence::default();
     let mut images = Vec::with_capacity(structs.cameras.len());
     let mut heights = Vec::new();
     for cam in &structs.cameras {
@@ -264,33 +245,157 @@ pub fn prepare_with_progress(
         // Depth is read only for registered images that have boxes.
         let depth = match &intrinsics {
             Some(k) if !ann.boxes.is_empty() && cam.rotation.is_some() => {
-                let path = depth_path(dir, &cam.name)?;
-                let img = image::open(&path).map_err(|e| Error::File {
-                    path: path.clone(),
-                    message: format!(
-                        "cannot read the depth image of {} (a 16-bit PNG in millimetres): {e}",
-                        cam.name
-                    ),
-                })?;
-                let id = ImageName::parse(&cam.name)?.camera as u32;
-                let k = k
-                    .get(&id)
-                    .or_else(|| (k.len() == 1).then(|| k.values().next()).flatten())
-                    .ok_or_else(|| {
-                        Error::invalid("cameras.txt", format!("no camera {id} for {}", cam.name))
-                    })?;
-                Some((img.into_luma16(), *k))
+                Some(read_depth(dir, &cam.name, k)?)
             }
             _ => None,
         };
-        let mut clouds = match &mut onnx {
+        let clouds = match &mut onnx {
             Some((classifier, margin)) if !ann.boxes.is_empty() => {
                 classify_boxes(classifier, *margin, dir, &cam.name, &ann.boxes)?
             }
             _ => Vec::new(),
-        }
-        .into_iter();
+        };
         progress.inc(1);
+        let view = View {
+            cam,
+            pose,
+            height,
+            floor: &floor,
+            depth: depth.as_ref(),
+        };
+        let detections = evidence.detections(options.positions, &view, ann, summaries, clouds);
+        let moves = MOVES
+            .iter()
+            .zip(&cam.moves)
+            .map(|((key, _), target)| (key.to_string(), target.clone()))
+            .collect();
+        images.push(SceneImage {
+            name: cam.name.clone(),
+            pose,
+            camera_height: height,
+            registered: cam.rotation.is_some(),
+            moves,
+            detections,
+        });
+    }
+    let objects = fuse_objects(options, &evidence, &images)?;
+    set_viewpoints(&mut images, &objects);
+
+    let (lo, hi) = heights
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
+            (a.min(*h), b.max(*h))
+        });
+    Ok(SceneFile {
+        format: SCENE_FORMAT.into(),
+        version: 1,
+        scene,
+        classes: options.config.classes.clone(),
+        floor_frame: FloorFrameRecord {
+            up: floor.up.into(),
+            x_axis: floor.x_axis.into(),
+            y_axis: floor.y_axis.into(),
+            metres_per_unit: floor.metres_per_unit,
+            camera_height_range: hi - lo,
+        },
+        images,
+        objects,
+    })
+}
+
+/// The scene the images are of, which the scene config must name.
+fn scene_name(structs: &ImageStructs, config: &SceneConfig) -> Result<String> {
+    let scene = structs
+        .cameras
+        .first()
+        .map(|c| ImageName::parse(&c.name))
+        .transpose()?
+        .map_or_else(|| config.scene.clone(), |n| n.scene());
+    if scene != config.scene {
+        return Err(Error::invalid(
+            "scene config",
+            format!(
+                "names scene {:?} but the images are of {scene:?}",
+                config.scene
+            ),
+        ));
+    }
+    Ok(scene)
+}
+
+/// A depth image (millimetres) and the intrinsics of its camera.
+type Depth = (image::ImageBuffer<image::Luma<u16>, Vec<u16>>, Intrinsics);
+
+/// The depth image of `image` (a 16-bit PNG in millimetres) and the
+/// intrinsics of its camera.
+fn read_depth(dir: &Path, image: &str, intrinsics: &BTreeMap<u32, Intrinsics>) -> Result<Depth> {
+    let path = depth_path(dir, image)?;
+    let img = image::open(&path).map_err(|e| Error::File {
+        path: path.clone(),
+        message: format!(
+            "cannot read the depth image of {image} (a 16-bit PNG in millimetres): {e}"
+        ),
+    })?;
+    let id = ImageName::parse(image)?.camera as u32;
+    let k = intrinsics
+        .get(&id)
+        .or_else(|| {
+            (intrinsics.len() == 1)
+                .then(|| intrinsics.values().next())
+                .flatten()
+        })
+        .ok_or_else(|| Error::invalid("cameras.txt", format!("no camera {id} for {image}")))?;
+    Ok((img.into_luma16(), *k))
+}
+
+/// One image as the detections see it: its camera, floor pose and height,
+/// and its depth image where positions come from depth.
+struct View<'a> {
+    cam: &'a CameraPose,
+    pose: [f64; 3],
+    height: f64,
+    floor: &'a FloorFrame,
+    depth: Option<&'a Depth>,
+}
+
+/// Per object instance, the evidence of where it is, gathered over images.
+#[derive(Default)]
+struct Evidence {
+    /// World points of detections with a range (from summaries or depth).
+    points: BTreeMap<u32, Vec<[f64; 3]>>,
+    /// Bearing rays of detections with a summary.
+    rays: BTreeMap<u32, Vec<BearingRay>>,
+    /// (camera position, height, range) of every ranged detection, to
+    /// compare the ranges with the fused positions.
+    ranged: BTreeMap<u32, Vec<([f64; 2], f64, f64)>>,
+    /// Camera positions of the views that saw the object.
+    seen_from: BTreeMap<u32, Vec<[f64; 2]>>,
+}
+
+impl Evidence {
+    /// The image's detections, each adding its evidence.
+    fn detections(
+        &mut self,
+        positions: PositionSource,
+        view: &View<'_>,
+        ann: &Annotation,
+        summaries: Option<&Vec<ClassifiedDetection>>,
+        clouds: Vec<Vec<Vec<f64>>>,
+    ) -> Vec<SceneDetection> {
+        let View {
+            cam,
+            pose,
+            height,
+            floor,
+            depth,
+        } = *view;
+        let (points, rays, ranged, seen_from) = (
+            &mut self.points,
+            &mut self.rays,
+            &mut self.ranged,
+            &mut self.seen_from,
+        );
+        let mut clouds = clouds.into_iter();
         let mut detections = Vec::with_capacity(ann.boxes.len());
         for b in &ann.boxes {
             let summary = summaries.and_then(|s| s.iter().find(|d| d.instance == b.instance));
@@ -308,12 +413,12 @@ pub fn prepare_with_progress(
                         .push(([pose[0], pose[1]], height, r));
                 }
             }
-            let point = match (options.positions, summary, &depth) {
+            let point = match (positions, summary, depth) {
                 (PositionSource::Ranges, Some(s), _) => s
                     .range
                     .map(|r| floor.detection_point(cam, s.bearing, s.elevation, r)),
                 (PositionSource::Depth, _, Some((img, k))) => {
-                    median_depth(img, b).and_then(|mm| depth_point(&floor, cam, k, b, mm / 1000.0))
+                    median_depth(img, b).and_then(|mm| depth_point(floor, cam, k, b, mm / 1000.0))
                 }
                 _ => None,
             };
@@ -338,23 +443,23 @@ pub fn prepare_with_progress(
                 range: summary.and_then(|s| s.range),
             });
         }
-        let moves = MOVES
-            .iter()
-            .zip(&cam.moves)
-            .map(|((key, _), target)| (key.to_string(), target.clone()))
-            .collect();
-        images.push(SceneImage {
-            name: cam.name.clone(),
-            pose,
-            camera_height: height,
-            registered: cam.rotation.is_some(),
-            moves,
-            detections,
-        });
+        detections
     }
+}
 
-    // Objects: fused positions; front toward the reference image's camera
-    // or the mean camera position of the views that saw the object.
+/// Objects: fused positions; front toward the reference image's camera or
+/// the mean camera position of the views that saw the object.
+fn fuse_objects(
+    options: &AvdOptions,
+    evidence: &Evidence,
+    images: &[SceneImage],
+) -> Result<Vec<SceneObject>> {
+    let Evidence {
+        points,
+        rays,
+        ranged,
+        seen_from,
+    } = evidence;
     let mut objects = Vec::new();
     let instances: std::collections::BTreeSet<u32> =
         points.keys().chain(rays.keys()).copied().collect();
@@ -417,8 +522,12 @@ pub fn prepare_with_progress(
         });
     }
 
-    // Viewpoints (docs/design.md#viewpoints): the camera in the object's frame.
-    for img in &mut images {
+    Ok(objects)
+}
+
+/// Viewpoints (docs/design.md#viewpoints): the camera in the object's frame.
+fn set_viewpoints(images: &mut [SceneImage], objects: &[SceneObject]) {
+    for img in images.iter_mut() {
         for det in &mut img.detections {
             if let Some(o) = objects.iter().find(|o| o.instance == det.instance) {
                 let (dx, dy) = (img.pose[0] - o.position[0], img.pose[1] - o.position[1]);
@@ -432,25 +541,4 @@ pub fn prepare_with_progress(
             }
         }
     }
-
-    let (lo, hi) = heights
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
-            (a.min(*h), b.max(*h))
-        });
-    Ok(SceneFile {
-        format: SCENE_FORMAT.into(),
-        version: 1,
-        scene,
-        classes: options.config.classes.clone(),
-        floor_frame: FloorFrameRecord {
-            up: floor.up.into(),
-            x_axis: floor.x_axis.into(),
-            y_axis: floor.y_axis.into(),
-            metres_per_unit: floor.metres_per_unit,
-            camera_height_range: hi - lo,
-        },
-        images,
-        objects,
-    })
 }

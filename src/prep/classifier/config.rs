@@ -180,3 +180,21 @@ impl ClassifierConfig {
         Ok(())
     }
 }
+
+/// The `--classifier SPEC|none` choice of `eusbsp prep`: a classifier spec
+/// file, or none (geometry or viewpoints only).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ClassifierChoice {
+    None,
+    Spec(PathBuf),
+}
+
+impl std::str::FromStr for ClassifierChoice {
+    type Err = std::convert::Infallible;
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        Ok(match s {
+            "none" => ClassifierChoice::None,
+            path => ClassifierChoice::Spec(PathBuf::from(path)),
+        })
+    }
+}

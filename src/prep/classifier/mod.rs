@@ -27,7 +27,7 @@ use std::sync::OnceLock;
 mod config;
 mod crops;
 
-pub use config::{ClassifierConfig, Networks, Output, Preprocess, Resize};
+pub use config::{ClassifierChoice, ClassifierConfig, Networks, Output, Preprocess, Resize};
 pub use crops::{crop, preprocess};
 
 /// The process-wide ONNX Runtime environment (ort allows one per process):
