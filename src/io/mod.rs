@@ -7,4 +7,5 @@ pub mod inspect;
 pub mod measurement_log;
 pub mod posterior_log;
 pub mod rrd;
+pub mod scene_config;
 pub mod scene_file;

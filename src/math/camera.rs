@@ -1,6 +1,7 @@
 //! The camera model: a field of view and a range around the robot's heading.
 
 use super::geometry::{bearing, Pose2};
+use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 
 /// The camera: it looks along the robot's heading.
@@ -14,6 +15,23 @@ pub struct CameraConfig {
 }
 
 impl CameraConfig {
+    /// Checks the range and the opening; `prefix` names the table in errors.
+    pub fn validate(&self, prefix: &str) -> Result<()> {
+        if !(self.range.is_finite() && self.range > 0.0) {
+            return Err(Error::invalid(
+                format!("{prefix}.range"),
+                "must be finite and > 0",
+            ));
+        }
+        if !(self.field_of_view_deg > 0.0 && self.field_of_view_deg <= 360.0) {
+            return Err(Error::invalid(
+                format!("{prefix}.field_of_view_deg"),
+                "must be in (0, 360]",
+            ));
+        }
+        Ok(())
+    }
+
     /// Whether a camera at `robot` sees `object`: within range and within
     /// the field of view around the heading.
     pub fn sees(&self, robot: &Pose2, object: &Pose2) -> bool {

@@ -16,8 +16,8 @@
 //!   the others are left out of the map.
 
 use crate::io::measurement_log::{
-    check_llambda_prior, check_sigmas, GroundTruth, GroundTruthObject, MeasurementHeader, Noise,
-    ObjectPrior, Observation, PosePrior, Prior, Step, FORMAT, VERSION,
+    GroundTruth, GroundTruthObject, MeasurementHeader, Noise, ObjectPrior, Observation, PosePrior,
+    Prior, Step, FORMAT, VERSION,
 };
 use crate::io::scene_file::SceneFile;
 use crate::math::camera::CameraConfig;
@@ -111,7 +111,7 @@ impl AvdScene {
             )));
         }
         let scene = SceneFile::read(&c.scene)?;
-        let truth = crate::prep::avd::SceneConfig::read(&c.ground_truth)?;
+        let truth = crate::io::scene_config::SceneConfig::read(&c.ground_truth)?;
         if truth.classes != scene.classes {
             return Err(at(Error::invalid(
                 "scene.ground_truth",
@@ -155,17 +155,9 @@ impl AvdScene {
                 format!("clouds with the summaries' moments need at least m = {m} vectors"),
             )));
         }
-        check_sigmas(&c.noise.motion_sigmas, "scene.noise.motion_sigmas").map_err(at)?;
-        check_sigmas(&c.noise.geometric_sigmas, "scene.noise.geometric_sigmas").map_err(at)?;
-        check_sigmas(&c.prior.robot_sigmas, "scene.prior.robot_sigmas").map_err(at)?;
-        check_sigmas(&c.prior.object_sigmas, "scene.prior.object_sigmas").map_err(at)?;
-        check_llambda_prior(
-            &c.prior.llambda_prior(m),
-            m - 1,
-            "scene.prior.llambda_mean",
-            "scene.prior.llambda_cov",
-        )
-        .map_err(at)?;
+        c.camera.validate("scene.camera").map_err(at)?;
+        c.noise.validate("scene.noise").map_err(at)?;
+        c.prior.validate("scene.prior", m).map_err(at)?;
         let index: HashMap<String, usize> = scene
             .images
             .iter()

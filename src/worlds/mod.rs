@@ -1,7 +1,6 @@
 //! Layer 7, worlds a robot acts in: the simulated world and the replayed AVD
-//! scene, behind one closed-loop interface. May use the layers below it and
-//! `prep` (the scene's ground-truth manifest); today it uses `math`,
-//! `models`, `io` and `prep`.
+//! scene, behind one closed-loop interface. May use the layers below it;
+//! today it uses `math`, `models` and `io`.
 
 pub mod avd_replay;
 pub mod sim;

@@ -200,23 +200,9 @@ impl WorldConfig {
                 ),
             ));
         }
-        let c = &self.camera;
-        if !(c.range.is_finite() && c.range > 0.0) {
-            return Err(Error::invalid(
-                "world.camera.range",
-                "must be finite and > 0",
-            ));
-        }
-        if !(c.field_of_view_deg > 0.0 && c.field_of_view_deg <= 360.0) {
-            return Err(Error::invalid(
-                "world.camera.field_of_view_deg",
-                "must be in (0, 360]",
-            ));
-        }
-        check_sigmas(&self.noise.motion_sigmas, "world.noise.motion_sigmas")?;
-        check_sigmas(&self.noise.geometric_sigmas, "world.noise.geometric_sigmas")?;
-        check_sigmas(&self.prior.robot_sigmas, "world.prior.robot_sigmas")?;
-        check_sigmas(&self.prior.object_sigmas, "world.prior.object_sigmas")?;
+        self.camera.validate("world.camera")?;
+        self.noise.validate("world.noise")?;
+        self.prior.validate("world.prior", m)?;
         let a = &self.actions;
         if a.names.len() != a.turns_deg.len() || a.names.is_empty() {
             return Err(Error::invalid(
@@ -304,13 +290,7 @@ impl WorldConfig {
                 }
             }
         }
-        let prior = self.llambda_prior();
-        check_llambda_prior(
-            &prior,
-            m - 1,
-            "world.prior.llambda_mean",
-            "world.prior.llambda_cov",
-        )
+        Ok(())
     }
 
     /// The lλ prior of every object, N(0, I) unless configured (checked by
@@ -321,6 +301,19 @@ impl WorldConfig {
 }
 
 impl PriorConfig {
+    /// Checks the sigmas and the lλ prior for `m` classes; `prefix` names
+    /// the table in errors (`world.prior`).
+    pub fn validate(&self, prefix: &str, m: usize) -> Result<()> {
+        check_sigmas(&self.robot_sigmas, &format!("{prefix}.robot_sigmas"))?;
+        check_sigmas(&self.object_sigmas, &format!("{prefix}.object_sigmas"))?;
+        check_llambda_prior(
+            &self.llambda_prior(m),
+            m - 1,
+            &format!("{prefix}.llambda_mean"),
+            &format!("{prefix}.llambda_cov"),
+        )
+    }
+
     /// The lλ prior of every object for `m` classes, N(0, I) unless configured.
     pub fn llambda_prior(&self, m: usize) -> LlambdaPrior {
         let d = m.saturating_sub(1);

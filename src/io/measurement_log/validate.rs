@@ -1,10 +1,21 @@
 //! The checks of a measurement log: header, steps, numbers.
 
-use super::{LlambdaPrior, MeasurementHeader, Step, FORMAT, SYMMETRY_TOLERANCE, VERSION};
+use super::{LlambdaPrior, MeasurementHeader, Noise, Step, FORMAT, SYMMETRY_TOLERANCE, VERSION};
 use crate::math::simplex::validate_probability_vector;
 use crate::models::ClassifierModelSpec;
 use crate::{Error, Result};
 use std::collections::HashSet;
+
+impl Noise {
+    /// Checks both sigma triples; `prefix` names the table in errors.
+    pub fn validate(&self, prefix: &str) -> Result<()> {
+        check_sigmas(&self.motion_sigmas, &format!("{prefix}.motion_sigmas"))?;
+        check_sigmas(
+            &self.geometric_sigmas,
+            &format!("{prefix}.geometric_sigmas"),
+        )
+    }
+}
 
 impl MeasurementHeader {
     /// The ground-truth class of every object, when the log has it.
@@ -44,8 +55,7 @@ impl MeasurementHeader {
         if let ClassifierModelSpec::Analytic { .. } = self.classifier_model {
             self.classifier_model.build_for(m, "classifier_model")?;
         }
-        check_sigmas(&self.noise.motion_sigmas, "noise.motion_sigmas")?;
-        check_sigmas(&self.noise.geometric_sigmas, "noise.geometric_sigmas")?;
+        self.noise.validate("noise")?;
         let prior = &self.prior;
         check_finite(&prior.robot.mean, "prior.robot.mean")?;
         check_sigmas(&prior.robot.sigmas, "prior.robot.sigmas")?;

@@ -100,7 +100,7 @@ impl JlpPrediction {
     /// pose (jointly), and the class of each object from Cat(E(λ^o)) (6.74)
     /// — drawn as c ~ Cat(softmax(l-λ)) with l-λ sampled from its marginal,
     /// which has the same law.
-    pub(crate) fn sample_world(
+    pub(in crate::planning) fn sample_world(
         &self,
         rng: &mut dyn Rng,
     ) -> Result<(Pose2, Vec<Pose2>, Vec<usize>)> {

@@ -44,7 +44,7 @@ pub trait PlanningBelief: Sized + Send + Sync {
 }
 
 /// A draw from Cat(p).
-pub(crate) fn sample_categorical(p: &[f64], rng: &mut dyn Rng) -> usize {
+pub(in crate::planning) fn sample_categorical(p: &[f64], rng: &mut dyn Rng) -> usize {
     let u: f64 = rng.random();
     let mut acc = 0.0;
     for (c, v) in p.iter().enumerate() {
@@ -57,7 +57,10 @@ pub(crate) fn sample_categorical(p: &[f64], rng: &mut dyn Rng) -> usize {
 }
 
 /// A draw from N(0, cov) by its Cholesky factor.
-pub(crate) fn sample_normal(cov: &DMatrix<f64>, rng: &mut dyn Rng) -> Result<DVector<f64>> {
+pub(in crate::planning) fn sample_normal(
+    cov: &DMatrix<f64>,
+    rng: &mut dyn Rng,
+) -> Result<DVector<f64>> {
     let l = cov
         .clone()
         .cholesky()

@@ -13,6 +13,7 @@ mod positions;
 mod prepare;
 mod training;
 
+pub use crate::io::scene_config::{InstanceConfig, SceneConfig};
 pub use files::{
     depth_path, read_annotations, read_cameras, read_classifications, Annotation, BoundingBox,
     CameraPose, ClassifiedDetection, ImageName, ImageStructs, Intrinsics,
@@ -22,8 +23,7 @@ pub use positions::{
     depth_point, fuse_points, median_depth, triangulate_bearings, BearingRay, FusedPoint,
 };
 pub use prepare::{
-    check_moves, prepare, prepare_with_progress, AvdOptions, ClassifierSource, InstanceConfig,
-    PositionSource, SceneConfig,
+    check_moves, prepare, prepare_with_progress, AvdOptions, ClassifierSource, PositionSource,
 };
 pub use training::{held_out, training_set, SceneTrainingOptions, StandIn};
 
