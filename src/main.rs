@@ -1,16 +1,20 @@
 //! The `eusbsp` command line: a thin driver over the library. One argument
-//! struct and one function per subcommand; the library holds every rule
+//! struct per subcommand (`cli.rs`) and one function each here; the library holds every rule
 //! (file names in `eusbsp::experiment::paths`, defaults in the library's
 //! types), this file only parses flags and prints.
 
+mod cli;
+
 use anyhow::Context;
-use clap::{Parser, Subcommand};
-use eusbsp::beliefs::infer::BeliefForm;
+use clap::Parser;
+use cli::{
+    Cli, Command, EvaluateModelArgs, InferArgs, InspectArgs, Method, PrepAvdArgs, PrepBigbirdArgs,
+    PrepCommand, RunArgs, SimulateArgs, SimulateTrainingSetArgs, TrainArgs,
+};
 use eusbsp::experiment::{ExperimentConfig, LogPaths, RunPaths};
 use eusbsp::models::ClassifierUncertaintyModel as _;
 use eusbsp::prep::classifier::ClassifierChoice;
 use eusbsp::worlds::sim::simulate;
-use std::path::PathBuf;
 
 /// Prints a line to stdout, returning the error (a closed pipe, as in
 /// `eusbsp inspect run.rrd | head`) instead of panicking.
@@ -27,306 +31,6 @@ macro_rules! say_raw {
         use std::io::Write as _;
         write!(std::io::stdout(), $($arg)*)?
     }};
-}
-
-#[derive(Parser)]
-#[command(
-    name = "eusbsp",
-    version,
-    about = "Epistemic-uncertainty-aware semantic belief space planning"
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum Method {
-    /// Joint Lambda Pose (Sec. 3.C).
-    Jlp,
-    /// Without epistemic uncertainty, fed the logit mean of each cloud.
-    Weu,
-    /// Without epistemic uncertainty, fed the first member of each cloud.
-    WeuSingle,
-    /// Multi-Hybrid (Sec. 3.B), one hybrid belief per cloud member.
-    Mh,
-}
-
-/// Where a run's Rerun recording goes.
-#[derive(clap::Args)]
-struct RecordingArgs {
-    /// Write the recording here instead (`{seed}` is replaced by the run's seed).
-    #[arg(long, value_name = "PATH", conflicts_with_all = ["no_rrd", "connect"])]
-    rrd: Option<PathBuf>,
-    /// Write no recording.
-    #[arg(long, conflicts_with = "connect")]
-    no_rrd: bool,
-    /// Stream to a running Rerun viewer instead of a file (default
-    /// 127.0.0.1:9876; start one with `rerun`).
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
-    connect: Option<String>,
-}
-
-impl RecordingArgs {
-    /// `None`: the command's default file.
-    fn target(&self) -> Option<eusbsp::viz::record::RecordingTarget> {
-        use eusbsp::viz::record::RecordingTarget;
-        if self.no_rrd {
-            Some(RecordingTarget::Off)
-        } else if let Some(addr) = &self.connect {
-            Some(RecordingTarget::connect(Some(addr)))
-        } else {
-            self.rrd.clone().map(RecordingTarget::File)
-        }
-    }
-}
-
-#[derive(Subcommand)]
-enum Command {
-    /// Simulate an experiment's world and write its measurement log.
-    Simulate(SimulateArgs),
-    /// Run a study: simulate its runs (or replay a prepared AVD scene) and
-    /// infer with each of its methods; writes CSV, PNG plots, logs and
-    /// recordings to results/<study>/.
-    Run(RunArgs),
-    /// Infer object classes (and poses) from a measurement log.
-    Infer(InferArgs),
-    /// Write a training set (CSV, the format `eusbsp train` reads) drawn
-    /// from an analytic classifier uncertainty model: a cloud per viewpoint
-    /// and class, summarised by E(lγ) and Σ(lγ).
-    SimulateTrainingSet(SimulateTrainingSetArgs),
-    /// Train a classifier uncertainty model (h_c and Σ_c networks for every
-    /// class, loss (6.110)-(6.113)) and write models/NAME/.
-    Train(TrainArgs),
-    /// Evaluate a model on a training set: held-out NLL, σ-ellipse
-    /// coverage, Lemma 6.3.1 gap; plots h_c and Σ_c over ψ.
-    EvaluateModel(EvaluateModelArgs),
-    /// Prepare a dataset for the later stages.
-    #[command(subcommand)]
-    Prep(PrepCommand),
-    /// Print a summary of a file eusbsp wrote (measurement or posterior
-    /// log, `.rrd` recording), or why it is invalid.
-    Inspect(InspectArgs),
-}
-
-#[derive(Subcommand)]
-enum PrepCommand {
-    /// BigBIRD objects (one folder each): the viewpoint (ψ, θ) of every
-    /// image from calibration.h5 and poses/NP5_<a>_pose.h5.
-    Bigbird(PrepBigbirdArgs),
-    /// An Active Vision Dataset scene (annotations.json, image_structs.mat)
-    /// into a prepared scene file: floor-plane poses, the action graph,
-    /// detections with viewpoints, object positions.
-    Avd(PrepAvdArgs),
-}
-
-#[derive(clap::Args)]
-struct SimulateArgs {
-    /// Experiment TOML (default: the embedded sim-inference-five-objects study).
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Seed of every random draw.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Output file (default: results/<study>/run-<seed>.measurements.jsonl).
-    #[arg(long)]
-    out: Option<PathBuf>,
-}
-
-#[derive(clap::Args)]
-struct RunArgs {
-    /// Study TOML: a `[world]` to simulate or a `[scene]` to replay (e.g.
-    /// experiments/avd-home005.toml); default: the embedded
-    /// sim-planning-multi-object study.
-    study: Option<PathBuf>,
-    /// Number of runs (default: the study's).
-    #[arg(long, value_parser = at_least_one)]
-    runs: Option<usize>,
-    /// Seed of the first run (default: the study's); run r uses seed + r.
-    #[arg(long)]
-    seed: Option<u64>,
-    /// Output folder (default: results/<study>/).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Recording of each run (default: <out>/run-<seed>.rrd).
-    #[command(flatten)]
-    recording: RecordingArgs,
-}
-
-#[derive(clap::Args)]
-struct InferArgs {
-    /// Inference method.
-    #[arg(long, value_enum, default_value_t = Method::Jlp)]
-    method: Method,
-    /// Number of hybrid beliefs of MH (at most the cloud size).
-    #[arg(long, default_value_t = 10)]
-    beliefs: usize,
-    /// The measurement log (`*.measurements.jsonl`).
-    #[arg(long)]
-    log: PathBuf,
-    /// Output posterior log (default: beside the log, `*.posterior.jsonl`).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Print a per-object table at the end.
-    #[arg(long)]
-    summary: bool,
-    /// Keep every l-λ node and robot pose (smoothing, 6.50) or only the
-    /// latest, marginalising the rest after each step (latest, 6.51).
-    #[arg(long, value_enum, default_value_t = BeliefForm::Smoothing)]
-    form: BeliefForm,
-    /// Also draw the per-object MSDE and H(λ) curves into this PNG.
-    #[arg(long)]
-    plot: Option<PathBuf>,
-    /// Recording (default: beside the log, `*.<method>.rrd`).
-    #[command(flatten)]
-    recording: RecordingArgs,
-}
-
-#[derive(clap::Args)]
-struct SimulateTrainingSetArgs {
-    /// Analytic model: sim-equal-cov, sim-unequal-cov or sim-mclass.
-    #[arg(long)]
-    model: String,
-    /// Number of classes (sim-mclass only).
-    #[arg(long)]
-    m: Option<usize>,
-    /// Number of viewpoints.
-    #[arg(long, default_value_t = 1000)]
-    viewpoints: usize,
-    /// Viewpoints evenly spaced in ψ at θ = 0 (default: uniform random ψ).
-    #[arg(long)]
-    grid: bool,
-    /// Random viewpoints: θ uniform in [0, THETA_MAX] radians.
-    #[arg(long, default_value_t = 0.0, conflicts_with = "grid")]
-    theta_max: f64,
-    /// Members per cloud |W|.
-    #[arg(long, default_value_t = 10)]
-    cloud_size: usize,
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Output CSV.
-    #[arg(long)]
-    out: PathBuf,
-}
-
-#[derive(clap::Args)]
-struct TrainArgs {
-    /// Training set CSV (from `eusbsp prep` or `simulate-training-set`).
-    #[arg(long)]
-    data: PathBuf,
-    /// Hyper-parameters (TOML, fields of the training config; see README).
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// κ of the Frobenius soft constraint (overrides the config).
-    #[arg(long)]
-    kappa: Option<f64>,
-    /// Seed (overrides the config).
-    #[arg(long)]
-    seed: Option<u64>,
-    /// Model folder to write (replaced whole).
-    #[arg(long)]
-    out: PathBuf,
-}
-
-#[derive(clap::Args)]
-struct EvaluateModelArgs {
-    /// The model folder.
-    model: PathBuf,
-    /// Training set CSV (the training file: its held-out viewpoints).
-    #[arg(long)]
-    data: PathBuf,
-    /// Compare with the analytic model the data came from (e.g. sim-unequal-cov).
-    #[arg(long)]
-    reference: Option<String>,
-    /// PNG of h_c and Σ_c over ψ (default: <model>/model-over-psi.png).
-    #[arg(long)]
-    plot: Option<PathBuf>,
-    /// Print the report as JSON.
-    #[arg(long)]
-    json: bool,
-}
-
-#[derive(clap::Args)]
-struct InspectArgs {
-    /// The file (e.g. run-1.measurements.jsonl, run-1.rrd).
-    file: PathBuf,
-    /// For a recording: print the summary as JSON, for scripts.
-    #[arg(long)]
-    json: bool,
-}
-
-#[derive(clap::Args)]
-struct PrepBigbirdArgs {
-    /// The folder holding the object folders.
-    objects: PathBuf,
-    /// Candidate classes and the object → class map.
-    #[arg(long, default_value = "data-prep/bigbird-classes.toml")]
-    classes: PathBuf,
-    /// A classifier spec (TOML, e.g. data-prep/classifier-vgg16.toml):
-    /// classify each image's mask crop and write the training set (the
-    /// CSV of `eusbsp train`); `none`: the viewpoints only
-    /// (`object,class,image,psi,theta`).
-    #[arg(long, value_name = "SPEC|none")]
-    classifier: ClassifierChoice,
-    /// Height of the object centre above the table frame's origin, metres.
-    #[arg(long, default_value_t = 0.0)]
-    object_height: f64,
-    /// Output CSV.
-    #[arg(long)]
-    out: PathBuf,
-}
-
-#[derive(clap::Args)]
-struct PrepAvdArgs {
-    /// The scene folder (e.g. Home_005_1/).
-    scene: PathBuf,
-    /// Candidate classes and ground truth (e.g. data-prep/avd-home005.toml).
-    #[arg(long)]
-    config: PathBuf,
-    /// Precomputed classifier summaries per detection (the format of
-    /// classification_data_vgg.json); their ranges place the objects.
-    #[arg(long, value_name = "FILE", conflicts_with = "classifier")]
-    classifications: Option<PathBuf>,
-    /// A classifier spec (TOML, e.g. data-prep/classifier-vgg16.toml):
-    /// classify every box's crop of jpg_rgb/ (a cloud `gamma` per
-    /// detection); `none`: geometry only, no class evidence.
-    #[arg(long, value_name = "SPEC|none")]
-    classifier: Option<ClassifierChoice>,
-    /// Place objects by triangulating the summaries' bearings (default
-    /// with --classifications), along their ranges, or from the depth
-    /// images (high_res_depth/ and cameras.txt; default without).
-    #[arg(long, value_enum)]
-    positions: Option<eusbsp::prep::avd::PositionSource>,
-    /// cameras.txt for --positions depth (default: in the scene folder).
-    #[arg(long)]
-    cameras: Option<PathBuf>,
-    /// Inlier radius floor of the position fusion, metres.
-    #[arg(long, default_value_t = 0.25)]
-    fusion_floor: f64,
-    /// Output (e.g. Home_005_1.scene.json).
-    #[arg(long)]
-    out: PathBuf,
-    /// Also write a training set (CSV of `eusbsp train`) from the
-    /// scene's detections with a ground-truth class.
-    #[arg(long, value_name = "CSV")]
-    training_set: Option<PathBuf>,
-    /// Cloud size |W| the summaries of --classifications were computed
-    /// with (the file does not say; a classifier run knows its own).
-    #[arg(long)]
-    cloud_size: Option<usize>,
-    /// Training set: θ = 0 in every row (a model over ψ alone, as planar
-    /// inference evaluates it).
-    #[arg(long, requires = "training_set")]
-    planar_viewpoints: bool,
-    /// Training set: leave out the capture points p with p mod N = 0
-    /// (held out from the model that replays the scene).
-    #[arg(long, value_name = "N", requires = "training_set")]
-    hold_out_every: Option<u32>,
-    /// Training set: rows for a class the scene never shows, borrowed
-    /// from a present class with the two exchanged (an assumption), as
-    /// "ABSENT=PRESENT"; repeatable.
-    #[arg(long, value_name = "ABSENT=PRESENT", requires = "training_set")]
-    stand_in: Vec<eusbsp::prep::avd::StandIn>,
 }
 
 fn main() {
@@ -665,15 +369,6 @@ fn inspect(args: InspectArgs) -> anyhow::Result<()> {
         say!("{}", eusbsp::io::inspect::inspect(&file)?);
     }
     Ok(())
-}
-
-/// `--runs`: a count of at least one.
-fn at_least_one(s: &str) -> Result<usize, String> {
-    match s.parse::<usize>() {
-        Ok(0) => Err("at least one run is needed".into()),
-        Ok(n) => Ok(n),
-        Err(e) => Err(e.to_string()),
-    }
 }
 
 /// A bar for work counted in items (images, crops); its length is set by the work.

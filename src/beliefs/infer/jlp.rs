@@ -34,13 +34,15 @@ use super::{msde_of, pose_cov, rows};
 )]
 #[serde(rename_all = "kebab-case")]
 pub enum BeliefForm {
-    /// (6.50): every robot pose and every l-λ node stays in the graph.
+    // (Plain comments below: clap would print doc comments as the values'
+    // help.)
+    // (6.50): every robot pose and every l-λ node stays in the graph.
     #[default]
     Smoothing,
-    /// (6.51): only the latest l-λ of each object (and the current robot
-    /// pose, with all object poses) stays; after every step the older
-    /// nodes are marginalised out. The step's solve is bounded by what it
-    /// observes; the linearisation of what was marginalised is frozen.
+    // (6.51): only the latest l-λ of each object (and the current robot
+    // pose, with all object poses) stays; after every step the older nodes
+    // are marginalised out. The step's solve is bounded by what it observes;
+    // the linearisation of what was marginalised is frozen.
     Latest,
 }
 

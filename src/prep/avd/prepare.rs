@@ -31,13 +31,14 @@ pub enum ClassifierSource {
 /// Where object positions come from (`--positions`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum PositionSource {
-    /// Triangulation of the summaries' bearings across views, heights from
-    /// their elevations.
+    // (Plain comments: clap would print doc comments as the values' help.)
+    // Triangulation of the summaries' bearings across views, heights from
+    // their elevations.
     Bearings,
-    /// The summaries' `Range` along each detection's ray (detections
-    /// without depth skipped).
+    // The summaries' `Range` along each detection's ray (detections
+    // without depth skipped).
     Ranges,
-    /// The median depth inside each box (`high_res_depth/`, `cameras.txt`).
+    // The median depth inside each box (`high_res_depth/`, `cameras.txt`).
     Depth,
 }
 
