@@ -104,14 +104,13 @@ fn planning(c: &mut Criterion) {
                 beliefs: hybrid.beliefs().to_vec(),
                 objects: objects.clone(),
                 context: Arc::new(HybridContext {
-                    shared: PredictionContext {
-                        model: jlp.model().clone(),
-                        camera: config.world.camera,
-                        motion_sigmas: log.header.noise.motion_sigmas,
-                        geometric_sigmas: log.header.noise.geometric_sigmas,
-                        llambda0: llambda0.clone(),
-                        llambda0_cov: llambda0_cov.clone(),
-                    },
+                    shared: PredictionContext::new(
+                        jlp.model().clone(),
+                        config.world.camera,
+                        &log.header.noise,
+                        llambda0.clone(),
+                        llambda0_cov.clone(),
+                    ),
                     cloud_size: config.world.cloud_size,
                 }),
             };

@@ -152,14 +152,13 @@ pub fn closed_loop(
                 }
             }
             let context = Arc::new(HybridContext {
-                shared: PredictionContext {
+                shared: PredictionContext::new(
                     model,
-                    camera: world.camera(),
-                    motion_sigmas: header.noise.motion_sigmas,
-                    geometric_sigmas: header.noise.geometric_sigmas,
+                    world.camera(),
+                    &header.noise,
                     llambda0,
                     llambda0_cov,
-                },
+                ),
                 cloud_size: world.cloud_size(),
             });
             let inference = HybridLoop {

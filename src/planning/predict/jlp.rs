@@ -40,14 +40,13 @@ impl JlpContext {
     ) -> Self {
         let (llambda0, llambda0_cov) = inference.llambda_prior();
         Self {
-            shared: PredictionContext {
-                model: inference.model().clone(),
+            shared: PredictionContext::new(
+                inference.model().clone(),
                 camera,
-                motion_sigmas: noise.motion_sigmas,
-                geometric_sigmas: noise.geometric_sigmas,
-                llambda0: llambda0.clone(),
-                llambda0_cov: llambda0_cov.clone(),
-            },
+                noise,
+                llambda0.clone(),
+                llambda0_cov.clone(),
+            ),
             epsilon,
             iterations,
         }

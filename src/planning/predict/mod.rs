@@ -27,6 +27,26 @@ pub struct PredictionContext {
     pub llambda0_cov: DMatrix<f64>,
 }
 
+impl PredictionContext {
+    /// The context of a log's `noise`, a `camera` and the l-λ prior.
+    pub fn new(
+        model: Arc<dyn ClassifierUncertaintyModel>,
+        camera: CameraConfig,
+        noise: &crate::io::measurement_log::Noise,
+        llambda0: DVector<f64>,
+        llambda0_cov: DMatrix<f64>,
+    ) -> Self {
+        PredictionContext {
+            model,
+            camera,
+            motion_sigmas: noise.motion_sigmas,
+            geometric_sigmas: noise.geometric_sigmas,
+            llambda0,
+            llambda0_cov,
+        }
+    }
+}
+
 /// A belief a planner can roll forward.
 pub trait PlanningBelief: Sized + Send + Sync {
     /// The belief after `motion` with measurements sampled from the belief
