@@ -5,3 +5,4 @@
 pub mod hybrid;
 pub mod infer;
 pub mod jlp;
+pub mod report;

@@ -1,6 +1,5 @@
-//! Inference from a measurement log: JLP ([`jlp`]) and the hybrid-belief
-//! methods WEU and MH ([`hybrid`]), each step by step or over a whole log,
-//! and what they share (the per-object table, pose covariances, MSDE).
+//! What the inference methods share in their reports: the per-object table
+//! of `eusbsp infer --summary`, prior pose covariances, MSDE of an object.
 
 use crate::io::measurement_log::MeasurementLog;
 use crate::io::posterior_log::PosteriorStep;
@@ -10,13 +9,7 @@ use crate::Result;
 use nalgebra::DMatrix;
 use std::collections::BTreeMap;
 
-mod hybrid;
-mod jlp;
-
-pub use hybrid::{infer_hybrid, HybridInference, HybridMethod};
-pub use jlp::{infer_jlp, BeliefForm, JlpInference, JlpOptions};
-
-pub(super) fn pose_cov(sigmas: [f64; 3]) -> DMatrix<f64> {
+pub(crate) fn pose_cov(sigmas: [f64; 3]) -> DMatrix<f64> {
     DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
         3,
         sigmas.iter().map(|s| s * s),
@@ -24,7 +17,7 @@ pub(super) fn pose_cov(sigmas: [f64; 3]) -> DMatrix<f64> {
 }
 
 /// MSDE (6.102) of an object whose true class is known.
-pub(super) fn msde_of(
+pub(crate) fn msde_of(
     truth: &BTreeMap<u32, usize>,
     id: u32,
     expected: &[f64],
@@ -32,7 +25,7 @@ pub(super) fn msde_of(
     truth.get(&id).map(|&c| msde(c, expected)).transpose()
 }
 
-pub(super) fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+pub(crate) fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
     (0..m.nrows())
         .map(|i| m.row(i).iter().copied().collect())
         .collect()

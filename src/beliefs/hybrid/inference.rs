@@ -1,8 +1,8 @@
 //! WEU and MH inference over a measurement log: one hybrid belief fed the
 //! cloud's mean logit or one member, or |W| beliefs fed one member each.
 
-use super::{msde_of, pose_cov, rows};
 use crate::beliefs::hybrid::{HybridBelief, HybridOptions, SemanticObservation};
+use crate::beliefs::report::{msde_of, pose_cov, rows};
 use crate::io::measurement_log::{MeasurementHeader, MeasurementLog, Step};
 use crate::io::posterior_log::{ComponentCount, ObjectPosterior, PosePosterior, PosteriorStep};
 use crate::math::geometry::Pose2;

@@ -17,7 +17,7 @@ use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use super::{msde_of, pose_cov, rows};
+use crate::beliefs::report::{msde_of, pose_cov, rows};
 
 /// Which variables JLP's belief keeps: the one definition of the form, in
 /// configs (`form = "latest"`) and on the command line (`--form latest`).
