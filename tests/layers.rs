@@ -92,3 +92,82 @@ fn a_cycle_inside_a_layer_is_found_through_re_exports() -> TestResult {
     assert!(ok, "{text}");
     Ok(())
 }
+
+#[test]
+fn a_byte_raw_string_does_not_hide_the_code_after_it() -> TestResult {
+    let (ok, text) = check(&[
+        LIB,
+        (
+            "math/mod.rs",
+            "const P: &[u8] = br\"C:\\\";\nuse crate::graph::Solver;\n",
+        ),
+        ("graph/mod.rs", "pub struct Solver;\n"),
+    ])?;
+    assert!(
+        !ok && text.contains("layer violation: math uses graph"),
+        "{text}"
+    );
+    Ok(())
+}
+
+#[test]
+fn a_parent_calling_its_child_by_name_closes_a_cycle() -> TestResult {
+    let (ok, text) = check(&[
+        LIB,
+        (
+            "math/mod.rs",
+            "mod a;\npub fn helper() {}\nfn f() {\n    a::g();\n}\n",
+        ),
+        ("math/a.rs", "pub fn g() {\n    super::helper();\n}\n"),
+        ("graph/mod.rs", ""),
+    ])?;
+    assert!(!ok && text.contains("import cycle: math, math/a"), "{text}");
+    Ok(())
+}
+
+#[test]
+fn glob_re_exports_are_refused() -> TestResult {
+    let (ok, text) = check(&[
+        LIB,
+        ("math/mod.rs", "mod a;\npub use a::*;\n"),
+        ("math/a.rs", "pub struct A;\n"),
+        ("graph/mod.rs", ""),
+    ])?;
+    assert!(!ok && text.contains("glob re-export in math"), "{text}");
+    Ok(())
+}
+
+#[test]
+fn a_restricted_re_export_is_followed() -> TestResult {
+    let (ok, text) = check(&[
+        LIB,
+        (
+            "math/mod.rs",
+            "mod a;\nmod b;\npub(in crate::math) use a::A;\n",
+        ),
+        ("math/a.rs", "use super::b::B;\npub struct A;\n"),
+        ("math/b.rs", "use crate::math::A;\npub struct B;\n"),
+        ("graph/mod.rs", ""),
+    ])?;
+    assert!(
+        !ok && text.contains("import cycle: math/a, math/b"),
+        "{text}"
+    );
+    Ok(())
+}
+
+#[test]
+fn a_layer_may_not_reach_its_own_item_through_a_higher_re_export() -> TestResult {
+    let (ok, text) = check(&[
+        LIB,
+        ("math/mod.rs", "pub mod geometry;\npub mod other;\n"),
+        ("math/geometry.rs", "pub struct Pose2;\n"),
+        ("math/other.rs", "use crate::graph::Pose2;\n"),
+        ("graph/mod.rs", "pub use crate::math::geometry::Pose2;\n"),
+    ])?;
+    assert!(
+        !ok && text.contains("layer violation: math/other uses graph"),
+        "{text}"
+    );
+    Ok(())
+}
