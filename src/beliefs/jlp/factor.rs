@@ -214,6 +214,56 @@ mod tests {
     use crate::models::{SimEqualCov, SimMClass, SimUnequalCov};
     use proptest::prelude::*;
 
+    /// The two gap monitors: the pairwise one bounds the reference one from
+    /// above and by twice it from below (triangle inequality), equal for
+    /// m = 2; `sim-unequal-cov` has the closed form |R₀² − R₁²| = 3.36 |cos ψ|.
+    #[test]
+    fn the_two_gaps_bound_each_other() -> TestResult {
+        use crate::models::learned::evaluate::reference_information_gap;
+        use crate::models::{ClassifierModelSpec, LogitLikelihood};
+        /// Three classes, each with its own Σ_c = (1 + c + cos²ψ) · [[1, ρ_c], [ρ_c, 1]].
+        struct Unequal;
+        impl ClassifierUncertaintyModel for Unequal {
+            fn spec(&self) -> ClassifierModelSpec {
+                ClassifierModelSpec::Analytic {
+                    name: "test-unequal".into(),
+                    m: Some(3),
+                }
+            }
+            fn num_classes(&self) -> usize {
+                3
+            }
+            fn likelihood(&self, c: usize, vp: &Viewpoint) -> Result<LogitLikelihood> {
+                let (scale, rho) = (1.0 + c as f64 + vp.psi.cos().powi(2), 0.3 * c as f64 - 0.2);
+                Ok(LogitLikelihood {
+                    mean: DVector::zeros(2),
+                    cov: DMatrix::from_row_slice(2, 2, &[scale, scale * rho, scale * rho, scale]),
+                })
+            }
+        }
+        let three = Unequal;
+        for k in 0..24 {
+            let vp = Viewpoint {
+                psi: -3.0 + 0.25 * f64::from(k),
+                theta: 0.0,
+            };
+            let (p, r) = (
+                pairwise_information_gap(&SimUnequalCov, &vp)?,
+                reference_information_gap(&SimUnequalCov, &vp)?,
+            );
+            assert!((p - r).abs() < 1e-12 && (p - 3.36 * vp.psi.cos().abs()).abs() < 1e-9);
+            let (p, r) = (
+                pairwise_information_gap(&three, &vp)?,
+                reference_information_gap(&three, &vp)?,
+            );
+            assert!(
+                r > 0.1 && r <= p + 1e-12 && p <= 2.0 * r + 1e-12,
+                "{p} vs {r}"
+            );
+        }
+        Ok(())
+    }
+
     #[test]
     fn phi_is_the_log_likelihood_ratio() -> TestResult {
         // With equal covariances, Φ lγ − φ/2 equals ln N(lγ; h_i, Σ) − ln N(lγ; h_{m−1}, Σ) (6.43)-(6.45).
