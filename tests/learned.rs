@@ -163,6 +163,64 @@ fn a_saved_model_reloads_bit_identically_and_training_reproduces() -> TestResult
     Ok(())
 }
 
+/// Training is a function of its seed alone: models trained at the same time
+/// in several threads (same seed, and other seeds interleaving their draws)
+/// are bit-identical to one trained alone.
+#[test]
+fn trainings_in_parallel_threads_reproduce_bit_for_bit() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let data = simulated_set(dir.path(), "d", "sim-unequal-cov", 60, 7)?;
+    let config = quick_config(0.005, 30);
+    let alone = train_to_folder(&data, &config, &dir.path().join("alone"), &hidden_bar())?;
+    let models = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..6u64)
+            .map(|i| {
+                let (data, dir, base) = (&data, dir.path(), &config);
+                scope.spawn(move || {
+                    // Odd threads train with another seed in between.
+                    let seed = if i % 2 == 0 { base.seed } else { 100 + i };
+                    let config = TrainingConfig {
+                        seed,
+                        ..base.clone()
+                    };
+                    let out = dir.join(format!("t{i}"));
+                    train_to_folder(data, &config, &out, &hidden_bar()).map(|m| (seed, m))
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().map_err(|_| "a training thread panicked"))
+            .collect::<Vec<_>>()
+    });
+    let mut rng = rand::rngs::StdRng::seed_from_u64(8);
+    let viewpoints: Vec<Viewpoint> = (0..40)
+        .map(|_| Viewpoint {
+            psi: rng.random_range(-3.2..3.2),
+            theta: 0.0,
+        })
+        .collect();
+    let mut compared = 0;
+    for model in models {
+        let (seed, model) = model??;
+        if seed != config.seed {
+            continue;
+        }
+        for vp in &viewpoints {
+            for c in 0..2 {
+                assert_eq!(
+                    alone.likelihood_exact(c, vp)?,
+                    model.likelihood_exact(c, vp)?,
+                    "a training in a thread differs from the one alone"
+                );
+            }
+        }
+        compared += 1;
+    }
+    assert_eq!(compared, 3);
+    Ok(())
+}
+
 #[test]
 fn the_grid_agrees_with_the_networks() -> TestResult {
     let dir = tempfile::tempdir()?;

@@ -284,6 +284,10 @@ pub fn train(
 ) -> Result<TrainedNetworks> {
     config.validate()?;
     set.validate()?;
+    // One training at a time in this process (see `TRAINING`).
+    let _training = super::network::TRAINING
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
     let m = set.classes.len();
     let arch = Architecture {
         classes: m,
