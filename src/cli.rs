@@ -200,7 +200,8 @@ pub struct TrainArgs {
     /// Seed (overrides the config).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Model folder to write (replaced whole).
+    /// Model folder to write (a model folder there is replaced whole; anything
+    /// else there is refused).
     #[arg(long)]
     pub out: PathBuf,
 }

@@ -340,3 +340,33 @@ fn a_learned_model_drives_simulation_and_inference() -> TestResult {
     }
     Ok(())
 }
+
+/// `train --out` replaces a model folder but never anything else: a folder
+/// of other files or a plain file at `--out` is refused before training,
+/// and left as it was.
+#[test]
+fn training_never_replaces_what_is_not_a_model_folder() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let data = simulated_set(dir.path(), "d", "sim-equal-cov", 20, 3)?;
+    let config = quick_config(0.0, 2);
+    let notes = dir.path().join("notes");
+    std::fs::create_dir(&notes)?;
+    std::fs::write(notes.join("todo.txt"), "keep me")?;
+    let file = dir.path().join("file.txt");
+    std::fs::write(&file, "keep me too")?;
+    for out in [&notes, &file] {
+        let err = train_to_folder(&data, &config, out, &hidden_bar())
+            .err()
+            .ok_or("replaced what is not a model folder")?
+            .to_string();
+        assert!(err.contains("is not a model folder"), "{err}");
+    }
+    assert_eq!(std::fs::read_to_string(notes.join("todo.txt"))?, "keep me");
+    assert_eq!(std::fs::read_to_string(&file)?, "keep me too");
+    // A model folder is replaced whole.
+    let model = dir.path().join("m");
+    train_to_folder(&data, &config, &model, &hidden_bar())?;
+    train_to_folder(&data, &config, &model, &hidden_bar())?;
+    assert!(LearnedModel::load(&model).is_ok());
+    Ok(())
+}

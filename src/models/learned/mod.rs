@@ -25,13 +25,16 @@ use crate::{Error, Result};
 use std::path::Path;
 
 /// `eusbsp train`: reads the training set at `data`, trains, and writes the
-/// model folder `out` (whole or not at all). Returns the loaded model.
+/// model folder `out` (whole or not at all; an existing model folder is
+/// replaced, anything else at `out` refused). Returns the loaded model.
 pub fn train_to_folder(
     data: &Path,
     config: &TrainingConfig,
     out: &Path,
     progress: &indicatif::ProgressBar,
 ) -> Result<LearnedModel> {
+    // Before the training, so that a refusal costs nothing.
+    store::check_replaceable(out)?;
     let bytes = std::fs::read(data).map_err(|e| Error::io(data, e))?;
     let set = TrainingSet::read_csv(data)?;
     let trained = train(&set, config, progress)?;

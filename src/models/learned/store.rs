@@ -70,6 +70,24 @@ pub fn data_hash(bytes: &[u8]) -> String {
 
 /// Writes a trained model to `dir` (created or replaced whole: the files
 /// go to a temporary sibling folder that is renamed into place).
+/// Whether `dir` may receive a model: absent, or a model folder (with a
+/// manifest) that a new model replaces whole. Anything else there — a file,
+/// a folder of other things — is refused, never deleted.
+pub fn check_replaceable(dir: &Path) -> Result<()> {
+    match std::fs::symlink_metadata(dir) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(Error::io(dir, e)),
+        Ok(meta) if meta.is_dir() && dir.join(MANIFEST).is_file() => Ok(()),
+        Ok(_) => Err(Error::File {
+            path: dir.to_path_buf(),
+            message: format!(
+                "exists and is not a model folder (no {MANIFEST}): it would be replaced; \
+                 choose another output folder or move it away"
+            ),
+        }),
+    }
+}
+
 pub fn save(
     dir: &Path,
     trained: TrainedNetworks,
@@ -77,6 +95,7 @@ pub fn save(
     training: TrainingConfig,
     data: DataProvenance,
 ) -> Result<Manifest> {
+    check_replaceable(dir)?;
     let manifest = Manifest {
         format: MANIFEST_FORMAT.into(),
         version: MANIFEST_VERSION,
