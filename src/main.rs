@@ -11,6 +11,7 @@ use cli::{
     Cli, Command, EvaluateModelArgs, InferArgs, InspectArgs, Method, PrepAvdArgs, PrepBigbirdArgs,
     PrepCommand, RunArgs, SimulateArgs, SimulateTrainingSetArgs, TrainArgs,
 };
+use eusbsp::experiment::paths::check_outputs_spare_inputs;
 use eusbsp::experiment::{ExperimentConfig, LogPaths, RunPaths};
 use eusbsp::models::ClassifierUncertaintyModel as _;
 use eusbsp::prep::classifier::ClassifierChoice;
@@ -86,6 +87,7 @@ fn simulate_log(args: SimulateArgs) -> anyhow::Result<()> {
     let log = simulate(&experiment.world, seed)
         .with_context(|| format!("simulating {}", experiment.name))?;
     let out = out.unwrap_or_else(|| RunPaths::of_study(&experiment.name).shared_log(seed));
+    check_outputs_spare_inputs(&inputs(&[config.as_deref()]), &[("--out", &out)])?;
     log.write(&out)?;
     say!("wrote {}\n{}", out.display(), log.summary());
     Ok(())
@@ -144,12 +146,24 @@ fn infer(args: InferArgs) -> anyhow::Result<()> {
         Method::WeuSingle => InferenceSpec::Hybrid(HybridMethod::WeuSingle { member: 0 }),
         Method::Mh => InferenceSpec::Hybrid(HybridMethod::Mh { beliefs }),
     });
+    let paths = LogPaths::of(&log);
+    let out = out.unwrap_or_else(|| paths.posterior());
+    let rrd = match recording.target() {
+        Some(eusbsp::viz::record::RecordingTarget::File(p)) => Some(p),
+        _ => None,
+    };
+    check_outputs_spare_inputs(
+        &[&log],
+        &[
+            ("--out", &out),
+            ("--plot", plot.as_deref().unwrap_or(&out)),
+            ("--rrd", rrd.as_deref().unwrap_or(&out)),
+        ],
+    )?;
     let measurements = eusbsp::io::measurement_log::MeasurementLog::read(&log)?;
     let posterior = spec
         .infer(&measurements, &Default::default())
         .with_context(|| format!("{} inference on {}", spec.name(), log.display()))?;
-    let paths = LogPaths::of(&log);
-    let out = out.unwrap_or_else(|| paths.posterior());
     eusbsp::io::posterior_log::write(&out, &posterior)?;
     say!("wrote {} ({} steps)", out.display(), posterior.len());
     let target = recording.target().unwrap_or_else(|| {
@@ -265,6 +279,8 @@ fn evaluate_model(args: EvaluateModelArgs) -> anyhow::Result<()> {
         plot,
         json,
     } = args;
+    let png = plot.unwrap_or_else(|| model.join("model-over-psi.png"));
+    check_outputs_spare_inputs(&[&data, &model.join("manifest.json")], &[("--plot", &png)])?;
     let learned = eusbsp::models::learned::LearnedModel::load(&model)?;
     let bytes = std::fs::read(&data).with_context(|| data.display().to_string())?;
     let set = eusbsp::models::training_set::TrainingSet::read_csv(&data)?;
@@ -287,7 +303,6 @@ fn evaluate_model(args: EvaluateModelArgs) -> anyhow::Result<()> {
                 data.display()
             )
         })?;
-    let png = plot.unwrap_or_else(|| model.join("model-over-psi.png"));
     let panels = eusbsp::viz::model_plots::model_plots(&learned, &set, reference)?;
     eusbsp::viz::plot::write_png(&png, &panels)?;
     if json {
@@ -316,6 +331,21 @@ fn prep_avd(args: PrepAvdArgs) -> anyhow::Result<()> {
         stand_in,
     } = args;
     use eusbsp::prep::avd::{AvdOptions, ClassifierSource, PositionSource, SceneConfig};
+    let spec = match &classifier {
+        Some(ClassifierChoice::Spec(p)) => Some(p.as_path()),
+        _ => None,
+    };
+    let given = [
+        Some(config.as_path()),
+        classifications.as_deref(),
+        cameras.as_deref(),
+        spec,
+    ];
+    let mut outputs = vec![("--out", out.as_path())];
+    if let Some(csv) = &training_set {
+        outputs.push(("--training-set", csv.as_path()));
+    }
+    check_outputs_spare_inputs(&inputs(&given), &outputs)?;
     let positions = PositionSource::or_default(positions, classifications.is_some());
     let options = AvdOptions {
         positions,
@@ -371,6 +401,11 @@ fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The inputs that are given.
+fn inputs<'a>(paths: &[Option<&'a std::path::Path>]) -> Vec<&'a std::path::Path> {
+    paths.iter().flatten().copied().collect()
+}
+
 /// A bar for work counted in items (images, crops); its length is set by the work.
 fn progress_bar(message: &'static str) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(0);
@@ -394,6 +429,11 @@ fn prep_bigbird(args: PrepBigbirdArgs) -> anyhow::Result<()> {
         out,
     } = args;
     let (objects, classes, out) = (objects.as_path(), classes.as_path(), out.as_path());
+    let spec = match &classifier {
+        ClassifierChoice::Spec(p) => Some(p.as_path()),
+        ClassifierChoice::None => None,
+    };
+    check_outputs_spare_inputs(&inputs(&[Some(classes), spec]), &[("--out", out)])?;
     use eusbsp::prep::bigbird::{classify_views, viewpoints, write_viewpoints, BigbirdClasses};
     let map = BigbirdClasses::read(classes)?;
     let found = viewpoints(objects, &map, object_height)?;

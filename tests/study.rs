@@ -327,3 +327,43 @@ fn the_cli_names_a_bad_field_once() {
     );
     assert_eq!(err.matches("study.runs").count(), 1, "{err}");
 }
+
+/// An output that is one of the inputs is refused before anything is
+/// written, and the input is left as it was.
+#[test]
+fn an_output_never_overwrites_an_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let eusbsp = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let log = dir.path().join("run-1.measurements.jsonl");
+    let log_s = log.to_str().unwrap();
+    assert!(eusbsp(&["simulate", "--out", log_s]).status.success());
+    let before = std::fs::read(&log).unwrap();
+    for flag in ["--out", "--plot", "--rrd"] {
+        let o = eusbsp(&["infer", "--log", log_s, flag, log_s]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{flag}: {err}");
+        assert!(
+            err.contains(flag) && err.contains("is also an input"),
+            "{err}"
+        );
+        assert_eq!(
+            std::fs::read(&log).unwrap(),
+            before,
+            "{flag} changed the log"
+        );
+    }
+    let config = dir.path().join("s.toml");
+    std::fs::write(&config, eusbsp::experiment::config::DEFAULT_EXPERIMENT).unwrap();
+    let config_s = config.to_str().unwrap();
+    let o = eusbsp(&["simulate", "--config", config_s, "--out", config_s]);
+    assert!(!o.status.success());
+    assert_eq!(
+        std::fs::read_to_string(&config).unwrap(),
+        eusbsp::experiment::config::DEFAULT_EXPERIMENT
+    );
+}

@@ -1,7 +1,35 @@
 //! Every file name a study or an inference writes, in one place
 //! (docs/design.md#results).
 
+use crate::{Error, Result};
 use std::path::{Path, PathBuf};
+
+/// Refuses an output that is one of the inputs (also under another name):
+/// writing it would destroy the input. `outputs` pairs what names each
+/// output in the error (e.g. its flag) with its path.
+pub fn check_outputs_spare_inputs(inputs: &[&Path], outputs: &[(&str, &Path)]) -> Result<()> {
+    let canonical = |p: &Path| std::fs::canonicalize(p).ok();
+    for &(what, out) in outputs {
+        // An output that does not exist yet cannot be an input.
+        let Some(out_path) = canonical(out) else {
+            continue;
+        };
+        if let Some(input) = inputs
+            .iter()
+            .find(|i| canonical(i).as_ref() == Some(&out_path))
+        {
+            return Err(Error::invalid(
+                what,
+                format!(
+                    "{} is also an input ({}): writing it would destroy it; choose another path",
+                    out.display(),
+                    input.display()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
 
 /// The files of a study's folder (`results/<study>/` or `--out`).
 #[derive(Debug, Clone, PartialEq)]
