@@ -13,8 +13,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
-fn home005() -> Option<PathBuf> {
-    common::shared_data("avd-home005", "the real-data tests")
+fn home005() -> PathBuf {
+    common::shared_data("avd-home005")
 }
 
 fn config() -> Result<SceneConfig, Box<dyn Error>> {
@@ -24,8 +24,9 @@ fn config() -> Result<SceneConfig, Box<dyn Error>> {
 }
 
 #[test]
+#[ignore = "needs the shared data: EUSBSP_SHARED_DATA (scripts/test sets it where ../shared/data exists)"]
 fn real_image_structs_and_annotations_agree() -> TestResult {
-    let Some(dir) = home005() else { return Ok(()) };
+    let dir = home005();
     let structs = ImageStructs::read(&dir.join("image_structs.mat"))?;
     assert_eq!(structs.cameras.len(), 744);
     assert_eq!(structs.scale, 260.0);
@@ -59,8 +60,9 @@ fn real_image_structs_and_annotations_agree() -> TestResult {
 }
 
 #[test]
+#[ignore = "needs the shared data: EUSBSP_SHARED_DATA (scripts/test sets it where ../shared/data exists)"]
 fn real_floor_plane_and_rotation_cycles() -> TestResult {
-    let Some(dir) = home005() else { return Ok(()) };
+    let dir = home005();
     let structs = ImageStructs::read(&dir.join("image_structs.mat"))?;
     let floor = FloorFrame::from_cameras(&structs)?;
     let heights: Vec<f64> = structs
@@ -131,8 +133,9 @@ fn real_floor_plane_and_rotation_cycles() -> TestResult {
 }
 
 #[test]
+#[ignore = "needs the shared data: EUSBSP_SHARED_DATA (scripts/test sets it where ../shared/data exists)"]
 fn real_scene_prepares_with_object_positions() -> TestResult {
-    let Some(dir) = home005() else { return Ok(()) };
+    let dir = home005();
     let options = AvdOptions {
         scene_dir: dir.clone(),
         config: config()?,
@@ -350,15 +353,20 @@ fn bad_files_are_rejected_with_their_name_and_item() -> TestResult {
         msg.contains("image_structs.mat: 5 bytes: not a MAT-file"),
         "{msg}"
     );
-    if let Some(real) = home005() {
-        let bytes = std::fs::read(real.join("image_structs.mat"))?;
-        let cut = write(dir.path(), "cut.mat", &bytes[..bytes.len() / 2])?;
-        let msg = ImageStructs::read(&cut)
-            .err()
-            .ok_or("accepted a truncated file")?
-            .to_string();
-        assert!(msg.contains("cut.mat: truncated: element"), "{msg}");
-    }
+    Ok(())
+}
+
+#[test]
+#[ignore = "needs the shared data: EUSBSP_SHARED_DATA (scripts/test sets it where ../shared/data exists)"]
+fn real_truncated_image_structs_are_rejected() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let bytes = std::fs::read(home005().join("image_structs.mat"))?;
+    let cut = write(dir.path(), "cut.mat", &bytes[..bytes.len() / 2])?;
+    let msg = ImageStructs::read(&cut)
+        .err()
+        .ok_or("accepted a truncated file")?
+        .to_string();
+    assert!(msg.contains("cut.mat: truncated: element"), "{msg}");
     Ok(())
 }
 
@@ -765,26 +773,20 @@ fn a_scene_gives_a_training_set_of_its_classified_detections() -> TestResult {
 }
 
 /// The fixture classifier (tests/fixtures/classifier/split.toml) with two
-/// candidates; `None` without ONNX Runtime.
-fn onnx_classifier() -> Result<Option<ClassifierSource>, Box<dyn Error>> {
-    if std::env::var_os("ORT_DYLIB_PATH").is_none() {
-        eprintln!(
-            "skipped: set ORT_DYLIB_PATH (scripts/test does) to run the ONNX classifier tests"
-        );
-        return Ok(None);
-    }
+/// candidates (needs ONNX Runtime).
+fn onnx_classifier() -> Result<ClassifierSource, Box<dyn Error>> {
+    common::require_onnxruntime();
     let mut config = eusbsp::prep::classifier::ClassifierConfig::read(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/classifier/split.toml"),
     )?;
     config.candidates = vec![3, 7];
-    Ok(Some(ClassifierSource::Onnx(config)))
+    Ok(ClassifierSource::Onnx(config))
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime: ORT_DYLIB_PATH (scripts/test installs it)"]
 fn fixture_crops_are_classified_into_clouds() -> TestResult {
-    let Some(classifier) = onnx_classifier()? else {
-        return Ok(());
-    };
+    let classifier = onnx_classifier()?;
     let fx = fixture()?;
     let options = fixture_options(&fx, classifier);
     let scene = prepare(&options)?;
@@ -856,10 +858,9 @@ fn a_missing_depth_image_names_the_file() -> TestResult {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime: ORT_DYLIB_PATH (scripts/test installs it)"]
 fn an_image_missing_from_jpg_rgb_names_the_file() -> TestResult {
-    let Some(classifier) = onnx_classifier()? else {
-        return Ok(());
-    };
+    let classifier = onnx_classifier()?;
     let rgb = Path::new("jpg_rgb").join(image_name(1));
     let (msg, victim) = prepared_without(&rgb, classifier)?;
     assert!(
@@ -880,10 +881,9 @@ fn summaries(cloud_size: usize) -> eusbsp::prep::avd::SceneTrainingOptions {
 /// writes the scene and the training set; without one it fails naming the
 /// image and leaves neither file (nor a temporary one) behind.
 #[test]
+#[ignore = "needs ONNX Runtime: ORT_DYLIB_PATH (scripts/test installs it)"]
 fn the_command_writes_all_or_nothing() -> TestResult {
-    if onnx_classifier()?.is_none() {
-        return Ok(());
-    }
+    onnx_classifier()?;
     let fx = fixture()?;
     let work = tempfile::tempdir()?;
     let classifiers = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/classifier");

@@ -234,14 +234,10 @@ fn pbm_masks_give_the_object_box() -> TestResult {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime: ORT_DYLIB_PATH (scripts/test installs it)"]
 fn classified_views_make_a_training_set() -> TestResult {
     use eusbsp::prep::classifier::{ClassifierConfig, MonteCarloClassifier};
-    if std::env::var_os("ORT_DYLIB_PATH").is_none() {
-        eprintln!(
-            "skipped: set ORT_DYLIB_PATH (scripts/test does) to run the ONNX classifier tests"
-        );
-        return Ok(());
-    }
+    common::require_onnxruntime();
     let dir = tempfile::tempdir()?;
     fixture(dir.path())?;
     let found = viewpoints(dir.path(), &classes(), 0.05)?;

@@ -18,17 +18,6 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// `None` (and a note) when no ONNX Runtime is named.
-fn onnxruntime() -> Option<()> {
-    match std::env::var_os("ORT_DYLIB_PATH") {
-        Some(_) => Some(()),
-        None => {
-            eprintln!("skipped: set ORT_DYLIB_PATH to libonnxruntime.so (scripts/test does) to run the ONNX tests");
-            None
-        }
-    }
-}
-
 /// The fixture input x[c, i, j] = sin(0.1 (c + 1) i) cos(0.07 j).
 fn formula_input() -> Vec<f32> {
     let mut x = Vec::with_capacity(3 * 64 * 64);
@@ -85,10 +74,9 @@ fn max_diff(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime: ORT_DYLIB_PATH (scripts/test installs it)"]
 fn split_model_matches_numpy_with_the_same_masks() -> TestResult {
-    let Some(()) = onnxruntime() else {
-        return Ok(());
-    };
+    common::require_onnxruntime();
     let r = reference()?;
     let mut classifier = load("split.toml")?;
     assert_eq!(classifier.realizations(), 10);
@@ -110,10 +98,9 @@ fn split_model_matches_numpy_with_the_same_masks() -> TestResult {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime: ORT_DYLIB_PATH (scripts/test installs it)"]
 fn ensemble_equals_split_model_with_the_members_masks() -> TestResult {
-    let Some(()) = onnxruntime() else {
-        return Ok(());
-    };
+    common::require_onnxruntime();
     let r = reference()?;
     let mut ensemble = load("ensemble.toml")?;
     let mut split = load("split.toml")?;
@@ -127,10 +114,9 @@ fn ensemble_equals_split_model_with_the_members_masks() -> TestResult {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime: ORT_DYLIB_PATH (scripts/test installs it)"]
 fn trunk_once_equals_full_passes_and_batches_are_per_crop() -> TestResult {
-    let Some(()) = onnxruntime() else {
-        return Ok(());
-    };
+    common::require_onnxruntime();
     let mut classifier = load("split.toml")?;
     let x = formula_input();
     let y: Vec<f32> = x.iter().map(|v| 0.5 - v).collect();
@@ -146,10 +132,9 @@ fn trunk_once_equals_full_passes_and_batches_are_per_crop() -> TestResult {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime: ORT_DYLIB_PATH (scripts/test installs it)"]
 fn the_same_seed_gives_the_same_realizations_across_loads() -> TestResult {
-    let Some(()) = onnxruntime() else {
-        return Ok(());
-    };
+    common::require_onnxruntime();
     let a = load("split.toml")?;
     let b = load("split.toml")?;
     assert_eq!(a.masks(), b.masks());
@@ -163,10 +148,9 @@ fn the_same_seed_gives_the_same_realizations_across_loads() -> TestResult {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime: ORT_DYLIB_PATH (scripts/test installs it)"]
 fn crops_are_classified_through_preprocessing() -> TestResult {
-    let Some(()) = onnxruntime() else {
-        return Ok(());
-    };
+    common::require_onnxruntime();
     let mut classifier = load("split.toml")?;
     let img = image::RgbImage::from_fn(200, 120, |x, y| {
         image::Rgb([(x % 256) as u8, (y * 2) as u8, 90])
@@ -182,10 +166,9 @@ fn crops_are_classified_through_preprocessing() -> TestResult {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime: ORT_DYLIB_PATH (scripts/test installs it)"]
 fn a_candidate_beyond_the_outputs_is_rejected_naming_the_model() -> TestResult {
-    let Some(()) = onnxruntime() else {
-        return Ok(());
-    };
+    common::require_onnxruntime();
     for name in ["split.toml", "ensemble.toml"] {
         let mut config = ClassifierConfig::read(&fixture(name))?;
         config.candidates = vec![3, 12];
@@ -204,6 +187,7 @@ fn a_candidate_beyond_the_outputs_is_rejected_naming_the_model() -> TestResult {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime: ORT_DYLIB_PATH (scripts/test installs it)"]
 fn bad_specs_and_missing_models_name_the_file() -> TestResult {
     let dir = tempfile::tempdir()?;
     let spec = dir.path().join("c.toml");
@@ -225,9 +209,7 @@ fn bad_specs_and_missing_models_name_the_file() -> TestResult {
         err.contains("c.toml") && err.contains("0 < dropout < 1"),
         "{err}"
     );
-    let Some(()) = onnxruntime() else {
-        return Ok(());
-    };
+    common::require_onnxruntime();
     let mut config = ClassifierConfig::read(&fixture("split.toml"))?;
     if let eusbsp::prep::classifier::Networks::Split { trunk, .. } = &mut config.networks {
         *trunk = dir.path().join("missing.onnx");

@@ -24,10 +24,9 @@ fn from_upper(u: &[f64]) -> DMatrix<f64> {
 }
 
 #[test]
+#[ignore = "needs the shared data: EUSBSP_SHARED_DATA (scripts/test sets it where ../shared/data exists)"]
 fn real_classifier_clouds_as_logistic_gaussians() {
-    let Some(root) = common::shared_data("", "the real-data tests") else {
-        return;
-    };
+    let root = common::shared_data("");
     let path = root.join("avd-home005/classification_data_vgg.json");
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let data: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");

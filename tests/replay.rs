@@ -13,11 +13,9 @@ use eusbsp::worlds::ClosedLoopWorld;
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
-/// Prepares Home_005_1 into `dir`; `None` (and a note) without the shared data.
-fn prepared_scene(dir: &Path) -> Result<Option<PathBuf>, Box<dyn Error>> {
-    let Some(scene_dir) = common::shared_data("avd-home005", "the AVD replay") else {
-        return Ok(None);
-    };
+/// Prepares Home_005_1 (the shared data) into `dir`.
+fn prepared_scene(dir: &Path) -> Result<PathBuf, Box<dyn Error>> {
+    let scene_dir = common::shared_data("avd-home005");
     let options = AvdOptions {
         scene_dir: scene_dir.clone(),
         config: SceneConfig::read(&repo("data-prep/avd-home005.toml"))?,
@@ -28,7 +26,7 @@ fn prepared_scene(dir: &Path) -> Result<Option<PathBuf>, Box<dyn Error>> {
     };
     let path = dir.join("Home_005_1.scene.json");
     prepare(&options)?.write(&path)?;
-    Ok(Some(path))
+    Ok(path)
 }
 
 /// An experiment file in `dir` replaying `scene` with `model` for `steps` steps.
@@ -81,11 +79,10 @@ fn overrides(out: PathBuf) -> StudyOverrides {
 }
 
 #[test]
-fn the_replay_is_deterministic_and_recorded() -> TestResult {
+#[ignore = "needs the shared data: EUSBSP_SHARED_DATA (scripts/test sets it where ../shared/data exists)"]
+fn real_the_replay_is_deterministic_and_recorded() -> TestResult {
     let dir = tempfile::tempdir()?;
-    let Some(scene) = prepared_scene(dir.path())? else {
-        return Ok(());
-    };
+    let scene = prepared_scene(dir.path())?;
     let config = experiment(dir.path(), &scene, &learned_model(), 3, METHODS)?;
     let study = ReplayExperiment::load(&config)?;
     assert_eq!(study.scene.objects.len(), 11);
@@ -139,11 +136,10 @@ fn the_replay_is_deterministic_and_recorded() -> TestResult {
 }
 
 #[test]
-fn moves_follow_the_image_graph() -> TestResult {
+#[ignore = "needs the shared data: EUSBSP_SHARED_DATA (scripts/test sets it where ../shared/data exists)"]
+fn real_moves_follow_the_image_graph() -> TestResult {
     let dir = tempfile::tempdir()?;
-    let Some(scene) = prepared_scene(dir.path())? else {
-        return Ok(());
-    };
+    let scene = prepared_scene(dir.path())?;
     let config = experiment(dir.path(), &scene, &learned_model(), 1, METHODS)?;
     let study = ReplayExperiment::load(&config)?;
     let mut world = study.scene.replay(1)?;
@@ -207,11 +203,10 @@ fn a_missing_scene_file_is_rejected_up_front() -> TestResult {
 }
 
 #[test]
-fn a_model_with_other_classes_is_rejected_up_front() -> TestResult {
+#[ignore = "needs the shared data: EUSBSP_SHARED_DATA (scripts/test sets it where ../shared/data exists)"]
+fn real_a_model_with_other_classes_is_rejected_up_front() -> TestResult {
     let dir = tempfile::tempdir()?;
-    let Some(scene) = prepared_scene(dir.path())? else {
-        return Ok(());
-    };
+    let scene = prepared_scene(dir.path())?;
     let two = r#"{ kind = "analytic", name = "sim-equal-cov" }"#;
     let config = experiment(dir.path(), &scene, two, 1, METHODS)?;
     let err = ReplayExperiment::load(&config)
@@ -258,11 +253,10 @@ fn a_model_with_other_classes_is_rejected_up_front() -> TestResult {
 }
 
 #[test]
-fn the_committed_model_was_fit_on_this_scene() -> TestResult {
+#[ignore = "needs the shared data: EUSBSP_SHARED_DATA (scripts/test sets it where ../shared/data exists)"]
+fn real_the_committed_model_was_fit_on_this_scene() -> TestResult {
     let dir = tempfile::tempdir()?;
-    let Some(scene) = prepared_scene(dir.path())? else {
-        return Ok(());
-    };
+    let scene = prepared_scene(dir.path())?;
     // scripts/prepare-avd-home005 --train: odd capture points, θ = 0,
     // two classes borrowed.
     let options = eusbsp::prep::avd::SceneTrainingOptions {

@@ -12,16 +12,28 @@ pub fn repo(path: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
 }
 
-/// `$EUSBSP_SHARED_DATA/<sub>` (the shared real data), or `None` after
-/// printing that the test is skipped; `what` names what needs the data.
-pub fn shared_data(sub: &str, what: &str) -> Option<PathBuf> {
+/// `$EUSBSP_SHARED_DATA/<sub>` (the shared real data). The tests that read
+/// it are `#[ignore = "needs the shared data…"]` and named `real_*`:
+/// `scripts/test` runs them where the data is and says it skips them where it
+/// is not, so a test that runs without its data fails here, loudly.
+pub fn shared_data(sub: &str) -> PathBuf {
     match std::env::var_os("EUSBSP_SHARED_DATA") {
-        Some(p) => Some(PathBuf::from(p).join(sub)),
-        None => {
-            eprintln!("skipped: set EUSBSP_SHARED_DATA to the shared/data folder to run {what}");
-            None
-        }
+        Some(p) => PathBuf::from(p).join(sub),
+        None => panic!(
+            "this test needs the shared data: set EUSBSP_SHARED_DATA to the shared/data folder \
+             (scripts/test does where ../shared/data exists)"
+        ),
     }
+}
+
+/// Fails unless ONNX Runtime is named (`ORT_DYLIB_PATH`); the tests that
+/// need it are `#[ignore = "needs ONNX Runtime…"]`, and `scripts/test`,
+/// which installs it, runs them.
+pub fn require_onnxruntime() {
+    assert!(
+        std::env::var_os("ORT_DYLIB_PATH").is_some(),
+        "this test needs ONNX Runtime: set ORT_DYLIB_PATH to libonnxruntime.so (scripts/test installs it)"
+    );
 }
 
 /// A TOML file read as data, with `edit` applied to it, written to `to`: a
