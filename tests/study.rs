@@ -124,6 +124,16 @@ fn bad_study_settings_are_refused_with_the_field() {
         ("[study]\nmethods = [{ kind = \"magic\" }]\n", "magic"),
         ("[study]\nmethods = [{ kind = \"mh\" }]\n", "beliefs"),
         ("[study]\nrunz = 3\n", "runz"),
+        // A misspelt table, and a field that does not apply to the method.
+        ("[studdy]\nruns = 3\n", "unknown field `studdy`"),
+        (
+            "[study]\nmethods = [{ kind = \"weu\", beliefs = 3 }]\n",
+            "unknown field `beliefs`",
+        ),
+        (
+            "[study]\nmethods = [{ kind = \"jlp-bsp\", reward = \"r1\", beliefs = 3 }]\n",
+            "unknown field `beliefs`",
+        ),
     ] {
         let text = format!("{}{study}", &base[..start]);
         let err = ExperimentConfig::from_toml(&text, Path::new("bad.toml")).unwrap_err();

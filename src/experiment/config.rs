@@ -43,8 +43,10 @@ fn check_name(name: &str, origin: &Path) -> Result<()> {
     })
 }
 
-/// A simulated experiment file: its name, `[world]` and `[study]`.
+/// A simulated experiment file: its name, `[world]` and `[study]`; any other
+/// key (a typo such as `[studdy]`) is refused, naming the valid ones.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ExperimentConfig {
     /// Study name; results go to `results/<name>/`.
     pub name: String,
@@ -225,7 +227,9 @@ pub enum MethodEntry {
         #[serde(default)]
         form: BeliefForm,
     },
-    Weu,
+    // `{}`: a struct variant, so that a field that does not apply (say
+    // `beliefs`) is refused rather than ignored.
+    Weu {},
     WeuSingle {
         #[serde(default)]
         member: usize,
@@ -273,7 +277,7 @@ impl From<MethodEntry> for MethodSpec {
         };
         match entry {
             MethodEntry::Jlp { form } => infer(InferenceSpec::Jlp { form }),
-            MethodEntry::Weu => infer(InferenceSpec::Hybrid(HybridMethod::Weu)),
+            MethodEntry::Weu {} => infer(InferenceSpec::Hybrid(HybridMethod::Weu)),
             MethodEntry::WeuSingle { member } => {
                 infer(InferenceSpec::Hybrid(HybridMethod::WeuSingle { member }))
             }
@@ -310,7 +314,7 @@ impl From<MethodSpec> for MethodEntry {
     fn from(spec: MethodSpec) -> Self {
         match (spec.inference, spec.plan) {
             (InferenceSpec::Jlp { form }, None) => MethodEntry::Jlp { form },
-            (InferenceSpec::Hybrid(HybridMethod::Weu), None) => MethodEntry::Weu,
+            (InferenceSpec::Hybrid(HybridMethod::Weu), None) => MethodEntry::Weu {},
             (InferenceSpec::Hybrid(HybridMethod::WeuSingle { member }), None) => {
                 MethodEntry::WeuSingle { member }
             }
