@@ -377,3 +377,88 @@ fn an_output_never_overwrites_an_input() {
         eusbsp::experiment::config::DEFAULT_EXPERIMENT
     );
 }
+
+/// Absurd sizes and seeds are refused with a message, never an aborted
+/// allocation or a wrapped seed.
+#[test]
+fn absurd_sizes_and_seeds_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d.csv");
+    let out = out.to_str().unwrap();
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &[
+                "simulate-training-set",
+                "--model",
+                "sim-equal-cov",
+                "--cloud-size",
+                "10000000000",
+                "--out",
+                out,
+            ],
+            "cloud_size",
+        ),
+        (
+            &[
+                "simulate-training-set",
+                "--model",
+                "sim-mclass",
+                "--m",
+                "100000",
+                "--out",
+                out,
+            ],
+            "m ≤ 64",
+        ),
+        (
+            &[
+                "simulate-training-set",
+                "--model",
+                "sim-equal-cov",
+                "--viewpoints",
+                "100000000000",
+                "--out",
+                out,
+            ],
+            "fewer viewpoints",
+        ),
+        (
+            &[
+                "simulate-training-set",
+                "--model",
+                "sim-equal-cov",
+                "--theta-max",
+                "nan",
+                "--out",
+                out,
+            ],
+            "theta_max",
+        ),
+        (
+            &[
+                "run",
+                "--seed",
+                "18446744073709551615",
+                "--runs",
+                "2",
+                "--no-rrd",
+                "--out",
+                out,
+            ],
+            "largest seed",
+        ),
+    ];
+    for (args, want) in cases {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+            .args(args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.starts_with("error: ") && err.contains(want),
+            "{args:?}: {err}"
+        );
+        assert!(!std::path::Path::new(out).exists(), "{args:?} wrote {out}");
+    }
+}

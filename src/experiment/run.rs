@@ -45,6 +45,17 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
     if runs == 0 {
         return Err(Error::invalid("runs", "at least one run is needed"));
     }
+    // Run r uses seed S + r: the last must not wrap around.
+    if u64::try_from(runs - 1)
+        .ok()
+        .and_then(|last| seed.checked_add(last))
+        .is_none()
+    {
+        return Err(Error::invalid(
+            "seed",
+            format!("seed {seed} + {runs} runs passes the largest seed (2^64 − 1)"),
+        ));
+    }
     check_methods(source, &study.methods)?;
     let layout = match &overrides.out {
         Some(out) => RunPaths::new(out.clone()),

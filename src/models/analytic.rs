@@ -90,13 +90,17 @@ pub struct SimMClass {
     m: usize,
 }
 
+/// The most classes of the m-class family: beyond it the logistic-Gaussian
+/// quadrature of the reports and rewards is out of reach anyway.
+pub const MAX_CLASSES: usize = 64;
+
 impl SimMClass {
-    /// The family with `m ≥ 2` classes.
+    /// The family with `2 ≤ m ≤ MAX_CLASSES` classes.
     pub fn new(m: usize) -> Result<Self> {
-        if m < 2 {
+        if !(2..=MAX_CLASSES).contains(&m) {
             return Err(Error::invalid(
                 "classifier_model.m",
-                format!("needs m ≥ 2 classes, got {m}"),
+                format!("needs 2 ≤ m ≤ {MAX_CLASSES} classes, got {m}"),
             ));
         }
         Ok(Self { m })

@@ -16,6 +16,11 @@ mod spec;
 pub mod training_set;
 mod uncertainty_model;
 
-pub use analytic::{SimEqualCov, SimMClass, SimUnequalCov};
+pub use analytic::{SimEqualCov, SimMClass, SimUnequalCov, MAX_CLASSES};
+
+/// The largest cloud |W| a world or a simulated training set draws: a
+/// bound that turns an absurd size into an error rather than an aborted
+/// allocation.
+pub const MAX_CLOUD_SIZE: usize = 100_000;
 pub use spec::{ClassifierModelSpec, ANALYTIC_MODELS};
 pub use uncertainty_model::{class_informations, ClassifierUncertaintyModel, LogitLikelihood};

@@ -358,6 +358,9 @@ pub enum ViewpointLayout {
     Random { count: usize, theta_max: f64 },
 }
 
+/// The most probability vectors [`simulate`] draws.
+pub const MAX_SIMULATED_MEMBERS: usize = 100_000_000;
+
 /// A training set drawn from a model (`eusbsp simulate-training-set`): at
 /// every viewpoint and for every class, a cloud of `cloud_size` members
 /// from LG(h_c, Σ_c), summarised by its sample statistics exactly as a real
@@ -377,11 +380,37 @@ pub fn simulate(
             format!("{} class names for a model with {m} classes", classes.len()),
         ));
     }
-    if cloud_size < 2 {
+    if !(2..=super::MAX_CLOUD_SIZE).contains(&cloud_size) {
         return Err(Error::invalid(
             "cloud_size",
-            format!("a cloud needs at least 2 members, got {cloud_size}"),
+            format!(
+                "a cloud needs 2 to {} members, got {cloud_size}",
+                super::MAX_CLOUD_SIZE
+            ),
         ));
+    }
+    let count = match layout {
+        ViewpointLayout::Grid { count } | ViewpointLayout::Random { count, .. } => count,
+    };
+    // Every member is drawn and summarised: bound the work, not the memory
+    // of a failed allocation.
+    let members = count.checked_mul(m).and_then(|n| n.checked_mul(cloud_size));
+    if members.is_none_or(|n| n > MAX_SIMULATED_MEMBERS) {
+        return Err(Error::invalid(
+            "viewpoints",
+            format!(
+                "{count} viewpoints × {m} classes × {cloud_size} members is more than \
+                 {MAX_SIMULATED_MEMBERS} draws: ask for fewer viewpoints or a smaller cloud"
+            ),
+        ));
+    }
+    if let ViewpointLayout::Random { theta_max, .. } = layout {
+        if !(theta_max.is_finite() && theta_max >= 0.0) {
+            return Err(Error::invalid(
+                "theta_max",
+                format!("{theta_max} rad: expected a finite angle ≥ 0"),
+            ));
+        }
     }
     let viewpoints: Vec<Viewpoint> = match layout {
         ViewpointLayout::Grid { count } => (0..count)

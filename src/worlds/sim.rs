@@ -150,7 +150,7 @@ impl ActionSet for MotionPrimitives {
 /// Upper limits on sizes a config may ask for (far above any study; they
 /// keep a typo from exhausting memory).
 const MAX_STEPS: usize = 1_000_000;
-const MAX_CLOUD_SIZE: usize = 100_000;
+use crate::models::MAX_CLOUD_SIZE;
 const MAX_OBJECTS: u32 = 100_000;
 
 /// Expands `"name*count"` entries of a trajectory.
