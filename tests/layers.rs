@@ -1,7 +1,7 @@
 //! `scripts/check-layers` on small trees: it passes a layered tree and
 //! refuses upward imports and cycles however they are written (through
-//! re-exports, child modules, names a `use` binds), while test modules,
-//! comments and string literals do not count.
+//! re-exports, child modules, names a `use` binds, test modules, doc links),
+//! while plain comments and string literals do not count.
 
 mod common;
 use common::{repo, TestResult};
@@ -54,7 +54,7 @@ fn the_crate_itself_is_layered() -> TestResult {
 }
 
 #[test]
-fn a_layered_tree_passes_and_comments_tests_and_strings_do_not_count() -> TestResult {
+fn a_layered_tree_passes_and_comments_and_strings_do_not_count() -> TestResult {
     passes(&[
         (
             "math/mod.rs",
@@ -62,9 +62,12 @@ fn a_layered_tree_passes_and_comments_tests_and_strings_do_not_count() -> TestRe
         ),
         (
             "math/geometry.rs",
-            "pub struct Pose2;\nconst S: &str = \"crate::graph::Solver\";\n#[cfg(test)]\nmod tests {\n    use crate::graph::Solver;\n}\n",
+            "pub struct Pose2;\nconst S: &str = \"crate::graph::Solver\";\n",
         ),
-        ("graph/mod.rs", "use crate::math::geometry::Pose2;\npub struct Solver;\n"),
+        (
+            "graph/mod.rs",
+            "use crate::math::geometry::Pose2;\npub struct Solver;\n",
+        ),
     ])?;
     // A module re-exporting its own children is no cycle: they may use it.
     passes(&[
@@ -168,5 +171,29 @@ fn glob_re_exports_are_refused() -> TestResult {
             ("graph/mod.rs", ""),
         ],
         "glob re-export in math",
+    )
+}
+
+#[test]
+fn test_modules_and_doc_links_are_held_to_the_rule() -> TestResult {
+    refused(
+        &[
+            (
+                "math/mod.rs",
+                "pub struct Pose2;\n#[cfg(test)]\nmod tests {\n    use crate::graph::Solver;\n}\n",
+            ),
+            ("graph/mod.rs", "pub struct Solver;\n"),
+        ],
+        "layer violation: math uses graph",
+    )?;
+    refused(
+        &[
+            (
+                "math/mod.rs",
+                "//! Used by [`crate::graph::Solver`].\npub struct Pose2;\n",
+            ),
+            ("graph/mod.rs", "pub struct Solver;\n"),
+        ],
+        "layer violation: math uses graph",
     )
 }

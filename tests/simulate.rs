@@ -328,3 +328,21 @@ fn inspect_rejects_corrupted_copies() {
         );
     }
 }
+
+/// `tests/fixtures/five-objects-seed3-6steps.measurements.jsonl`, which the
+/// planning unit tests read (they sit below the simulation's layer), is the
+/// first 6 steps of the embedded five-object study with seed 3, and that
+/// study's camera is the default one they assume.
+#[test]
+fn the_planning_fixture_is_the_five_object_study() {
+    let config = ExperimentConfig::embedded_default().unwrap();
+    assert_eq!(
+        config.world.camera,
+        eusbsp::math::camera::CameraConfig::default()
+    );
+    let mut log = simulate(&config.world, 3).unwrap();
+    log.steps.truncate(6);
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/five-objects-seed3-6steps.measurements.jsonl");
+    assert_eq!(MeasurementLog::read(&path).unwrap(), log);
+}

@@ -543,3 +543,76 @@ pub fn load(path: &Path) -> Result<Box<dyn StudySource>> {
         Ok(Box::new(ExperimentConfig::from_toml(&text, path)?))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::TestResult;
+
+    #[test]
+    fn bad_configs_name_the_field() -> TestResult {
+        let cases = [
+            (
+                "name = \"sim-inference-five-objects\"",
+                "name = \"../escape\"",
+                "name \"../escape\"",
+            ),
+            ("cloud_size = 100\n", "cloud_size = 1\n", "world.cloud_size"),
+            (
+                "cloud_size = 100\n",
+                "cloud_size = 100000000\n",
+                "world.cloud_size",
+            ),
+            (
+                "[\"forward*20\"]",
+                "[\"forward*18446744073709551615\"]",
+                "world.trajectory[0]",
+            ),
+            (
+                "[\"forward*20\"]",
+                "[\"forward*2\", \"jump\"]",
+                "world.trajectory[1]",
+            ),
+            (
+                "object_sigmas = [1.0, 1.0, 0.1]",
+                "object_sigmas = [1.0, 1.0, 0.1], llambda_mean = [0.0, 0.0]",
+                "world.prior.llambda_mean",
+            ),
+            (
+                "object_sigmas = [1.0, 1.0, 0.1]",
+                "object_sigmas = [1.0, 1.0, 0.1], llambda_cov = [[-1.0]]",
+                "world.prior.llambda_cov",
+            ),
+            (
+                "object_sigmas = [1.0, 1.0, 0.1]",
+                "object_sigmas = [1.0, 1.0, 0.0]",
+                "world.prior.object_sigmas[2]",
+            ),
+            ("class = 1\n", "class = 2\n", "class 2 out of range"),
+            (
+                "name = \"sim-equal-cov\"",
+                "name = \"sim-mclass\", m = 3",
+                "world.classifier_model",
+            ),
+            ("[world]", "[world]\nbogus = 1", "unknown field"),
+        ];
+        for (from, to, want) in cases {
+            assert!(DEFAULT_EXPERIMENT.contains(from), "fixture lacks {from:?}");
+            let text = DEFAULT_EXPERIMENT.replacen(from, to, 1);
+            let err = ExperimentConfig::from_toml(&text, Path::new("x.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.starts_with("x.toml: ") && err.contains(want),
+                "{want:?} not in {err:?}"
+            );
+        }
+        let random = DEFAULT_EXPERIMENT.split("[[world.objects]]").next().ok_or("next() is None")?.to_string()
+            + "[world.random_objects]\ncount = 3\nx_range = [-1e308, 1e308]\ny_range = [0.0, 1.0]\n";
+        let err = ExperimentConfig::from_toml(&random, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("world.random_objects.x_range"), "{err}");
+        Ok(())
+    }
+}

@@ -84,7 +84,8 @@ pub struct PosteriorStep {
     pub robot: PosePosterior,
     /// Objects seen so far.
     pub objects: Vec<ObjectPosterior>,
-    /// JLP's approximation monitor (see [`crate::beliefs::jlp::pairwise_information_gap`]).
+    /// JLP's approximation monitor, the largest ‖Σ_i⁻¹ − Σ_j⁻¹‖_F over class pairs
+    /// (docs/design.md#gap-monitors).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub jlp_gap: Option<f64>,
     /// Hybrid methods (WEU, MH) only.

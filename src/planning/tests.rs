@@ -4,6 +4,7 @@ use crate::TestResult;
 
 use super::*;
 use crate::graph::Key;
+use crate::math::camera::CameraConfig;
 use crate::math::geometry::{Pose2, Viewpoint};
 use crate::math::simplex::inverse_logit;
 use crate::math::simplex::lg::LogisticGaussian;
@@ -124,11 +125,19 @@ fn predicted_vectors_have_the_model_moments() -> TestResult {
     Ok(())
 }
 
-/// A belief 6 steps into the five-object study, for prediction tests.
+/// The first 6 steps of the five-object study simulated with seed 3
+/// (`tests/simulate.rs` checks that the fixture is exactly that).
+const FIVE_OBJECTS_SEED3: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/fixtures/five-objects-seed3-6steps.measurements.jsonl"
+);
+
+/// A belief 6 steps into the five-object study, for prediction tests; the
+/// study's camera is the default one (10 m, 120°).
 fn jlp_state(iterations: usize) -> std::result::Result<JlpPrediction, Box<dyn std::error::Error>> {
     use crate::beliefs::infer::{BeliefForm, JlpInference, JlpOptions};
-    let config = crate::experiment::ExperimentConfig::embedded_default()?;
-    let log = crate::worlds::sim::simulate(&config.world, 3)?;
+    let log =
+        crate::io::measurement_log::MeasurementLog::read(std::path::Path::new(FIVE_OBJECTS_SEED3))?;
     let options = JlpOptions {
         form: BeliefForm::Latest,
         ..JlpOptions::default()
@@ -140,7 +149,7 @@ fn jlp_state(iterations: usize) -> std::result::Result<JlpPrediction, Box<dyn st
     let context = JlpContext::of(
         &inference,
         &log.header.noise,
-        config.world.camera,
+        CameraConfig::default(),
         options.epsilon,
         iterations,
     );

@@ -18,7 +18,7 @@ use crate::math::geometry::Pose2;
 use crate::Result;
 
 /// A world a closed loop acts in, one action at a time: the simulation, or
-/// a replayed AVD scene ([`crate::worlds::avd_replay`]).
+/// a replayed AVD scene (`avd_replay`).
 pub trait ClosedLoopWorld {
     /// The log header: classes, model, noise, priors, ground truth.
     fn header(&self) -> &MeasurementHeader;

@@ -5,7 +5,7 @@
 //! uncertainty model of each object's true class.
 //!
 //! Worlds come from the `[world]` table of an experiment TOML file in
-//! `experiments/` ([`crate::experiment::config`]); [`simulate`] turns one
+//! `experiments/` (read by the experiment layer); [`simulate`] turns one
 //! into a measurement log.
 
 use super::ClosedLoopWorld;
@@ -551,8 +551,16 @@ mod tests {
     use crate::TestResult;
 
     use super::*;
-    use crate::experiment::config::{ExperimentConfig, DEFAULT_EXPERIMENT};
-    use std::path::Path;
+
+    /// The world of experiments/sim-inference-five-objects.toml.
+    fn five_objects_world() -> std::result::Result<WorldConfig, Box<dyn std::error::Error>> {
+        #[derive(serde::Deserialize)]
+        struct File {
+            world: WorldConfig,
+        }
+        let text = include_str!("../../experiments/sim-inference-five-objects.toml");
+        Ok(toml::from_str::<File>(text)?.world)
+    }
 
     #[test]
     fn motion_primitives_are_arcs() -> TestResult {
@@ -585,77 +593,10 @@ mod tests {
     }
 
     #[test]
-    fn bad_configs_name_the_field() -> TestResult {
-        let cases = [
-            (
-                "name = \"sim-inference-five-objects\"",
-                "name = \"../escape\"",
-                "name \"../escape\"",
-            ),
-            ("cloud_size = 100\n", "cloud_size = 1\n", "world.cloud_size"),
-            (
-                "cloud_size = 100\n",
-                "cloud_size = 100000000\n",
-                "world.cloud_size",
-            ),
-            (
-                "[\"forward*20\"]",
-                "[\"forward*18446744073709551615\"]",
-                "world.trajectory[0]",
-            ),
-            (
-                "[\"forward*20\"]",
-                "[\"forward*2\", \"jump\"]",
-                "world.trajectory[1]",
-            ),
-            (
-                "object_sigmas = [1.0, 1.0, 0.1]",
-                "object_sigmas = [1.0, 1.0, 0.1], llambda_mean = [0.0, 0.0]",
-                "world.prior.llambda_mean",
-            ),
-            (
-                "object_sigmas = [1.0, 1.0, 0.1]",
-                "object_sigmas = [1.0, 1.0, 0.1], llambda_cov = [[-1.0]]",
-                "world.prior.llambda_cov",
-            ),
-            (
-                "object_sigmas = [1.0, 1.0, 0.1]",
-                "object_sigmas = [1.0, 1.0, 0.0]",
-                "world.prior.object_sigmas[2]",
-            ),
-            ("class = 1\n", "class = 2\n", "class 2 out of range"),
-            (
-                "name = \"sim-equal-cov\"",
-                "name = \"sim-mclass\", m = 3",
-                "world.classifier_model",
-            ),
-            ("[world]", "[world]\nbogus = 1", "unknown field"),
-        ];
-        for (from, to, want) in cases {
-            assert!(DEFAULT_EXPERIMENT.contains(from), "fixture lacks {from:?}");
-            let text = DEFAULT_EXPERIMENT.replacen(from, to, 1);
-            let err = ExperimentConfig::from_toml(&text, Path::new("x.toml"))
-                .unwrap_err()
-                .to_string();
-            assert!(
-                err.starts_with("x.toml: ") && err.contains(want),
-                "{want:?} not in {err:?}"
-            );
-        }
-        let random = DEFAULT_EXPERIMENT.split("[[world.objects]]").next().ok_or("next() is None")?.to_string()
-            + "[world.random_objects]\ncount = 3\nx_range = [-1e308, 1e308]\ny_range = [0.0, 1.0]\n";
-        let err = ExperimentConfig::from_toml(&random, Path::new("x.toml"))
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("world.random_objects.x_range"), "{err}");
-        Ok(())
-    }
-
-    #[test]
     fn field_of_view_and_range() -> TestResult {
-        let config = ExperimentConfig::embedded_default()?;
+        let config = five_objects_world()?;
         let mut rng = rand::rngs::StdRng::seed_from_u64(0);
-        let world = World::build(&config.world, &mut rng)?;
+        let world = World::build(&config, &mut rng)?;
         let robot = Pose2::new(0.0, 0.0, 0.0);
         assert!(world.sees(&robot, &Pose2::new(5.0, 0.0, 0.0)));
         assert!(world.sees(&robot, &Pose2::new(5.0, 8.0, 0.0))); // bearing 58°

@@ -1,7 +1,7 @@
 //! Hybrid beliefs (thesis Sec. 3.A–B): a weighted set of components, each a
 //! class realization C of the objects observed so far with a Gaussian
 //! belief over the poses conditioned on C. WEU runs one hybrid belief, MH
-//! one per weight realization w (see [`crate::beliefs::infer`]).
+//! one per weight realization w (see `beliefs::infer`).
 //!
 //! Each component holds its own [`GaussianBelief`] (the latest form: the
 //! current robot pose and the object poses); components share the topology

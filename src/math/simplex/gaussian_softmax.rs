@@ -2,7 +2,7 @@
 //! (a logit with the last class as reference), the expected log-normaliser
 //! `E ln(1 + Σ_j e^{x_j})` of (6.78) and the moments E(λ), E(λλᵀ) of
 //! λ = softmax([x, 0]) (6.79). The logistic-Gaussian distribution
-//! ([`super::lg`]) is their only user.
+//! (`lg`) is their only user.
 //!
 //! The integrands are smooth, but behave like their hard-max limits
 //! (`max(0, x)`, the indicator of the largest class) with bends of width ≈ 1
@@ -31,7 +31,7 @@
 //!   is used while its orders fit the budget, the nested rule beyond. For m ≥ 4 the bends meet along
 //!   lines and planes, which no split of a tensor grid follows; the tensor
 //!   rule is used, and its accuracy degrades once eigenvalues exceed ≈ 3
-//!   (stated on [`super::lg::LogisticGaussian::entropy`]).
+//!   (stated on `LogisticGaussian::entropy` in `lg`).
 
 use crate::math::simplex::log_normaliser;
 use crate::math::simplex::quadrature::{composite_legendre, gauss_hermite, MAX_ORDER};

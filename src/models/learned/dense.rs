@@ -1,5 +1,5 @@
 //! The trained networks evaluated directly in f64, without burn: the
-//! reference against which the fast grid of [`super::model`] is checked,
+//! reference against which the fast grid of the model folder (`store`) is checked,
 //! and the source of its nodes.
 
 use super::network::{encode, tril_index, Activation, Architecture, UncertaintyNetworks};

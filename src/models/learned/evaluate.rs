@@ -86,7 +86,8 @@ pub fn cloud_nll(sample: &TrainingSample, mean: &DVector<f64>, cov: &DMatrix<f64
 /// The Lemma 6.3.1 gap of a model at a viewpoint, as `evaluate-model`
 /// reports it: the largest ‖Σ_i⁻¹ − Σ_{m−1}⁻¹‖_F over classes i < m−1, each
 /// against the reference class (0 when all classes share Σ). (JLP's own
-/// monitor, [`crate::beliefs::jlp::pairwise_information_gap`], takes all pairs.)
+/// monitor, `pairwise_information_gap` of the beliefs layer, takes all pairs;
+/// docs/design.md#gap-monitors.)
 pub fn reference_information_gap(
     model: &dyn ClassifierUncertaintyModel,
     viewpoint: &Viewpoint,

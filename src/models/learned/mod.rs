@@ -9,7 +9,7 @@
 //!   that inference and planning use;
 //! - [`dense`]: the networks evaluated in f64 without burn;
 //! - [`evaluate`]: held-out NLL, calibration, the Lemma 6.3.1 gap (the
-//!   plots are drawn by [`crate::viz::model_plots`]).
+//!   plots are drawn by the viz layer's `model_plots`).
 
 pub mod dense;
 pub mod evaluate;
