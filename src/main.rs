@@ -64,6 +64,7 @@ fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
     out
 }
 
+/// Runs the subcommand.
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Simulate(args) => simulate_log(args),
@@ -78,6 +79,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// `eusbsp simulate`.
 fn simulate_log(args: SimulateArgs) -> anyhow::Result<()> {
     let SimulateArgs { config, seed, out } = args;
     let experiment = match &config {
@@ -93,6 +95,7 @@ fn simulate_log(args: SimulateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `eusbsp run`.
 fn run_study(args: RunArgs) -> anyhow::Result<()> {
     let RunArgs {
         study,
@@ -127,6 +130,7 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `eusbsp infer`.
 fn infer(args: InferArgs) -> anyhow::Result<()> {
     let InferArgs {
         method,
@@ -194,6 +198,7 @@ fn infer(args: InferArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `eusbsp simulate-training-set`.
 fn simulate_training_set(args: SimulateTrainingSetArgs) -> anyhow::Result<()> {
     let SimulateTrainingSetArgs {
         model,
@@ -232,6 +237,7 @@ fn simulate_training_set(args: SimulateTrainingSetArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `eusbsp train`.
 fn train(args: TrainArgs) -> anyhow::Result<()> {
     let TrainArgs {
         data,
@@ -271,6 +277,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `eusbsp evaluate-model`.
 fn evaluate_model(args: EvaluateModelArgs) -> anyhow::Result<()> {
     let EvaluateModelArgs {
         model,
@@ -314,6 +321,7 @@ fn evaluate_model(args: EvaluateModelArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `eusbsp prep avd`.
 fn prep_avd(args: PrepAvdArgs) -> anyhow::Result<()> {
     let PrepAvdArgs {
         scene,
@@ -387,6 +395,7 @@ fn prep_avd(args: PrepAvdArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `eusbsp inspect`.
 fn inspect(args: InspectArgs) -> anyhow::Result<()> {
     let InspectArgs { file, json } = args;
     if json {

@@ -152,6 +152,7 @@ pub(super) fn plot_or_warn(
     }
 }
 
+/// Mean and sample σ of the finite values (NaN, NaN when there are none).
 pub(super) fn mean_std(values: &[f64]) -> (f64, f64) {
     let v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
     if v.is_empty() {
@@ -167,6 +168,7 @@ pub(super) fn mean_std(values: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
+/// The median (NaN of no values).
 pub(super) fn median(values: &mut [f64]) -> f64 {
     values.sort_by(f64::total_cmp);
     match values.len() {

@@ -162,6 +162,7 @@ fn check_methods(source: &dyn StudySource, methods: &[MethodSpec]) -> Result<()>
     Ok(())
 }
 
+/// The bar over runs × methods (hidden unless `shown`).
 fn progress_bar(shown: bool, total: usize) -> Result<indicatif::ProgressBar> {
     let bar = if shown {
         indicatif::ProgressBar::new(total as u64)
