@@ -12,7 +12,8 @@ use cli::{
     PrepCommand, RunArgs, SimulateArgs, SimulateTrainingSetArgs, TrainArgs,
 };
 use eusbsp::experiment::paths::check_outputs_spare_inputs;
-use eusbsp::experiment::{ExperimentConfig, LogPaths, RunPaths};
+use eusbsp::experiment::sequential::{run_sequential_study, sequential_table};
+use eusbsp::experiment::{ExperimentConfig, LogPaths, RunPaths, Study};
 use eusbsp::models::ClassifierUncertaintyModel as _;
 use eusbsp::prep::classifier::ClassifierChoice;
 use eusbsp::worlds::sim::simulate;
@@ -104,9 +105,9 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
         out,
         recording,
     } = args;
-    let experiment: Box<dyn eusbsp::experiment::StudySource> = match &study {
+    let experiment = match &study {
         Some(path) => eusbsp::experiment::load(path)?,
-        None => Box::new(ExperimentConfig::embedded_study()?),
+        None => Study::ClosedLoop(Box::new(ExperimentConfig::embedded_study()?)),
     };
     let overrides = eusbsp::experiment::StudyOverrides {
         runs,
@@ -115,18 +116,30 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
         progress: true,
         recording: recording.target(),
     };
-    let report = eusbsp::experiment::run_study(experiment.as_ref(), &overrides)
-        .with_context(|| format!("running the study {}", experiment.name()))?;
+    let context = || format!("running the study {}", experiment.name());
+    let (out, files, warnings, table) = match &experiment {
+        Study::ClosedLoop(source) => {
+            let report =
+                eusbsp::experiment::run_study(source.as_ref(), &overrides).with_context(context)?;
+            let table = eusbsp::experiment::final_table(&report);
+            (report.out, report.files, report.warnings, table)
+        }
+        Study::Sequential(sequential) => {
+            let report = run_sequential_study(sequential, &overrides).with_context(context)?;
+            let table = sequential_table(&report);
+            (report.out, report.files, report.warnings, table)
+        }
+    };
     say!(
         "{}: wrote {} files to {}",
         experiment.name(),
-        report.files.len(),
-        report.out.display()
+        files.len(),
+        out.display()
     );
-    for w in &report.warnings {
+    for w in &warnings {
         eprintln!("warning: {w}");
     }
-    say_raw!("{}", eusbsp::experiment::final_table(&report));
+    say_raw!("{table}");
     Ok(())
 }
 

@@ -4,6 +4,7 @@
 
 use crate::beliefs::hybrid::HybridOptions;
 use crate::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpOptions};
+use crate::experiment::sequential::SequentialExperiment;
 use crate::io::measurement_log::MeasurementLog;
 use crate::io::posterior_log::PosteriorStep;
 use crate::planning::{Planner, RewardSpec};
@@ -26,7 +27,7 @@ pub const DEFAULT_STUDY: &str = include_str!("../../experiments/sim-planning-mul
 
 /// An experiment's name names the folder `results/<name>/`: letters, digits,
 /// '.', '_' or '-', not starting with '.'. `origin` names the file in errors.
-fn check_name(name: &str, origin: &Path) -> Result<()> {
+pub(super) fn check_name(name: &str, origin: &Path) -> Result<()> {
     let ok = !name.starts_with('.')
         && !name.is_empty()
         && name
@@ -531,16 +532,37 @@ impl StudySource for ExperimentConfig {
 
 /// Loads a study file: a replayed scene when it has a `[scene]` table
 /// ([`ReplayExperiment`]), else a simulated world.
-pub fn load(path: &Path) -> Result<Box<dyn StudySource>> {
+pub fn load(path: &Path) -> Result<Study> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let table: toml::Table = toml::from_str(&text).map_err(|e| Error::File {
         path: path.to_path_buf(),
         message: format!("invalid experiment config: {e}"),
     })?;
-    if table.contains_key("scene") {
-        Ok(Box::new(ReplayExperiment::load(path)?))
+    if table.contains_key("sequence") || table.contains_key("detections") {
+        Ok(Study::Sequential(SequentialExperiment::load(path)?))
+    } else if table.contains_key("scene") {
+        Ok(Study::ClosedLoop(Box::new(ReplayExperiment::load(path)?)))
     } else {
-        Ok(Box::new(ExperimentConfig::from_toml(&text, path)?))
+        Ok(Study::ClosedLoop(Box::new(ExperimentConfig::from_toml(
+            &text, path,
+        )?)))
+    }
+}
+
+/// A study file of either kind: a closed loop in a world (Ch. 6), or
+/// sequences of images of single objects (Ch. 5).
+pub enum Study {
+    ClosedLoop(Box<dyn StudySource>),
+    Sequential(SequentialExperiment),
+}
+
+impl Study {
+    /// The study's name (its results folder).
+    pub fn name(&self) -> &str {
+        match self {
+            Study::ClosedLoop(s) => s.name(),
+            Study::Sequential(s) => &s.name,
+        }
     }
 }
 

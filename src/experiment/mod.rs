@@ -13,10 +13,12 @@ pub mod paths;
 mod plots;
 pub mod results;
 mod run;
+pub mod sequential;
 
 pub use closed_loop::{closed_loop, observe_log, ClosedLoop};
 pub use config::{
-    load, ExperimentConfig, MethodSpec, ReplayExperiment, StudyConfig, StudyOverrides, StudySource,
+    load, ExperimentConfig, MethodSpec, ReplayExperiment, Study, StudyConfig, StudyOverrides,
+    StudySource,
 };
 pub use paths::{LogPaths, RunPaths};
 pub use plots::final_table;

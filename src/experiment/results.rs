@@ -179,7 +179,7 @@ pub(super) fn median(values: &mut [f64]) -> f64 {
 }
 
 /// A finite number as Rust prints it; NaN and ±∞ as an empty field.
-fn number<S: serde::Serializer>(v: &f64, s: S) -> std::result::Result<S::Ok, S::Error> {
+pub(super) fn number<S: serde::Serializer>(v: &f64, s: S) -> std::result::Result<S::Ok, S::Error> {
     if v.is_finite() {
         s.serialize_str(&format!("{v}"))
     } else {
@@ -188,7 +188,7 @@ fn number<S: serde::Serializer>(v: &f64, s: S) -> std::result::Result<S::Ok, S::
 }
 
 /// [`number`], and an empty field for `None`.
-fn optional_number<S: serde::Serializer>(
+pub(super) fn optional_number<S: serde::Serializer>(
     v: &Option<f64>,
     s: S,
 ) -> std::result::Result<S::Ok, S::Error> {
@@ -196,7 +196,7 @@ fn optional_number<S: serde::Serializer>(
 }
 
 /// A number as Rust prints it (csv's own float format is shorter).
-fn plain<S: serde::Serializer>(v: &f64, s: S) -> std::result::Result<S::Ok, S::Error> {
+pub(super) fn plain<S: serde::Serializer>(v: &f64, s: S) -> std::result::Result<S::Ok, S::Error> {
     s.serialize_str(&format!("{v}"))
 }
 

@@ -42,26 +42,17 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
     let name = source.name();
     let runs = overrides.runs.unwrap_or(study.runs);
     let seed = overrides.seed.unwrap_or(study.seed);
-    if runs == 0 {
-        return Err(Error::invalid("runs", "at least one run is needed"));
-    }
-    // Run r uses seed S + r: the last must not wrap around.
-    if u64::try_from(runs - 1)
-        .ok()
-        .and_then(|last| seed.checked_add(last))
-        .is_none()
-    {
-        return Err(Error::invalid(
-            "seed",
-            format!("seed {seed} + {runs} runs passes the largest seed (2^64 − 1)"),
-        ));
-    }
+    check_seed_range(seed, runs)?;
     check_methods(source, &study.methods)?;
     let layout = match &overrides.out {
         Some(out) => RunPaths::new(out.clone()),
         None => RunPaths::of_study(name),
     };
-    let bar = progress_bar(overrides.progress, runs.saturating_mul(study.methods.len()))?;
+    let bar = progress_bar(
+        overrides.progress,
+        runs.saturating_mul(study.methods.len()),
+        "runs×methods",
+    )?;
     let mut gathered = Gathered {
         rows: vec![Vec::new(); study.methods.len()],
         ..Gathered::default()
@@ -162,17 +153,39 @@ fn check_methods(source: &dyn StudySource, methods: &[MethodSpec]) -> Result<()>
     Ok(())
 }
 
-/// The bar over runs × methods (hidden unless `shown`).
-fn progress_bar(shown: bool, total: usize) -> Result<indicatif::ProgressBar> {
+/// Refuses no runs, and runs whose seeds S + r would wrap around.
+pub(super) fn check_seed_range(seed: u64, runs: usize) -> Result<()> {
+    if runs == 0 {
+        return Err(Error::invalid("runs", "at least one run is needed"));
+    }
+    if u64::try_from(runs - 1)
+        .ok()
+        .and_then(|last| seed.checked_add(last))
+        .is_none()
+    {
+        return Err(Error::invalid(
+            "seed",
+            format!("seed {seed} + {runs} runs passes the largest seed (2^64 − 1)"),
+        ));
+    }
+    Ok(())
+}
+
+/// A bar over `total` `unit`s (hidden unless `shown`).
+pub(super) fn progress_bar(
+    shown: bool,
+    total: usize,
+    unit: &str,
+) -> Result<indicatif::ProgressBar> {
     let bar = if shown {
         indicatif::ProgressBar::new(total as u64)
     } else {
         indicatif::ProgressBar::hidden()
     };
     bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} runs×methods  {msg}  [{elapsed}<{eta}]",
-        )
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{bar:40}} {{pos}}/{{len}} {unit}  {{msg}}  [{{elapsed}}<{{eta}}]"
+        ))
         .map_err(|e| Error::invalid("progress bar", e.to_string()))?,
     );
     Ok(bar)

@@ -3,6 +3,7 @@
 //! May use `math` and `models` (a log's header names its classifier model);
 //! used by `beliefs` and every layer above.
 
+pub mod classifications;
 pub mod inspect;
 pub mod measurement_log;
 pub mod posterior_log;

@@ -7,16 +7,19 @@
 //! (6.106)-(6.107) and the m-class family [`SimMClass`]. Root-information R
 //! gives Σ = (RᵀR)⁻¹ (docs/design.md#classifier-uncertainty-models: for one logit, variance 1/R²; the printed
 //! (6.105) is wrong). Learned models, their training sets and the factory
-//! [`ClassifierModelSpec::build`]. May use `math` only.
+//! [`ClassifierModelSpec::build`]. The sequential classifier's (Ch. 5)
+//! per-class Dirichlet model over γ, [`DirichletClassifierModel`]. May use `math` only.
 
 mod analytic;
 mod build;
+mod dirichlet_model;
 pub mod learned;
 mod spec;
 pub mod training_set;
 mod uncertainty_model;
 
 pub use analytic::{SimEqualCov, SimMClass, SimUnequalCov, MAX_CLASSES};
+pub use dirichlet_model::{ClassFit, DirichletClassifierModel, GAMMA_FLOOR, MIN_FIT_SAMPLES};
 
 /// The largest cloud |W| a world or a simulated training set draws: a
 /// bound that turns an absurd size into an error rather than an aborted

@@ -35,6 +35,8 @@ pub enum Marker {
     Cross,
     /// Nothing: the line alone (outlines such as covariance ellipses).
     None,
+    /// A small dot, for clouds of many points.
+    Point,
 }
 
 impl Series {
@@ -204,7 +206,11 @@ fn draw(
             colour_index = i;
         }
         let colour = COLOURS[colour_index % COLOURS.len()].stroke_width(2);
-        let radius = if series.markers_only { 6 } else { 3 };
+        let radius = match (series.marker, series.markers_only) {
+            (Marker::Point, _) => 2,
+            (_, true) => 6,
+            _ => 3,
+        };
         if let Some(errors) = &series.errors {
             chart
                 .draw_series(
@@ -216,7 +222,7 @@ fn draw(
         }
         let labelled = !series.label.is_empty();
         match series.marker {
-            Marker::Dot => {
+            Marker::Dot | Marker::Point => {
                 let markers = chart
                     .draw_series(
                         series

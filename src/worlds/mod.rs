@@ -1,8 +1,10 @@
 //! Layer 7, worlds a robot acts in: the simulated world and the replayed AVD
-//! scene, behind one closed-loop interface. May use the layers below it;
-//! today it uses `math`, `models` and `io`.
+//! scene, behind one closed-loop interface; and the image sequences of
+//! single objects that the sequential classifier reads ([`sequences`]). May
+//! use the layers below it; today it uses `math`, `models`, `io` and `beliefs`.
 
 pub mod avd_replay;
+pub mod sequences;
 pub mod sim;
 
 use crate::io::measurement_log::{MeasurementHeader, Step};

@@ -257,7 +257,46 @@ impl Dirichlet {
         {
             alpha.iter_mut().for_each(|a| *a = 1.0);
         }
+        Self::fixed_point(alpha, &mean_log, options)
+    }
 
+    /// [`Dirichlet::fit_mle`] of a cloud given by its logarithms `ln λ`
+    /// (each row's exponentials summing to 1), such as a sequential λ belief
+    /// whose entries underflow in linear space: the mean logs are taken
+    /// as they are, with no floor. Initialised at α = 1.
+    pub fn fit_mle_ln(ln_cloud: &[Vec<f64>], options: &FitOptions) -> Result<DirichletFit> {
+        let Some(first) = ln_cloud.first() else {
+            return Err(Error::invalid("cloud", "no vectors to fit"));
+        };
+        let m = first.len();
+        let mut mean_log = vec![0.0; m];
+        for (w, v) in ln_cloud.iter().enumerate() {
+            let total: f64 = v.iter().map(|l| l.exp()).sum();
+            if v.len() != m || !v.iter().all(|l| *l <= 0.0) || (total - 1.0).abs() > SUM_TOLERANCE {
+                return Err(Error::invalid(
+                    format!("cloud[{w}]"),
+                    format!("expected {m} logarithms ≤ 0 of probabilities summing to 1"),
+                ));
+            }
+            mean_log.iter_mut().zip(v).for_each(|(ml, l)| *ml += l);
+        }
+        let n = ln_cloud.len() as f64;
+        mean_log.iter_mut().for_each(|v| *v /= n);
+        Self::fixed_point(vec![1.0; m], &mean_log, options)
+    }
+
+    /// Minka's fixed point (6.100) from `alpha` for the mean logs `mean_log`.
+    fn fixed_point(
+        mut alpha: Vec<f64>,
+        mean_log: &[f64],
+        options: &FitOptions,
+    ) -> Result<DirichletFit> {
+        if options.tolerance.is_nan() || options.tolerance < 0.0 {
+            return Err(Error::invalid(
+                "options.tolerance",
+                format!("{} is not a non-negative number", options.tolerance),
+            ));
+        }
         let mut iterations = 0;
         let mut converged = false;
         while iterations < options.max_iterations {
@@ -265,7 +304,7 @@ impl Dirichlet {
             let psi0 = digamma(alpha.iter().sum());
             let mut max_rel: f64 = 0.0;
             let mut capped = false;
-            for (a, &ml) in alpha.iter_mut().zip(&mean_log) {
+            for (a, &ml) in alpha.iter_mut().zip(mean_log) {
                 let new = inverse_digamma(psi0 + ml).clamp(f64::MIN_POSITIVE, ALPHA_CAP);
                 capped |= new >= ALPHA_CAP;
                 max_rel = max_rel.max((new - *a).abs() / *a);
@@ -423,6 +462,36 @@ mod tests {
                 fit.iterations
             );
         }
+    }
+
+    #[test]
+    fn fit_of_logarithms_agrees_with_the_linear_fit() {
+        let dir = d(&[2.0, 5.0, 0.7]);
+        let mut rng = StdRng::seed_from_u64(3);
+        let cloud: Vec<Vec<f64>> = (0..2000).map(|_| dir.sample(&mut rng)).collect();
+        let logs: Vec<Vec<f64>> = cloud
+            .iter()
+            .map(|v| v.iter().map(|x| x.ln()).collect())
+            .collect();
+        let options = FitOptions::default();
+        let (linear, log) = (
+            Dirichlet::fit_mle(&cloud, &options).unwrap(),
+            Dirichlet::fit_mle_ln(&logs, &options).unwrap(),
+        );
+        assert!(linear.converged && log.converged);
+        for (a, b) in linear.dirichlet.alpha().iter().zip(log.dirichlet.alpha()) {
+            assert!((a - b).abs() < 1e-8 * a, "{a} vs {b}");
+        }
+        // ln λ_i = −1000 underflows to 0 in linear space; the log fit sees it.
+        let far: Vec<Vec<f64>> = (0..50)
+            .map(|k| {
+                let q = 0.2 + 0.012 * k as f64;
+                vec![-1000.0 - k as f64, q.ln(), (1.0 - q).ln()]
+            })
+            .collect();
+        let fit = Dirichlet::fit_mle_ln(&far, &options).unwrap();
+        assert!(fit.dirichlet.alpha()[0] < 1e-2, "{fit:?}");
+        assert!(Dirichlet::fit_mle_ln(&[vec![0.1, -1.0]], &options).is_err());
     }
 
     #[test]

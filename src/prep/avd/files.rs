@@ -6,7 +6,6 @@ use crate::prep::mat::{self, MatFile};
 use crate::{Error, Result};
 use matrw::MatVariable;
 use nalgebra::{Matrix3, Vector3};
-use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -227,107 +226,6 @@ pub fn read_annotations(path: &Path) -> Result<BTreeMap<String, Annotation>> {
             moves[k] = (!m.is_empty()).then(|| m.to_string());
         }
         out.insert(name, Annotation { boxes, moves });
-    }
-    Ok(out)
-}
-
-/// One detection's precomputed classifier summary
-/// (`classification_data_vgg.json`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ClassifiedDetection {
-    pub instance: u32,
-    pub difficulty: u8,
-    /// Radians, box centre in the camera frame (bearing positive to the left).
-    pub bearing: f64,
-    pub elevation: f64,
-    /// Metres; `None` where depth was missing (stored as 0).
-    pub range: Option<f64>,
-    pub logit_gamma_mean: Vec<f64>,
-    pub logit_gamma_cov: Vec<Vec<f64>>,
-    pub cpv: Vec<f64>,
-}
-
-#[derive(Deserialize)]
-struct RawClassified {
-    #[serde(rename = "DA")]
-    da: Vec<Vec<f64>>,
-    #[serde(rename = "Angles")]
-    angles: Vec<Vec<f64>>,
-    #[serde(rename = "Range")]
-    range: Vec<f64>,
-    #[serde(rename = "LG expectation")]
-    mean: Vec<Vec<f64>>,
-    #[serde(rename = "LG covariance")]
-    cov: Vec<Vec<f64>>,
-    #[serde(rename = "CPV")]
-    cpv: Vec<Vec<f64>>,
-}
-
-/// Reads per-image classifier summaries: parallel lists per image, `DA` =
-/// [instance, difficulty], `Angles` = [bearing, elevation] in degrees,
-/// `Range` (0 = no depth), `LG expectation` (m − 1), `LG covariance` (upper
-/// triangle row by row), `CPV` (m).
-pub fn read_classifications(
-    path: &Path,
-    m: usize,
-) -> Result<BTreeMap<String, Vec<ClassifiedDetection>>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let err = |message: String| Error::File {
-        path: path.to_path_buf(),
-        message,
-    };
-    let raw: BTreeMap<String, RawClassified> =
-        serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
-    let d = m.saturating_sub(1);
-    let mut out = BTreeMap::new();
-    for (name, r) in raw {
-        let n = r.da.len();
-        if [
-            r.angles.len(),
-            r.range.len(),
-            r.mean.len(),
-            r.cov.len(),
-            r.cpv.len(),
-        ]
-        .iter()
-        .any(|&l| l != n)
-        {
-            return Err(err(format!("{name}: the lists DA, Angles, Range, LG expectation, LG covariance, CPV differ in length")));
-        }
-        let mut dets = Vec::with_capacity(n);
-        for k in 0..n {
-            let item = |what: String| err(format!("{name}: detection {k}: {what}"));
-            let (da, angles) = (&r.da[k], &r.angles[k]);
-            if da.len() != 2 || angles.len() != 2 {
-                return Err(item("DA and Angles need 2 numbers each".into()));
-            }
-            if r.mean[k].len() != d || r.cov[k].len() != d * (d + 1) / 2 || r.cpv[k].len() != m {
-                return Err(item(format!(
-                    "expected {d} logit means, {} covariance entries and {m} probabilities for {m} classes",
-                    d * (d + 1) / 2
-                )));
-            }
-            let mut cov = vec![vec![0.0; d]; d];
-            let mut idx = 0;
-            for i in 0..d {
-                for j in i..d {
-                    cov[i][j] = r.cov[k][idx];
-                    cov[j][i] = r.cov[k][idx];
-                    idx += 1;
-                }
-            }
-            dets.push(ClassifiedDetection {
-                instance: da[0] as u32,
-                difficulty: da[1] as u8,
-                bearing: angles[0].to_radians(),
-                elevation: angles[1].to_radians(),
-                range: (r.range[k] > 0.0).then_some(r.range[k]),
-                logit_gamma_mean: r.mean[k].clone(),
-                logit_gamma_cov: cov,
-                cpv: r.cpv[k].clone(),
-            });
-        }
-        out.insert(name, dets);
     }
     Ok(out)
 }

@@ -13,10 +13,11 @@ mod positions;
 mod prepare;
 mod training;
 
+pub use crate::io::classifications::{read_classifications, ClassifiedDetection};
 pub use crate::io::scene_config::{InstanceConfig, SceneConfig};
 pub use files::{
-    depth_path, read_annotations, read_cameras, read_classifications, Annotation, BoundingBox,
-    CameraPose, ClassifiedDetection, ImageName, ImageStructs, Intrinsics,
+    depth_path, read_annotations, read_cameras, Annotation, BoundingBox, CameraPose, ImageName,
+    ImageStructs, Intrinsics,
 };
 pub use floor::FloorFrame;
 pub use positions::{

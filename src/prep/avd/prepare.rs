@@ -1,13 +1,14 @@
 //! `eusbsp prep avd`: a scene folder into a prepared scene file.
 
 use super::files::{
-    depth_path, read_annotations, read_cameras, read_classifications, Annotation, BoundingBox,
-    CameraPose, ClassifiedDetection, ImageName, ImageStructs, Intrinsics,
+    depth_path, read_annotations, read_cameras, Annotation, BoundingBox, CameraPose, ImageName,
+    ImageStructs, Intrinsics,
 };
 use super::floor::FloorFrame;
 use super::positions::median;
 use super::positions::{depth_point, fuse_points, median_depth, triangulate_bearings, BearingRay};
 use super::MOVES;
+use crate::io::classifications::{read_classifications, ClassifiedDetection};
 use crate::io::scene_config::SceneConfig;
 use crate::io::scene_file::{
     FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject, SCENE_FORMAT,

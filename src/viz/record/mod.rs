@@ -5,14 +5,17 @@
 //! The experiment loop reports each method's step through [`StepObserver`]
 //! ([`MethodStep`]: what was measured, the posterior, the planner's choice);
 //! the inference and planning code never sees Rerun. [`Recorder`] turns
-//! those reports into archetypes; [`crate::io::rrd`] reads a recording back.
+//! those reports into archetypes; [`SequenceRecorder`] records a sequential
+//! study (Ch. 5); [`crate::io::rrd`] reads a recording back.
 
 mod blueprint;
 mod observer;
 mod recorder;
+mod sequence;
 
 pub use observer::{MethodStep, PlanRecord, StepObserver};
 pub use recorder::{Recorder, RecordingTarget, DEFAULT_VIEWER};
+pub use sequence::SequenceRecorder;
 
 /// JLP's approximation monitor above this logs a warning event: the
 /// classes' Σ⁻¹ differ enough that Lemma 6.3.1 is far from holding.

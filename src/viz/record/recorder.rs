@@ -74,7 +74,7 @@ struct MethodTrack {
     seen: HashSet<u32>,
 }
 
-const PALETTE: [[u8; 3]; 8] = [
+pub(super) const PALETTE: [[u8; 3]; 8] = [
     [31, 119, 180],
     [255, 127, 14],
     [44, 160, 44],
@@ -109,44 +109,8 @@ impl Recorder {
             .recording_id(format!("{study}-run-{seed}"))
             .recording_name(format!("{study}, run seed {seed}"))
             .with_blueprint(blueprint(header, methods));
-        let (stream, file) = match target {
-            RecordingTarget::Off => return Ok(None),
-            RecordingTarget::File(_) => {
-                let path = target.file_for(seed).unwrap_or_default();
-                let dir = match path.parent() {
-                    Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-                    _ => PathBuf::from("."),
-                };
-                std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-                let name = path.file_name().ok_or_else(|| {
-                    Error::invalid("recording", format!("{} names no file", path.display()))
-                })?;
-                let tmp = dir.join(format!(
-                    ".{}.{}.tmp",
-                    name.to_string_lossy(),
-                    std::process::id()
-                ));
-                // A file is read once it is complete: batch rows for longer than
-                // the live default (200 ms), so each entity's steps share a few
-                // chunks: the default study's file shrinks from 11.3 to 3.6 MB.
-                let stream = builder
-                    .batcher_config(rerun::log::ChunkBatcherConfig {
-                        flush_tick: std::time::Duration::from_secs(10),
-                        ..rerun::log::ChunkBatcherConfig::DEFAULT
-                    })
-                    .save(&tmp)
-                    .map_err(|e| rerun_error(&format!("creating {}", tmp.display()), e))?;
-                (stream, Some(PartialFile { tmp, path }))
-            }
-            RecordingTarget::Connect(url) => (
-                builder.connect_grpc_opts(url.clone()).map_err(|e| {
-                    rerun_error(
-                        &format!("connecting to the viewer at {url} (is `rerun` running?)"),
-                        e,
-                    )
-                })?,
-                None,
-            ),
+        let Some((stream, file)) = open_stream(target, builder, seed)? else {
+            return Ok(None);
         };
         let palette = methods
             .iter()
@@ -288,15 +252,64 @@ impl Recorder {
     }
 }
 
+/// The stream of `builder` to `target`: a file written under a temporary
+/// name (renamed by [`PartialFile::commit`]) or a running viewer; `None`
+/// for [`RecordingTarget::Off`].
+pub(super) fn open_stream(
+    target: &RecordingTarget,
+    builder: rerun::RecordingStreamBuilder,
+    seed: u64,
+) -> Result<Option<(rerun::RecordingStream, Option<PartialFile>)>> {
+    Ok(Some(match target {
+        RecordingTarget::Off => return Ok(None),
+        RecordingTarget::File(_) => {
+            let path = target.file_for(seed).unwrap_or_default();
+            let dir = match path.parent() {
+                Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+                _ => PathBuf::from("."),
+            };
+            std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+            let name = path.file_name().ok_or_else(|| {
+                Error::invalid("recording", format!("{} names no file", path.display()))
+            })?;
+            let tmp = dir.join(format!(
+                ".{}.{}.tmp",
+                name.to_string_lossy(),
+                std::process::id()
+            ));
+            // A file is read once it is complete: batch rows for longer than
+            // the live default (200 ms), so each entity's steps share a few
+            // chunks: the default study's file shrinks from 11.3 to 3.6 MB.
+            let stream = builder
+                .batcher_config(rerun::log::ChunkBatcherConfig {
+                    flush_tick: std::time::Duration::from_secs(10),
+                    ..rerun::log::ChunkBatcherConfig::DEFAULT
+                })
+                .save(&tmp)
+                .map_err(|e| rerun_error(&format!("creating {}", tmp.display()), e))?;
+            (stream, Some(PartialFile { tmp, path }))
+        }
+        RecordingTarget::Connect(url) => (
+            builder.connect_grpc_opts(url.clone()).map_err(|e| {
+                rerun_error(
+                    &format!("connecting to the viewer at {url} (is `rerun` running?)"),
+                    e,
+                )
+            })?,
+            None,
+        ),
+    }))
+}
+
 /// A recording being written to a temporary file beside its target.
-struct PartialFile {
+pub(super) struct PartialFile {
     tmp: PathBuf,
     path: PathBuf,
 }
 
 impl PartialFile {
     /// Renames the temporary file into place.
-    fn commit(self) -> Result<PathBuf> {
+    pub(super) fn commit(self) -> Result<PathBuf> {
         std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
         Ok(self.path.clone())
     }
