@@ -4,7 +4,6 @@
 
 use crate::beliefs::hybrid::HybridOptions;
 use crate::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpOptions};
-use crate::experiment::sequential::SequentialExperiment;
 use crate::io::measurement_log::MeasurementLog;
 use crate::io::posterior_log::PosteriorStep;
 use crate::planning::{Planner, RewardSpec};
@@ -527,42 +526,6 @@ impl StudySource for ExperimentConfig {
     }
     fn has_shared_log(&self) -> bool {
         true
-    }
-}
-
-/// Loads a study file: a replayed scene when it has a `[scene]` table
-/// ([`ReplayExperiment`]), else a simulated world.
-pub fn load(path: &Path) -> Result<Study> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let table: toml::Table = toml::from_str(&text).map_err(|e| Error::File {
-        path: path.to_path_buf(),
-        message: format!("invalid experiment config: {e}"),
-    })?;
-    if table.contains_key("sequence") || table.contains_key("detections") {
-        Ok(Study::Sequential(SequentialExperiment::load(path)?))
-    } else if table.contains_key("scene") {
-        Ok(Study::ClosedLoop(Box::new(ReplayExperiment::load(path)?)))
-    } else {
-        Ok(Study::ClosedLoop(Box::new(ExperimentConfig::from_toml(
-            &text, path,
-        )?)))
-    }
-}
-
-/// A study file of either kind: a closed loop in a world (Ch. 6), or
-/// sequences of images of single objects (Ch. 5).
-pub enum Study {
-    ClosedLoop(Box<dyn StudySource>),
-    Sequential(SequentialExperiment),
-}
-
-impl Study {
-    /// The study's name (its results folder).
-    pub fn name(&self) -> &str {
-        match self {
-            Study::ClosedLoop(s) => s.name(),
-            Study::Sequential(s) => &s.name,
-        }
     }
 }
 

@@ -14,13 +14,14 @@ mod plots;
 pub mod results;
 mod run;
 pub mod sequential;
+mod study;
 
 pub use closed_loop::{closed_loop, observe_log, ClosedLoop};
 pub use config::{
-    load, ExperimentConfig, MethodSpec, ReplayExperiment, Study, StudyConfig, StudyOverrides,
-    StudySource,
+    ExperimentConfig, MethodSpec, ReplayExperiment, StudyConfig, StudyOverrides, StudySource,
 };
 pub use paths::{LogPaths, RunPaths};
 pub use plots::final_table;
 pub use results::{MethodRow, ObjectRow, StudyReport, SummaryRow};
 pub use run::run_study;
+pub use study::{load, Study};

@@ -9,6 +9,7 @@ mod model;
 mod plots;
 mod results;
 mod run;
+mod trace;
 
 pub use config::{
     MethodEntry, ModelConfig, SequenceSource, SequentialExperiment, SequentialStudyConfig,
@@ -16,4 +17,5 @@ pub use config::{
 };
 pub use model::object_model;
 pub use results::{MethodSummaryRow, OutcomeRow, StepRow, SubsamplingRow};
-pub use run::{run_sequential_study, sequential_table, SequentialReport, SHOWN_POINTS};
+pub use run::{run_sequential_study, sequential_table, SequentialReport};
+pub use trace::SHOWN_POINTS;

@@ -3,7 +3,7 @@
 //! against AP (Fig. 5.9).
 
 use super::results::SubsamplingRow;
-use super::run::TraceStep;
+use super::trace::TraceStep;
 use crate::viz::plot::{LinePlot, Marker, Series};
 use crate::viz::shapes::simplex_point;
 use crate::worlds::sequences::ObjectSequence;

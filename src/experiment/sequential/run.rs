@@ -7,7 +7,8 @@ use super::plots::{expected_plot, simplex_plot, subsampling_plot};
 use super::results::{
     kept_from, summarise_methods, ClassRow, MethodSummaryRow, OutcomeRow, StepRow, SubsamplingRow,
 };
-use crate::beliefs::sequential::{CloudSummary, SequentialBelief, SequentialMethod};
+use super::trace::{trace, TraceStep};
+use crate::beliefs::sequential::SequentialMethod;
 use crate::experiment::config::StudyOverrides;
 use crate::experiment::paths::RunPaths;
 use crate::experiment::results::{mean_std, median, plot_or_warn, write_rows};
@@ -17,15 +18,9 @@ use crate::models::{ClassFit, DirichletClassifierModel};
 use crate::viz::record::{RecordingTarget, SequenceRecorder};
 use crate::worlds::sequences::{stream_seed, ObjectSequence, SequenceSet};
 use crate::{Error, Result};
-use rand::SeedableRng;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::time::Instant;
-
-/// Points of a cloud kept per step for plots, `clouds.csv` and the
-/// recording (evenly strided from larger clouds).
-pub const SHOWN_POINTS: usize = 200;
 
 /// What a sequential study wrote.
 #[derive(Debug, Clone)]
@@ -75,70 +70,6 @@ pub fn sequential_table(report: &SequentialReport) -> String {
     out
 }
 
-/// One step of one method on one object.
-#[derive(Debug, Clone)]
-pub(super) struct TraceStep {
-    pub summary: CloudSummary,
-    pub points: usize,
-    pub dirichlet: Option<(f64, bool)>,
-    pub seconds: f64,
-    /// Up to [`SHOWN_POINTS`] of the cloud (when asked for).
-    pub shown: Vec<Vec<f64>>,
-}
-
-/// Runs `method` over the first `images` (all when `None`) of `object`.
-fn trace(
-    method: SequentialMethod,
-    images: Option<usize>,
-    model: &DirichletClassifierModel,
-    object: &ObjectSequence,
-    seed: u64,
-    keep_points: bool,
-) -> Result<Vec<TraceStep>> {
-    let m = model.num_classes();
-    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let mut belief = SequentialBelief::new(method, model, &vec![1.0 / m as f64; m])?;
-    let n = images.unwrap_or(usize::MAX).min(object.images.len());
-    let mut steps = Vec::with_capacity(n);
-    for (t, image) in object.images[..n].iter().enumerate() {
-        let start = Instant::now();
-        belief.update(image, &mut rng).map_err(|e| {
-            e.context(format!(
-                "object {}, image {} ({})",
-                object.id,
-                t + 1,
-                object.image_names[t]
-            ))
-        })?;
-        let seconds = start.elapsed().as_secs_f64();
-        let cloud = belief.cloud();
-        let dirichlet = match cloud.dirichlet_fit() {
-            Some(fit) => {
-                let fit = fit?;
-                Some((fit.dirichlet.entropy(), fit.converged))
-            }
-            None => None,
-        };
-        let shown = if keep_points {
-            let stride = cloud.len().div_ceil(SHOWN_POINTS).max(1);
-            (0..cloud.len())
-                .step_by(stride)
-                .map(|k| cloud.ln_point(k).iter().map(|l| l.exp()).collect())
-                .collect()
-        } else {
-            Vec::new()
-        };
-        steps.push(TraceStep {
-            summary: cloud.summary(),
-            points: cloud.len(),
-            dirichlet,
-            seconds,
-            shown,
-        });
-    }
-    Ok(steps)
-}
-
 fn argmax(v: &[f64]) -> usize {
     v.iter()
         .enumerate()
@@ -172,10 +103,17 @@ struct Gathered {
     classes: Vec<ClassRow>,
     outcomes: Vec<OutcomeRow>,
     models: Vec<ModelRow>,
-    /// (method index or N_ss, step) → seconds, and MSE against AP.
-    subsampling: BTreeMap<(Option<usize>, usize), (Vec<f64>, Vec<f64>)>,
+    /// (N_ss, or `None` for AP; step) → what the comparison measured.
+    subsampling: BTreeMap<(Option<usize>, usize), SubsamplingCell>,
     /// First run: per object, per method, its trace.
     first: Vec<(ObjectSequence, Vec<Vec<TraceStep>>)>,
+}
+
+/// Step times, and MSEs of E(λ) against AP's, over runs and objects.
+#[derive(Default)]
+struct SubsamplingCell {
+    seconds: Vec<f64>,
+    mse: Vec<f64>,
 }
 
 /// One row of `models.csv`: the θ an object was classified with.
@@ -374,7 +312,7 @@ fn run_object(
         let ap_entry = study.methods[a];
         for (t, s) in traces[a].iter().enumerate() {
             let cell = gathered.subsampling.entry((None, t + 1)).or_default();
-            cell.0.push(s.seconds);
+            cell.seconds.push(s.seconds);
         }
         for (k, &samples) in sub.samples.iter().enumerate() {
             let stream = stream_seed(run_seed, &[u64::from(object.id), 1 << 32 | k as u64]);
@@ -400,8 +338,8 @@ fn run_object(
                     .subsampling
                     .entry((Some(samples), t + 1))
                     .or_default();
-                cell.0.push(s.seconds);
-                cell.1.push(mse);
+                cell.seconds.push(s.seconds);
+                cell.mse.push(mse);
             }
         }
     }
@@ -446,7 +384,7 @@ fn write_outputs(
     csv("models.csv", &|p| write_rows(p, &models))?;
     let sub_rows: Vec<SubsamplingRow> = subsampling
         .into_iter()
-        .map(|((samples, step), (mut seconds, mse))| {
+        .map(|((samples, step), SubsamplingCell { mut seconds, mse })| {
             let (mse_mean, mse_std) = mean_std(&mse);
             SubsamplingRow {
                 method: samples.map_or("seq-ap".into(), |n| {
@@ -524,7 +462,7 @@ fn write_outputs(
     })
 }
 
-/// `clouds.csv`: the first run's clouds, up to [`SHOWN_POINTS`] per step,
+/// `clouds.csv`: the first run's clouds, up to `SHOWN_POINTS` (200) per step,
 /// one column per class.
 fn write_clouds(
     path: &std::path::Path,

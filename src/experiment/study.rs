@@ -1,0 +1,45 @@
+//! A study file of any kind, told apart by its tables.
+
+use crate::experiment::config::{ExperimentConfig, ReplayExperiment, StudySource};
+use crate::experiment::sequential::SequentialExperiment;
+use crate::{Error, Result};
+use std::path::Path;
+
+/// Loads a study file: a sequential study when it has `[sequence]` or
+/// `[detections]`, a replayed scene when it has `[scene]`
+/// ([`ReplayExperiment`]), else a simulated world.
+pub fn load(path: &Path) -> Result<Study> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let table: toml::Table = toml::from_str(&text).map_err(|e| Error::File {
+        path: path.to_path_buf(),
+        message: format!("invalid experiment config: {e}"),
+    })?;
+    if table.contains_key("sequence") || table.contains_key("detections") {
+        Ok(Study::Sequential(Box::new(SequentialExperiment::load(
+            path,
+        )?)))
+    } else if table.contains_key("scene") {
+        Ok(Study::ClosedLoop(Box::new(ReplayExperiment::load(path)?)))
+    } else {
+        Ok(Study::ClosedLoop(Box::new(ExperimentConfig::from_toml(
+            &text, path,
+        )?)))
+    }
+}
+
+/// A study file of either kind: a closed loop in a world (Ch. 6), or
+/// sequences of images of single objects (Ch. 5).
+pub enum Study {
+    ClosedLoop(Box<dyn StudySource>),
+    Sequential(Box<SequentialExperiment>),
+}
+
+impl Study {
+    /// The study's name (its results folder).
+    pub fn name(&self) -> &str {
+        match self {
+            Study::ClosedLoop(s) => s.name(),
+            Study::Sequential(s) => &s.name,
+        }
+    }
+}
