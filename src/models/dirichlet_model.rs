@@ -158,19 +158,26 @@ impl DirichletClassifierModel {
 }
 
 #[cfg(test)]
+impl DirichletClassifierModel {
+    /// The thesis' simulated model (5.16), for tests.
+    pub(crate) fn thesis_simulation() -> Self {
+        Self::new(&[
+            vec![6.0, 1.0, 1.0],
+            vec![2.0, 7.0, 2.0],
+            vec![1.0, 1.5, 2.0],
+        ])
+        .expect("valid θ")
+    }
+}
+
+#[cfg(test)]
 mod tests {
     use super::*;
     use crate::TestResult;
     use rand::SeedableRng;
 
-    /// The thesis' simulated model (5.16).
     fn thesis() -> DirichletClassifierModel {
-        DirichletClassifierModel::new(&[
-            vec![6.0, 1.0, 1.0],
-            vec![2.0, 7.0, 2.0],
-            vec![1.0, 1.5, 2.0],
-        ])
-        .unwrap()
+        DirichletClassifierModel::thesis_simulation()
     }
 
     #[test]

@@ -109,10 +109,7 @@ impl LambdaCloud {
     /// The maximum-likelihood Dirichlet of the points (6.100), from their
     /// logarithms; `None` for fewer than two points, which have no fit.
     pub fn dirichlet_fit(&self) -> Option<Result<DirichletFit>> {
-        (self.len() >= 2).then(|| {
-            let rows: Vec<Vec<f64>> = self.ln_points().map(<[f64]>::to_vec).collect();
-            Dirichlet::fit_mle_ln(&rows, &FitOptions::default())
-        })
+        (self.len() >= 2).then(|| Dirichlet::fit_mle_ln(self.ln_points(), &FitOptions::default()))
     }
 }
 

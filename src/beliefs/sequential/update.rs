@@ -193,12 +193,7 @@ mod tests {
     use rand::SeedableRng;
 
     fn thesis() -> DirichletClassifierModel {
-        DirichletClassifierModel::new(&[
-            vec![6.0, 1.0, 1.0],
-            vec![2.0, 7.0, 2.0],
-            vec![1.0, 1.5, 2.0],
-        ])
-        .unwrap()
+        DirichletClassifierModel::thesis_simulation()
     }
 
     const UNIFORM: [f64; 3] = [1.0 / 3.0; 3];

@@ -264,13 +264,17 @@ impl Dirichlet {
     /// (each row's exponentials summing to 1), such as a sequential λ belief
     /// whose entries underflow in linear space: the mean logs are taken
     /// as they are, with no floor. Initialised at α = 1.
-    pub fn fit_mle_ln(ln_cloud: &[Vec<f64>], options: &FitOptions) -> Result<DirichletFit> {
-        let Some(first) = ln_cloud.first() else {
-            return Err(Error::invalid("cloud", "no vectors to fit"));
-        };
-        let m = first.len();
-        let mut mean_log = vec![0.0; m];
-        for (w, v) in ln_cloud.iter().enumerate() {
+    pub fn fit_mle_ln<'a>(
+        ln_cloud: impl IntoIterator<Item = &'a [f64]>,
+        options: &FitOptions,
+    ) -> Result<DirichletFit> {
+        let mut mean_log: Vec<f64> = Vec::new();
+        let mut n = 0usize;
+        for (w, v) in ln_cloud.into_iter().enumerate() {
+            if w == 0 {
+                mean_log = vec![0.0; v.len()];
+            }
+            let m = mean_log.len();
             let total: f64 = v.iter().map(|l| l.exp()).sum();
             if v.len() != m || !v.iter().all(|l| *l <= 0.0) || (total - 1.0).abs() > SUM_TOLERANCE {
                 return Err(Error::invalid(
@@ -279,10 +283,13 @@ impl Dirichlet {
                 ));
             }
             mean_log.iter_mut().zip(v).for_each(|(ml, l)| *ml += l);
+            n += 1;
         }
-        let n = ln_cloud.len() as f64;
-        mean_log.iter_mut().for_each(|v| *v /= n);
-        Self::fixed_point(vec![1.0; m], &mean_log, options)
+        if n == 0 {
+            return Err(Error::invalid("cloud", "no vectors to fit"));
+        }
+        mean_log.iter_mut().for_each(|v| *v /= n as f64);
+        Self::fixed_point(vec![1.0; mean_log.len()], &mean_log, options)
     }
 
     /// Minka's fixed point (6.100) from `alpha` for the mean logs `mean_log`.
@@ -476,7 +483,7 @@ mod tests {
         let options = FitOptions::default();
         let (linear, log) = (
             Dirichlet::fit_mle(&cloud, &options).unwrap(),
-            Dirichlet::fit_mle_ln(&logs, &options).unwrap(),
+            Dirichlet::fit_mle_ln(logs.iter().map(Vec::as_slice), &options).unwrap(),
         );
         assert!(linear.converged && log.converged);
         for (a, b) in linear.dirichlet.alpha().iter().zip(log.dirichlet.alpha()) {
@@ -489,9 +496,10 @@ mod tests {
                 vec![-1000.0 - k as f64, q.ln(), (1.0 - q).ln()]
             })
             .collect();
-        let fit = Dirichlet::fit_mle_ln(&far, &options).unwrap();
+        let fit = Dirichlet::fit_mle_ln(far.iter().map(Vec::as_slice), &options).unwrap();
         assert!(fit.dirichlet.alpha()[0] < 1e-2, "{fit:?}");
-        assert!(Dirichlet::fit_mle_ln(&[vec![0.1, -1.0]], &options).is_err());
+        assert!(Dirichlet::fit_mle_ln([&[0.1, -1.0][..]], &options).is_err());
+        assert!(Dirichlet::fit_mle_ln(std::iter::empty(), &options).is_err());
     }
 
     #[test]
