@@ -65,7 +65,11 @@ impl AvdSequences {
     /// relative to `base` (the experiment file's folder).
     pub fn load(config: &DetectionsConfig, base: &Path) -> Result<Self> {
         let manifest_path = base.join(&config.ground_truth);
-        let manifest = SceneConfig::read(&manifest_path)?;
+        let manifest = SceneConfig::read(&manifest_path).map_err(|e| {
+            e.context(
+                "detections.ground_truth (the scene manifest, e.g. data-prep/avd-home005.toml)",
+            )
+        })?;
         let m = manifest.classes.len();
         let mut kept = Vec::new();
         for (i, name) in config.classes.iter().enumerate() {
@@ -104,7 +108,10 @@ impl AvdSequences {
             ));
         }
         let summaries_path = base.join(&config.summaries);
-        let summaries = read_classifications(&summaries_path, m)?;
+        let summaries = read_classifications(&summaries_path, m).map_err(|e| {
+            e.context("detections.summaries (a classifier summaries file, e.g. the shared \
+                 data's avd-home005/classification_data_vgg.json; paths are relative to the study file)")
+        })?;
         let mut objects: BTreeMap<u32, (usize, Vec<Detection>)> = BTreeMap::new();
         // BTreeMap order: image names, i.e. capture order.
         for (image, detections) in &summaries {
