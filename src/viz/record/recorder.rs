@@ -290,7 +290,11 @@ pub(super) fn open_stream(
             (stream, Some(PartialFile { tmp, path }))
         }
         RecordingTarget::Connect(url) => (
-            builder.connect_grpc_opts(url.clone()).map_err(|e| {
+            {
+                check_listening(url)?;
+                builder.connect_grpc_opts(url.clone())
+            }
+            .map_err(|e| {
                 rerun_error(
                     &format!("connecting to the viewer at {url} (is `rerun` running?)"),
                     e,
@@ -299,6 +303,38 @@ pub(super) fn open_stream(
             None,
         ),
     }))
+}
+
+/// How long a viewer may take to accept the connection.
+const CONNECT_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(3);
+
+/// Refuses a viewer address where nothing accepts a TCP connection within
+/// [`CONNECT_TIMEOUT`]: Rerun's client would otherwise buffer and retry
+/// silently, and the run would hang when it flushes.
+fn check_listening(url: &str) -> Result<()> {
+    use std::net::{TcpStream, ToSocketAddrs};
+    let refuse = |why: String| {
+        Error::invalid(
+            "--connect",
+            format!(
+                "{why}: start a viewer first (`rerun`, or `rerun --port PORT`) or record to a file with --rrd"
+            ),
+        )
+    };
+    let rest = url.split_once("://").map_or(url, |(_, rest)| rest);
+    let host = rest.split('/').next().unwrap_or(rest);
+    let addrs: Vec<_> = host
+        .to_socket_addrs()
+        .map_err(|e| refuse(format!("{url}: {host} is not a host:port ({e})")))?
+        .collect();
+    if addrs
+        .iter()
+        .any(|a| TcpStream::connect_timeout(a, CONNECT_TIMEOUT).is_ok())
+    {
+        Ok(())
+    } else {
+        Err(refuse(format!("nothing listens at {host} ({url})")))
+    }
 }
 
 /// A recording being written to a temporary file beside its target.
@@ -580,6 +616,29 @@ mod tests {
     use crate::models::SimEqualCov;
     use crate::viz::shapes::CONE_FRACTION;
     use proptest::prelude::*;
+
+    /// `--connect` where nothing listens is refused at once, not a hang.
+    #[test]
+    fn connecting_where_nothing_listens_is_refused() {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .map(|a| a.port())
+            .expect("a free port");
+        let start = std::time::Instant::now();
+        let target = RecordingTarget::connect(Some(&format!("127.0.0.1:{port}")));
+        let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID);
+        let err = open_stream(&target, builder, 1).err().expect("refused");
+        let message = err.to_string();
+        assert!(
+            message.starts_with("--connect: nothing listens at 127.0.0.1:"),
+            "{message}"
+        );
+        assert!(
+            start.elapsed() < CONNECT_TIMEOUT * 2,
+            "{:?}",
+            start.elapsed()
+        );
+    }
 
     proptest! {
         /// Every point of the 2σ ellipse is at Mahalanobis distance 2.
