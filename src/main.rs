@@ -11,7 +11,7 @@ use cli::{
     Cli, Command, EvaluateModelArgs, InferArgs, InspectArgs, Method, PrepAvdArgs, PrepBigbirdArgs,
     PrepCommand, RunArgs, SimulateArgs, SimulateTrainingSetArgs, TrainArgs,
 };
-use eusbsp::experiment::paths::check_outputs_spare_inputs;
+use eusbsp::experiment::paths::{check_output_path, check_outputs_spare_inputs};
 use eusbsp::experiment::sequential::{run_sequential_study, sequential_table};
 use eusbsp::experiment::{ExperimentConfig, LogPaths, RunPaths, Study};
 use eusbsp::models::ClassifierUncertaintyModel as _;
@@ -177,6 +177,18 @@ fn infer(args: InferArgs) -> anyhow::Result<()> {
             ("--rrd", rrd.as_deref().unwrap_or(&out)),
         ],
     )?;
+    for (flag, path) in [
+        ("--out", Some(&out)),
+        ("--plot", plot.as_ref()),
+        ("--rrd", rrd.as_ref()),
+    ] {
+        if let Some(path) = path {
+            check_output_path(flag, path, false)?;
+        }
+    }
+    if plot.is_some() {
+        eusbsp::viz::plot::check_font()?;
+    }
     let measurements = eusbsp::io::measurement_log::MeasurementLog::read(&log)?;
     let posterior = spec
         .infer(&measurements, &Default::default())

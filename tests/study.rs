@@ -462,3 +462,75 @@ fn absurd_sizes_and_seeds_are_refused() {
         assert!(!std::path::Path::new(out).exists(), "{args:?} wrote {out}");
     }
 }
+
+/// An output that cannot be written (a folder where a file is wanted, a
+/// path under a file) is refused before the first write: nothing is left
+/// behind (issue 21, item 7).
+#[test]
+fn unwritable_outputs_are_refused_before_anything_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let eusbsp = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let log = dir.path().join("run-1.measurements.jsonl");
+    let log_s = log.to_str().unwrap();
+    assert!(eusbsp(&["simulate", "--out", log_s]).status.success());
+    let folder = dir.path().join("a-folder");
+    std::fs::create_dir(&folder).unwrap();
+    let posterior = dir.path().join("p.posterior.jsonl");
+    for flag in ["--plot", "--rrd"] {
+        let o = eusbsp(&[
+            "infer",
+            "--log",
+            log_s,
+            "--out",
+            posterior.to_str().unwrap(),
+            flag,
+            folder.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{flag}: {err}");
+        assert!(err.contains(flag) && err.contains("is a folder"), "{err}");
+        assert!(!posterior.exists(), "{flag}: the posterior was written");
+    }
+    // A study whose recording goes under a file writes nothing.
+    let out = dir.path().join("study");
+    let o = eusbsp(&[
+        "run",
+        "tests/fixtures/recording-check.toml",
+        "--out",
+        out.to_str().unwrap(),
+        "--rrd",
+        log.join("run-{seed}.rrd").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("which is a file"),
+        "{err}"
+    );
+    assert!(!out.exists(), "the study wrote {out:?}");
+    // MH with more beliefs than cloud members is refused before the study's first file.
+    let config = dir.path().join("mh.toml");
+    let text = eusbsp::experiment::config::DEFAULT_EXPERIMENT.replacen(
+        "{ kind = \"mh\", beliefs = 5 }",
+        "{ kind = \"mh\", beliefs = 1000 }",
+        1,
+    );
+    assert!(text.contains("beliefs = 1000"), "fixture changed");
+    std::fs::write(&config, text).unwrap();
+    let o = eusbsp(&[
+        "run",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("study.methods[1].beliefs"),
+        "{err}"
+    );
+    assert!(!out.exists(), "the study wrote {out:?}");
+}

@@ -1,6 +1,7 @@
 //! Every file name a study or an inference writes, in one place
 //! (docs/design.md#results).
 
+use crate::viz::record::RecordingTarget;
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -31,6 +32,34 @@ pub fn check_outputs_spare_inputs(inputs: &[&Path], outputs: &[(&str, &Path)]) -
     Ok(())
 }
 
+/// Refuses, before anything is written, an output that cannot be written
+/// where it is named: `path` an existing folder (when a file is wanted) or
+/// a file (when `folder`), or a path under a file. `what` names it (its flag).
+pub fn check_output_path(what: &str, path: &Path, folder: bool) -> Result<()> {
+    let refuse = |why: String| Err(Error::invalid(what, why));
+    if path.is_dir() && !folder {
+        return refuse(format!("{} is a folder: name a file", path.display()));
+    }
+    if path.exists() && !path.is_dir() && folder {
+        return refuse(format!("{} is a file: name a folder", path.display()));
+    }
+    let mut ancestor = path.parent();
+    while let Some(a) = ancestor.filter(|a| !a.as_os_str().is_empty()) {
+        if a.exists() {
+            if !a.is_dir() {
+                return refuse(format!(
+                    "{} is under {}, which is a file",
+                    path.display(),
+                    a.display()
+                ));
+            }
+            break;
+        }
+        ancestor = a.parent();
+    }
+    Ok(())
+}
+
 /// The files of a study's folder (`results/<study>/` or `--out`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunPaths {
@@ -40,6 +69,18 @@ pub struct RunPaths {
 impl RunPaths {
     pub fn new(out: impl Into<PathBuf>) -> Self {
         RunPaths { out: out.into() }
+    }
+
+    /// Refuses, before a study writes anything, a folder that is a file and
+    /// a recording (`recording`, the default `run-{seed}.rrd` when `None`)
+    /// that cannot be written for run `seed`.
+    pub fn check_writable(&self, recording: Option<&RecordingTarget>, seed: u64) -> Result<()> {
+        check_output_path("--out", &self.out, true)?;
+        let default = RecordingTarget::File(self.recording_template());
+        if let Some(file) = recording.unwrap_or(&default).file_for(seed) {
+            check_output_path("--rrd", &file, false)?;
+        }
+        Ok(())
     }
 
     /// `results/<study>/`, where a study writes unless told otherwise.
@@ -158,6 +199,26 @@ impl LogPaths {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::TestResult;
+
+    #[test]
+    fn outputs_that_cannot_be_written_are_refused_up_front() -> TestResult {
+        let dir = tempfile::tempdir()?;
+        let file = dir.path().join("a-file");
+        std::fs::write(&file, "x")?;
+        let refused = |path: &Path, folder| {
+            check_output_path("--plot", path, folder)
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(refused(dir.path(), false).contains("is a folder: name a file"));
+        assert!(refused(&file, true).contains("is a file: name a folder"));
+        assert!(refused(&file.join("deeper/x.png"), false).contains("which is a file"));
+        check_output_path("--plot", &dir.path().join("new/sub/x.png"), false)?;
+        check_output_path("--out", &dir.path().join("new"), true)?;
+        check_output_path("--out", &file, false)?;
+        Ok(())
+    }
 
     #[test]
     fn names_round_trip() {

@@ -1,7 +1,8 @@
 //! Running a study: every run's log, every method on it, then the files.
 
+use crate::beliefs::infer::HybridMethod;
 use crate::experiment::closed_loop::{closed_loop, observe_log};
-use crate::experiment::config::{MethodSpec, StudyOverrides, StudySource};
+use crate::experiment::config::{InferenceSpec, MethodSpec, StudyOverrides, StudySource};
 use crate::experiment::paths::RunPaths;
 use crate::experiment::plots::{
     final_probabilities, observed_objects, summary_plots, trajectories_plot,
@@ -43,11 +44,12 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
     let runs = overrides.runs.unwrap_or(study.runs);
     let seed = overrides.seed.unwrap_or(study.seed);
     check_seed_range(seed, runs)?;
-    check_methods(source, &study.methods)?;
+    check_methods(source, &study.methods, source.world(seed)?.cloud_size())?;
     let layout = match &overrides.out {
         Some(out) => RunPaths::new(out.clone()),
         None => RunPaths::of_study(name),
     };
+    layout.check_writable(overrides.recording.as_ref(), seed)?;
     let bar = progress_bar(
         overrides.progress,
         runs.saturating_mul(study.methods.len()),
@@ -121,12 +123,29 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
 
 /// The study's methods, checked before any run: at least one, names unique,
 /// and inference-only methods only where the source has a fixed path.
-fn check_methods(source: &dyn StudySource, methods: &[MethodSpec]) -> Result<()> {
+fn check_methods(
+    source: &dyn StudySource,
+    methods: &[MethodSpec],
+    cloud_size: usize,
+) -> Result<()> {
     if methods.is_empty() {
         return Err(Error::invalid("study.methods", "name at least one method"));
     }
     let mut names = HashSet::new();
     for (i, m) in methods.iter().enumerate() {
+        // MH feeds member w of every cloud to belief w.
+        if let InferenceSpec::Hybrid(HybridMethod::Mh { beliefs }) = m.inference() {
+            if beliefs > cloud_size {
+                return Err(Error::invalid(
+                    format!("study.methods[{i}].beliefs"),
+                    format!(
+                        "{} has beliefs = {beliefs}, more than the clouds' {cloud_size} members: \
+                         lower beliefs or raise cloud_size",
+                        m.name()
+                    ),
+                ));
+            }
+        }
         if !names.insert(m.name()) {
             return Err(Error::invalid(
                 format!("study.methods[{i}]"),

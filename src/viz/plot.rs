@@ -104,6 +104,12 @@ const COLOURS: [RGBColor; 10] = [
     RGBColor(23, 190, 207),
 ];
 
+/// Fails, naming what to install, when no font for plot labels is found:
+/// a caller checks before its first write.
+pub fn check_font() -> Result<()> {
+    ensure_font()
+}
+
 /// Registers the font once per process (plotters keeps `&'static` bytes,
 /// hence the one leaked buffer).
 fn ensure_font() -> Result<()> {

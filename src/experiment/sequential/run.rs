@@ -144,6 +144,7 @@ pub fn run_sequential_study(
         Some(out) => RunPaths::new(out.clone()),
         None => RunPaths::of_study(&experiment.name),
     };
+    layout.check_writable(overrides.recording.as_ref(), seed)?;
     let first_set = experiment.source.generate(seed)?;
     check_sizes(&study.methods, &first_set)?;
     let names: Vec<String> = study.methods.iter().map(MethodEntry::name).collect();
