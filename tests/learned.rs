@@ -292,6 +292,39 @@ fn bad_model_folders_are_rejected_with_the_file_named() -> TestResult {
     expect_error(&model_dir, "weights.bpk: cannot load weights")?;
     std::fs::write(&manifest_path, "{")?;
     expect_error(&model_dir, "manifest.json: EOF")?;
+    // Paths that leave the folder, absurd sizes (issue 21, items 4 and 6).
+    edit(
+        "\"weights\": \"weights.bpk\"",
+        "\"weights\": \"../../../etc/passwd\"",
+    )?;
+    expect_error(
+        &model_dir,
+        "expected the name of a file in the model folder",
+    )?;
+    edit("\"hidden\": [\n      16,", "\"hidden\": [\n      100000,")?;
+    expect_error(&model_dir, "architecture.hidden: [100000")?;
+    let range = original
+        .split("\"theta_range\": ")
+        .nth(1)
+        .and_then(|r| r.split(']').next())
+        .ok_or("no theta_range")?
+        .to_string()
+        + "]";
+    edit(&range, "[0.0, 1000000000.0]")?;
+    expect_error(&model_dir, "data.theta_range [0, 1000000000]")?;
+
+    // Weights with a flipped byte fail the hash (NaN weights behind a
+    // matching hash: `dense.rs`'s tests).
+    std::fs::write(&manifest_path, &original)?;
+    let weights_path = model_dir.join("weights.bpk");
+    let weights = std::fs::read(&weights_path)?;
+    let mut flipped = weights.clone();
+    let middle = flipped.len() / 2;
+    flipped[middle] ^= 0x01;
+    std::fs::write(&weights_path, &flipped)?;
+    expect_error(&model_dir, "weights.bpk: its hash is fnv1a64:")?;
+    std::fs::write(&weights_path, &weights)?;
+    LearnedModel::load(&model_dir)?;
 
     // A study whose class list differs from the model's class count.
     std::fs::write(&manifest_path, &original)?;

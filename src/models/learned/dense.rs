@@ -44,6 +44,12 @@ impl DenseLayer {
         if weight.len() != inputs * outputs || bias.len() != outputs {
             return Err(Error::invalid(what, "weight and bias sizes disagree"));
         }
+        if let Some(v) = weight.iter().chain(&bias).find(|v| !v.is_finite()) {
+            return Err(Error::invalid(
+                what,
+                format!("holds the non-finite weight {v}: the weights file is corrupt"),
+            ));
+        }
         Ok(Self {
             inputs,
             outputs,
@@ -153,4 +159,28 @@ pub fn covariance(cholesky: &[f64], d: usize) -> DMatrix<f64> {
         }
     });
     &l * l.transpose()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::nn::LinearConfig;
+
+    /// A NaN in a layer (a corrupt weights file whose hash was rewritten to
+    /// match) is refused when the weights are read, naming the layer.
+    #[test]
+    fn non_finite_weights_are_refused() {
+        let device = burn::tensor::Device::flex();
+        let mut layer = LinearConfig::new(2, 3).init(&device);
+        assert!(DenseLayer::from_linear(&layer, "mean[0].layers[0]").is_ok());
+        let values = vec![0.5, f32::NAN, 0.1, 0.2, 0.3, 0.4];
+        layer.weight = Param::from_tensor(super::super::network::tensor2(values, 2, 3, &device));
+        let err = DenseLayer::from_linear(&layer, "mean[0].layers[0]")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("mean[0].layers[0]: holds the non-finite weight NaN"),
+            "{err}"
+        );
+    }
 }

@@ -9,6 +9,7 @@
 //! autodiff for any m.
 
 use crate::math::geometry::Viewpoint;
+use crate::{Error, Result};
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation;
@@ -56,7 +57,30 @@ pub struct Architecture {
     pub activation: Activation,
 }
 
+/// The widest hidden layer a model may have, and the most hidden layers: a
+/// bound that turns an absurd width into an error rather than an aborted
+/// allocation (2m networks of this size stay below a few GB).
+pub const MAX_HIDDEN_WIDTH: usize = 4096;
+pub const MAX_HIDDEN_LAYERS: usize = 16;
+
 impl Architecture {
+    /// Checks the hidden widths: 1 to [`MAX_HIDDEN_LAYERS`] layers of 1 to
+    /// [`MAX_HIDDEN_WIDTH`]; `field` names them in the error.
+    pub fn check_hidden(hidden: &[usize], field: &str) -> Result<()> {
+        if hidden.is_empty()
+            || hidden.len() > MAX_HIDDEN_LAYERS
+            || hidden.iter().any(|w| !(1..=MAX_HIDDEN_WIDTH).contains(w))
+        {
+            return Err(Error::invalid(
+                field,
+                format!(
+                    "{hidden:?}: expected 1 to {MAX_HIDDEN_LAYERS} layers, each of width 1 to {MAX_HIDDEN_WIDTH}"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Logit dimensions d = m − 1 (the width of h_c).
     pub fn logit_dim(&self) -> usize {
         self.classes.saturating_sub(1)

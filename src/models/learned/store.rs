@@ -55,6 +55,10 @@ pub struct Manifest {
     pub architecture: Architecture,
     pub kappa: f64,
     pub weights: String,
+    /// `fnv1a64:<hex>` of the weights file, checked on load (a flipped byte
+    /// changes it). Models saved before it existed have none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights_hash: Option<String>,
     pub training: TrainingConfig,
     pub metrics: TrainingMetrics,
     pub data: DataProvenance,
@@ -96,7 +100,7 @@ pub fn save(
     data: DataProvenance,
 ) -> Result<Manifest> {
     check_replaceable(dir)?;
-    let manifest = Manifest {
+    let mut manifest = Manifest {
         format: MANIFEST_FORMAT.into(),
         version: MANIFEST_VERSION,
         classes,
@@ -105,6 +109,7 @@ pub fn save(
         architecture: trained.arch.clone(),
         kappa: training.kappa,
         weights: WEIGHTS.into(),
+        weights_hash: None,
         training,
         metrics: trained.metrics.clone(),
         data,
@@ -132,6 +137,9 @@ pub fn save(
                 path: tmp.join(WEIGHTS),
                 message: format!("cannot write the weights: {e:?}"),
             })?;
+        let weights = tmp.join(WEIGHTS);
+        let bytes = std::fs::read(&weights).map_err(|e| Error::io(&weights, e))?;
+        manifest.weights_hash = Some(data_hash(&bytes));
         let json = serde_json::to_string_pretty(&manifest)
             .map_err(|e| Error::invalid("manifest", e.to_string()))?;
         std::fs::write(tmp.join(MANIFEST), json).map_err(|e| Error::io(tmp.join(MANIFEST), e))?;
@@ -196,9 +204,32 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest> {
         )));
     }
     let [lo, hi] = manifest.data.theta_range;
-    if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+    if !(lo.is_finite() && hi.is_finite() && lo <= hi && lo >= -PI && hi <= PI) {
         return Err(file_error(format!(
-            "data.theta_range [{lo}, {hi}] is not a range"
+            "data.theta_range [{lo}, {hi}] is not a range of elevations within [−π, π]"
+        )));
+    }
+    if manifest.classes.len() > crate::models::MAX_CLASSES {
+        return Err(file_error(format!(
+            "{} classes, more than {}",
+            manifest.classes.len(),
+            crate::models::MAX_CLASSES
+        )));
+    }
+    super::network::Architecture::check_hidden(
+        &manifest.architecture.hidden,
+        "architecture.hidden",
+    )
+    .map_err(|e| file_error(e.to_string()))?;
+    // The weights lie in the folder: a bare file name, no path that leaves it.
+    let mut parts = Path::new(&manifest.weights).components();
+    if !matches!(
+        (parts.next(), parts.next()),
+        (Some(std::path::Component::Normal(_)), None)
+    ) {
+        return Err(file_error(format!(
+            "weights {:?}: expected the name of a file in the model folder",
+            manifest.weights
         )));
     }
     Ok(manifest)
@@ -303,6 +334,19 @@ impl LearnedModel {
     pub fn load(dir: &Path) -> Result<Self> {
         let manifest = read_manifest(dir)?;
         let weights = dir.join(&manifest.weights);
+        if let Some(want) = &manifest.weights_hash {
+            let bytes = std::fs::read(&weights).map_err(|e| Error::io(&weights, e))?;
+            let got = data_hash(&bytes);
+            if got != *want {
+                return Err(Error::File {
+                    path: weights.clone(),
+                    message: format!(
+                        "its hash is {got}, {MANIFEST} says {want}: the file is corrupt or \
+                         was replaced; restore it or train the model again"
+                    ),
+                });
+            }
+        }
         let device = Device::flex();
         let nets = UncertaintyNetworks::new(&manifest.architecture, &device)
             .try_load_file(&weights)

@@ -68,15 +68,7 @@ impl TrainingConfig {
 
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &str, msg: String| Err(Error::invalid(format!("training.{field}"), msg));
-        if self.hidden.is_empty() || self.hidden.contains(&0) {
-            return bad(
-                "hidden",
-                format!(
-                    "needs at least one layer of width ≥ 1, got {:?}",
-                    self.hidden
-                ),
-            );
-        }
+        super::network::Architecture::check_hidden(&self.hidden, "training.hidden")?;
         if !(self.kappa >= 0.0 && self.kappa.is_finite()) {
             return bad(
                 "kappa",
