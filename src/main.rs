@@ -62,7 +62,8 @@ fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
         }
         source = s.source();
     }
-    out
+    // One line, whatever the message quotes (a key with a newline in it).
+    out.replace('\n', "\\n").replace('\r', "\\r")
 }
 
 /// Runs the subcommand.

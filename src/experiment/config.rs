@@ -62,10 +62,8 @@ impl ExperimentConfig {
     /// Parses and validates an experiment from TOML text; `origin` names the
     /// source in errors.
     pub fn from_toml(text: &str, origin: &Path) -> Result<Self> {
-        let config: ExperimentConfig = toml::from_str(text).map_err(|e| Error::File {
-            path: origin.to_path_buf(),
-            message: format!("invalid experiment config: {e}"),
-        })?;
+        let config: ExperimentConfig =
+            crate::fs::parse_toml(text, origin, "invalid experiment config: ")?;
         check_name(&config.name, origin)?;
         config.world.validate().map_err(|e| e.in_file(origin))?;
         config.study.validate().map_err(|e| e.in_file(origin))?;

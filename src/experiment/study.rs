@@ -10,10 +10,7 @@ use std::path::Path;
 /// ([`ReplayExperiment`]), else a simulated world.
 pub fn load(path: &Path) -> Result<Study> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let table: toml::Table = toml::from_str(&text).map_err(|e| Error::File {
-        path: path.to_path_buf(),
-        message: format!("invalid experiment config: {e}"),
-    })?;
+    let table: toml::Table = crate::fs::parse_toml(&text, path, "invalid experiment config: ")?;
     if table.contains_key("sequence") || table.contains_key("detections") {
         Ok(Study::Sequential(Box::new(SequentialExperiment::load(
             path,

@@ -5,4 +5,4 @@ mod atomic;
 mod toml;
 
 pub(crate) use atomic::write_atomic;
-pub(crate) use toml::read_toml;
+pub(crate) use toml::{parse_toml, read_toml};

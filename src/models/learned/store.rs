@@ -177,7 +177,9 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest> {
         path: path.clone(),
         message,
     };
-    let manifest: Manifest = serde_json::from_str(&text).map_err(|e| file_error(e.to_string()))?;
+    // serde_json quotes a bad key as it is: keep the message on one line.
+    let manifest: Manifest =
+        serde_json::from_str(&text).map_err(|e| file_error(e.to_string().replace('\n', "\\n")))?;
     if manifest.format != MANIFEST_FORMAT || manifest.version != MANIFEST_VERSION {
         return Err(file_error(format!(
             "format {:?} version {}, expected {MANIFEST_FORMAT:?} version {MANIFEST_VERSION}",
@@ -334,6 +336,16 @@ impl LearnedModel {
     pub fn load(dir: &Path) -> Result<Self> {
         let manifest = read_manifest(dir)?;
         let weights = dir.join(&manifest.weights);
+        if !weights.is_file() {
+            return Err(Error::File {
+                path: dir.join(MANIFEST),
+                message: format!(
+                    "weights {:?}: no such file in {}",
+                    manifest.weights,
+                    dir.display()
+                ),
+            });
+        }
         if let Some(want) = &manifest.weights_hash {
             let bytes = std::fs::read(&weights).map_err(|e| Error::io(&weights, e))?;
             let got = data_hash(&bytes);

@@ -1,0 +1,425 @@
+//! Mutation fuzzing of every reader (issue 21): each valid seed file of
+//! `tests/fuzz/` (and the project's own configs and logs) is mutated by a
+//! seeded generator — bit flips, truncations, insertions, deletions,
+//! duplicated and swapped lines, numbers replaced by huge, negative, NaN or
+//! non-integer ones, deep nesting, a BOM — and read. Each case must finish
+//! within [`CASE_LIMIT`] without a panic; a refusal must name the file.
+//!
+//! `EUSBSP_FUZZ_CASES` sets the cases per format (default 150, the CI
+//! budget); `scripts/fuzz` runs a long campaign. A case that fails is saved
+//! under `target/fuzz-failures/` with its mutation, to become a regression
+//! case below.
+
+mod common;
+
+use common::repo;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::time::Duration;
+
+/// A case taking longer than this is a hang.
+const CASE_LIMIT: Duration = Duration::from_secs(30);
+
+type Reader = fn(&Path) -> eusbsp::Result<()>;
+
+/// One input format: its seed, the file name a case is written to, its reader.
+struct Format {
+    name: &'static str,
+    seed: PathBuf,
+    file: &'static str,
+    read: Reader,
+}
+
+fn formats() -> Vec<Format> {
+    let f = |name, seed: &str, file, read| Format {
+        name,
+        seed: repo(seed),
+        file,
+        read,
+    };
+    vec![
+        f(
+            "measurement log",
+            "tests/fixtures/five-objects-seed3-6steps.measurements.jsonl",
+            "case.measurements.jsonl",
+            |p| eusbsp::io::measurement_log::MeasurementLog::read(p).map(drop),
+        ),
+        f(
+            "posterior log",
+            "tests/fuzz/jlp.posterior.jsonl",
+            "case.posterior.jsonl",
+            |p| eusbsp::io::posterior_log::read(p).map(drop),
+        ),
+        f(
+            "inspect (posterior log)",
+            "tests/fuzz/jlp.posterior.jsonl",
+            "case.posterior.jsonl",
+            |p| eusbsp::io::inspect::inspect(p).map(drop),
+        ),
+        f(
+            "scene file",
+            "tests/fuzz/synthetic.scene.json",
+            "case.scene.json",
+            |p| eusbsp::io::scene_file::SceneFile::read(p).map(drop),
+        ),
+        f("training set", "tests/fuzz/training.csv", "case.csv", |p| {
+            eusbsp::models::training_set::TrainingSet::read_csv(p).map(drop)
+        }),
+        f(
+            "experiment (inference)",
+            "experiments/sim-inference-five-objects.toml",
+            "case.toml",
+            |p| eusbsp::experiment::load(p).map(drop),
+        ),
+        f(
+            "experiment (planning)",
+            "tests/fixtures/recording-check.toml",
+            "case.toml",
+            |p| eusbsp::experiment::load(p).map(drop),
+        ),
+        f(
+            "experiment (sequential)",
+            "experiments/seqclass-sim.toml",
+            "case.toml",
+            |p| eusbsp::experiment::load(p).map(drop),
+        ),
+        f(
+            "scene manifest",
+            "data-prep/avd-home005.toml",
+            "case.toml",
+            |p| eusbsp::io::scene_config::SceneConfig::read(p).map(drop),
+        ),
+        f("training config", "models/train.toml", "case.toml", |p| {
+            eusbsp::models::learned::TrainingConfig::read_toml(p)?
+                .validate()
+                .map_err(|e| e.in_file(p))
+        }),
+        f(
+            "classifier spec",
+            "tests/fixtures/classifier/ensemble.toml",
+            "case.toml",
+            |p| eusbsp::prep::classifier::ClassifierConfig::read(p).map(drop),
+        ),
+        f(
+            "classifier summaries",
+            "tests/fuzz/synthetic.summaries.json",
+            "case.json",
+            |p| eusbsp::io::classifications::read_classifications(p, 3).map(drop),
+        ),
+        f(
+            "AVD annotations",
+            "tests/fuzz/synthetic.annotations.json",
+            "case.json",
+            |p| eusbsp::prep::avd::read_annotations(p).map(drop),
+        ),
+        f(
+            "model manifest",
+            "models/home005-scene/manifest.json",
+            "manifest.json",
+            |p| {
+                let dir = p
+                    .parent()
+                    .ok_or_else(|| eusbsp::Error::invalid("case", "no folder"))?;
+                eusbsp::models::learned::LearnedModel::load(dir).map(drop)
+            },
+        ),
+    ]
+}
+
+/// Number tokens that break readers: huge, negative, non-integer, not finite.
+const NUMBERS: [&str; 12] = [
+    "1e308",
+    "-1e308",
+    "1e999",
+    "NaN",
+    "inf",
+    "-1",
+    "0",
+    "3.7",
+    "18446744073709551616",
+    "4294967296",
+    "1e-320",
+    "-0",
+];
+
+/// One mutation of `bytes`, and what it was.
+fn mutate(bytes: &[u8], rng: &mut StdRng) -> (Vec<u8>, String) {
+    let mut out = bytes.to_vec();
+    let n = out.len().max(1);
+    let at = rng.random_range(0..n);
+    let lines: Vec<&[u8]> = bytes.split_inclusive(|b| *b == b'\n').collect();
+    let what = match rng.random_range(0..10) {
+        0 => {
+            let bit = rng.random_range(0..8);
+            if let Some(b) = out.get_mut(at) {
+                *b ^= 1 << bit;
+            }
+            format!("flip bit {bit} of byte {at}")
+        }
+        1 => {
+            out.truncate(at);
+            format!("truncate at {at}")
+        }
+        2 => {
+            const JUNK: &[u8] = b"{}[]\",:\n0123456789e.-+ \\x\xff";
+            let junk: Vec<u8> = (0..rng.random_range(1..9))
+                .map(|_| JUNK[rng.random_range(0..JUNK.len())])
+                .collect();
+            out.splice(at..at, junk.iter().copied());
+            format!("insert {junk:?} at {at}")
+        }
+        3 => {
+            let end = (at + rng.random_range(1..64)).min(out.len());
+            out.drain(at.min(end)..end);
+            format!("delete {at}..{end}")
+        }
+        4 if !lines.is_empty() => {
+            let k = rng.random_range(0..lines.len());
+            let mut v: Vec<&[u8]> = lines.clone();
+            v.insert(k, lines[k]);
+            out = v.concat();
+            format!("duplicate line {}", k + 1)
+        }
+        5 if lines.len() > 1 => {
+            let (a, b) = (
+                rng.random_range(0..lines.len()),
+                rng.random_range(0..lines.len()),
+            );
+            let mut v = lines.clone();
+            v.swap(a, b);
+            out = v.concat();
+            format!("swap lines {} and {}", a + 1, b + 1)
+        }
+        6 | 7 => {
+            // The k-th number token replaced.
+            let text = String::from_utf8_lossy(bytes).into_owned();
+            let spans = number_spans(&text);
+            if spans.is_empty() {
+                return (out, "no number to replace".into());
+            }
+            let (s, e) = spans[rng.random_range(0..spans.len())];
+            let with = NUMBERS[rng.random_range(0..NUMBERS.len())];
+            let replaced = format!("{}{with}{}", &text[..s], &text[e..]);
+            let what = format!("number {:?} at {s} → {with}", &text[s..e]);
+            return (replaced.into_bytes(), what);
+        }
+        8 => {
+            let depth = rng.random_range(64..2048);
+            let nest = "[".repeat(depth) + &"]".repeat(depth);
+            out.splice(at..at, nest.bytes());
+            format!("insert {depth}-deep nesting at {at}")
+        }
+        _ => {
+            out.splice(0..0, [0xef, 0xbb, 0xbf]);
+            "BOM".into()
+        }
+    };
+    (out, what)
+}
+
+/// Byte spans of the number tokens of `text` (a digit run with sign, point, exponent).
+fn number_spans(text: &str) -> Vec<(usize, usize)> {
+    let b = text.as_bytes();
+    let mut spans = Vec::new();
+    let mut i = 0;
+    while i < b.len() {
+        let starts =
+            b[i].is_ascii_digit() || (b[i] == b'-' && b.get(i + 1).is_some_and(u8::is_ascii_digit));
+        let inside_word = i > 0 && (b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_');
+        if starts && !inside_word {
+            let s = i;
+            i += 1;
+            while i < b.len() && (b[i].is_ascii_digit() || b"+-.eE".contains(&b[i])) {
+                i += 1;
+            }
+            spans.push((s, i));
+        } else {
+            i += 1;
+        }
+    }
+    spans
+}
+
+/// What happened to one case.
+enum Outcome {
+    Accepted,
+    Refused,
+    /// A failure of the check, with why.
+    Defect(String),
+}
+
+/// Reads `path` on a thread, within [`CASE_LIMIT`], catching panics.
+fn run_case(read: Reader, path: &Path) -> Outcome {
+    let (tx, rx) = mpsc::channel();
+    let owned = path.to_path_buf();
+    std::thread::spawn(move || {
+        let result = std::panic::catch_unwind(|| read(&owned).map_err(|e| e.to_string()));
+        let _ = tx.send(result);
+    });
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    match rx.recv_timeout(CASE_LIMIT) {
+        Err(_) => Outcome::Defect(format!("no answer within {CASE_LIMIT:?} (a hang)")),
+        Ok(Err(_)) => Outcome::Defect("panicked".into()),
+        Ok(Ok(Ok(()))) => Outcome::Accepted,
+        Ok(Ok(Err(message))) if message.contains(&name) && !message.contains('\n') => {
+            Outcome::Refused
+        }
+        Ok(Ok(Err(message))) => Outcome::Defect(format!(
+            "refused without naming {name} on one line: {message:?}"
+        )),
+    }
+}
+
+fn cases() -> usize {
+    std::env::var("EUSBSP_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(150)
+}
+
+/// Copies what a model-manifest case needs beside it (the weights).
+fn prepare_case_folder(format: &Format, dir: &Path) -> std::io::Result<()> {
+    if format.file == "manifest.json" {
+        let weights = format.seed.with_file_name("weights.bpk");
+        std::fs::copy(weights, dir.join("weights.bpk"))?;
+    }
+    Ok(())
+}
+
+#[test]
+fn every_reader_survives_mutated_input() -> common::TestResult {
+    // Quiet the default hook while cases run (the panics caught are reported
+    // below, once each); the guard restores it however the test ends.
+    struct QuietPanics;
+    impl Drop for QuietPanics {
+        fn drop(&mut self) {
+            if !std::thread::panicking() {
+                let _ = std::panic::take_hook();
+            }
+        }
+    }
+    let default = std::panic::take_hook();
+    // Case threads are unnamed: only their panics are quiet.
+    std::panic::set_hook(Box::new(move |info| {
+        if std::thread::current().name().is_some() {
+            default(info);
+        }
+    }));
+    let quiet = QuietPanics;
+    let cases = cases();
+    let failures_dir = repo("target/fuzz-failures");
+    let mut report = vec![format!(
+        "{:<26} {:>6} {:>9} {:>8} {:>8}",
+        "format", "cases", "accepted", "refused", "defects"
+    )];
+    let mut defects = Vec::new();
+    for (k, format) in formats().iter().enumerate() {
+        let seed = std::fs::read(&format.seed)?;
+        let dir = tempfile::tempdir()?;
+        prepare_case_folder(format, dir.path())?;
+        let path = dir.path().join(format.file);
+        std::fs::write(&path, &seed)?;
+        match run_case(format.read, &path) {
+            Outcome::Accepted => {}
+            Outcome::Refused => defects.push(format!(
+                "{}: the seed {} is refused",
+                format.name,
+                format.seed.display()
+            )),
+            Outcome::Defect(why) => defects.push(format!(
+                "{}: the seed {}: {why}",
+                format.name,
+                format.seed.display()
+            )),
+        }
+        let mut rng = StdRng::seed_from_u64(0xf022 + k as u64);
+        let (mut accepted, mut refused, mut found) = (0, 0, 0);
+        for case in 0..cases {
+            let (bytes, what) = mutate(&seed, &mut rng);
+            std::fs::write(&path, &bytes)?;
+            match run_case(format.read, &path) {
+                Outcome::Accepted => accepted += 1,
+                Outcome::Refused => refused += 1,
+                Outcome::Defect(why) => {
+                    found += 1;
+                    std::fs::create_dir_all(&failures_dir)?;
+                    let kept = failures_dir.join(format!(
+                        "{}-{case}-{}",
+                        format.name.replace([' ', '(', ')'], "_"),
+                        format.file
+                    ));
+                    std::fs::write(&kept, &bytes)?;
+                    defects.push(format!(
+                        "{} case {case} ({what}): {why}; saved as {}",
+                        format.name,
+                        kept.display()
+                    ));
+                }
+            }
+        }
+        report.push(format!(
+            "{:<26} {:>6} {:>9} {:>8} {:>8}",
+            format.name, cases, accepted, refused, found
+        ));
+    }
+    drop(quiet);
+    eprintln!("{}", report.join("\n"));
+    assert!(
+        defects.is_empty(),
+        "{} defect(s):\n{}",
+        defects.len(),
+        defects.join("\n")
+    );
+    Ok(())
+}
+
+/// Mutated measurement logs through the binary: a refusal is a non-zero exit
+/// with one `error:` line naming the file, and the output is never written.
+#[test]
+fn the_binary_refuses_mutated_logs_cleanly() -> common::TestResult {
+    let seed = std::fs::read(repo(
+        "tests/fixtures/five-objects-seed3-6steps.measurements.jsonl",
+    ))?;
+    let dir = tempfile::tempdir()?;
+    let log = dir.path().join("case.measurements.jsonl");
+    let out = dir.path().join("out.posterior.jsonl");
+    let mut rng = StdRng::seed_from_u64(0xb1);
+    let mut refused = 0;
+    for case in 0..cases().min(40) {
+        let (bytes, what) = mutate(&seed, &mut rng);
+        std::fs::write(&log, &bytes)?;
+        let _ = std::fs::remove_file(&out);
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+            .args(["infer", "--method", "weu", "--no-rrd", "--log"])
+            .arg(&log)
+            .arg("--out")
+            .arg(&out)
+            .output()?;
+        if o.status.success() {
+            assert!(out.is_file(), "case {case} ({what}): exit 0 without output");
+            continue;
+        }
+        refused += 1;
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.lines().count() == 1
+                && err.starts_with("error: ")
+                && err.contains("case.measurements.jsonl"),
+            "case {case} ({what}): {err}"
+        );
+        assert!(
+            !out.exists(),
+            "case {case} ({what}): output written on failure"
+        );
+    }
+    eprintln!(
+        "binary: {refused} of {} mutated logs refused",
+        cases().min(40)
+    );
+    Ok(())
+}
