@@ -423,3 +423,92 @@ fn the_binary_refuses_mutated_logs_cleanly() -> common::TestResult {
     );
     Ok(())
 }
+
+/// Defects found by the fuzzer and by hand (issue 21), each an edit of a
+/// seed that must be refused with the message given.
+#[test]
+fn regression_cases_are_refused() -> common::TestResult {
+    let posterior = std::fs::read_to_string(repo("tests/fuzz/jlp.posterior.jsonl"))?;
+    let scene = std::fs::read_to_string(repo("tests/fuzz/synthetic.scene.json"))?;
+    let log = std::fs::read_to_string(repo(
+        "tests/fixtures/five-objects-seed3-6steps.measurements.jsonl",
+    ))?;
+    let lines: Vec<&str> = posterior.lines().collect();
+    let swapped = [lines[1], lines[0]].join("\n") + "\n";
+    let cases: [(&str, &str, String, &str, Reader); 8] = [
+        (
+            "posterior log",
+            "case.posterior.jsonl",
+            posterior.replacen("\"expected_lambda\":[", "\"expected_lambda\":[5.0,-4.0,", 1),
+            "expected_lambda",
+            |p| eusbsp::io::posterior_log::read(p).map(drop),
+        ),
+        (
+            "posterior log",
+            "case.posterior.jsonl",
+            swapped,
+            "steps must increase",
+            |p| eusbsp::io::posterior_log::read(p).map(drop),
+        ),
+        (
+            "posterior log",
+            "case.posterior.jsonl",
+            posterior.replacen("\"step\":", "\"stpe\":1,\"step\":", 1),
+            "unknown field `stpe`",
+            |p| eusbsp::io::posterior_log::read(p).map(drop),
+        ),
+        (
+            "scene file",
+            "case.scene.json",
+            scene.replacen("\"version\":1", "\"version\":99", 1),
+            "version 99",
+            |p| eusbsp::io::scene_file::SceneFile::read(p).map(drop),
+        ),
+        (
+            "scene file",
+            "case.scene.json",
+            scene.replacen(
+                "000110000020101.jpg\",\"pose\"",
+                "000110000010101.jpg\",\"pose\"",
+                1,
+            ),
+            "listed twice",
+            |p| eusbsp::io::scene_file::SceneFile::read(p).map(drop),
+        ),
+        (
+            "scene file",
+            "case.scene.json",
+            scene.replacen("\"instance\":2,\"box\"", "\"instance\":7,\"box\"", 1),
+            "instance 7, which is not among the objects",
+            |p| eusbsp::io::scene_file::SceneFile::read(p).map(drop),
+        ),
+        (
+            "measurement log",
+            "case.measurements.jsonl",
+            log.replacen("{\"step\":2,", "{\"extra\":1,\"step\":2,", 1),
+            "unknown field `extra`",
+            |p| eusbsp::io::measurement_log::MeasurementLog::read(p).map(drop),
+        ),
+        (
+            "experiment",
+            "case.toml",
+            "name = \"x\"\n[world\n".into(),
+            "line 2, column",
+            |p| eusbsp::experiment::load(p).map(drop),
+        ),
+    ];
+    let dir = tempfile::tempdir()?;
+    for (format, file, text, want, read) in cases {
+        let path = dir.path().join(file);
+        std::fs::write(&path, &text)?;
+        let err = read(&path)
+            .err()
+            .ok_or_else(|| format!("{format}: accepted a case that wants {want:?}"))?
+            .to_string();
+        assert!(
+            err.contains(want) && err.contains(file) && !err.contains('\n'),
+            "{format}: {want:?} not in {err:?}"
+        );
+    }
+    Ok(())
+}

@@ -222,12 +222,20 @@ fn write_refuses_an_invalid_log_and_leaves_nothing() {
 }
 
 #[test]
-fn accepts_trailing_blank_lines_and_unknown_fields() {
+fn accepts_trailing_blank_lines_and_refuses_unknown_fields() {
     let (_dir, path) = written(&good_log(2));
     let text = fs::read_to_string(&path).unwrap();
-    let text = text.replacen(r#"{"step":3,"#, r#"{"extra":{"by":"tool"},"step":3,"#, 1);
-    fs::write(&path, text + "\n  \n\n").unwrap();
+    fs::write(&path, text.clone() + "\n  \n\n").unwrap();
     assert_eq!(MeasurementLog::read(&path).unwrap(), good_log(2));
+    // A misspelt or foreign field is refused, naming it and the valid ones.
+    let text = text.replacen(r#"{"step":2,"#, r#"{"extra":{"by":"tool"},"step":2,"#, 1);
+    assert!(text.contains("\"extra\""), "fixture changed");
+    fs::write(&path, text).unwrap();
+    let err = MeasurementLog::read(&path).unwrap_err().to_string();
+    assert!(
+        err.contains(":3: ") && err.contains("unknown field `extra`, expected one of"),
+        "{err}"
+    );
 }
 
 #[test]

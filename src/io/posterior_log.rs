@@ -8,6 +8,7 @@ use std::path::Path;
 
 /// A pose's marginal at a step: (x, y, yaw) and its 3×3 covariance.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PosePosterior {
     pub mean: [f64; 3],
     pub cov: Vec<Vec<f64>>,
@@ -15,6 +16,7 @@ pub struct PosePosterior {
 
 /// One object's classification posterior at a step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ObjectPosterior {
     pub id: u32,
     pub expected_lambda: Vec<f64>,
@@ -69,6 +71,7 @@ impl ObjectPosterior {
 
 /// A hybrid belief's components after a step, summed over its beliefs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ComponentCount {
     pub kept: usize,
     /// Dropped by the pruning of this step.
@@ -77,6 +80,7 @@ pub struct ComponentCount {
 
 /// One line: a method's posterior after a step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PosteriorStep {
     pub step: usize,
     pub method: String,
@@ -135,17 +139,16 @@ pub fn read(path: &Path) -> Result<Vec<PosteriorStep>> {
             line: i + 1,
             message: format!("expected a posterior line (step, method, robot, objects): {e}"),
         })?;
-        if let Some(o) = step.objects.iter().find(|o| o.expected_lambda.len() < 2) {
-            return Err(Error::Line {
-                path: path.to_path_buf(),
-                line: i + 1,
-                message: format!(
-                    "object {}: expected_lambda has {} entries, expected a probability vector of m ≥ 2",
-                    o.id,
-                    o.expected_lambda.len()
-                ),
-            });
-        }
+        let previous = out
+            .iter()
+            .rev()
+            .find(|p: &&PosteriorStep| p.method == step.method)
+            .map(|p| p.step);
+        check_line(&step, previous).map_err(|message| Error::Line {
+            path: path.to_path_buf(),
+            line: i + 1,
+            message,
+        })?;
         out.push(step);
     }
     if out.is_empty() {
@@ -159,6 +162,61 @@ pub fn read(path: &Path) -> Result<Vec<PosteriorStep>> {
 }
 
 /// A summary for people: methods, steps, and each method's last line per object.
+/// What a posterior line must satisfy beyond its shape: finite numbers, a
+/// positive semi-definite-looking 3×3 robot covariance, each object once
+/// with a probability vector E(λ) of the line's m ≥ 2 classes and an MSDE
+/// in [0, 1], and steps that increase within a method (`previous`: that
+/// method's last step).
+fn check_line(step: &PosteriorStep, previous: Option<usize>) -> std::result::Result<(), String> {
+    if let Some(p) = previous.filter(|p| step.step <= *p) {
+        return Err(format!(
+            "{} step {} after step {p}: steps must increase",
+            step.method, step.step
+        ));
+    }
+    if !(step.step_seconds.is_finite() && step.step_seconds >= 0.0) {
+        return Err(format!("step_seconds {} is not a time", step.step_seconds));
+    }
+    let robot = &step.robot;
+    if robot.cov.len() != 3
+        || robot.cov.iter().any(|r| r.len() != 3)
+        || !robot
+            .mean
+            .iter()
+            .chain(robot.cov.iter().flatten())
+            .all(|v| v.is_finite())
+        || (0..3).any(|i| robot.cov[i][i] < 0.0)
+    {
+        return Err(
+            "robot: expected a finite mean and a 3×3 covariance with a non-negative diagonal"
+                .into(),
+        );
+    }
+    let m = step.objects.first().map_or(2, |o| o.expected_lambda.len());
+    let mut ids = std::collections::BTreeSet::new();
+    for o in &step.objects {
+        let at = |what: String| format!("object {}: {what}", o.id);
+        if !ids.insert(o.id) {
+            return Err(at("listed twice".into()));
+        }
+        if o.expected_lambda.len() < 2 || o.expected_lambda.len() != m {
+            return Err(at(format!(
+                "expected_lambda has {} entries, expected a probability vector of the line's m = {m} ≥ 2",
+                o.expected_lambda.len()
+            )));
+        }
+        crate::math::simplex::validate_probability_vector(&o.expected_lambda, "expected_lambda")
+            .map_err(|e| at(e.to_string()))?;
+        if !o.entropy.is_finite() {
+            return Err(at(format!("entropy {} is not finite", o.entropy)));
+        }
+        if let Some(v) = o.msde.filter(|v| !(0.0..=1.0).contains(v)) {
+            return Err(at(format!("msde {v} is outside [0, 1]")));
+        }
+    }
+    Ok(())
+}
+
 pub fn summary(lines: &[PosteriorStep]) -> String {
     use std::fmt::Write;
     let mut s = String::new();

@@ -13,6 +13,8 @@ use std::path::Path;
 
 /// The `format` field.
 pub const SCENE_FORMAT: &str = "eusbsp-scene";
+/// The scene-file version this build reads and writes.
+pub const SCENE_VERSION: u32 = 1;
 
 /// A prepared scene.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -152,17 +154,69 @@ impl SceneFile {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-        if scene.format != SCENE_FORMAT {
+        if scene.format != SCENE_FORMAT || scene.version != SCENE_VERSION {
             return Err(Error::File {
                 path: path.to_path_buf(),
-                message: format!("format {:?}, expected {SCENE_FORMAT:?}", scene.format),
+                message: format!(
+                    "format {:?} version {}, expected {SCENE_FORMAT:?} version {SCENE_VERSION} \
+                     (prepare the scene again with this build: eusbsp prep avd)",
+                    scene.format, scene.version
+                ),
             });
         }
-        scene.check_evidence().map_err(|message| Error::File {
-            path: path.to_path_buf(),
-            message,
-        })?;
+        scene
+            .check_evidence()
+            .and_then(|()| scene.check_references())
+            .map_err(|message| Error::File {
+                path: path.to_path_buf(),
+                message,
+            })?;
         Ok(scene)
+    }
+
+    /// Names are unique and every reference resolves: image names and object
+    /// instances appear once, moves lead to images of the scene, detections
+    /// are of the scene's objects, object classes are among its classes.
+    fn check_references(&self) -> std::result::Result<(), String> {
+        let mut images = std::collections::BTreeSet::new();
+        for img in &self.images {
+            if !images.insert(img.name.as_str()) {
+                return Err(format!("image {} is listed twice", img.name));
+            }
+        }
+        let mut objects = std::collections::BTreeSet::new();
+        for o in &self.objects {
+            if !objects.insert(o.instance) {
+                return Err(format!("object instance {} is listed twice", o.instance));
+            }
+            if let Some(c) = o.class.as_ref().filter(|c| !self.classes.contains(c)) {
+                return Err(format!(
+                    "object {}: class {c:?} is not one of {:?}",
+                    o.instance, self.classes
+                ));
+            }
+        }
+        for img in &self.images {
+            for (key, to) in &img.moves {
+                if let Some(to) = to.as_ref().filter(|to| !images.contains(to.as_str())) {
+                    return Err(format!(
+                        "image {}: move {key} leads to {to}, which is not in the scene",
+                        img.name
+                    ));
+                }
+            }
+            if let Some(det) = img
+                .detections
+                .iter()
+                .find(|d| !objects.contains(&d.instance))
+            {
+                return Err(format!(
+                    "image {}: a detection of instance {}, which is not among the objects",
+                    img.name, det.instance
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Every detection's class evidence has the scene's dimensions: m

@@ -27,6 +27,7 @@ const SYMMETRY_TOLERANCE: f64 = 1e-9;
 
 /// Line 1 of a measurement log: what every step line refers to.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MeasurementHeader {
     /// Always [`FORMAT`].
     pub format: String,
@@ -47,6 +48,7 @@ pub struct MeasurementHeader {
 
 /// Standard deviations (σx, σy, σyaw) of the Gaussian measurement noise.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Noise {
     /// Odometry noise, in the previous robot frame.
     pub motion_sigmas: [f64; 3],
@@ -56,6 +58,7 @@ pub struct Noise {
 
 /// Prior belief at time 0.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Prior {
     /// Prior over the initial robot pose.
     pub robot: PosePrior,
@@ -67,6 +70,7 @@ pub struct Prior {
 
 /// Gaussian prior over an SE(2) pose with independent components.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PosePrior {
     /// Mean (x, y, yaw).
     pub mean: [f64; 3],
@@ -76,6 +80,7 @@ pub struct PosePrior {
 
 /// Pose prior of one object.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ObjectPrior {
     /// Object id, unique within the log.
     pub id: u32,
@@ -87,6 +92,7 @@ pub struct ObjectPrior {
 
 /// Gaussian prior N(mean, cov) over l-λ ∈ R^{m-1}.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LlambdaPrior {
     /// Mean, length m − 1.
     pub mean: Vec<f64>,
@@ -96,6 +102,7 @@ pub struct LlambdaPrior {
 
 /// Ground truth of the objects (a subset of the prior's objects).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct GroundTruth {
     /// True pose and class per object.
     pub objects: Vec<GroundTruthObject>,
@@ -103,6 +110,7 @@ pub struct GroundTruth {
 
 /// True pose and class of one object.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct GroundTruthObject {
     /// Object id, one of the prior's.
     pub id: u32,
@@ -114,6 +122,7 @@ pub struct GroundTruthObject {
 
 /// One time step k (lines 2, 3, … of the file).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Step {
     /// Step number k; the steps of a log are 1, 2, 3, … in order.
     pub step: usize,
@@ -128,6 +137,7 @@ pub struct Step {
 
 /// One observation of one object at one step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Observation {
     /// Id of the observed object.
     pub object: u32,

@@ -12,6 +12,7 @@ use crate::io::classifications::{read_classifications, ClassifiedDetection};
 use crate::io::scene_config::SceneConfig;
 use crate::io::scene_file::{
     FloorFrameRecord, SceneDetection, SceneFile, SceneImage, SceneObject, SCENE_FORMAT,
+    SCENE_VERSION,
 };
 use crate::{Error, Result};
 use std::collections::BTreeMap;
@@ -245,7 +246,7 @@ pub fn prepare_with_progress(
         });
     Ok(SceneFile {
         format: SCENE_FORMAT.into(),
-        version: 1,
+        version: SCENE_VERSION,
         scene,
         classes: options.config.classes.clone(),
         floor_frame: FloorFrameRecord {
