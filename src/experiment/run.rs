@@ -139,8 +139,8 @@ fn check_methods(
                 return Err(Error::invalid(
                     format!("study.methods[{i}].beliefs"),
                     format!(
-                        "{} has beliefs = {beliefs}, more than the clouds' {cloud_size} members: \
-                         lower beliefs or raise cloud_size",
+                        "{} has beliefs = {beliefs}: it needs 1 ≤ beliefs ≤ world.cloud_size \
+                         ({cloud_size}, the members of a cloud); lower beliefs or raise cloud_size",
                         m.name()
                     ),
                 ));
