@@ -196,6 +196,18 @@ fn infer(args: InferArgs) -> anyhow::Result<()> {
         .with_context(|| format!("{} inference on {}", spec.name(), log.display()))?;
     eusbsp::io::posterior_log::write(&out, &posterior)?;
     say!("wrote {} ({} steps)", out.display(), posterior.len());
+    let unconverged: Vec<String> = posterior
+        .iter()
+        .filter(|s| s.solver_unconverged == Some(true))
+        .map(|s| s.step.to_string())
+        .collect();
+    if !unconverged.is_empty() {
+        eprintln!(
+            "warning: the least-squares solve stopped before its minimum at step(s) {} \
+             (solver_unconverged in the posterior log)",
+            unconverged.join(", ")
+        );
+    }
     let target = recording.target().unwrap_or_else(|| {
         eusbsp::viz::record::RecordingTarget::File(paths.recording(&spec.name()))
     });

@@ -393,6 +393,12 @@ impl MethodSpec {
         log: &MeasurementLog,
         hybrid: &HybridOptions,
     ) -> Result<Vec<PosteriorStep>> {
+        if log.steps.is_empty() {
+            return Err(Error::invalid(
+                "log",
+                "has a header and no steps: there is nothing to infer",
+            ));
+        }
         if self.plans() {
             return Err(Error::invalid(
                 "method",

@@ -45,6 +45,11 @@ pub struct SolveReport {
     pub final_error: f64,
     /// Whether the last factorisation reused a symbolic factorisation.
     pub reused_symbolic: bool,
+    /// Whether the minimum was reached: a step changed the error by less
+    /// than the relative tolerance. `false` when the iterations ran out, or
+    /// the damping passed 1e8 while the model still promised a decrease:
+    /// the estimate is the best found, not a minimum.
+    pub converged: bool,
 }
 
 /// Column layout of the variables.
@@ -376,6 +381,7 @@ impl Solver {
         let mut lambda = self.options.initial_lambda;
         let mut iterations = 0;
         let mut reused = false;
+        let mut converged = false;
         while iterations < self.options.max_iterations {
             iterations += 1;
             let factorisation = match self.factorise(&normal, lambda, &ordering, &mut reused) {
@@ -414,11 +420,15 @@ impl Solver {
                 normal = self.normal(graph, values, &ordering)?;
                 lambda = (lambda * 0.1).max(1e-12);
                 if done {
+                    converged = true;
                     break;
                 }
             } else {
                 lambda *= 10.0;
                 if lambda > 1e8 {
+                    // No step helps: a minimum if the model promises none either.
+                    let tolerance = self.options.relative_tolerance * normal.error.max(1e-300);
+                    converged = predicted <= tolerance;
                     break;
                 }
             }
@@ -428,6 +438,7 @@ impl Solver {
             initial_error,
             final_error: normal.error,
             reused_symbolic: reused,
+            converged,
         };
         Ok((report, normal, ordering))
     }
@@ -648,6 +659,23 @@ mod tests {
                 .max()
                 < 1e-9
         );
+        Ok(())
+    }
+
+    /// A solve cut short is reported as not converged; the full one as converged.
+    #[test]
+    fn an_unconverged_solve_is_reported() -> TestResult {
+        let (graph, values) = chain(12);
+        let mut full = values.clone();
+        let report = Solver::default().optimize(&graph, &mut full)?;
+        assert!(report.converged, "{report:?}");
+        let mut short = values;
+        let mut one = Solver::new(SolverOptions {
+            max_iterations: 1,
+            ..SolverOptions::default()
+        });
+        let report = one.optimize(&graph, &mut short)?;
+        assert!(!report.converged && report.iterations == 1, "{report:?}");
         Ok(())
     }
 

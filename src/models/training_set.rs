@@ -23,7 +23,7 @@ use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, RngExt};
 use std::collections::BTreeMap;
-use std::f64::consts::PI;
+use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::Path;
 
 /// One row: the cloud of one image, for the model of its object's class.
@@ -323,8 +323,25 @@ fn csv_io(e: csv::Error) -> std::io::Error {
 /// semi-definite covariance (a cloud covariance can be singular but never
 /// indefinite).
 fn check_sample_values(s: &TrainingSample) -> std::result::Result<(), String> {
-    if !(s.viewpoint.psi.is_finite() && s.viewpoint.theta.is_finite()) {
-        return Err("psi and theta must be finite".into());
+    let (psi, theta) = (s.viewpoint.psi, s.viewpoint.theta);
+    // A little slack for angles wrapped in f32 or printed rounded.
+    let slack = 1e-6;
+    if !(psi.abs() <= PI + slack) {
+        return Err(format!(
+            "psi = {psi}: expected an angle in [−π, π] (radians)"
+        ));
+    }
+    if !(theta.abs() <= FRAC_PI_2 + slack) {
+        return Err(format!(
+            "theta = {theta}: expected an elevation in [−π/2, π/2] (radians)"
+        ));
+    }
+    if s.cloud_size > crate::models::MAX_CLOUD_SIZE {
+        return Err(format!(
+            "cloud_size {}: more than {} members",
+            s.cloud_size,
+            crate::models::MAX_CLOUD_SIZE
+        ));
     }
     if s.cloud_size < 2 {
         return Err(format!(

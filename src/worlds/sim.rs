@@ -533,9 +533,17 @@ impl ClosedLoopWorld for Simulation {
 /// Simulates the experiment's trajectory with one seeded RNG and returns
 /// its measurement log. The same config and seed give the same log.
 pub fn simulate(world: &WorldConfig, seed: u64) -> Result<MeasurementLog> {
+    let actions = expand_trajectory(&world.trajectory)?;
+    if actions.is_empty() {
+        return Err(Error::invalid(
+            "world.trajectory",
+            "is empty: a simulated log (and every inference-only method) needs at least one step, \
+             e.g. trajectory = [\"forward*20\"]",
+        ));
+    }
     let mut sim = Simulation::new(world, seed)?;
     let mut steps = Vec::new();
-    for action in expand_trajectory(&world.trajectory)? {
+    for action in actions {
         steps.push(sim.step(&action)?);
     }
     let log = MeasurementLog {

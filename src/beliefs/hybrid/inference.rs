@@ -213,6 +213,7 @@ impl HybridInference {
             },
             objects,
             jlp_gap: None,
+            solver_unconverged: None,
             components: Some(ComponentCount {
                 kept: self.beliefs.iter().map(|h| h.num_components()).sum(),
                 pruned: self.beliefs.iter().map(|h| h.pruned_last_step()).sum(),

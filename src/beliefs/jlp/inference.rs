@@ -77,7 +77,8 @@ trait JlpBelief {
     fn add_prior(&mut self, key: Key, value: Value, cov: &DMatrix<f64>) -> Result<()>;
     /// One step: new factors and variables; `old` names what the latest
     /// form marginalises (the previous robot pose and replaced l-λ nodes).
-    fn update(&mut self, factors: FactorGraph, new: Values, old: &[Key]) -> Result<()>;
+    /// Returns whether the solve converged ([`crate::graph::SolveReport::converged`]).
+    fn update(&mut self, factors: FactorGraph, new: Values, old: &[Key]) -> Result<bool>;
     /// Marginal covariances of `keys`.
     fn marginals(&mut self, keys: &[Key]) -> Result<Vec<DMatrix<f64>>>;
     /// The covariance-form belief of the latest form.
@@ -107,11 +108,13 @@ impl JlpBelief for Smoothing {
         self.values.insert(key, value);
         Ok(())
     }
-    fn update(&mut self, factors: FactorGraph, new: Values, _old: &[Key]) -> Result<()> {
+    fn update(&mut self, factors: FactorGraph, new: Values, _old: &[Key]) -> Result<bool> {
         self.graph.extend(factors);
         self.values.extend(new);
-        self.solver.optimize(&self.graph, &mut self.values)?;
-        Ok(())
+        Ok(self
+            .solver
+            .optimize(&self.graph, &mut self.values)?
+            .converged)
     }
     fn marginals(&mut self, keys: &[Key]) -> Result<Vec<DMatrix<f64>>> {
         self.solver.marginals(&self.graph, &self.values, keys)
@@ -134,9 +137,12 @@ impl JlpBelief for Latest {
     fn add_prior(&mut self, key: Key, value: Value, cov: &DMatrix<f64>) -> Result<()> {
         self.belief.add_independent(key, value, cov)
     }
-    fn update(&mut self, factors: FactorGraph, new: Values, old: &[Key]) -> Result<()> {
-        self.belief.update(factors, new, old, &mut self.solver)?;
-        Ok(())
+    fn update(&mut self, factors: FactorGraph, new: Values, old: &[Key]) -> Result<bool> {
+        Ok(self
+            .belief
+            .update(factors, new, old, &mut self.solver)?
+            .report
+            .converged)
     }
     fn marginals(&mut self, keys: &[Key]) -> Result<Vec<DMatrix<f64>>> {
         keys.iter().map(|k| self.belief.marginal(*k)).collect()
@@ -286,7 +292,7 @@ impl JlpInference {
             old.push(keys[1]);
             self.latest.insert(obs.object, version + 1);
         }
-        self.belief.update(factors, new, &old)?;
+        let converged = self.belief.update(factors, new, &old)?;
         let values = self.belief.values();
         // The monitor, at the viewpoints of the estimate.
         let robot = values.pose(Key::Robot(k))?;
@@ -354,6 +360,7 @@ impl JlpInference {
             objects,
             jlp_gap: Some(gap),
             components: None,
+            solver_unconverged: (!converged).then_some(true),
         })
     }
 }

@@ -293,10 +293,12 @@ fn serialisation_is_deterministic_and_skips_missing_ground_truth() -> TestResult
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
-    /// Arbitrary finite numbers survive write → read exactly.
+    /// Arbitrary numbers a log accepts (magnitude ≤ 1e6) survive write → read exactly.
     #[test]
-    fn round_trip_is_exact(pose in prop::array::uniform3(-1e300f64..1e300),
-                           p in 1e-300f64..1.0, tiny in prop::num::f64::NORMAL | prop::num::f64::SUBNORMAL) {
+    fn round_trip_is_exact(pose in prop::array::uniform3(-1e6f64..1e6),
+                           p in 1e-300f64..1.0,
+                           tiny in (prop::num::f64::NORMAL | prop::num::f64::SUBNORMAL)
+                               .prop_filter("a log's magnitude bound", |v| v.abs() <= 1e6)) {
         let mut l = log();
         l.steps[0].odometry = pose;
         l.steps[1].observations[0].relative_pose = [tiny, -tiny, pose[0]];

@@ -210,23 +210,38 @@ impl StepChecker {
     }
 }
 
+/// The largest magnitude of a number in a log (metres, radians, logits): a
+/// 1e308 would pass as finite and overflow in the solver, far from its line.
+pub const MAX_MAGNITUDE: f64 = 1e6;
+/// The largest standard deviation: beyond it an information of 1/σ² is lost
+/// next to the others in f64, and the solver sees an unconstrained variable.
+pub const MAX_SIGMA: f64 = 1e4;
+
 pub(super) fn check_finite(values: &[f64], field: &str) -> Result<()> {
-    match values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+    match values
+        .iter()
+        .enumerate()
+        .find(|(_, v)| !(v.is_finite() && v.abs() <= MAX_MAGNITUDE))
+    {
         Some((i, v)) => Err(Error::invalid(
             format!("{field}[{i}]"),
-            format!("found {v}, expected a finite number"),
+            format!("found {v}, expected a finite number of magnitude at most {MAX_MAGNITUDE:e}"),
         )),
         None => Ok(()),
     }
 }
 
-/// Checks that every sigma is finite and > 0; `field` names them in errors.
+/// Checks that every sigma is in (0, [`MAX_SIGMA`]]; `field` names them in errors.
 pub(crate) fn check_sigmas(sigmas: &[f64], field: &str) -> Result<()> {
     check_finite(sigmas, field)?;
-    match sigmas.iter().enumerate().find(|(_, s)| **s <= 0.0) {
+    match sigmas
+        .iter()
+        .enumerate()
+        .find(|(_, s)| !(**s > 0.0 && **s <= MAX_SIGMA))
+    {
         Some((i, s)) => Err(Error::invalid(
             format!("{field}[{i}]"),
-            format!("sigma {s}, expected a positive standard deviation"),
+            format!("sigma {s}, expected a positive standard deviation of at most {MAX_SIGMA:e}"),
         )),
         None => Ok(()),
     }

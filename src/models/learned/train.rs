@@ -60,6 +60,10 @@ impl Default for TrainingConfig {
     }
 }
 
+/// The largest Frobenius weight κ (6.111): far above any useful value (the
+/// thesis' is 0.005), low enough that the loss stays finite in f32.
+pub const MAX_KAPPA: f64 = 1e6;
+
 impl TrainingConfig {
     /// Reads a TOML file of hyper-parameters.
     pub fn read_toml(path: &std::path::Path) -> Result<Self> {
@@ -69,10 +73,13 @@ impl TrainingConfig {
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &str, msg: String| Err(Error::invalid(format!("training.{field}"), msg));
         super::network::Architecture::check_hidden(&self.hidden, "training.hidden")?;
-        if !(self.kappa >= 0.0 && self.kappa.is_finite()) {
+        if !(0.0..=MAX_KAPPA).contains(&self.kappa) {
             return bad(
                 "kappa",
-                format!("must be finite and ≥ 0, got {}", self.kappa),
+                format!(
+                    "must lie in [0, {MAX_KAPPA:e}] (the thesis uses 0.005), got {}",
+                    self.kappa
+                ),
             );
         }
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
@@ -291,6 +298,16 @@ pub fn train(
     if train_rows.is_empty() {
         return Err(Error::invalid("training set", "has no rows to train on"));
     }
+    if config.validation_fraction > 0.0 && val_rows.is_empty() {
+        return Err(Error::invalid(
+            "training set",
+            format!(
+                "has a single viewpoint: validation_fraction = {} holds out whole viewpoints, \
+                 so it needs at least 2 (or set validation_fraction = 0 to train without validation)",
+                config.validation_fraction
+            ),
+        ));
+    }
     let count_viewpoints = |rows: &[usize]| {
         let mut v: Vec<(u64, u64)> = rows
             .iter()
@@ -336,7 +353,7 @@ pub fn train(
             return Err(Error::invalid(
                 "training",
                 format!(
-                    "the loss diverged at epoch {epoch} ({score:?}); lower training.learning_rate"
+                    "the loss diverged at epoch {epoch} ({score:?}); lower training.learning_rate (or kappa)"
                 ),
             ));
         }

@@ -596,6 +596,15 @@ impl Recorder {
                 ),
             )?;
         }
+        if s.posterior.solver_unconverged == Some(true) {
+            self.event(
+                "WARN",
+                format!(
+                    "step {k}: {method}: the least-squares solve stopped before its minimum; \
+                     the estimate is the best found"
+                ),
+            )?;
+        }
         if let Some(c) = s.posterior.components.filter(|c| c.pruned > 0) {
             self.event(
                 "DEBUG",
