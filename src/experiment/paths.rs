@@ -60,6 +60,18 @@ pub fn check_output_path(what: &str, path: &Path, folder: bool) -> Result<()> {
     Ok(())
 }
 
+/// A study's hold on its output folder ([`RunPaths::lock`]).
+#[derive(Debug)]
+pub struct OutputLock {
+    path: PathBuf,
+}
+
+impl Drop for OutputLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
 /// The files of a study's folder (`results/<study>/` or `--out`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunPaths {
@@ -81,6 +93,40 @@ impl RunPaths {
             check_output_path("--rrd", &file, false)?;
         }
         Ok(())
+    }
+
+    /// Takes the folder for one run of a study: creates it and a lock file
+    /// (`.eusbsp-run.lock`, holding the process id) that another run finds
+    /// and is refused by, so two runs never mix their files. The lock goes
+    /// when the returned guard is dropped.
+    pub fn lock(&self) -> Result<OutputLock> {
+        std::fs::create_dir_all(&self.out).map_err(|e| Error::io(&self.out, e))?;
+        let path = self.out.join(".eusbsp-run.lock");
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+        {
+            Ok(mut file) => {
+                use std::io::Write;
+                writeln!(file, "{}", std::process::id()).map_err(|e| Error::io(&path, e))?;
+                Ok(OutputLock { path })
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let holder = std::fs::read_to_string(&path).unwrap_or_default();
+                Err(Error::invalid(
+                    "--out",
+                    format!(
+                        "{} is being written by another run (process {}, lock file {}): wait for \
+                         it or choose another --out; delete the lock file if no run is going",
+                        self.out.display(),
+                        holder.trim(),
+                        path.display()
+                    ),
+                ))
+            }
+            Err(e) => Err(Error::io(&path, e)),
+        }
     }
 
     /// `results/<study>/`, where a study writes unless told otherwise.
@@ -216,6 +262,13 @@ mod tests {
         assert!(refused(&file.join("deeper/x.png"), false).contains("which is a file"));
         check_output_path("--plot", &dir.path().join("new/sub/x.png"), false)?;
         check_output_path("--out", &dir.path().join("new"), true)?;
+        // One run at a time per folder; the lock goes with its guard.
+        let layout = RunPaths::new(dir.path().join("study"));
+        let lock = layout.lock()?;
+        let err = layout.lock().unwrap_err().to_string();
+        assert!(err.contains("is being written by another run"), "{err}");
+        drop(lock);
+        drop(layout.lock()?);
         check_output_path("--out", &file, false)?;
         Ok(())
     }

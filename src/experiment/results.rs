@@ -94,12 +94,25 @@ pub struct ObjectRow {
 }
 
 /// The summary rows of one method: per step, mean and σ over the runs.
-pub(super) fn summarise(method: &str, rows: &[MethodRow]) -> Vec<SummaryRow> {
+///
+/// MSDE and reward may be missing (NaN: no object seen yet, no planner);
+/// ΣH(λ) and the step time never are, and a non-finite one is an error
+/// naming the run, step and method rather than a value dropped from a mean.
+pub(super) fn summarise(method: &str, rows: &[MethodRow]) -> Result<Vec<SummaryRow>> {
     let mut by_step: BTreeMap<usize, Vec<&MethodRow>> = BTreeMap::new();
     for r in rows {
+        if !(r.entropy_sum.is_finite() && r.step_seconds.is_finite()) {
+            return Err(Error::numerical(
+                format!("{method}, run {}, step {}", r.run, r.step),
+                format!(
+                    "ΣH(λ) = {} and step time {} s: a metric is not finite",
+                    r.entropy_sum, r.step_seconds
+                ),
+            ));
+        }
         by_step.entry(r.step).or_default().push(r);
     }
-    by_step
+    Ok(by_step
         .into_iter()
         .map(|(step, rs)| {
             let (msde_mean, msde_std) = mean_std(&rs.iter().map(|r| r.msde).collect::<Vec<_>>());
@@ -125,7 +138,7 @@ pub(super) fn summarise(method: &str, rows: &[MethodRow]) -> Vec<SummaryRow> {
                 ),
             }
         })
-        .collect()
+        .collect())
 }
 
 /// What a study wrote.
@@ -217,4 +230,36 @@ pub(super) fn write_rows<T: Serialize + Default>(path: &Path, rows: &[T]) -> Res
         bytes.truncate(header);
     }
     write_atomic(path, |f| f.write_all(&bytes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn missing_msde_is_left_out_and_a_non_finite_entropy_is_an_error() -> crate::TestResult {
+        let row = |run, msde, entropy_sum| MethodRow {
+            run,
+            step: 1,
+            method: "jlp".into(),
+            msde,
+            entropy_sum,
+            ..MethodRow::default()
+        };
+        let rows = [row(1, 0.2, 1.0), row(2, f64::NAN, 3.0)];
+        let summary = summarise("jlp", &rows)?;
+        assert_eq!(
+            (
+                summary[0].runs,
+                summary[0].msde_mean,
+                summary[0].entropy_sum_mean
+            ),
+            (2, 0.2, 2.0)
+        );
+        let err = summarise("jlp", &[row(1, 0.2, 1.0), row(7, 0.1, f64::NAN)])
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("jlp, run 7, step 1: ΣH(λ) = NaN"), "{err}");
+        Ok(())
+    }
 }

@@ -50,6 +50,7 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
         None => RunPaths::of_study(name),
     };
     layout.check_writable(overrides.recording.as_ref(), seed)?;
+    let _lock = layout.lock()?;
     let bar = progress_bar(
         overrides.progress,
         runs.saturating_mul(study.methods.len()),
@@ -96,7 +97,7 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
         let path = layout.method_csv(&method);
         write_rows(&path, method_rows)?;
         files.push(path);
-        summary.extend(summarise(&method, method_rows));
+        summary.extend(summarise(&method, method_rows)?);
     }
     write_rows(&layout.summary_csv(), &summary)?;
     files.push(layout.summary_csv());

@@ -12,7 +12,7 @@ use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
 use crate::math::simplex::cloud::cloud_statistics;
 use crate::math::simplex::lg::LogisticGaussian;
 use crate::models::ClassifierUncertaintyModel;
-use crate::Result;
+use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -225,7 +225,21 @@ impl JlpInference {
     /// Consumes one step; returns its posterior line.
     pub fn step(&mut self, step: &Step) -> Result<PosteriorStep> {
         let started = std::time::Instant::now();
-        let k = step.step as u32;
+        // Steps are 1, 2, … (checked by the log); a caller's other number
+        // is an error, not a wrapped key.
+        let k = u32::try_from(step.step)
+            .ok()
+            .filter(|k| *k >= 1)
+            .ok_or_else(|| {
+                Error::invalid(
+                    "step",
+                    format!(
+                        "{}: expected a step number from 1 to {}",
+                        step.step,
+                        u32::MAX
+                    ),
+                )
+            })?;
         let robot_guess = self
             .belief
             .values()

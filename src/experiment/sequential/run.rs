@@ -147,6 +147,7 @@ pub fn run_sequential_study(
     layout.check_writable(overrides.recording.as_ref(), seed)?;
     let first_set = experiment.source.generate(seed)?;
     check_sizes(&study.methods, &first_set)?;
+    let _lock = layout.lock()?;
     let names: Vec<String> = study.methods.iter().map(MethodEntry::name).collect();
     let bar = progress_bar(
         overrides.progress,

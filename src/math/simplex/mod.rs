@@ -91,8 +91,9 @@ pub fn inverse_logit(llambda: &[f64]) -> Vec<f64> {
     out
 }
 
-/// [`inverse_logit`] into `out`, which must have length `llambda.len() + 1`.
-pub fn inverse_logit_into(llambda: &[f64], out: &mut [f64]) {
+/// [`inverse_logit`] into `out`, which must have length `llambda.len() + 1`
+/// (crate-internal: every caller sizes `out` from `llambda`).
+pub(crate) fn inverse_logit_into(llambda: &[f64], out: &mut [f64]) {
     assert_eq!(
         out.len(),
         llambda.len() + 1,
