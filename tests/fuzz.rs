@@ -498,6 +498,15 @@ fn regression_cases_are_refused() -> common::TestResult {
         ),
     ];
     let dir = tempfile::tempdir()?;
+    // A BOM (as some editors write) is accepted alike by every format.
+    for format in formats() {
+        let seed = std::fs::read(&format.seed)?;
+        prepare_case_folder(&format, dir.path())?;
+        let path = dir.path().join(format.file);
+        std::fs::write(&path, [&[0xef, 0xbb, 0xbf][..], &seed].concat())?;
+        (format.read)(&path).map_err(|e| format!("{} with a BOM: {e}", format.name))?;
+    }
+    let dir = tempfile::tempdir()?;
     for (format, file, text, want, read) in cases {
         let path = dir.path().join(file);
         std::fs::write(&path, &text)?;

@@ -72,7 +72,7 @@ impl ExperimentConfig {
 
     /// Reads, parses and validates an experiment file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::fs::read_text(path)?;
         Self::from_toml(&text, path)
     }
 

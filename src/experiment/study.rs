@@ -2,14 +2,14 @@
 
 use crate::experiment::config::{ExperimentConfig, ReplayExperiment, StudySource};
 use crate::experiment::sequential::SequentialExperiment;
-use crate::{Error, Result};
+use crate::Result;
 use std::path::Path;
 
 /// Loads a study file: a sequential study when it has `[sequence]` or
 /// `[detections]`, a replayed scene when it has `[scene]`
 /// ([`ReplayExperiment`]), else a simulated world.
 pub fn load(path: &Path) -> Result<Study> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::fs::read_text(path)?;
     let table: toml::Table = crate::fs::parse_toml(&text, path, "invalid experiment config: ")?;
     if table.contains_key("sequence") || table.contains_key("detections") {
         Ok(Study::Sequential(Box::new(SequentialExperiment::load(

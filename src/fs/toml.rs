@@ -7,7 +7,7 @@ use std::path::Path;
 /// Reads and parses `path`; a syntax or field error names the file (and
 /// toml's message gives the line and the field).
 pub(crate) fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = super::read_text(path)?;
     parse_toml(&text, path, "")
 }
 

@@ -55,7 +55,7 @@ pub fn read_classifications(
     path: &Path,
     m: usize,
 ) -> Result<BTreeMap<String, Vec<ClassifiedDetection>>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::fs::read_text(path)?;
     let err = |message: String| Error::File {
         path: path.to_path_buf(),
         message,

@@ -18,7 +18,8 @@ pub fn inspect(path: &Path) -> Result<String> {
     std::io::BufReader::new(file)
         .read_until(b'\n', &mut first)
         .map_err(|e| Error::io(path, e))?;
-    let header: Option<serde_json::Value> = serde_json::from_slice(&first).ok();
+    let first = first.strip_prefix("\u{feff}".as_bytes()).unwrap_or(&first);
+    let header: Option<serde_json::Value> = serde_json::from_slice(first).ok();
     let format = header
         .as_ref()
         .and_then(|v| v.get("format"))

@@ -132,7 +132,7 @@ pub fn write(path: &Path, lines: &[PosteriorStep]) -> Result<()> {
 
 /// Reads a posterior log; errors name the file and line.
 pub fn read(path: &Path) -> Result<Vec<PosteriorStep>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::fs::read_text(path)?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {

@@ -149,7 +149,7 @@ impl SceneFile {
     }
 
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::fs::read_text(path)?;
         let scene: SceneFile = serde_json::from_str(&text).map_err(|e| Error::File {
             path: path.to_path_buf(),
             message: e.to_string(),
@@ -277,6 +277,20 @@ impl fmt::Display for SceneFile {
             self.floor_frame.camera_height_range
         )?;
         writeln!(f, "detections: {detections}")?;
+        let floored: usize = self
+            .images
+            .iter()
+            .flat_map(|i| &i.detections)
+            .flat_map(|d| d.gamma.iter().flatten())
+            .map(|g| crate::math::simplex::floored_entries(g))
+            .sum();
+        if floored > 0 {
+            writeln!(
+                f,
+                "γ entries below the logit floor {:.1e} (floored before their logit): {floored}",
+                crate::math::simplex::LOGIT_FLOOR
+            )?;
+        }
         writeln!(f, "objects: {}", self.objects.len())?;
         for o in &self.objects {
             writeln!(

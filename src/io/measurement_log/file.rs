@@ -131,6 +131,11 @@ pub(super) fn read_lines<R: BufRead>(reader: R, path: &Path) -> Result<Measureme
             std::io::ErrorKind::InvalidData => at(n, format!("not valid UTF-8 text: {e}")),
             _ => Error::io(path, e),
         })?;
+        // A BOM before the header is dropped, as by every reader (crate::fs::read_text).
+        let text = match text.strip_prefix('\u{feff}') {
+            Some(rest) if n == 1 => rest.to_string(),
+            _ => text,
+        };
         if text.trim().is_empty() {
             first_blank.get_or_insert(n);
             continue;

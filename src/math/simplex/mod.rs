@@ -59,9 +59,9 @@ pub fn validate_probability_vector(p: &[f64], field: &str) -> Result<()> {
 /// class being the reference, so `lγ ∈ R^{m-1}`.
 ///
 /// Computed as a difference of logarithms, so probabilities near 0 or 1 keep
-/// their precision. A zero entry, which has no finite logit, is floored at the
-/// smallest positive normal `f64` (ln ≈ −708): the result is always finite for
-/// a valid probability vector, never NaN.
+/// their precision. A zero entry, which has no finite logit, is floored at
+/// [`LOGIT_FLOOR`] (ln ≈ −87.3): the result is always finite for a valid
+/// probability vector, never NaN.
 pub fn logit(gamma: &[f64]) -> Vec<f64> {
     let mut out = Vec::with_capacity(gamma.len().saturating_sub(1));
     logit_into(gamma, &mut out);
@@ -78,8 +78,20 @@ pub fn logit_into(gamma: &[f64], out: &mut Vec<f64>) {
     out.extend(head.iter().map(|&g| safe_ln(g) - ln_ref));
 }
 
+/// The floor of a probability before its logarithm in [`logit`]: the
+/// smallest positive normal float32, 1.2e-38 (docs/design.md#choices-where-the-thesis-is-silent).
+/// A classifier's float32 softmax gives exactly 0 only below it, so a zero
+/// becomes the most extreme value the classifier could have reported, not
+/// the f64 limit (ln ≈ −708) that would dominate E(lγ) and Σ(lγ).
+pub const LOGIT_FLOOR: f64 = f32::MIN_POSITIVE as f64;
+
+/// How many entries of `gamma` are below [`LOGIT_FLOOR`] (floored by [`logit`]).
+pub fn floored_entries(gamma: &[f64]) -> usize {
+    gamma.iter().filter(|g| **g < LOGIT_FLOOR).count()
+}
+
 fn safe_ln(p: f64) -> f64 {
-    p.max(f64::MIN_POSITIVE).ln()
+    p.max(LOGIT_FLOOR).ln()
 }
 
 /// Inverse logit (6.79): the softmax of `[lγ, 0]`, i.e. of the logits with the
@@ -183,9 +195,15 @@ mod tests {
             let back = inverse_logit(&l);
             assert!(back.iter().all(|v| v.is_finite()));
         }
-        // Precision near 0 is kept: ln(1e-200 / 1) exactly.
-        let l = logit(&[1e-200, 1.0]);
-        assert!((l[0] - (1e-200f64).ln()).abs() < 1e-10);
+        // Precision near 0 is kept down to the floor: ln(1e-30 / 1) exactly.
+        let l = logit(&[1e-30, 1.0]);
+        assert!((l[0] - (1e-30f64).ln()).abs() < 1e-12);
+        // A zero (and anything below the floor) becomes the floor, counted.
+        let floor = LOGIT_FLOOR.ln();
+        assert!((floor + 87.336).abs() < 1e-3, "{floor}");
+        assert_eq!(logit(&[0.0, 1.0]), vec![floor]);
+        assert_eq!(logit(&[1e-200, 1.0]), vec![floor]);
+        assert_eq!(floored_entries(&[0.0, 1e-200, 1e-30, 1.0]), 2);
     }
 
     #[test]

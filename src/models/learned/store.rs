@@ -173,13 +173,15 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest> {
         },
         _ => Error::io(&path, e),
     })?;
+    // A BOM is dropped, as by every reader (crate::fs::read_text).
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
     let file_error = |message: String| Error::File {
         path: path.clone(),
         message,
     };
     // serde_json quotes a bad key as it is: keep the message on one line.
     let manifest: Manifest =
-        serde_json::from_str(&text).map_err(|e| file_error(e.to_string().replace('\n', "\\n")))?;
+        serde_json::from_str(text).map_err(|e| file_error(e.to_string().replace('\n', "\\n")))?;
     if manifest.format != MANIFEST_FORMAT || manifest.version != MANIFEST_VERSION {
         return Err(file_error(format!(
             "format {:?} version {}, expected {MANIFEST_FORMAT:?} version {MANIFEST_VERSION}",

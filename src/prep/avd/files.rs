@@ -177,7 +177,7 @@ pub struct Annotation {
 
 /// Reads `annotations.json`: image name → boxes and moves.
 pub fn read_annotations(path: &Path) -> Result<BTreeMap<String, Annotation>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::fs::read_text(path)?;
     let err = |message: String| Error::File {
         path: path.to_path_buf(),
         message,
@@ -245,7 +245,7 @@ pub struct Intrinsics {
 
 /// Reads `cameras.txt`: camera id → intrinsics.
 pub fn read_cameras(path: &Path) -> Result<BTreeMap<u32, Intrinsics>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::fs::read_text(path)?;
     let mut out = BTreeMap::new();
     for (k, line) in text.lines().enumerate() {
         let line = line.trim();
