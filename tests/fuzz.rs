@@ -114,6 +114,19 @@ fn formats() -> Vec<Format> {
             "case.json",
             |p| eusbsp::prep::avd::read_annotations(p).map(drop),
         ),
+        #[cfg(feature = "bigbird")]
+        f(
+            "BigBIRD mask (PBM)",
+            "tests/fuzz/mask.pbm",
+            "case.pbm",
+            |p| eusbsp::prep::bigbird::Mask::read(p).map(drop),
+        ),
+        f(
+            "recording (.rrd)",
+            "target/fuzz-seeds/sequence.rrd",
+            "case.rrd",
+            |p| eusbsp::io::inspect::inspect(p).map(drop),
+        ),
         f(
             "model manifest",
             "models/home005-scene/manifest.json",
@@ -291,34 +304,40 @@ fn prepare_case_folder(format: &Format, dir: &Path) -> std::io::Result<()> {
     Ok(())
 }
 
-#[test]
-fn every_reader_survives_mutated_input() -> common::TestResult {
-    // Quiet the default hook while cases run (the panics caught are reported
-    // below, once each); the guard restores it however the test ends.
-    struct QuietPanics;
-    impl Drop for QuietPanics {
-        fn drop(&mut self) {
-            if !std::thread::panicking() {
-                let _ = std::panic::take_hook();
-            }
-        }
+/// Writes the recording seed (a recording is tied to the Rerun release, so
+/// it is made, not committed): a sequential study's recording of 3 steps.
+fn write_recording_seed() -> common::TestResult {
+    let path = repo("target/fuzz-seeds/sequence.rrd");
+    std::fs::create_dir_all(path.parent().ok_or("no folder")?)?;
+    let target = eusbsp::viz::record::RecordingTarget::File(path);
+    let classes = ["a".to_string(), "b".into(), "c".into()];
+    let mut recorder =
+        eusbsp::viz::record::SequenceRecorder::open(&target, "fuzz-seed", 1, &classes)?
+            .ok_or("no recorder")?;
+    for step in 1..=3 {
+        let points = vec![vec![0.2, 0.3, 0.5], vec![0.6, 0.2, 0.2]];
+        recorder.log_step(
+            1,
+            "seq-ss-100",
+            step,
+            &points,
+            &[0.4, 0.25, 0.35],
+            &[0.2, 0.05, 0.15],
+        )?;
     }
-    let default = std::panic::take_hook();
-    // Case threads are unnamed: only their panics are quiet.
-    std::panic::set_hook(Box::new(move |info| {
-        if std::thread::current().name().is_some() {
-            default(info);
-        }
-    }));
-    let quiet = QuietPanics;
-    let cases = cases();
+    recorder.finish()?;
+    Ok(())
+}
+
+/// Fuzzes `formats` with `cases` each, returning the report lines and the defects.
+fn fuzz(
+    formats: &[Format],
+    cases: usize,
+) -> Result<(Vec<String>, Vec<String>), Box<dyn std::error::Error>> {
     let failures_dir = repo("target/fuzz-failures");
-    let mut report = vec![format!(
-        "{:<26} {:>6} {:>9} {:>8} {:>8}",
-        "format", "cases", "accepted", "refused", "defects"
-    )];
+    let mut report = Vec::new();
     let mut defects = Vec::new();
-    for (k, format) in formats().iter().enumerate() {
+    for (k, format) in formats.iter().enumerate() {
         let seed = std::fs::read(&format.seed)?;
         let dir = tempfile::tempdir()?;
         prepare_case_folder(format, dir.path())?;
@@ -367,8 +386,55 @@ fn every_reader_survives_mutated_input() -> common::TestResult {
             format.name, cases, accepted, refused, found
         ));
     }
-    drop(quiet);
-    eprintln!("{}", report.join("\n"));
+    Ok((report, defects))
+}
+
+/// Runs `body` with the panics of case threads (unnamed) kept quiet. The
+/// filter is installed once for the process and kept (tests run in
+/// parallel threads, and the hook is global): a test thread's own panic
+/// (named after the test) still prints.
+fn quietly<T>(body: impl FnOnce() -> T) -> T {
+    static QUIET: std::sync::Once = std::sync::Once::new();
+    QUIET.call_once(|| {
+        let default = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if std::thread::current().name().is_some() {
+                default(info);
+            }
+        }));
+    });
+    body()
+}
+
+const REPORT_HEADER: &str = "format                      cases  accepted  refused  defects";
+
+#[test]
+fn every_reader_survives_mutated_input() -> common::TestResult {
+    write_recording_seed()?;
+    let (report, defects) = quietly(|| fuzz(&formats(), cases()))?;
+    eprintln!("{REPORT_HEADER}\n{}", report.join("\n"));
+    assert!(
+        defects.is_empty(),
+        "{} defect(s):\n{}",
+        defects.len(),
+        defects.join("\n")
+    );
+    Ok(())
+}
+
+/// The MAT v5 reader on the real `image_structs.mat` of the shared data
+/// (a real file cannot be committed as a seed).
+#[test]
+#[ignore = "needs the shared data (../shared/data/avd-home005); scripts/test runs it"]
+fn real_mat_reader_survives_mutated_input() -> common::TestResult {
+    let mat = Format {
+        name: "AVD image_structs.mat",
+        seed: common::shared_data("avd-home005/image_structs.mat"),
+        file: "case.mat",
+        read: |p| eusbsp::prep::avd::ImageStructs::read(p).map(drop),
+    };
+    let (report, defects) = quietly(|| fuzz(&[mat], cases()))?;
+    eprintln!("{REPORT_HEADER}\n{}", report.join("\n"));
     assert!(
         defects.is_empty(),
         "{} defect(s):\n{}",
@@ -498,8 +564,12 @@ fn regression_cases_are_refused() -> common::TestResult {
         ),
     ];
     let dir = tempfile::tempdir()?;
-    // A BOM (as some editors write) is accepted alike by every format.
-    for format in formats() {
+    // A BOM (as some editors write) is accepted alike by every text format.
+    write_recording_seed()?;
+    for format in formats()
+        .into_iter()
+        .filter(|f| !f.file.ends_with(".pbm") && !f.file.ends_with(".rrd"))
+    {
         let seed = std::fs::read(&format.seed)?;
         prepare_case_folder(&format, dir.path())?;
         let path = dir.path().join(format.file);

@@ -36,8 +36,68 @@ pub struct EntitySummary {
     pub rows_per_step: BTreeMap<i64, usize>,
 }
 
-/// Reads a recording and summarises it; errors name the file.
+/// Checks the framing of an `.rrd` file before the decoder sees it: a
+/// stream header (`RRF2`, 12 bytes), then messages of a 16-byte header
+/// (kind, length, little-endian u64) and `length` bytes, up to an end
+/// message (kind 0) and its footer. A corrupt length would make the decoder
+/// allocate it (exabytes: the process aborts); here it is an error.
+fn check_framing(bytes: &[u8]) -> std::result::Result<(), String> {
+    let mut pos = 0usize;
+    let u64_at = |at: usize| -> Option<u64> {
+        bytes
+            .get(at..at + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
+    };
+    while pos < bytes.len() {
+        if bytes.get(pos..pos + 4) == Some(b"RRF2".as_slice()) {
+            pos += 12;
+            continue;
+        }
+        let (Some(kind), Some(length)) = (u64_at(pos), u64_at(pos + 8)) else {
+            return Err(format!("a message header at byte {pos} is cut off"));
+        };
+        pos += 16;
+        let left = (bytes.len() - pos.min(bytes.len())) as u64;
+        if length > left {
+            return Err(format!(
+                "the message at byte {} claims {length} bytes, {left} are left",
+                pos - 16
+            ));
+        }
+        pos += length as usize;
+        if kind == 0 {
+            // The end message; a footer (the recording's index) follows.
+            return Ok(());
+        }
+    }
+    Ok(())
+}
+
+/// Reads a recording and summarises it; errors name the file. A corrupt
+/// file is an error, never a crash: the framing is checked first, and a
+/// panic of the decoder (which trusts its input) becomes an error.
 pub fn inspect_rrd(path: &Path) -> Result<RecordingSummary> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    if bytes.get(..4) == Some(b"RRF2".as_slice()) {
+        check_framing(&bytes).map_err(|message| Error::File {
+            path: path.to_path_buf(),
+            message: format!("not a readable Rerun recording: {message}"),
+        })?;
+    }
+    std::panic::catch_unwind(|| decode_rrd(path)).unwrap_or_else(|panic| {
+        let why = panic
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| panic.downcast_ref::<String>().cloned())
+            .unwrap_or_default();
+        Err(Error::File {
+            path: path.to_path_buf(),
+            message: format!("not a readable Rerun recording: the decoder failed ({why})"),
+        })
+    })
+}
+
+fn decode_rrd(path: &Path) -> Result<RecordingSummary> {
     use rerun::external::re_log_encoding::DecoderApp;
     use rerun::log::{Chunk, LogMsg};
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
