@@ -36,6 +36,14 @@ macro_rules! say_raw {
 }
 
 fn main() {
+    // A corrupt recording's decoder panic is caught and reported as an
+    // error (eusbsp::io::rrd): print nothing for it here.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !eusbsp::io::rrd::decoding_recording() {
+            default_hook(info);
+        }
+    }));
     if let Err(e) = run(Cli::parse()) {
         // A reader that stopped reading (`| head`) is not an error.
         if e.downcast_ref::<std::io::Error>()

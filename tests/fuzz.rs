@@ -563,6 +563,22 @@ fn regression_cases_are_refused() -> common::TestResult {
             |p| eusbsp::experiment::load(p).map(drop),
         ),
     ];
+    // Corrupt recordings the fuzzer found (kept as files: a recording is
+    // made at test time and differs in its timestamps): a decoder panic, and
+    // an error message quoting an array over many lines, a message length of
+    // exabytes (the decoder allocated it and the process aborted).
+    for file in [
+        "rrd-decoder-panic.rrd",
+        "rrd-chunk-error-over-lines.rrd",
+        "rrd-length-of-exabytes.rrd",
+    ] {
+        let path = repo("tests/fuzz/regressions").join(file);
+        let err = quietly(|| eusbsp::io::inspect::inspect(&path))
+            .err()
+            .ok_or_else(|| format!("{file} was accepted"))?
+            .to_string();
+        assert!(err.contains(file) && !err.contains('\n'), "{file}: {err:?}");
+    }
     let dir = tempfile::tempdir()?;
     // A BOM (as some editors write) is accepted alike by every text format.
     write_recording_seed()?;

@@ -36,6 +36,17 @@ pub struct EntitySummary {
     pub rows_per_step: BTreeMap<i64, usize>,
 }
 
+thread_local! {
+    static DECODING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether this thread is in [`inspect_rrd`]'s decoder, whose panics are
+/// caught and become errors: a panic hook may stay quiet then (the binary's
+/// does, so that a corrupt file gives one error line).
+pub fn decoding_recording() -> bool {
+    DECODING.with(std::cell::Cell::get)
+}
+
 /// Checks the framing of an `.rrd` file before the decoder sees it: a
 /// stream header (`RRF2`, 12 bytes), then messages of a 16-byte header
 /// (kind, length, little-endian u64) and `length` bytes, up to an end
@@ -84,7 +95,10 @@ pub fn inspect_rrd(path: &Path) -> Result<RecordingSummary> {
             message: format!("not a readable Rerun recording: {message}"),
         })?;
     }
-    std::panic::catch_unwind(|| decode_rrd(path)).unwrap_or_else(|panic| {
+    DECODING.with(|d| d.set(true));
+    let decoded = std::panic::catch_unwind(|| decode_rrd(path));
+    DECODING.with(|d| d.set(false));
+    decoded.unwrap_or_else(|panic| {
         let why = panic
             .downcast_ref::<&str>()
             .map(|s| s.to_string())
@@ -102,9 +116,16 @@ fn decode_rrd(path: &Path) -> Result<RecordingSummary> {
     use rerun::log::{Chunk, LogMsg};
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let size = file.metadata().map_err(|e| Error::io(path, e))?.len();
-    let bad = |message: String| Error::File {
-        path: path.to_path_buf(),
-        message,
+    // Rerun's errors can quote arrays over many lines: keep one, and short.
+    let bad = |message: String| {
+        let mut one_line = message.split_whitespace().collect::<Vec<_>>().join(" ");
+        if one_line.chars().count() > 400 {
+            one_line = one_line.chars().take(400).collect::<String>() + " …";
+        }
+        Error::File {
+            path: path.to_path_buf(),
+            message: one_line,
+        }
     };
     let mut summary = RecordingSummary::default();
     // (step, value) of the latest row of each metric.

@@ -202,10 +202,14 @@ pub fn read_annotations(path: &Path) -> Result<BTreeMap<String, Annotation>> {
                 ))
             };
             let nums = nums.filter(|n| n.len() == 6).ok_or_else(bad)?;
-            if !(1..=5).contains(&nums[5]) || nums[4] < 0 || nums[0] > nums[2] || nums[1] > nums[3]
+            let instance = u32::try_from(nums[4]).ok();
+            if !(1..=5).contains(&nums[5])
+                || instance.is_none()
+                || nums[0] > nums[2]
+                || nums[1] > nums[3]
             {
                 return Err(item(format!(
-                    "bounding_boxes[{k}] = {b}: needs xmin ≤ xmax, ymin ≤ ymax, an instance id ≥ 0 and difficulty 1–5"
+                    "bounding_boxes[{k}] = {b}: needs xmin ≤ xmax, ymin ≤ ymax, an instance id in 0..=2^32 − 1 and difficulty 1–5"
                 )));
             }
             boxes.push(BoundingBox {
@@ -213,7 +217,8 @@ pub fn read_annotations(path: &Path) -> Result<BTreeMap<String, Annotation>> {
                 ymin: nums[1],
                 xmax: nums[2],
                 ymax: nums[3],
-                instance: nums[4] as u32,
+                instance: instance.unwrap_or_default(),
+                // 1..=5, checked above.
                 difficulty: nums[5] as u8,
             });
         }
