@@ -95,8 +95,9 @@ pub struct PosteriorStep {
     /// Hybrid methods (WEU, MH) only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub components: Option<ComponentCount>,
-    /// `true` when the step's least-squares solve stopped before its
-    /// minimum (JLP): the estimate is the best found. Absent otherwise.
+    /// `true` when a least-squares solve of the step (JLP's, or one of a
+    /// hybrid component's) stopped before its minimum: the estimate is the
+    /// best found. Absent otherwise.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub solver_unconverged: Option<bool>,
 }

@@ -272,6 +272,9 @@ pub struct HybridBelief {
     step: u32,
     /// Components dropped by the last step's pruning.
     pruned: usize,
+    /// Whether one of the last step's least-squares solves stopped before
+    /// its minimum ([`crate::graph::SolveReport::converged`]).
+    unconverged: bool,
 }
 
 impl HybridBelief {
@@ -309,6 +312,7 @@ impl HybridBelief {
             }],
             step: 0,
             pruned: 0,
+            unconverged: false,
         })
     }
 
@@ -340,9 +344,9 @@ impl HybridBelief {
         let mut components = self.components.clone();
         // (a) Components are independent given the step's data: update them
         // in parallel, each with its own solver.
-        components
+        let motion_converged = components
             .par_iter_mut()
-            .try_for_each(|component| -> Result<()> {
+            .map(|component| -> Result<bool> {
                 let previous = component.belief.values().pose(x_prev)?;
                 let mut factors = FactorGraph::new();
                 factors.add(RelativePose::new(x_prev, x_now, odometry, motion_sigmas));
@@ -361,8 +365,9 @@ impl HybridBelief {
                         .belief
                         .update(factors, new, &[x_prev], &mut Solver::default())?;
                 component.ln_weight += update.ln_evidence;
-                Ok(())
-            })?;
+                Ok(update.report.converged)
+            })
+            .collect::<Result<Vec<bool>>>()?;
         let mut pruned = normalise_and_prune(&mut components, options, k)?;
         // (b) Split, weigh by the semantic evidence on the propagated
         // marginal, prune.
@@ -401,10 +406,11 @@ impl HybridBelief {
         }
         // (c) The semantic factors condition each component's poses on its
         // class realization.
+        let mut semantic_converged = Vec::new();
         if !observations.is_empty() {
-            components
+            semantic_converged = components
                 .par_iter_mut()
-                .try_for_each(|component| -> Result<()> {
+                .map(|component| -> Result<bool> {
                     let mut semantic = FactorGraph::new();
                     for obs in observations {
                         semantic.add(SemanticFactor::new(
@@ -415,18 +421,23 @@ impl HybridBelief {
                             model.clone(),
                         ));
                     }
-                    component.belief.update(
+                    let update = component.belief.update(
                         semantic,
                         Values::new(),
                         &[],
                         &mut Solver::default(),
                     )?;
-                    Ok(())
-                })?;
+                    Ok(update.report.converged)
+                })
+                .collect::<Result<Vec<bool>>>()?;
         }
         self.components = components;
         self.step = k;
         self.pruned = pruned;
+        self.unconverged = !motion_converged
+            .iter()
+            .chain(&semantic_converged)
+            .all(|c| *c);
         Ok(())
     }
 
@@ -494,6 +505,11 @@ impl HybridBelief {
     /// How many components the last step's pruning dropped.
     pub fn pruned_last_step(&self) -> usize {
         self.pruned
+    }
+
+    /// Whether a least-squares solve of the last step stopped before its minimum.
+    pub fn unconverged_last_step(&self) -> bool {
+        self.unconverged
     }
 }
 

@@ -213,7 +213,11 @@ impl HybridInference {
             },
             objects,
             jlp_gap: None,
-            solver_unconverged: None,
+            solver_unconverged: self
+                .beliefs
+                .iter()
+                .any(|h| h.unconverged_last_step())
+                .then_some(true),
             components: Some(ComponentCount {
                 kept: self.beliefs.iter().map(|h| h.num_components()).sum(),
                 pruned: self.beliefs.iter().map(|h| h.pruned_last_step()).sum(),
