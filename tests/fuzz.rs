@@ -411,7 +411,12 @@ const REPORT_HEADER: &str = "format                      cases  accepted  refuse
 #[test]
 fn every_reader_survives_mutated_input() -> common::TestResult {
     write_recording_seed()?;
-    let (report, defects) = quietly(|| fuzz(&formats(), cases()))?;
+    fuzz_and_report(&formats())
+}
+
+/// Fuzzes `formats`, prints the counts, and fails listing every defect.
+fn fuzz_and_report(formats: &[Format]) -> common::TestResult {
+    let (report, defects) = quietly(|| fuzz(formats, cases()))?;
     eprintln!("{REPORT_HEADER}\n{}", report.join("\n"));
     assert!(
         defects.is_empty(),
@@ -433,15 +438,7 @@ fn real_mat_reader_survives_mutated_input() -> common::TestResult {
         file: "case.mat",
         read: |p| eusbsp::prep::avd::ImageStructs::read(p).map(drop),
     };
-    let (report, defects) = quietly(|| fuzz(&[mat], cases()))?;
-    eprintln!("{REPORT_HEADER}\n{}", report.join("\n"));
-    assert!(
-        defects.is_empty(),
-        "{} defect(s):\n{}",
-        defects.len(),
-        defects.join("\n")
-    );
-    Ok(())
+    fuzz_and_report(&[mat])
 }
 
 /// Mutated measurement logs through the binary: a refusal is a non-zero exit

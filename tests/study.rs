@@ -338,20 +338,30 @@ fn the_cli_names_a_bad_field_once() {
     assert_eq!(err.matches("study.runs").count(), 1, "{err}");
 }
 
+/// Runs the binary.
+fn eusbsp(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// `run-1.measurements.jsonl` in `dir`, simulated by the binary.
+fn simulated_log(dir: &Path) -> std::path::PathBuf {
+    let log = dir.join("run-1.measurements.jsonl");
+    assert!(eusbsp(&["simulate", "--out", log.to_str().unwrap()])
+        .status
+        .success());
+    log
+}
+
 /// An output that is one of the inputs is refused before anything is
 /// written, and the input is left as it was.
 #[test]
 fn an_output_never_overwrites_an_input() {
     let dir = tempfile::tempdir().unwrap();
-    let eusbsp = |args: &[&str]| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
-            .args(args)
-            .output()
-            .unwrap()
-    };
-    let log = dir.path().join("run-1.measurements.jsonl");
+    let log = simulated_log(dir.path());
     let log_s = log.to_str().unwrap();
-    assert!(eusbsp(&["simulate", "--out", log_s]).status.success());
     let before = std::fs::read(&log).unwrap();
     for flag in ["--out", "--plot", "--rrd"] {
         let o = eusbsp(&["infer", "--log", log_s, flag, log_s]);
@@ -469,15 +479,8 @@ fn absurd_sizes_and_seeds_are_refused() {
 #[test]
 fn unwritable_outputs_are_refused_before_anything_is_written() {
     let dir = tempfile::tempdir().unwrap();
-    let eusbsp = |args: &[&str]| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
-            .args(args)
-            .output()
-            .unwrap()
-    };
-    let log = dir.path().join("run-1.measurements.jsonl");
+    let log = simulated_log(dir.path());
     let log_s = log.to_str().unwrap();
-    assert!(eusbsp(&["simulate", "--out", log_s]).status.success());
     let folder = dir.path().join("a-folder");
     std::fs::create_dir(&folder).unwrap();
     let posterior = dir.path().join("p.posterior.jsonl");
