@@ -275,6 +275,10 @@ pub struct HybridBelief {
     /// Whether one of the last step's least-squares solves stopped before
     /// its minimum ([`crate::graph::SolveReport::converged`]).
     unconverged: bool,
+    /// The pose priors of the objects not observed yet. An unobserved
+    /// object stays independent of everything, so it joins the components'
+    /// pose beliefs only when first observed: until then it costs nothing.
+    unseen: BTreeMap<u32, (Pose2, DMatrix<f64>)>,
 }
 
 impl HybridBelief {
@@ -298,8 +302,14 @@ impl HybridBelief {
         let total: f64 = class_prior.iter().sum();
         let mut belief = GaussianBelief::new();
         belief.add_independent(Key::Robot(0), Value::Pose(robot.0), &robot.1)?;
+        let mut unseen = BTreeMap::new();
         for (id, pose, cov) in objects {
-            belief.add_independent(Key::Object(*id), Value::Pose(*pose), cov)?;
+            if cov.shape() != (3, 3) || unseen.insert(*id, (*pose, cov.clone())).is_some() {
+                return Err(Error::invalid(
+                    "object priors",
+                    format!("object {id}: listed twice or its covariance is not 3×3"),
+                ));
+            }
         }
         Ok(Self {
             model,
@@ -313,6 +323,7 @@ impl HybridBelief {
             step: 0,
             pruned: 0,
             unconverged: false,
+            unseen,
         })
     }
 
@@ -342,6 +353,19 @@ impl HybridBelief {
         let model = &self.model;
         let options = &self.options;
         let mut components = self.components.clone();
+        // Objects observed for the first time join every component's poses.
+        let mut unseen = self.unseen.clone();
+        for obs in observations {
+            if let Some((pose, cov)) = unseen.remove(&obs.object) {
+                for component in &mut components {
+                    component.belief.add_independent(
+                        Key::Object(obs.object),
+                        Value::Pose(pose),
+                        &cov,
+                    )?;
+                }
+            }
+        }
         // (a) Components are independent given the step's data: update them
         // in parallel, each with its own solver.
         let motion_converged = components
@@ -432,6 +456,7 @@ impl HybridBelief {
                 .collect::<Result<Vec<bool>>>()?;
         }
         self.components = components;
+        self.unseen = unseen;
         self.step = k;
         self.pruned = pruned;
         self.unconverged = !motion_converged
@@ -494,7 +519,59 @@ impl HybridBelief {
     /// The heaviest component's estimate of an object's pose and its
     /// covariance; an error for an object the belief does not hold.
     pub fn object(&self, id: u32) -> Result<(Pose2, DMatrix<f64>)> {
-        self.heaviest_pose(Key::Object(id))
+        match self.unseen.get(&id) {
+            Some(prior) => Ok(prior.clone()),
+            None => self.heaviest_pose(Key::Object(id)),
+        }
+    }
+
+    /// The means and joint covariance of `keys` in `belief` (one of this
+    /// belief's components), objects not observed yet at their independent
+    /// priors: the joint a belief holding every object from the start has.
+    pub fn joint_with_unseen(
+        &self,
+        belief: &GaussianBelief,
+        keys: &[Key],
+    ) -> Result<(Vec<Pose2>, DMatrix<f64>)> {
+        let prior = |k: &Key| match k {
+            Key::Object(id) => self.unseen.get(id),
+            _ => None,
+        };
+        let held: Vec<Key> = keys
+            .iter()
+            .copied()
+            .filter(|k| prior(k).is_none())
+            .collect();
+        let held_cov = belief.joint_marginal(&held)?;
+        let mut means = Vec::with_capacity(keys.len());
+        let mut cov = DMatrix::zeros(3 * keys.len(), 3 * keys.len());
+        // Where each held key sits in `held_cov`.
+        let mut at = Vec::with_capacity(keys.len());
+        let mut h = 0;
+        for k in keys {
+            match prior(k) {
+                Some((pose, c)) => {
+                    means.push(*pose);
+                    at.push(None);
+                    let i = 3 * (means.len() - 1);
+                    cov.view_mut((i, i), (3, 3)).copy_from(c);
+                }
+                None => {
+                    means.push(belief.values().pose(*k)?);
+                    at.push(Some(h));
+                    h += 1;
+                }
+            }
+        }
+        for (i, a) in at.iter().enumerate() {
+            for (j, b) in at.iter().enumerate() {
+                if let (Some(a), Some(b)) = (a, b) {
+                    cov.view_mut((3 * i, 3 * j), (3, 3))
+                        .copy_from(&held_cov.view((3 * a, 3 * b), (3, 3)));
+                }
+            }
+        }
+        Ok((means, cov))
     }
 
     fn heaviest_pose(&self, key: Key) -> Result<(Pose2, DMatrix<f64>)> {

@@ -69,17 +69,15 @@ impl PlanningBelief for HybridPrediction {
         let robot = Key::Robot(hybrid.step_index());
         let mut keys = vec![robot];
         keys.extend(self.objects.iter().map(|&o| Key::Object(o)));
-        let d = sample_normal(&belief.joint_marginal(&keys)?, rng)?;
-        let values = belief.values();
-        let x = values.pose(robot)?.retract(&[d[0], d[1], d[2]]);
+        let (means, joint) = hybrid.joint_with_unseen(belief, &keys)?;
+        let d = sample_normal(&joint, rng)?;
+        let x = means[0].retract(&[d[0], d[1], d[2]]);
         let moved = x.compose(&perturb(motion, &ctx.motion_sigmas, rng));
         let prior = hybrid.class_prior();
         let mut fed: Vec<Vec<SemanticObservation>> = vec![Vec::new(); self.beliefs.len()];
         for (i, &o) in self.objects.iter().enumerate() {
             let s = 3 + 3 * i;
-            let pose = values
-                .pose(Key::Object(o))?
-                .retract(&[d[s], d[s + 1], d[s + 2]]);
+            let pose = means[1 + i].retract(&[d[s], d[s + 1], d[s + 2]]);
             if !ctx.camera.sees(&moved, &pose) {
                 continue;
             }
