@@ -186,6 +186,22 @@ fn a_broken_pose_file_is_named() -> TestResult {
         msg.contains(&bad.display().to_string()) && msg.contains("cannot open as HDF5"),
         "{msg}"
     );
+    // A dataset of another size is refused before it is read (the fuzzer
+    // found one claiming a terabyte, which reading allocated: an abort).
+    std::fs::remove_file(&bad)?;
+    hdf5::File::create(&bad)?
+        .new_dataset::<f64>()
+        .shape([5, 5])
+        .create("H_table_from_reference_camera")?
+        .write_raw(&[0.0; 25][..])?;
+    let msg = viewpoints(dir.path(), &classes(), 0.0)
+        .err()
+        .ok_or("accepted a 5×5 pose")?
+        .to_string();
+    assert!(
+        msg.contains("NP5_3_pose.h5") && msg.contains("got shape [5, 5]"),
+        "{msg}"
+    );
     std::fs::remove_file(&bad)?;
     let msg = viewpoints(dir.path(), &classes(), 0.0)
         .err()
@@ -282,5 +298,45 @@ fn classified_views_make_a_training_set() -> TestResult {
         eusbsp::models::training_set::TrainingSet::read_csv(&out)?,
         set
     );
+    Ok(())
+}
+
+/// The HDF5 pose reader under mutation (issue 21's fuzzer, here because it
+/// needs the `bigbird` feature and a fixture tree): every mutated
+/// `NP5_3_pose.h5` is read without a panic, and a refusal names the file.
+/// `EUSBSP_FUZZ_CASES` cases (default 60, well under a second). Found: a
+/// singular pose matrix was refused without naming its file, and a dataset
+/// claiming a terabyte aborted the process.
+#[test]
+fn mutated_pose_files_are_refused_cleanly() -> TestResult {
+    use rand::SeedableRng;
+    let dir = tempfile::tempdir()?;
+    fixture(dir.path())?;
+    let pose = dir.path().join("calibrated/poses/NP5_3_pose.h5");
+    let seed = std::fs::read(&pose)?;
+    let cases = std::env::var("EUSBSP_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(60);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x5df5);
+    let (mut accepted, mut refused) = (0, 0);
+    for case in 0..cases {
+        let (bytes, what) = common::mutate::mutate(&seed, &mut rng);
+        std::fs::write(&pose, &bytes)?;
+        let result = std::panic::catch_unwind(|| viewpoints(dir.path(), &classes(), 0.0))
+            .map_err(|_| format!("case {case} ({what}): panicked"))?;
+        match result {
+            Ok(_) => accepted += 1,
+            Err(e) => {
+                let msg = e.to_string();
+                assert!(
+                    msg.contains("NP5_3_pose.h5") && !msg.contains('\n'),
+                    "case {case} ({what}): {msg}"
+                );
+                refused += 1;
+            }
+        }
+    }
+    eprintln!("HDF5 pose file: {cases} cases, {accepted} accepted, {refused} refused");
     Ok(())
 }

@@ -64,9 +64,19 @@ fn read_matrix4(path: &Path, dataset: &str) -> Result<Matrix4<f64>> {
         message: m,
     };
     let file = hdf5::File::open(path).map_err(|e| err(format!("cannot open as HDF5: {e}")))?;
-    let values = file
+    let data = file
         .dataset(dataset)
-        .and_then(|d| d.read_raw::<f64>())
+        .map_err(|e| err(format!("dataset {dataset}: {e}")))?;
+    // The size first: a corrupt file can claim terabytes, which reading
+    // would allocate (the process aborts).
+    if data.size() != 16 {
+        return Err(err(format!(
+            "dataset {dataset}: expected a 4×4 matrix, got shape {:?}",
+            data.shape()
+        )));
+    }
+    let values = data
+        .read_raw::<f64>()
         .map_err(|e| err(format!("dataset {dataset}: {e}")))?;
     if values.len() != 16 {
         return Err(err(format!(
@@ -180,7 +190,8 @@ pub fn viewpoints(
                 };
                 let pose = folder.join("poses").join(format!("NP5_{angle}_pose.h5"));
                 let h_table = read_matrix4(&pose, "H_table_from_reference_camera")?;
-                viewpoint_from_transforms(&h_cam, &h_table, object_height)?
+                viewpoint_from_transforms(&h_cam, &h_table, object_height)
+                    .map_err(|e| e.in_file(&pose))?
             };
             out.rows.push(ImageViewpoint {
                 object: object.clone(),

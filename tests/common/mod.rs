@@ -2,6 +2,8 @@
 //! module with `mod common;`, so not every file uses every helper).
 #![allow(dead_code)]
 
+pub mod mutate;
+
 use std::path::{Path, PathBuf};
 
 /// The result of a test that returns errors with `?`.
