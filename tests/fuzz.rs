@@ -385,7 +385,7 @@ fn regression_cases_are_refused() -> common::TestResult {
     ))?;
     let lines: Vec<&str> = posterior.lines().collect();
     let swapped = [lines[1], lines[0]].join("\n") + "\n";
-    let cases: [(&str, &str, String, &str, Reader); 8] = [
+    let cases: [(&str, &str, String, &str, Reader); 9] = [
         (
             "posterior log",
             "case.posterior.jsonl",
@@ -438,6 +438,13 @@ fn regression_cases_are_refused() -> common::TestResult {
             log.replacen("{\"step\":2,", "{\"extra\":1,\"step\":2,", 1),
             "unknown field `extra`",
             |p| eusbsp::io::measurement_log::MeasurementLog::read(p).map(drop),
+        ),
+        (
+            "posterior log",
+            "case.posterior.jsonl",
+            posterior.replacen("\"entropy\":", "\"msde\":null,\"entropy\":", 1),
+            "invalid type: null",
+            |p| eusbsp::io::posterior_log::read(p).map(drop),
         ),
         (
             "experiment",

@@ -22,7 +22,12 @@ pub struct ObjectPosterior {
     pub expected_lambda: Vec<f64>,
     /// H(λ) (Lemma 6.4.1) for JLP and MH; H(E(λ)) for WEU.
     pub entropy: f64,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Absent when the true class is unknown; an explicit `null` is refused.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "present_number"
+    )]
     pub msde: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mean_llambda: Option<Vec<f64>>,
@@ -167,6 +172,14 @@ pub fn read(path: &Path) -> Result<Vec<PosteriorStep>> {
 }
 
 /// A summary for people: methods, steps, and each method's last line per object.
+/// An optional number that, when the field is there, is a number: `null`
+/// is refused (the writer leaves the field out instead).
+fn present_number<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<Option<f64>, D::Error> {
+    f64::deserialize(d).map(Some)
+}
+
 /// What a posterior line must satisfy beyond its shape: finite numbers, a
 /// positive semi-definite-looking 3×3 robot covariance, each object once
 /// with a probability vector E(λ) of the line's m ≥ 2 classes and an MSDE
