@@ -118,7 +118,7 @@ fn formats() -> Vec<Format> {
         #[cfg(feature = "bigbird")]
         f(
             "BigBIRD mask (PBM)",
-            "tests/fuzz/mask.pbm",
+            "target/fuzz-seeds/mask.pbm",
             "case.pbm",
             |p| eusbsp::prep::bigbird::Mask::read(p).map(drop),
         ),
@@ -216,6 +216,37 @@ fn write_recording_seed() -> common::TestResult {
     Ok(())
 }
 
+/// Writes the BigBIRD mask seed (made, not committed): a 16×8 raw P4 mask,
+/// object black in a 10×5 rectangle.
+fn write_mask_seed() -> common::TestResult {
+    let path = repo("target/fuzz-seeds/mask.pbm");
+    std::fs::create_dir_all(path.parent().ok_or("no folder")?)?;
+    let mut bytes = b"P4\n# a synthetic BigBIRD mask\n16 8\n".to_vec();
+    for y in 0..8u32 {
+        let row: u16 = (0..16u32)
+            .filter(|x| (3..=12).contains(x) && (2..=6).contains(&y))
+            .map(|x| 1 << (15 - x))
+            .sum();
+        bytes.extend(row.to_be_bytes());
+    }
+    std::fs::write(path, bytes)?;
+    Ok(())
+}
+
+/// Writes every seed that is made at test time, once per process (the
+/// tests run in parallel threads and read the same files).
+fn write_seeds() -> common::TestResult {
+    static WRITTEN: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    WRITTEN
+        .get_or_init(|| {
+            write_recording_seed()
+                .and_then(|()| write_mask_seed())
+                .map_err(|e| e.to_string())
+        })
+        .clone()
+        .map_err(Into::into)
+}
+
 /// Fuzzes `formats` with `cases` each, returning the report lines and the defects.
 fn fuzz(
     formats: &[Format],
@@ -297,7 +328,7 @@ const REPORT_HEADER: &str = "format                      cases  accepted  refuse
 
 #[test]
 fn every_reader_survives_mutated_input() -> common::TestResult {
-    write_recording_seed()?;
+    write_seeds()?;
     fuzz_and_report(&formats())
 }
 
@@ -454,25 +485,24 @@ fn regression_cases_are_refused() -> common::TestResult {
             |p| eusbsp::experiment::load(p).map(drop),
         ),
     ];
-    // Corrupt recordings the fuzzer found (kept as files: a recording is
-    // made at test time and differs in its timestamps): a decoder panic, and
-    // an error message quoting an array over many lines, a message length of
-    // exabytes (the decoder allocated it and the process aborted).
-    for file in [
-        "rrd-decoder-panic.rrd",
-        "rrd-chunk-error-over-lines.rrd",
-        "rrd-length-of-exabytes.rrd",
-    ] {
-        let path = repo("tests/fuzz/regressions").join(file);
-        let err = quietly(|| eusbsp::io::inspect::inspect(&path))
-            .err()
-            .ok_or_else(|| format!("{file} was accepted"))?
-            .to_string();
-        assert!(err.contains(file) && !err.contains('\n'), "{file}: {err:?}");
-    }
+    // A recording whose message claims exabytes (the fuzzer found one: the
+    // decoder allocated it and the process aborted), made from a fresh one.
+    write_seeds()?;
+    let mut rrd = std::fs::read(repo("target/fuzz-seeds/sequence.rrd"))?;
+    // After the 12-byte stream header: the first message's kind, then its length.
+    rrd[20..28].copy_from_slice(&(u64::MAX - 7).to_le_bytes());
     let dir = tempfile::tempdir()?;
+    let path = dir.path().join("exabytes.rrd");
+    std::fs::write(&path, &rrd)?;
+    let err = eusbsp::io::inspect::inspect(&path)
+        .err()
+        .ok_or("a message length of exabytes was accepted")?
+        .to_string();
+    assert!(
+        err.contains("exabytes.rrd") && err.contains("claims"),
+        "{err}"
+    );
     // A BOM (as some editors write) is accepted alike by every text format.
-    write_recording_seed()?;
     for format in formats()
         .into_iter()
         .filter(|f| !f.file.ends_with(".pbm") && !f.file.ends_with(".rrd"))

@@ -160,13 +160,12 @@ impl DirichletClassifierModel {
 #[cfg(test)]
 impl DirichletClassifierModel {
     /// The thesis' simulated model (5.16), for tests.
-    pub(crate) fn thesis_simulation() -> Self {
+    pub(crate) fn thesis_simulation() -> Result<Self> {
         Self::new(&[
             vec![6.0, 1.0, 1.0],
             vec![2.0, 7.0, 2.0],
             vec![1.0, 1.5, 2.0],
         ])
-        .expect("valid θ")
     }
 }
 
@@ -176,15 +175,15 @@ mod tests {
     use crate::TestResult;
     use rand::SeedableRng;
 
-    fn thesis() -> DirichletClassifierModel {
+    fn thesis() -> Result<DirichletClassifierModel> {
         DirichletClassifierModel::thesis_simulation()
     }
 
     #[test]
-    fn likelihoods_match_the_closed_forms_of_5_16() {
+    fn likelihoods_match_the_closed_forms_of_5_16() -> TestResult {
         // C(θ) by hand: Γ(8)/Γ(6) = 42; Γ(11)/(Γ(7)) = 5040;
         // Γ(4.5)/Γ(1.5) = 3.5·2.5·1.5 = 13.125.
-        let model = thesis();
+        let model = thesis()?;
         let mut out = [0.0; 3];
         for g in [[0.3, 0.4, 0.3], [0.7, 0.2, 0.1], [0.05, 0.15, 0.8]] {
             model.ln_likelihoods_into(&g, &mut out);
@@ -201,17 +200,17 @@ mod tests {
                 );
             }
         }
+        Ok(())
     }
 
     #[test]
-    fn small_theta_and_zero_gamma_stay_finite() {
+    fn small_theta_and_zero_gamma_stay_finite() -> TestResult {
         // The thesis' real model (5.17), θ_2 has 0.143.
         let model = DirichletClassifierModel::new(&[
             vec![5.103, 1.699, 1.239],
             vec![0.143, 208.7, 5.31],
             vec![0.993, 14.31, 25.21],
-        ])
-        .unwrap();
+        ])?;
         let mut out = [0.0; 3];
         for g in [
             [0.0, 1.0, 0.0],
@@ -222,20 +221,21 @@ mod tests {
             model.ln_likelihoods_into(&g, &mut out);
             assert!(out.iter().all(|v| v.is_finite()), "{g:?}: {out:?}");
         }
+        Ok(())
     }
 
     #[test]
     fn fit_recovers_theta_and_falls_back_to_uniform() -> TestResult {
-        let truth = thesis();
+        let truth = thesis()?;
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
         let mut per_class: Vec<Vec<Vec<f64>>> = truth
             .theta()
             .iter()
-            .map(|t| {
-                let d = Dirichlet::new(t.clone()).unwrap();
-                (0..5000).map(|_| d.sample(&mut rng)).collect()
+            .map(|t| -> Result<Vec<Vec<f64>>> {
+                let d = Dirichlet::new(t.clone())?;
+                Ok((0..5000).map(|_| d.sample(&mut rng)).collect())
             })
-            .collect();
+            .collect::<Result<_>>()?;
         per_class[2].truncate(1);
         let (model, fits) = DirichletClassifierModel::fit(&per_class, &FitOptions::default())?;
         for i in 0..2 {

@@ -192,7 +192,7 @@ mod tests {
     use rand::rngs::StdRng;
     use rand::SeedableRng;
 
-    fn thesis() -> DirichletClassifierModel {
+    fn thesis() -> Result<DirichletClassifierModel> {
         DirichletClassifierModel::thesis_simulation()
     }
 
@@ -216,7 +216,7 @@ mod tests {
 
     #[test]
     fn two_steps_of_5_11_by_hand() -> TestResult {
-        let model = thesis();
+        let model = thesis()?;
         let (g1, g2) = ([0.3, 0.4, 0.3], [0.2, 0.5, 0.3]);
         let mut rng = StdRng::seed_from_u64(1);
         let mut belief = SequentialBelief::new(SequentialMethod::Model, &model, &UNIFORM)?;
@@ -242,19 +242,19 @@ mod tests {
         Ok(())
     }
 
-    fn random_images(rng: &mut StdRng, sizes: &[usize]) -> Vec<ImageEvidence> {
-        let d = crate::math::simplex::dirichlet::Dirichlet::new(vec![3.0, 4.0, 3.0]).unwrap();
-        sizes
+    fn random_images(rng: &mut StdRng, sizes: &[usize]) -> Result<Vec<ImageEvidence>> {
+        let d = crate::math::simplex::dirichlet::Dirichlet::new(vec![3.0, 4.0, 3.0])?;
+        Ok(sizes
             .iter()
             .map(|&n| image((0..n).map(|_| d.sample(rng)).collect()))
-            .collect()
+            .collect())
     }
 
     #[test]
     fn all_pairs_equal_brute_force_enumeration() -> TestResult {
-        let model = thesis();
+        let model = thesis()?;
         let mut rng = StdRng::seed_from_u64(2);
-        let images = random_images(&mut rng, &[4, 3, 5]);
+        let images = random_images(&mut rng, &[4, 3, 5])?;
         let method = SequentialMethod::AllPairs { max_points: 60 };
         let mut belief = SequentialBelief::new(method, &model, &UNIFORM)?;
         for im in &images {
@@ -282,7 +282,7 @@ mod tests {
             }
         }
         // One more image of 2 vectors passes max_points = 60.
-        let more = random_images(&mut rng, &[2]);
+        let more = random_images(&mut rng, &[2])?;
         assert!(belief.update(&more[0], &mut rng).is_err());
         let err = method.cloud_sizes(&[4, 3, 5, 2]).unwrap_err().to_string();
         assert!(
@@ -298,9 +298,9 @@ mod tests {
     /// 6000 products the RMS error is below 0.01, and it falls with N_ss.
     #[test]
     fn subsampling_converges_to_all_pairs() -> TestResult {
-        let model = thesis();
+        let model = thesis()?;
         let mut rng = StdRng::seed_from_u64(3);
-        let images = random_images(&mut rng, &[30, 10, 20]);
+        let images = random_images(&mut rng, &[30, 10, 20])?;
         let mut ap = SequentialBelief::new(
             SequentialMethod::AllPairs { max_points: 10_000 },
             &model,
@@ -335,9 +335,9 @@ mod tests {
 
     #[test]
     fn subsampled_pairs_are_distinct_and_reproducible() -> TestResult {
-        let model = thesis();
+        let model = thesis()?;
         let mut rng = StdRng::seed_from_u64(4);
-        let images = random_images(&mut rng, &[10, 10]);
+        let images = random_images(&mut rng, &[10, 10])?;
         let run = |seed| -> Result<Vec<Vec<f64>>> {
             let mut rng = StdRng::seed_from_u64(seed);
             let method = SequentialMethod::SubSampled { samples: 30 };

@@ -472,7 +472,7 @@ mod tests {
     }
 
     #[test]
-    fn fit_of_logarithms_agrees_with_the_linear_fit() {
+    fn fit_of_logarithms_agrees_with_the_linear_fit() -> crate::TestResult {
         let dir = d(&[2.0, 5.0, 0.7]);
         let mut rng = StdRng::seed_from_u64(3);
         let cloud: Vec<Vec<f64>> = (0..2000).map(|_| dir.sample(&mut rng)).collect();
@@ -482,8 +482,8 @@ mod tests {
             .collect();
         let options = FitOptions::default();
         let (linear, log) = (
-            Dirichlet::fit_mle(&cloud, &options).unwrap(),
-            Dirichlet::fit_mle_ln(logs.iter().map(Vec::as_slice), &options).unwrap(),
+            Dirichlet::fit_mle(&cloud, &options)?,
+            Dirichlet::fit_mle_ln(logs.iter().map(Vec::as_slice), &options)?,
         );
         assert!(linear.converged && log.converged);
         for (a, b) in linear.dirichlet.alpha().iter().zip(log.dirichlet.alpha()) {
@@ -496,10 +496,11 @@ mod tests {
                 vec![-1000.0 - k as f64, q.ln(), (1.0 - q).ln()]
             })
             .collect();
-        let fit = Dirichlet::fit_mle_ln(far.iter().map(Vec::as_slice), &options).unwrap();
+        let fit = Dirichlet::fit_mle_ln(far.iter().map(Vec::as_slice), &options)?;
         assert!(fit.dirichlet.alpha()[0] < 1e-2, "{fit:?}");
         assert!(Dirichlet::fit_mle_ln([&[0.1, -1.0][..]], &options).is_err());
         assert!(Dirichlet::fit_mle_ln(std::iter::empty(), &options).is_err());
+        Ok(())
     }
 
     #[test]
