@@ -3,7 +3,10 @@
 //! measurement log, and the sequential λ belief of one object (Ch. 5, (5.7)–(5.14)). May use `math`, `graph`, `models` and `io`.
 
 pub mod hybrid;
+pub mod da;
 pub mod infer;
 pub mod jlp;
+pub mod pruning;
 pub mod report;
+pub mod semantic;
 pub mod sequential;

@@ -233,6 +233,32 @@ pub fn bearing(rel_point: [f64; 2]) -> f64 {
     wrap_angle(rel_point[1].atan2(rel_point[0]))
 }
 
+/// The range–bearing measurement h^geo(x, x^o) = [‖p‖, atan2(p_y, p_x)] of
+/// the object position p in the robot frame (Sec. 3.3), with its Jacobians
+/// w.r.t. the robot pose and the object pose (additive tangents, as
+/// [`Pose2::retract`]; the object's yaw column is zero). At r = 0 the
+/// bearing is undefined and its row is returned as zero.
+pub fn range_bearing_with_jacobians(
+    robot: &Pose2,
+    object: &Pose2,
+) -> ([f64; 2], [[f64; 3]; 2], [[f64; 3]; 2]) {
+    let (dx, dy) = (object.x - robot.x, object.y - robot.y);
+    let (s, c) = robot.yaw.sin_cos();
+    // p = R(−yaw)·(object − robot).
+    let (px, py) = (c * dx + s * dy, -s * dx + c * dy);
+    let r2 = px * px + py * py;
+    let r = r2.sqrt();
+    let b = bearing([px, py]);
+    if r2 == 0.0 {
+        return ([0.0, 0.0], [[0.0; 3]; 2], [[0.0; 3]; 2]);
+    }
+    // ∂r/∂(dx, dy) = (dx, dy)/r (rotation-invariant); ∂b/∂(dx, dy) =
+    // (−dy, dx)/r², and ∂b/∂yaw = −1.
+    let j_object = [[dx / r, dy / r, 0.0], [-dy / r2, dx / r2, 0.0]];
+    let j_robot = [[-dx / r, -dy / r, 0.0], [dy / r2, -dx / r2, -1.0]];
+    ([r, b], j_robot, j_object)
+}
+
 /// `pose` perturbed by independent zero-mean Gaussian noise of standard
 /// deviations `sigmas` on (x, y, yaw), added as [`Pose2::retract`] does (the
 /// yaw wrapped): three standard normals drawn in that order.

@@ -8,12 +8,15 @@
 //! gives Σ = (RᵀR)⁻¹ (docs/design.md#classifier-uncertainty-models: for one logit, variance 1/R²; the printed
 //! (6.105) is wrong). Learned models, their training sets and the factory
 //! [`ClassifierModelSpec::build`]. The sequential classifier's (Ch. 5)
-//! per-class Dirichlet model over γ, [`DirichletClassifierModel`]. May use `math` only.
+//! per-class Dirichlet model over γ, [`DirichletClassifierModel`]. The one
+//! interface of Ch. 3's semantic measurements, [`SemanticModel`] (the
+//! probability-space model (3.19) and every logit-space model). May use `math` only.
 
 mod analytic;
 mod build;
 mod dirichlet_model;
 pub mod learned;
+mod semantic;
 mod spec;
 pub mod training_set;
 mod uncertainty_model;
@@ -25,5 +28,6 @@ pub use dirichlet_model::{ClassFit, DirichletClassifierModel, GAMMA_FLOOR, MIN_F
 /// bound that turns an absurd size into an error rather than an aborted
 /// allocation.
 pub const MAX_CLOUD_SIZE: usize = 100_000;
+pub use semantic::{LogitSpace, ProbabilityGaussian, SemanticModel};
 pub use spec::{ClassifierModelSpec, ANALYTIC_MODELS};
 pub use uncertainty_model::{class_informations, ClassifierUncertaintyModel, LogitLikelihood};

@@ -5,8 +5,5 @@
 pub mod belief;
 pub mod inference;
 
-pub use belief::{
-    ln_semantic_evidence, psi_marginal, HybridBelief, HybridOptions, SemanticFactor,
-    SemanticObservation,
-};
+pub use belief::{HybridBelief, HybridOptions, SemanticObservation};
 pub use inference::{infer_hybrid, HybridInference, HybridMethod};

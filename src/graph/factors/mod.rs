@@ -1,12 +1,14 @@
-//! The geometric factors: priors on poses and vectors, and the relative-pose
+//! The geometric factors: priors on poses and vectors, the relative-pose
 //! factor used both for odometry (x_{k−1}⁻¹ ∘ x_k) and for geometric
-//! measurements of objects (x⁻¹ ∘ x^o, docs/design.md#conventions).
+//! measurements of objects (x⁻¹ ∘ x^o, docs/design.md#conventions), and the
+//! range–bearing factor of Ch. 3.
 
 use crate::math::geometry::Pose2;
 use nalgebra::{DMatrix, DVector, Matrix3};
 
 mod gaussian_prior;
 mod pose_prior;
+mod range_bearing;
 mod relative_pose;
 #[cfg(test)]
 mod tests;
@@ -14,6 +16,7 @@ mod vector_prior;
 
 pub use gaussian_prior::GaussianPrior;
 pub use pose_prior::PosePrior;
+pub use range_bearing::RangeBearing;
 pub use relative_pose::RelativePose;
 pub use vector_prior::VectorPrior;
 

@@ -63,6 +63,9 @@ proptest! {
         values.insert(Key::Llambda { object: 1, version: 0 }, Value::Vector(DVector::from_vec(v)));
         assert_jacobians(&PosePrior::new(Key::Robot(0), z, [0.1, 0.2, 0.05]), &values)?;
         assert_jacobians(&RelativePose::new(Key::Robot(0), Key::Object(1), z, [0.1, 0.2, 0.05]), &values)?;
+        if a.between(&b).x.hypot(a.between(&b).y) > 0.1 {
+            assert_jacobians(&RangeBearing::new(Key::Robot(0), Key::Object(1), [z.x.abs(), z.yaw], [0.3, 0.2]), &values)?;
+        }
         let cov = DMatrix::from_row_slice(2, 2, &[2.0, 0.3, 0.3, 1.0]);
         let prior = VectorPrior::new(Key::Llambda { object: 1, version: 0 }, DVector::from_vec(vec![0.5, -1.0]), cov).map_err(|e| TestCaseError::fail(e.to_string()))?;
         assert_jacobians(&prior, &values)?;

@@ -11,6 +11,7 @@
 pub mod cloud;
 pub mod dirichlet;
 mod gaussian_softmax;
+pub(crate) use gaussian_softmax::std_normal_cdf;
 pub mod lg;
 pub mod quadrature;
 pub mod special;
