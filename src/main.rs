@@ -138,6 +138,12 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
             let table = sequential_table(&report);
             (report.out, report.files, report.warnings, table)
         }
+        Study::DaSlam(da) => {
+            let report =
+                eusbsp::experiment::da_slam::run_da_study(da, &overrides).with_context(context)?;
+            let table = eusbsp::experiment::da_slam::da_table(&report);
+            (report.out, report.files, report.warnings, table)
+        }
     };
     say!(
         "{}: wrote {} files to {}",

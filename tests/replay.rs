@@ -4,30 +4,13 @@
 //! replayed with the committed model models/home005-scene.
 
 mod common;
-use common::{repo, TestResult};
+use common::{prepared_scene, repo, TestResult};
 
 use eusbsp::experiment::ReplayExperiment;
 use eusbsp::experiment::{run_study, StudyOverrides};
-use eusbsp::prep::avd::{prepare, AvdOptions, ClassifierSource, PositionSource, SceneConfig};
 use eusbsp::worlds::ClosedLoopWorld;
 use std::error::Error;
 use std::path::{Path, PathBuf};
-
-/// Prepares Home_005_1 (the shared data) into `dir`.
-fn prepared_scene(dir: &Path) -> Result<PathBuf, Box<dyn Error>> {
-    let scene_dir = common::shared_data("avd-home005");
-    let options = AvdOptions {
-        scene_dir: scene_dir.clone(),
-        config: SceneConfig::read(&repo("data-prep/avd-home005.toml"))?,
-        classifier: ClassifierSource::Summaries(scene_dir.join("classification_data_vgg.json")),
-        positions: PositionSource::Bearings,
-        cameras: None,
-        fusion_floor: 0.25,
-    };
-    let path = dir.join("Home_005_1.scene.json");
-    prepare(&options)?.write(&path)?;
-    Ok(path)
-}
 
 /// An experiment file in `dir` replaying `scene` with `model` for `steps` steps.
 fn experiment(

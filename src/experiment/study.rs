@@ -1,17 +1,20 @@
 //! A study file of any kind, told apart by its tables.
 
 use crate::experiment::config::{ExperimentConfig, ReplayExperiment, StudySource};
+use crate::experiment::da_slam::DaSlamExperiment;
 use crate::experiment::sequential::SequentialExperiment;
 use crate::Result;
 use std::path::Path;
 
-/// Loads a study file: a sequential study when it has `[sequence]` or
-/// `[detections]`, a replayed scene when it has `[scene]`
+/// Loads a study file: a DA-aware SLAM study when it has `[da_slam]`, a
+/// sequential study when it has `[sequence]` or `[detections]`, a replayed scene when it has `[scene]`
 /// ([`ReplayExperiment`]), else a simulated world.
 pub fn load(path: &Path) -> Result<Study> {
     let text = crate::fs::read_text(path)?;
     let table: toml::Table = crate::fs::parse_toml(&text, path, "invalid experiment config: ")?;
-    if table.contains_key("sequence") || table.contains_key("detections") {
+    if table.contains_key("da_slam") {
+        Ok(Study::DaSlam(Box::new(DaSlamExperiment::load(path)?)))
+    } else if table.contains_key("sequence") || table.contains_key("detections") {
         Ok(Study::Sequential(Box::new(SequentialExperiment::load(
             path,
         )?)))
@@ -24,11 +27,12 @@ pub fn load(path: &Path) -> Result<Study> {
     }
 }
 
-/// A study file of either kind: a closed loop in a world (Ch. 6), or
-/// sequences of images of single objects (Ch. 5).
+/// A study file of any kind: a closed loop in a world (Ch. 6), sequences
+/// of images of single objects (Ch. 5), or DA-aware SLAM (Ch. 3).
 pub enum Study {
     ClosedLoop(Box<dyn StudySource>),
     Sequential(Box<SequentialExperiment>),
+    DaSlam(Box<DaSlamExperiment>),
 }
 
 impl Study {
@@ -37,6 +41,7 @@ impl Study {
         match self {
             Study::ClosedLoop(s) => s.name(),
             Study::Sequential(s) => &s.name,
+            Study::DaSlam(s) => &s.name,
         }
     }
 }

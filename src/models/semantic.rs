@@ -43,7 +43,11 @@ impl SemanticModel for LogitSpace {
         if gamma.len() != self.num_classes() {
             return Err(Error::invalid(
                 "classifier output",
-                format!("expected {} probabilities, got {}", self.num_classes(), gamma.len()),
+                format!(
+                    "expected {} probabilities, got {}",
+                    self.num_classes(),
+                    gamma.len()
+                ),
             ));
         }
         Ok(DVector::from_vec(crate::math::simplex::logit(gamma)))
@@ -68,7 +72,10 @@ pub struct ProbabilityGaussian {
 impl Default for ProbabilityGaussian {
     /// The thesis' defaults α = 0.25, K = 15.
     fn default() -> Self {
-        Self { alpha: 0.25, k: 15.0 }
+        Self {
+            alpha: 0.25,
+            k: 15.0,
+        }
     }
 }
 
@@ -76,10 +83,16 @@ impl ProbabilityGaussian {
     /// Checks α ∈ [0, 1] and K > 0 (finite), naming `field` in errors.
     pub fn new(alpha: f64, k: f64, field: &str) -> Result<Self> {
         if !(0.0..=1.0).contains(&alpha) {
-            return Err(Error::invalid(format!("{field}.alpha"), "expected a number in [0, 1]"));
+            return Err(Error::invalid(
+                format!("{field}.alpha"),
+                "expected a number in [0, 1]",
+            ));
         }
         if !(k > 0.0 && k.is_finite() && k <= 1e6) {
-            return Err(Error::invalid(format!("{field}.k"), "expected a number in (0, 1e6]"));
+            return Err(Error::invalid(
+                format!("{field}.k"),
+                "expected a number in (0, 1e6]",
+            ));
         }
         Ok(Self { alpha, k })
     }

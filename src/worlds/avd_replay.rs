@@ -251,12 +251,17 @@ impl AvdScene {
     /// A fresh replay for one run: the robot at the start image, the
     /// object priors drawn from `seed`.
     pub fn replay(&self, seed: u64) -> Result<AvdReplay> {
+        self.replay_from(&self.config.start_image, seed)
+    }
+
+    /// A fresh replay from `start_image` (an error if the scene lacks it).
+    pub fn replay_from(&self, start_image: &str, seed: u64) -> Result<AvdReplay> {
         let c = &self.config;
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-        let start = *self.index.get(&c.start_image).ok_or_else(|| {
+        let start = *self.index.get(start_image).ok_or_else(|| {
             Error::invalid(
                 "scene.start_image",
-                format!("{:?} is not in the scene", c.start_image),
+                format!("{start_image:?} is not in the scene"),
             )
         })?;
         let robot = Pose2::from(self.scene.images[start].pose);

@@ -4,6 +4,7 @@
 //! use the layers below it; today it uses `math`, `models`, `io` and `beliefs`.
 
 pub mod avd_replay;
+pub mod da;
 pub mod sequences;
 pub mod sim;
 

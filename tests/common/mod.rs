@@ -59,3 +59,20 @@ pub fn set(table: &mut toml::Table, key: &str, value: impl Into<toml::Value>) {
         .unwrap_or_else(|| panic!("the fixture has no key {key:?}"));
     *slot = value.into();
 }
+
+/// Prepares Home_005_1 (the shared data) into `dir`.
+pub fn prepared_scene(dir: &Path) -> Result<PathBuf, Box<dyn std::error::Error>> {
+    use eusbsp::prep::avd::{prepare, AvdOptions, ClassifierSource, PositionSource, SceneConfig};
+    let scene_dir = shared_data("avd-home005");
+    let options = AvdOptions {
+        scene_dir: scene_dir.clone(),
+        config: SceneConfig::read(&repo("data-prep/avd-home005.toml"))?,
+        classifier: ClassifierSource::Summaries(scene_dir.join("classification_data_vgg.json")),
+        positions: PositionSource::Bearings,
+        cameras: None,
+        fusion_floor: 0.25,
+    };
+    let path = dir.join("Home_005_1.scene.json");
+    prepare(&options)?.write(&path)?;
+    Ok(path)
+}

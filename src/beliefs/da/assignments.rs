@@ -77,7 +77,9 @@ mod tests {
                 let got_set: BTreeSet<Vec<u32>> = got.iter().cloned().collect();
                 assert_eq!(got_set.len(), got.len(), "no duplicates");
                 assert_eq!(got_set, brute, "N = {objects}, n = {n}");
-                let falling: usize = (0..n).map(|i| (objects as usize).saturating_sub(i)).product();
+                let falling: usize = (0..n)
+                    .map(|i| (objects as usize).saturating_sub(i))
+                    .product();
                 assert_eq!(got.len(), falling);
             }
         }

@@ -18,7 +18,7 @@
 //! normalised over **all** components of the step: the printed
 //! PROPWEIGHTS normalises inside each parent (line 10, Σ over β_k only),
 //! which would cancel the parent weight w_{β_{1:k−1}}^C it has just
-//! multiplied in, and is not copied (docs/design.md#da-slam). Components
+//! multiplied in, and is not copied (docs/design.md#da-aware-slam). Components
 //! lighter than `prune_ratio` × the heaviest are dropped (the thesis:
 //! w_max/150), at most `max_components` kept, never none; the survivors are
 //! conditioned on their measurements, (3.9)–(3.10).
@@ -169,6 +169,8 @@ impl DaComponent {
 pub struct DaStepReport {
     /// (parent, β_k) branches weighed, before the class split.
     pub branches: usize,
+    /// Branches whose update was numerically singular, given weight 0.
+    pub failed: usize,
     /// Components weighed (after the class split).
     pub hypotheses: usize,
     pub pruned: usize,
@@ -196,7 +198,6 @@ pub struct DaBelief {
 struct Branch {
     parent: usize,
     assignment: Vec<u32>,
-    updated: Arc<GaussianBelief>,
     /// ln P(Z^geo) + ln P(visible) per sample.
     base: Vec<f64>,
     /// [sample][detection][class] ln P(z^sem | c) (empty without semantics).
@@ -226,7 +227,10 @@ impl DaBelief {
             ));
         }
         if objects.is_empty() {
-            return Err(Error::invalid("objects", "a DA-aware belief needs at least one object"));
+            return Err(Error::invalid(
+                "objects",
+                "a DA-aware belief needs at least one object",
+            ));
         }
         let total: f64 = class_prior.iter().sum();
         let mut belief = GaussianBelief::new();
@@ -321,54 +325,122 @@ impl DaBelief {
             }
         }
         report.branches = jobs.len();
-        let branches: Vec<Branch> = jobs
+        let evaluated: Vec<Option<Branch>> = jobs
             .into_par_iter()
             .enumerate()
             .map(|(j, (p, a))| {
-                self.branch(&propagated[p], p, a, x_now, detections, stream_seed(seed, &[j as u64]))
+                match self.branch(
+                    &propagated[p],
+                    p,
+                    a,
+                    x_now,
+                    detections,
+                    stream_seed(seed, &[j as u64]),
+                ) {
+                    Ok(b) => Ok(Some(b)),
+                    // A hypothesis whose update is numerically singular (e.g.
+                    // the robot put on top of an object) is counted, not fatal.
+                    Err(e) if e.is_numerical() => Ok(None),
+                    Err(e) => Err(e),
+                }
             })
             .collect::<Result<_>>()?;
-        report.unconverged |= branches.iter().any(|b| !b.converged);
-        let mut children = Vec::new();
-        for b in &branches {
-            self.split(&propagated[b.parent], b, &mut children);
+        report.failed = evaluated.iter().filter(|b| b.is_none()).count();
+        let branches: Vec<Branch> = evaluated.into_iter().flatten().collect();
+        if branches.is_empty() {
+            return Err(Error::numerical(
+                format!("step {k}"),
+                "the update of every data-association hypothesis is numerically singular",
+            ));
         }
-        report.hypotheses = children.len();
+        report.unconverged |= branches.iter().any(|b| !b.converged);
+        let mut candidates = Vec::new();
+        for (i, b) in branches.iter().enumerate() {
+            self.split(&propagated[b.parent], b, i, &mut candidates);
+        }
+        report.hypotheses = candidates.len();
         let pruned = normalise_and_prune(
-            &mut children,
+            &mut candidates,
             self.options.prune_ratio,
             self.options.max_components,
             k,
-        )?;
+        )
+        .map_err(|e| match self.options.weights {
+            // Zero on every draw is the estimator failing, not the data
+            // being impossible.
+            WeightIntegral::MonteCarlo { samples } => Error::numerical(
+                format!("step {k}"),
+                format!(
+                    "every one of the {samples} Monte Carlo draws of every hypothesis has an \
+                     associated object outside the field of view: raise `samples` or use \
+                     `weights = {{ kind = \"laplace\" }}`"
+                ),
+            ),
+            WeightIntegral::Laplace => e,
+        })?;
         report.pruned = pruned.dropped;
         report.capped = pruned.capped;
-        // Condition the survivors on their semantic measurements (3.10).
-        if self.options.semantics {
-            let semantic_converged = children
-                .par_iter_mut()
-                .map(|child| -> Result<bool> {
+        // The survivors' pose beliefs: each surviving branch's geometric
+        // update is made again (not kept for every branch: memory), then
+        // conditioned on its classes' semantic measurements (3.10).
+        let mut surviving: Vec<usize> = candidates.iter().map(|c| c.branch).collect();
+        surviving.sort_unstable();
+        surviving.dedup();
+        let updated: BTreeMap<usize, GaussianBelief> = surviving
+            .par_iter()
+            .map(|&i| {
+                let b = &branches[i];
+                let (belief, _, _) = geometric_update(
+                    &propagated[b.parent].belief,
+                    &b.assignment,
+                    x_now,
+                    detections,
+                )?;
+                Ok((i, belief))
+            })
+            .collect::<Result<_>>()?;
+        let semantics = self.options.semantics;
+        let children = candidates
+            .into_par_iter()
+            .map(|c| -> Result<(DaComponent, bool)> {
+                let b = &branches[c.branch];
+                let mut history = propagated[b.parent].history.clone();
+                history.push(b.assignment.clone());
+                let mut belief = updated.get(&c.branch).cloned().ok_or_else(|| {
+                    Error::numerical("DA step", "a surviving branch lost its update")
+                })?;
+                let mut converged = true;
+                if semantics {
                     let mut graph = FactorGraph::new();
-                    let beta = child.history.last().map(Vec::as_slice).unwrap_or(&[]);
-                    for (d, object) in detections.iter().zip(beta) {
+                    for (d, object) in detections.iter().zip(&b.assignment) {
                         if let Some(z) = &d.semantic {
                             graph.add(SemanticFactor::new(
                                 x_now,
                                 Key::Object(*object),
                                 z.clone(),
-                                child.classes[object],
+                                c.classes[object],
                                 self.model.clone(),
                             ));
                         }
                     }
-                    let update =
-                        child
-                            .belief
-                            .update(graph, Values::new(), &[], &mut Solver::default())?;
-                    Ok(update.report.converged)
-                })
-                .collect::<Result<Vec<bool>>>()?;
-            report.unconverged |= !semantic_converged.iter().all(|c| *c);
-        }
+                    converged = belief
+                        .update(graph, Values::new(), &[], &mut Solver::default())?
+                        .report
+                        .converged;
+                }
+                Ok((
+                    DaComponent {
+                        ln_weight: c.ln_weight,
+                        classes: c.classes,
+                        history,
+                        belief,
+                    },
+                    converged,
+                ))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        report.unconverged |= !children.iter().all(|c| c.1);
+        let children: Vec<DaComponent> = children.into_iter().map(|c| c.0).collect();
         self.components = children;
         self.step = k;
         Ok(report)
@@ -394,8 +466,7 @@ impl DaBelief {
                         let key = Key::Object(o);
                         let object = component.belief.values().pose(key)?;
                         let joint = component.belief.joint_marginal(&[x_now, key])?;
-                        if d
-                            .geometric
+                        if d.geometric
                             .mahalanobis_squared(&robot, &object, &joint)
                             .is_some_and(|d2| d2 <= g * g)
                         {
@@ -424,14 +495,8 @@ impl DaBelief {
     ) -> Result<Branch> {
         let m = self.model.num_classes();
         let prior = &parent.belief;
-        let mut updated = prior.clone();
-        let mut graph = FactorGraph::new();
-        let mut ln_normaliser = 0.0;
-        for (d, &o) in detections.iter().zip(&assignment) {
-            d.geometric.add_factor(&mut graph, x_now, Key::Object(o));
-            ln_normaliser += d.geometric.ln_normaliser();
-        }
-        let update = updated.update(graph, Values::new(), &[], &mut Solver::default())?;
+        let (updated, update, ln_normaliser) =
+            geometric_update(prior, &assignment, x_now, detections)?;
         let semantics = self.options.semantics;
         let (base, semantic) = match self.options.weights {
             WeightIntegral::Laplace => {
@@ -485,7 +550,9 @@ impl DaBelief {
                     let draw: Vec<Pose2> = means
                         .iter()
                         .enumerate()
-                        .map(|(i, m)| m.retract(&[delta[3 * i], delta[3 * i + 1], delta[3 * i + 2]]))
+                        .map(|(i, m)| {
+                            m.retract(&[delta[3 * i], delta[3 * i + 1], delta[3 * i + 2]])
+                        })
                         .collect();
                     let robot = draw[0];
                     let mut ln = 0.0;
@@ -524,7 +591,6 @@ impl DaBelief {
         Ok(Branch {
             parent: p,
             assignment,
-            updated: Arc::new(updated),
             base,
             semantic,
             converged: update.report.converged,
@@ -533,27 +599,43 @@ impl DaBelief {
 
     /// The children of a branch: one per class realization of the objects
     /// it associates for the first time, weighted w_parent · P(C_new) · ψ.
-    fn split(&self, parent: &DaComponent, b: &Branch, out: &mut Vec<DaComponent>) {
+    /// With Laplace weights the semantic terms factor over the objects, so
+    /// a class whose own factor is below `prune_ratio` × its object's best
+    /// is left out: every realization with it would be pruned anyway.
+    fn split(&self, parent: &DaComponent, b: &Branch, index: usize, out: &mut Vec<Candidate>) {
         let m = self.model.num_classes();
-        let new: Vec<u32> = if self.options.semantics {
-            b.assignment
-                .iter()
-                .copied()
-                .filter(|o| !parent.classes.contains_key(o))
-                .collect()
-        } else {
-            Vec::new()
-        };
-        let combos = m.pow(new.len() as u32);
+        let floor = self.options.prune_ratio.ln();
+        // (detection, object) of each newly associated object, with its classes.
+        let mut new: Vec<(usize, u32, Vec<usize>)> = Vec::new();
+        if self.options.semantics {
+            for (i, o) in b.assignment.iter().enumerate() {
+                if parent.classes.contains_key(o) {
+                    continue;
+                }
+                let classes = match (b.base.len(), b.semantic.first()) {
+                    (1, Some(rows)) => {
+                        let f: Vec<f64> = (0..m)
+                            .map(|c| self.ln_class_prior[c] + rows[i][c])
+                            .collect();
+                        let best = f.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                        (0..m).filter(|c| f[*c] - best >= floor).collect()
+                    }
+                    _ => (0..m).collect(),
+                };
+                new.push((i, *o, classes));
+            }
+        }
+        let combos: usize = new.iter().map(|n| n.2.len()).product();
         let n = b.base.len() as f64;
         for code in 0..combos {
             let mut classes = parent.classes.clone();
             let mut ln_prior = 0.0;
             let mut c = code;
-            for o in &new {
-                classes.insert(*o, c % m);
-                ln_prior += self.ln_class_prior[c % m];
-                c /= m;
+            for (_, o, allowed) in &new {
+                let class = allowed[c % allowed.len()];
+                classes.insert(*o, class);
+                ln_prior += self.ln_class_prior[class];
+                c /= allowed.len();
             }
             let terms: Vec<f64> = b
                 .base
@@ -571,14 +653,10 @@ impl DaBelief {
                     base + sem
                 })
                 .collect();
-            let ln_psi = log_sum_exp(&terms) - n.ln();
-            let mut history = parent.history.clone();
-            history.push(b.assignment.clone());
-            out.push(DaComponent {
-                ln_weight: parent.ln_weight + ln_prior + ln_psi,
+            out.push(Candidate {
+                ln_weight: parent.ln_weight + ln_prior + log_sum_exp(&terms) - n.ln(),
+                branch: index,
                 classes,
-                history,
-                belief: (*b.updated).clone(),
             });
         }
     }
@@ -590,7 +668,8 @@ impl DaBelief {
         for c in &self.components {
             *by.entry(&c.history).or_default() += c.weight();
         }
-        let mut out: Vec<(Vec<Vec<u32>>, f64)> = by.into_iter().map(|(h, w)| (h.clone(), w)).collect();
+        let mut out: Vec<(Vec<Vec<u32>>, f64)> =
+            by.into_iter().map(|(h, w)| (h.clone(), w)).collect();
         out.sort_by(|a, b| b.1.total_cmp(&a.1));
         out
     }
@@ -603,7 +682,10 @@ impl DaBelief {
         for c in &self.components {
             match c.classes.get(&object) {
                 Some(&class) => p[class] += c.weight(),
-                None => p.iter_mut().zip(&prior).for_each(|(v, q)| *v += c.weight() * q),
+                None => p
+                    .iter_mut()
+                    .zip(&prior)
+                    .for_each(|(v, q)| *v += c.weight() * q),
             }
         }
         let total: f64 = p.iter().sum();
@@ -630,8 +712,51 @@ impl DaBelief {
         let key = Key::Robot(self.step);
         self.components
             .iter()
-            .map(|c| Ok((c.weight(), c.belief.values().pose(key)?, c.belief.marginal(key)?)))
+            .map(|c| {
+                Ok((
+                    c.weight(),
+                    c.belief.values().pose(key)?,
+                    c.belief.marginal(key)?,
+                ))
+            })
             .collect()
+    }
+}
+
+/// The branch's pose belief conditioned on its geometric measurements
+/// (3.9)–(3.10), the update's Laplace evidence, and the densities'
+/// constant it leaves out.
+fn geometric_update(
+    prior: &GaussianBelief,
+    assignment: &[u32],
+    x_now: Key,
+    detections: &[Detection],
+) -> Result<(GaussianBelief, crate::graph::belief::Update, f64)> {
+    let mut updated = prior.clone();
+    let mut graph = FactorGraph::new();
+    let mut ln_normaliser = 0.0;
+    for (d, &o) in detections.iter().zip(assignment) {
+        d.geometric.add_factor(&mut graph, x_now, Key::Object(o));
+        ln_normaliser += d.geometric.ln_normaliser();
+    }
+    let update = updated.update(graph, Values::new(), &[], &mut Solver::default())?;
+    Ok((updated, update, ln_normaliser))
+}
+
+/// A weighed (branch, classes of its new objects) hypothesis, before its
+/// pose belief is made (only survivors of the pruning get one).
+struct Candidate {
+    ln_weight: f64,
+    branch: usize,
+    classes: BTreeMap<u32, usize>,
+}
+
+impl Weighted for Candidate {
+    fn ln_weight(&self) -> f64 {
+        self.ln_weight
+    }
+    fn ln_weight_mut(&mut self) -> &mut f64 {
+        &mut self.ln_weight
     }
 }
 
@@ -649,7 +774,12 @@ fn cholesky_factor(p: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     (sym + DMatrix::identity(p.nrows(), p.ncols()) * jitter)
         .cholesky()
         .map(|c| c.l())
-        .ok_or_else(|| Error::numerical("DA weights", "the pose marginal is not positive semi-definite"))
+        .ok_or_else(|| {
+            Error::numerical(
+                "DA weights",
+                "the pose marginal is not positive semi-definite",
+            )
+        })
 }
 
 /// ln P(the object is inside the camera's range and field of view) under a

@@ -10,7 +10,10 @@ use nalgebra::{DMatrix, DVector};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Geometric {
     /// [range (m), bearing (rad)] of the object position (Sec. 3.3).
-    RangeBearing { measured: [f64; 2], sigmas: [f64; 2] },
+    RangeBearing {
+        measured: [f64; 2],
+        sigmas: [f64; 2],
+    },
     /// The object pose in the robot frame, x⁻¹ ∘ x^o.
     RelativePose { measured: Pose2, sigmas: [f64; 3] },
 }
@@ -54,7 +57,11 @@ impl Geometric {
 
     /// The whitened innovation diag(1/σ)(h(x, x^o) − z) and its Jacobian
     /// w.r.t. (x, x^o) (d × 6, robot columns first).
-    pub fn whitened_innovation(&self, robot: &Pose2, object: &Pose2) -> (DVector<f64>, DMatrix<f64>) {
+    pub fn whitened_innovation(
+        &self,
+        robot: &Pose2,
+        object: &Pose2,
+    ) -> (DVector<f64>, DMatrix<f64>) {
         match *self {
             Geometric::RangeBearing { measured, sigmas } => {
                 let (h, jr, jo) = range_bearing_with_jacobians(robot, object);

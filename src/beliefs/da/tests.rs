@@ -113,7 +113,10 @@ fn weights_of_a_linear_gaussian_case_are_the_exact_marginal_likelihoods() -> Tes
     let steps = [
         (
             Pose2::new(0.5, 0.0, 0.0),
-            vec![(Pose2::new(2.3, 1.2, 0.5), sem(0.9)), (Pose2::new(3.1, -0.4, -0.2), sem(0.2))],
+            vec![
+                (Pose2::new(2.3, 1.2, 0.5), sem(0.9)),
+                (Pose2::new(3.1, -0.4, -0.2), sem(0.2)),
+            ],
         ),
         (
             Pose2::new(0.4, 0.1, 0.0),
@@ -135,14 +138,21 @@ fn weights_of_a_linear_gaussian_case_are_the_exact_marginal_likelihoods() -> Tes
         belief.step(*odo, motion_sigmas, &detections, 7)?;
         fed.push((*odo, zs.clone()));
         // Every history of the steps so far, brute force.
-        let histories = all_histories(&fed.iter().map(|(_, zs)| zs.len()).collect::<Vec<_>>(), &[1, 2, 3]);
+        let histories = all_histories(
+            &fed.iter().map(|(_, zs)| zs.len()).collect::<Vec<_>>(),
+            &[1, 2, 3],
+        );
         let mut exact: Vec<(Vec<Vec<u32>>, f64)> = Vec::new();
         for h in &histories {
             let with_objects: Vec<(Pose2, [f64; 3], Vec<(Pose2, u32)>)> = fed
                 .iter()
                 .zip(h)
                 .map(|((o, zs), beta)| {
-                    (*o, motion_var, zs.iter().zip(beta).map(|((z, _), b)| (*z, *b)).collect())
+                    (
+                        *o,
+                        motion_var,
+                        zs.iter().zip(beta).map(|((z, _), b)| (*z, *b)).collect(),
+                    )
                 })
                 .collect();
             let ln_geo = exact_ln_likelihood(&robot, &robot_var, &objects, &with_objects, &geo_var);
@@ -157,7 +167,13 @@ fn weights_of_a_linear_gaussian_case_are_the_exact_marginal_likelihoods() -> Tes
             for zs in associated.values() {
                 let mut per_class = Vec::new();
                 for (c, prior) in [0.6f64, 0.4].iter().enumerate() {
-                    let lik = model.likelihood(c, &crate::math::geometry::Viewpoint { psi: 0.0, theta: 0.0 })?;
+                    let lik = model.likelihood(
+                        c,
+                        &crate::math::geometry::Viewpoint {
+                            psi: 0.0,
+                            theta: 0.0,
+                        },
+                    )?;
                     let mut v = prior.ln();
                     for z in zs {
                         v += ln_normal(z, &lik.mean, lik.cov.clone())?;
@@ -168,9 +184,15 @@ fn weights_of_a_linear_gaussian_case_are_the_exact_marginal_likelihoods() -> Tes
             }
             exact.push((h.clone(), ln_geo + ln_sem));
         }
-        let total = crate::beliefs::pruning::log_sum_exp(&exact.iter().map(|e| e.1).collect::<Vec<_>>());
+        let total =
+            crate::beliefs::pruning::log_sum_exp(&exact.iter().map(|e| e.1).collect::<Vec<_>>());
         let got: BTreeMap<Vec<Vec<u32>>, f64> = belief.da_marginal().into_iter().collect();
-        assert_eq!(got.len(), histories.len(), "step {}: every history kept", k + 1);
+        assert_eq!(
+            got.len(),
+            histories.len(),
+            "step {}: every history kept",
+            k + 1
+        );
         for (h, ln) in &exact {
             let want = (ln - total).exp();
             let have = got.get(h).copied().unwrap_or(f64::NAN);
@@ -188,7 +210,8 @@ fn weights_of_a_linear_gaussian_case_are_the_exact_marginal_likelihoods() -> Tes
 fn all_histories(sizes: &[usize], objects: &[u32]) -> Vec<Vec<Vec<u32>>> {
     let mut out = vec![Vec::new()];
     for &n in sizes {
-        let step = injective_assignments(&vec![objects.to_vec(); n], usize::MAX).unwrap_or_default();
+        let step =
+            injective_assignments(&vec![objects.to_vec(); n], usize::MAX).unwrap_or_default();
         out = out
             .into_iter()
             .flat_map(|h: Vec<Vec<u32>>| {
@@ -203,7 +226,12 @@ fn all_histories(sizes: &[usize], objects: &[u32]) -> Vec<Vec<Vec<u32>>> {
     out
 }
 
-fn scene_belief(weights: WeightIntegral, camera: CameraConfig, geo: [f64; 2], alpha: f64) -> Result<(DaBelief, Vec<Detection>)> {
+fn scene_belief(
+    weights: WeightIntegral,
+    camera: CameraConfig,
+    geo: [f64; 2],
+    alpha: f64,
+) -> Result<(DaBelief, Vec<Detection>)> {
     let model = ProbabilityGaussian::new(alpha, 6.0, "model")?;
     let objects = [
         (1, Pose2::new(3.0, 1.0, 0.4)),
@@ -254,12 +282,26 @@ fn scene_belief(weights: WeightIntegral, camera: CameraConfig, geo: [f64; 2], al
 #[test]
 fn laplace_weights_agree_with_monte_carlo() -> TestResult {
     let mut weights = Vec::new();
-    for integral in [WeightIntegral::Laplace, WeightIntegral::MonteCarlo { samples: 40_000 }] {
+    for integral in [
+        WeightIntegral::Laplace,
+        WeightIntegral::MonteCarlo { samples: 40_000 },
+    ] {
         let (mut belief, detections) = scene_belief(integral, open_camera(), [0.3, 0.15], 0.5)?;
-        belief.step(Pose2::new(0.3, 0.0, 0.0), [0.05, 0.05, 0.02], &detections, 11)?;
+        belief.step(
+            Pose2::new(0.3, 0.0, 0.0),
+            [0.05, 0.05, 0.02],
+            &detections,
+            11,
+        )?;
         let mut w: BTreeMap<(Vec<Vec<u32>>, Vec<(u32, usize)>), f64> = BTreeMap::new();
         for c in belief.components() {
-            w.insert((c.history.clone(), c.classes.iter().map(|(a, b)| (*a, *b)).collect()), c.weight());
+            w.insert(
+                (
+                    c.history.clone(),
+                    c.classes.iter().map(|(a, b)| (*a, *b)).collect(),
+                ),
+                c.weight(),
+            );
         }
         weights.push(w);
     }
@@ -268,9 +310,15 @@ fn laplace_weights_agree_with_monte_carlo() -> TestResult {
     for (key, laplace) in &weights[0] {
         let mc = weights[1].get(key).copied().unwrap_or(f64::NAN);
         heaviest = heaviest.max(*laplace);
-        assert!((laplace - mc).abs() < 0.02, "{key:?}: Laplace {laplace}, Monte Carlo {mc}");
+        assert!(
+            (laplace - mc).abs() < 0.02,
+            "{key:?}: Laplace {laplace}, Monte Carlo {mc}"
+        );
     }
-    assert!(heaviest > 0.3, "the test needs a dominant hypothesis: {heaviest}");
+    assert!(
+        heaviest > 0.3,
+        "the test needs a dominant hypothesis: {heaviest}"
+    );
     Ok(())
 }
 
@@ -283,11 +331,19 @@ fn a_hypothesis_outside_the_field_of_view_gets_weight_zero() -> TestResult {
         range: 20.0,
         field_of_view_deg: 90.0,
     };
-    for integral in [WeightIntegral::Laplace, WeightIntegral::MonteCarlo { samples: 2000 }] {
+    for integral in [
+        WeightIntegral::Laplace,
+        WeightIntegral::MonteCarlo { samples: 2000 },
+    ] {
         for (camera, expect_three) in [(narrow, false), (open_camera(), true)] {
             let (mut belief, mut detections) = scene_belief(integral, camera, [1e3, 1e3], 0.0)?;
             detections.truncate(1);
-            belief.step(Pose2::new(0.3, 0.0, 0.0), [0.05, 0.05, 0.02], &detections, 3)?;
+            belief.step(
+                Pose2::new(0.3, 0.0, 0.0),
+                [0.05, 0.05, 0.02],
+                &detections,
+                3,
+            )?;
             let marginal = &belief.association_marginals()[0];
             let p3 = marginal.get(&3).copied().unwrap_or(0.0);
             if expect_three {
@@ -305,18 +361,32 @@ fn a_hypothesis_outside_the_field_of_view_gets_weight_zero() -> TestResult {
 /// The cap is reported, and the belief is never emptied.
 #[test]
 fn the_component_cap_is_reported_and_never_empties() -> TestResult {
-    let (belief, detections) = scene_belief(WeightIntegral::Laplace, open_camera(), [0.3, 0.15], 0.5)?;
+    let (belief, detections) =
+        scene_belief(WeightIntegral::Laplace, open_camera(), [0.3, 0.15], 0.5)?;
     let mut capped = belief.clone();
     capped.options.max_components = 3;
-    let report = capped.step(Pose2::new(0.3, 0.0, 0.0), [0.05, 0.05, 0.02], &detections, 1)?;
-    assert!(report.capped && capped.components().len() == 3, "{report:?}");
+    let report = capped.step(
+        Pose2::new(0.3, 0.0, 0.0),
+        [0.05, 0.05, 0.02],
+        &detections,
+        1,
+    )?;
+    assert!(
+        report.capped && capped.components().len() == 3,
+        "{report:?}"
+    );
     assert_eq!(report.branches, 6);
     assert_eq!(report.hypotheses, 24);
     let total: f64 = capped.components().iter().map(|c| c.weight()).sum();
     assert!((total - 1.0).abs() < 1e-12);
     let mut one = belief;
     one.options.prune_ratio = 1.0;
-    one.step(Pose2::new(0.3, 0.0, 0.0), [0.05, 0.05, 0.02], &detections, 1)?;
+    one.step(
+        Pose2::new(0.3, 0.0, 0.0),
+        [0.05, 0.05, 0.02],
+        &detections,
+        1,
+    )?;
     assert_eq!(one.components().len(), 1);
     Ok(())
 }
@@ -324,12 +394,18 @@ fn the_component_cap_is_reported_and_never_empties() -> TestResult {
 /// Without semantics the classes are not split and stay at the prior.
 #[test]
 fn the_baseline_tracks_no_classes() -> TestResult {
-    let (mut belief, mut detections) = scene_belief(WeightIntegral::Laplace, open_camera(), [0.3, 0.15], 0.5)?;
+    let (mut belief, mut detections) =
+        scene_belief(WeightIntegral::Laplace, open_camera(), [0.3, 0.15], 0.5)?;
     belief.options.semantics = false;
     for d in &mut detections {
         d.semantic = None;
     }
-    belief.step(Pose2::new(0.3, 0.0, 0.0), [0.05, 0.05, 0.02], &detections, 1)?;
+    belief.step(
+        Pose2::new(0.3, 0.0, 0.0),
+        [0.05, 0.05, 0.02],
+        &detections,
+        1,
+    )?;
     assert_eq!(belief.components().len(), 6);
     assert_eq!(belief.class_marginal(1), vec![0.5, 0.5]);
     Ok(())

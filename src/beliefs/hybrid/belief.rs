@@ -249,8 +249,13 @@ impl HybridBelief {
                 Ok(update.report.converged)
             })
             .collect::<Result<Vec<bool>>>()?;
-        let mut pruned = normalise_and_prune(&mut components, options.prune_ratio, options.max_components, k)?
-            .dropped;
+        let mut pruned = normalise_and_prune(
+            &mut components,
+            options.prune_ratio,
+            options.max_components,
+            k,
+        )?
+        .dropped;
         // (b) Split, weigh by the semantic evidence on the propagated
         // marginal, prune.
         for obs in observations {
@@ -284,7 +289,12 @@ impl HybridBelief {
                     )?;
                     Ok(())
                 })?;
-            pruned += normalise_and_prune(&mut components, options.prune_ratio, options.max_components, k)?
+            pruned += normalise_and_prune(
+                &mut components,
+                options.prune_ratio,
+                options.max_components,
+                k,
+            )?
             .dropped;
         }
         // (c) The semantic factors condition each component's poses on its

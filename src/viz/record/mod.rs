@@ -6,13 +6,15 @@
 //! ([`MethodStep`]: what was measured, the posterior, the planner's choice);
 //! the inference and planning code never sees Rerun. [`Recorder`] turns
 //! those reports into archetypes; [`SequenceRecorder`] records a sequential
-//! study (Ch. 5); [`crate::io::rrd`] reads a recording back.
+//! study (Ch. 5), [`DaRecorder`] a DA-aware SLAM study (Ch. 3); [`crate::io::rrd`] reads a recording back.
 
 mod blueprint;
+mod da;
 mod observer;
 mod recorder;
 mod sequence;
 
+pub use da::{DaFrame, DaRecorder};
 pub use observer::{MethodStep, PlanRecord, StepObserver};
 pub use recorder::{Recorder, RecordingTarget, DEFAULT_VIEWER};
 pub use sequence::SequenceRecorder;

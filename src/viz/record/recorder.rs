@@ -255,6 +255,20 @@ impl Recorder {
 /// The stream of `builder` to `target`: a file written under a temporary
 /// name (renamed by [`PartialFile::commit`]) or a running viewer; `None`
 /// for [`RecordingTarget::Off`].
+/// The colour of `method`: its place in `methods` (appended when new) in
+/// the palette, so a method keeps its colour through a recording.
+pub(super) fn method_color(methods: &mut Vec<String>, method: &str) -> rerun::Color {
+    let i = match methods.iter().position(|m| m == method) {
+        Some(i) => i,
+        None => {
+            methods.push(method.to_string());
+            methods.len() - 1
+        }
+    };
+    let [r, g, b] = PALETTE[i % PALETTE.len()];
+    rerun::Color::from_rgb(r, g, b)
+}
+
 pub(super) fn open_stream(
     target: &RecordingTarget,
     builder: rerun::RecordingStreamBuilder,

@@ -2,7 +2,7 @@
 //! per object and method, the λ cloud on the simplex, E(λ) and σ as bars,
 //! and σ of each class as a curve, on the `step` timeline (one step per image).
 
-use super::recorder::{open_stream, PartialFile, PALETTE};
+use super::recorder::{method_color, open_stream, PartialFile};
 use super::RecordingTarget;
 use crate::io::rrd::{APPLICATION_ID, TIMELINE};
 use crate::viz::shapes::simplex_point;
@@ -49,15 +49,7 @@ impl SequenceRecorder {
     }
 
     fn color(&mut self, method: &str) -> rerun::Color {
-        let i = match self.methods.iter().position(|m| m == method) {
-            Some(i) => i,
-            None => {
-                self.methods.push(method.to_string());
-                self.methods.len() - 1
-            }
-        };
-        let [r, g, b] = PALETTE[i % PALETTE.len()];
-        rerun::Color::from_rgb(r, g, b)
+        method_color(&mut self.methods, method)
     }
 
     /// The simplex of object `id` under `method`: outline and corner names, once.

@@ -1,0 +1,519 @@
+//! Running a DA study: every run's scenario, every method on it, the rows,
+//! the summaries, the paired comparisons, the figures and the recording.
+
+use super::config::{DaMethod, DaSlamExperiment, DaWorld, RunSpec};
+use super::plots::{alpha_sweep_plot, bars_plot, components_plot, metrics_plot};
+use super::results::{
+    paired_rows, run_metrics, summarise, ObjectRow, PairedRow, RunMetrics, StepRow, SummaryRow,
+};
+use crate::beliefs::da::{DaBelief, DaOptions};
+use crate::experiment::config::StudyOverrides;
+use crate::experiment::paths::RunPaths;
+use crate::experiment::results::{plot_or_warn, write_rows};
+use crate::experiment::run::{check_seed_range, progress_bar};
+use crate::math::geometry::Pose2;
+use crate::math::random::stream_seed;
+use crate::models::{ProbabilityGaussian, SemanticModel};
+use crate::viz::record::{DaFrame, DaRecorder, RecordingTarget};
+use crate::worlds::da::DaScenario;
+use crate::{Error, Result};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// What a DA study wrote and found.
+pub struct DaReport {
+    pub out: PathBuf,
+    pub files: Vec<PathBuf>,
+    pub warnings: Vec<String>,
+    pub summary: Vec<SummaryRow>,
+    pub paired: Vec<PairedRow>,
+}
+
+/// The state of one method after one step, kept for the first run's
+/// figures and recording.
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    pub step: usize,
+    /// (weight, robot pose, its 3×3 covariance) per component, heaviest first.
+    pub components: Vec<(f64, Pose2, nalgebra::DMatrix<f64>)>,
+    /// The DA marginal (3.8), heaviest first.
+    pub histories: Vec<(Vec<Vec<u32>>, f64)>,
+    pub true_history: Vec<Vec<u32>>,
+    pub da_entropy: f64,
+    pub true_robot: Pose2,
+}
+
+/// The rows of one method on one run, and its snapshots when kept.
+struct MethodRun {
+    rows: Vec<StepRow>,
+    snapshots: Vec<Snapshot>,
+    /// (true object, associated right) per detection.
+    associations: Vec<(u32, bool)>,
+}
+
+/// The semantic model of a run: (3.19) at the run's α, or the real scene's.
+fn semantic_model(
+    experiment: &DaSlamExperiment,
+    alpha: Option<f64>,
+) -> Result<Arc<dyn SemanticModel>> {
+    Ok(match &experiment.world {
+        DaWorld::Simulated(w) => Arc::new(ProbabilityGaussian::new(
+            alpha.unwrap_or(0.25),
+            w.classifier_k,
+            "alpha",
+        )?),
+        DaWorld::Real(w) => w.semantic_model(),
+    })
+}
+
+/// One method along one scenario.
+fn run_method(
+    scenario: &DaScenario,
+    model: Arc<dyn SemanticModel>,
+    options: DaOptions,
+    method: &DaMethod,
+    spec: &RunSpec,
+    index: usize,
+    keep: bool,
+) -> Result<MethodRun> {
+    let options = DaOptions {
+        semantics: method.semantics,
+        ..options
+    };
+    let m = model.num_classes();
+    let mut belief = DaBelief::new(
+        model,
+        &vec![1.0; m],
+        scenario.camera,
+        scenario.robot_prior.clone(),
+        &scenario.object_priors,
+        options,
+    )?;
+    let mut rows = Vec::with_capacity(scenario.steps.len());
+    let mut snapshots = Vec::new();
+    let mut true_history: Vec<Vec<u32>> = Vec::new();
+    let mut associations = Vec::new();
+    let mut detected = std::collections::BTreeSet::new();
+    for (k, step) in scenario.steps.iter().enumerate() {
+        let mut detections = step.detections.clone();
+        if !method.semantics {
+            for d in &mut detections {
+                d.semantic = None;
+            }
+        }
+        let started = std::time::Instant::now();
+        let report = belief
+            .step(
+                step.odometry,
+                scenario.motion_sigmas,
+                &detections,
+                stream_seed(spec.seed, &[index as u64, k as u64]),
+            )
+            .map_err(|e| {
+                e.context(format!(
+                    "{}, method {}, step {}",
+                    scenario.label,
+                    method.name,
+                    k + 1
+                ))
+            })?;
+        let seconds = started.elapsed().as_secs_f64();
+        true_history.push(step.truth.clone());
+        let histories = belief.da_marginal();
+        // + 0.0 turns the −0 of a single history into 0.
+        let entropy: f64 = histories
+            .iter()
+            .filter(|h| h.1 > 0.0)
+            .map(|h| -h.1 * h.1.ln())
+            .sum::<f64>()
+            + 0.0;
+        let (heaviest_history, heaviest_weight) = histories
+            .first()
+            .map_or((None, f64::NAN), |h| (Some(&h.0), h.1));
+        let mut correct = 0;
+        for (marginal, truth) in belief.association_marginals().iter().zip(&step.truth) {
+            let right = marginal
+                .iter()
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .is_some_and(|(o, _)| o == truth);
+            correct += usize::from(right);
+            associations.push((*truth, right));
+        }
+        detected.extend(step.truth.iter().copied());
+        let class_true: Vec<f64> = scenario
+            .objects
+            .iter()
+            .filter(|o| detected.contains(&o.id))
+            .map(|o| {
+                belief
+                    .class_marginal(o.id)
+                    .get(o.class)
+                    .copied()
+                    .unwrap_or(f64::NAN)
+            })
+            .collect();
+        let mixture = belief.robot_mixture()?;
+        let truth = step.true_robot;
+        let error = |p: &Pose2| (p.x - truth.x).hypot(p.y - truth.y);
+        let (_, best, cov) = &mixture[0];
+        rows.push(StepRow {
+            world: scenario.label.clone(),
+            alpha: spec.alpha,
+            method: method.name.clone(),
+            run: spec.seed,
+            step: k + 1,
+            detections: detections.len(),
+            components: mixture.len(),
+            da_entropy: entropy,
+            da_heaviest_weight: heaviest_weight,
+            da_heaviest_true: heaviest_history == Some(&true_history),
+            da_correct_share: if detections.is_empty() {
+                f64::NAN
+            } else {
+                correct as f64 / detections.len() as f64
+            },
+            class_true_mean: crate::experiment::results::mean_std(&class_true).0,
+            det_sigma: cov[(0, 0)] * cov[(1, 1)] - cov[(0, 1)] * cov[(1, 0)],
+            error_wmax: error(best),
+            error_wavg: mixture.iter().map(|(w, p, _)| w * error(p)).sum(),
+            pruned: report.pruned,
+            failed_branches: report.failed,
+            capped: report.capped,
+            unconverged: report.unconverged,
+            step_seconds: seconds,
+        });
+        if keep {
+            snapshots.push(Snapshot {
+                step: k + 1,
+                components: mixture,
+                histories,
+                true_history: true_history.clone(),
+                da_entropy: entropy,
+                true_robot: truth,
+            });
+        }
+    }
+    Ok(MethodRun {
+        rows,
+        snapshots,
+        associations,
+    })
+}
+
+/// Runs the study and writes its files (docs/design.md#da-aware-slam).
+pub fn run_da_study(experiment: &DaSlamExperiment, overrides: &StudyOverrides) -> Result<DaReport> {
+    use rayon::prelude::*;
+    let study = &experiment.study;
+    let runs = overrides.runs.unwrap_or(study.runs);
+    let seed = overrides.seed.unwrap_or(study.seed);
+    check_seed_range(seed, runs)?;
+    let layout = match &overrides.out {
+        Some(out) => RunPaths::new(out.clone()),
+        None => RunPaths::of_study(&experiment.name),
+    };
+    layout.check_writable(overrides.recording.as_ref(), seed)?;
+    let specs = experiment.runs(runs, seed);
+    // The first scenario is made before anything is written: a bad world
+    // fails here.
+    experiment.scenario(&specs[0])?;
+    let _lock = layout.lock()?;
+    let bar = progress_bar(overrides.progress, specs.len(), "runs")?;
+    let results: Vec<(usize, Vec<MethodRun>, DaScenario)> = specs
+        .par_iter()
+        .enumerate()
+        .map(|(i, spec)| -> Result<_> {
+            let scenario = experiment.scenario(spec)?;
+            let model = semantic_model(experiment, spec.alpha)?;
+            // Snapshots of the first run of each α or path.
+            let keep = spec.seed == seed;
+            let methods = study
+                .methods
+                .iter()
+                .enumerate()
+                .map(|(j, method)| {
+                    run_method(
+                        &scenario,
+                        model.clone(),
+                        study.belief,
+                        method,
+                        spec,
+                        j,
+                        keep,
+                    )
+                })
+                .collect::<Result<Vec<_>>>()?;
+            bar.inc(1);
+            Ok((i, methods, scenario))
+        })
+        .collect::<Result<_>>()?;
+    bar.finish_and_clear();
+    let mut rows: Vec<StepRow> = Vec::new();
+    for (_, methods, _) in &results {
+        for m in methods {
+            rows.extend(m.rows.iter().cloned());
+        }
+    }
+    // Summaries per (α, method), and each method against the first baseline.
+    let baseline = study.methods.iter().find(|m| !m.semantics);
+    let mut summary = Vec::new();
+    let mut paired = Vec::new();
+    for alpha in experiment.alphas() {
+        let per_method: Vec<Vec<RunMetrics>> = study
+            .methods
+            .iter()
+            .map(|m| {
+                results
+                    .iter()
+                    .filter(|(i, _, _)| specs[*i].alpha == alpha)
+                    .map(|(_, methods, _)| {
+                        let j = study
+                            .methods
+                            .iter()
+                            .position(|x| x.name == m.name)
+                            .unwrap_or(0);
+                        run_metrics(&methods[j].rows.iter().collect::<Vec<_>>())
+                    })
+                    .collect()
+            })
+            .collect();
+        for (j, m) in study.methods.iter().enumerate() {
+            let mut seconds: Vec<f64> = rows
+                .iter()
+                .filter(|r| r.alpha == alpha && r.method == m.name)
+                .map(|r| r.step_seconds)
+                .collect();
+            summary.push(summarise(alpha, &m.name, &per_method[j], &mut seconds));
+        }
+        if let Some(b) = baseline {
+            let jb = study
+                .methods
+                .iter()
+                .position(|x| x.name == b.name)
+                .unwrap_or(0);
+            for (j, m) in study
+                .methods
+                .iter()
+                .enumerate()
+                .filter(|(_, m)| m.semantics)
+            {
+                paired.extend(paired_rows(
+                    alpha,
+                    &m.name,
+                    &b.name,
+                    &per_method[j],
+                    &per_method[jb],
+                    seed,
+                ));
+            }
+        }
+    }
+    let objects = object_rows(experiment, &specs, &results);
+    let out = &layout.out;
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let mut files = Vec::new();
+    let mut warnings = Vec::new();
+    for (file, write) in [
+        (
+            "steps.csv",
+            &(|p: &std::path::Path| write_rows(p, &rows))
+                as &dyn Fn(&std::path::Path) -> Result<()>,
+        ),
+        ("summary.csv", &|p| write_rows(p, &summary)),
+        ("paired.csv", &|p| write_rows(p, &paired)),
+        ("objects.csv", &|p| write_rows(p, &objects)),
+    ] {
+        let path = out.join(file);
+        write(&path)?;
+        files.push(path);
+    }
+    let failed: usize = rows.iter().map(|r| r.failed_branches).sum();
+    if failed > 0 {
+        warnings.push(format!(
+            "{failed} data-association hypotheses had a numerically singular update and were given weight 0 \
+             (the `failed_branches` column of steps.csv)"
+        ));
+    }
+    let capped = summary.iter().filter(|s| s.capped_runs > 0).count();
+    if capped > 0 {
+        warnings.push(format!(
+            "the component cap ({}) was hit: see the `capped` column of steps.csv",
+            study.belief.max_components
+        ));
+    }
+    if experiment.alphas().len() > 1 {
+        let path = out.join("alpha-sweep.png");
+        plot_or_warn(
+            &path,
+            &alpha_sweep_plot(&experiment.name, &summary),
+            &mut files,
+            &mut warnings,
+        );
+    }
+    let names: Vec<String> = study.methods.iter().map(|m| m.name.clone()).collect();
+    let target = match &overrides.recording {
+        Some(t) => t.clone(),
+        None => RecordingTarget::File(layout.recording_template()),
+    };
+    let mut recorded = false;
+    for (i, methods, scenario) in &results {
+        let spec = &specs[*i];
+        if spec.seed != seed {
+            continue;
+        }
+        let tag = match spec.alpha {
+            Some(a) => format!("alpha-{a}"),
+            None => format!("path-{}", spec.path + 1),
+        };
+        let method_rows: Vec<&[StepRow]> = methods.iter().map(|m| m.rows.as_slice()).collect();
+        let path = out.join(format!("metrics-{tag}-run-{seed}.png"));
+        plot_or_warn(
+            &path,
+            &metrics_plot(&scenario.label, &names, &method_rows),
+            &mut files,
+            &mut warnings,
+        );
+        let snapshots: Vec<&[Snapshot]> = methods.iter().map(|m| m.snapshots.as_slice()).collect();
+        let steps: Vec<usize> = if study.snapshots.is_empty() {
+            vec![scenario.steps.len()]
+        } else {
+            study
+                .snapshots
+                .iter()
+                .copied()
+                .filter(|s| (1..=scenario.steps.len()).contains(s))
+                .collect()
+        };
+        if !steps.is_empty() {
+            let path = out.join(format!("da-bars-{tag}-run-{seed}.png"));
+            plot_or_warn(
+                &path,
+                &bars_plot(&names, &snapshots, &steps),
+                &mut files,
+                &mut warnings,
+            );
+            let path = out.join(format!("components-{tag}-run-{seed}.png"));
+            plot_or_warn(
+                &path,
+                &components_plot(scenario, &names, &snapshots, &steps),
+                &mut files,
+                &mut warnings,
+            );
+        }
+        // One recording: the first run of the first α or path.
+        if !recorded {
+            recorded = true;
+            if let Some(mut recorder) = DaRecorder::open(&target, &experiment.name, seed)? {
+                let objects: Vec<(u32, Pose2)> =
+                    scenario.objects.iter().map(|o| (o.id, o.pose)).collect();
+                recorder.log_objects(&objects)?;
+                for (name, snaps) in names.iter().zip(&snapshots) {
+                    for s in snaps.iter() {
+                        recorder.log_step(
+                            name,
+                            &DaFrame {
+                                step: s.step,
+                                components: &s.components,
+                                histories: &s.histories,
+                                da_entropy: s.da_entropy,
+                                true_robot: s.true_robot,
+                            },
+                        )?;
+                    }
+                }
+                files.extend(recorder.finish()?);
+            }
+        }
+    }
+    Ok(DaReport {
+        out: out.clone(),
+        files,
+        warnings,
+        summary,
+        paired,
+    })
+}
+
+/// `objects.csv`: per α, method and true object, the share of its
+/// detections associated right over every run and path.
+fn object_rows(
+    experiment: &DaSlamExperiment,
+    specs: &[RunSpec],
+    results: &[(usize, Vec<MethodRun>, DaScenario)],
+) -> Vec<ObjectRow> {
+    use std::collections::BTreeMap;
+    let mut rows = Vec::new();
+    for alpha in experiment.alphas() {
+        for (j, method) in experiment.study.methods.iter().enumerate() {
+            let mut counts: BTreeMap<u32, (usize, usize, String)> = BTreeMap::new();
+            for (_, methods, scenario) in
+                results.iter().filter(|(i, _, _)| specs[*i].alpha == alpha)
+            {
+                for (object, right) in &methods[j].associations {
+                    let class = scenario
+                        .objects
+                        .iter()
+                        .find(|o| o.id == *object)
+                        .and_then(|o| scenario.classes.get(o.class).cloned())
+                        .unwrap_or_default();
+                    let e = counts.entry(*object).or_insert((0, 0, class));
+                    e.0 += 1;
+                    e.1 += usize::from(*right);
+                }
+            }
+            for (object, (n, right, class)) in counts {
+                rows.push(ObjectRow {
+                    alpha,
+                    method: method.name.clone(),
+                    object,
+                    class,
+                    detections: n,
+                    correct_share: right as f64 / n as f64,
+                });
+            }
+        }
+    }
+    rows
+}
+
+/// The printed table: per α (or the real scene) and method, the final
+/// metrics, and the paired differences against the baseline.
+pub fn da_table(report: &DaReport) -> String {
+    let mut s = String::new();
+    s.push_str("alpha  method        runs  H(w)_k  H(w)_K  detΣ_K      x̃max_K  x̃avg_K  comps_k  DA-correct  resolved-at  resolved-from  resolved-true\n");
+    for r in &report.summary {
+        s.push_str(&format!(
+            "{:<6} {:<13} {:>4}  {:>6.3}  {:>6.3}  {:>10.3e}  {:>7.3}  {:>7.3}  {:>7.1}  {:>10.3}  {:>11.1}  {:>13.1}  {:>13}\n",
+            r.alpha.map_or("-".into(), |a| a.to_string()),
+            r.method,
+            r.runs,
+            r.da_entropy_mean_over_k,
+            r.da_entropy_last,
+            r.det_sigma_last,
+            r.error_wmax_last,
+            r.error_wavg_last,
+            r.components_mean_over_k,
+            r.da_correct_share,
+            r.resolved_first_step,
+            r.resolved_from_step,
+            format!("{}/{}", r.resolved_true_runs, r.runs),
+        ));
+    }
+    if !report.paired.is_empty() {
+        s.push_str("\npaired differences (method − baseline, mean and 95 % bootstrap interval; < 0 is better):\n");
+        for p in &report.paired {
+            s.push_str(&format!(
+                "{:<6} {:<12} − {:<10} {:<24} {:>+10.4} [{:+.4}, {:+.4}]  lower in {}/{}\n",
+                p.alpha.map_or("-".into(), |a| a.to_string()),
+                p.method,
+                p.baseline,
+                p.metric,
+                p.mean_difference,
+                p.ci_low,
+                p.ci_high,
+                p.lower_runs,
+                p.runs
+            ));
+        }
+    }
+    s
+}

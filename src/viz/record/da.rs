@@ -1,0 +1,139 @@
+//! The recording of a DA study's first run (docs/design.md#recordings): the
+//! objects and the true robot path; per method and step every component's
+//! robot-pose ellipse (line width ∝ weight), the DA marginal as bars and
+//! the number of components and H(w) as curves, on the `step` timeline.
+
+use super::recorder::{method_color, open_stream, PartialFile};
+use super::RecordingTarget;
+use crate::io::posterior_log::PosePosterior;
+use crate::io::rrd::{APPLICATION_ID, TIMELINE};
+use crate::math::geometry::Pose2;
+use crate::viz::shapes::covariance_ellipse;
+use crate::{Error, Result};
+use nalgebra::DMatrix;
+use std::path::PathBuf;
+
+/// An open recording of a DA study.
+pub struct DaRecorder {
+    stream: rerun::RecordingStream,
+    /// Declared after `stream` (see [`super::Recorder`]).
+    file: Option<PartialFile>,
+    methods: Vec<String>,
+}
+
+fn rerun_error(e: impl std::fmt::Display) -> Error {
+    Error::invalid("recording", format!("logging: {e}"))
+}
+
+/// What one method's belief is after one step, as recorded.
+pub struct DaFrame<'a> {
+    pub step: usize,
+    /// (weight, robot pose, 3×3 covariance) per component.
+    pub components: &'a [(f64, Pose2, DMatrix<f64>)],
+    /// The DA marginal, heaviest first.
+    pub histories: &'a [(Vec<Vec<u32>>, f64)],
+    /// H(w) of the DA marginal.
+    pub da_entropy: f64,
+    pub true_robot: Pose2,
+}
+
+impl DaRecorder {
+    /// Opens the recording of run `seed` of `study`; `None` for
+    /// [`RecordingTarget::Off`].
+    pub fn open(target: &RecordingTarget, study: &str, seed: u64) -> Result<Option<Self>> {
+        let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
+            .recording_id(format!("{study}-run-{seed}"))
+            .recording_name(format!("{study}, run seed {seed}"));
+        let Some((stream, file)) = open_stream(target, builder, seed)? else {
+            return Ok(None);
+        };
+        Ok(Some(Self {
+            stream,
+            file,
+            methods: Vec::new(),
+        }))
+    }
+
+    /// The objects (true poses, labelled by id), once.
+    pub fn log_objects(&self, objects: &[(u32, Pose2)]) -> Result<()> {
+        self.stream
+            .log_static(
+                "world/objects",
+                &rerun::Points2D::new(objects.iter().map(|(_, p)| [p.x as f32, p.y as f32]))
+                    .with_labels(objects.iter().map(|(id, _)| format!("O{id}")))
+                    .with_colors([rerun::Color::from_rgb(90, 90, 90)])
+                    .with_radii([0.1]),
+            )
+            .map_err(rerun_error)
+    }
+
+    /// One method's belief after one step.
+    pub fn log_step(&mut self, method: &str, frame: &DaFrame) -> Result<()> {
+        let color = method_color(&mut self.methods, method);
+        self.stream
+            .set_time_sequence(TIMELINE, i64::try_from(frame.step).unwrap_or(i64::MAX));
+        let log = |path: String, what: &dyn rerun::AsComponents| {
+            self.stream.log(path, what).map_err(rerun_error)
+        };
+        // The truth once per step: with the first method.
+        if self.methods.first().map(String::as_str) == Some(method) {
+            log(
+                "world/truth/robot".into(),
+                &rerun::Points2D::new([[frame.true_robot.x as f32, frame.true_robot.y as f32]])
+                    .with_colors([rerun::Color::from_rgb(20, 20, 20)])
+                    .with_radii([0.08])
+                    .with_labels(["true x_k"]),
+            )?;
+        }
+        let mut strips = Vec::new();
+        let mut radii = Vec::new();
+        for (w, pose, cov) in frame.components {
+            let posterior = PosePosterior {
+                mean: pose.to_array(),
+                cov: (0..3)
+                    .map(|r| (0..3).map(|c| cov[(r, c)]).collect())
+                    .collect(),
+            };
+            if let Some(e) = covariance_ellipse(&posterior, 2.0, 48) {
+                strips.push(e);
+                radii.push((0.005 + 0.06 * w) as f32);
+            }
+        }
+        log(
+            format!("world/{method}/components"),
+            &rerun::LineStrips2D::new(strips)
+                .with_radii(radii)
+                .with_colors([color]),
+        )?;
+        log(
+            format!("da/{method}/marginal"),
+            &rerun::BarChart::new(
+                frame
+                    .histories
+                    .iter()
+                    .take(20)
+                    .map(|h| h.1)
+                    .collect::<Vec<f64>>(),
+            )
+            .with_color(color),
+        )?;
+        log(
+            format!("metrics/{method}/da_entropy"),
+            &rerun::Scalars::single(frame.da_entropy),
+        )?;
+        log(
+            format!("metrics/{method}/components"),
+            &rerun::Scalars::single(frame.components.len() as f64),
+        )
+    }
+
+    /// Writes what is buffered and, for a file, renames it into place.
+    pub fn finish(self) -> Result<Option<PathBuf>> {
+        self.stream
+            .flush_blocking()
+            .map_err(|e| Error::invalid("recording", format!("flushing the recording: {e}")))?;
+        let Self { stream, file, .. } = self;
+        drop(stream);
+        file.map(PartialFile::commit).transpose()
+    }
+}
