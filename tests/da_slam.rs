@@ -4,7 +4,9 @@
 
 mod common;
 
-use common::{edited_toml, prepared_scene, repo, set, shared_data, TestResult};
+use common::{
+    csv_without_timing, edited_toml, prepared_scene, repo, set, shared_data, CsvTable, TestResult,
+};
 use eusbsp::experiment::da_slam::{run_da_study, DaSlamExperiment};
 use eusbsp::experiment::StudyOverrides;
 use std::path::Path;
@@ -17,21 +19,12 @@ fn overrides(out: &Path, runs: usize) -> StudyOverrides {
     }
 }
 
-/// steps.csv without its timing column, as (header, rows).
-fn steps_without_timing(
-    dir: &Path,
-) -> Result<(Vec<String>, Vec<Vec<String>>), Box<dyn std::error::Error>> {
-    let mut reader = csv::Reader::from_path(dir.join("steps.csv"))?;
-    let header = reader.headers()?.clone();
-    let keep: Vec<usize> = (0..header.len())
-        .filter(|&i| !header[i].contains("seconds"))
-        .collect();
-    let mut rows = Vec::new();
-    for record in reader.records() {
-        let record = record?;
-        rows.push(keep.iter().map(|&i| record[i].to_string()).collect());
-    }
-    Ok((keep.iter().map(|&i| header[i].to_string()).collect(), rows))
+/// A field the edit must name in its error, and the edit.
+type BadEdit = (&'static str, Box<dyn Fn(&mut toml::Table)>);
+
+/// steps.csv without its timing column.
+fn steps_without_timing(dir: &Path) -> Result<CsvTable, Box<dyn std::error::Error>> {
+    csv_without_timing(&dir.join("steps.csv"))
 }
 
 #[test]
@@ -133,7 +126,7 @@ fn the_alpha_sweep_pairs_the_baseline_across_alpha() -> TestResult {
 #[test]
 fn bad_study_files_are_one_clear_error() -> TestResult {
     let dir = tempfile::tempdir()?;
-    let cases: [(&str, Box<dyn Fn(&mut toml::Table)>); 4] = [
+    let cases: [BadEdit; 4] = [
         (
             "da_slam.alphas[0]",
             Box::new(|t| {

@@ -28,19 +28,10 @@ fn results_without_timing(dir: &Path) -> Result<Vec<(String, String)>, Box<dyn s
         "clouds.csv",
         "subsampling.csv",
     ] {
-        let mut reader = csv::Reader::from_path(dir.join(name))?;
-        let header = reader.headers()?.clone();
-        let keep: Vec<usize> = (0..header.len())
-            .filter(|&i| !header[i].contains("seconds"))
-            .collect();
+        let (_, rows) = common::csv_without_timing(&dir.join(name))?;
         let mut text = String::new();
-        for record in reader.records() {
-            let record = record?;
-            text += &keep
-                .iter()
-                .map(|&i| &record[i])
-                .collect::<Vec<_>>()
-                .join(",");
+        for row in rows {
+            text += &row.join(",");
             text.push('\n');
         }
         out.push((name.to_string(), text));

@@ -41,15 +41,8 @@ struct Gathered {
 pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result<StudyReport> {
     let study = source.study();
     let name = source.name();
-    let runs = overrides.runs.unwrap_or(study.runs);
-    let seed = overrides.seed.unwrap_or(study.seed);
-    check_seed_range(seed, runs)?;
+    let (runs, seed, layout) = study_outputs(name, study.runs, study.seed, overrides)?;
     check_methods(source, &study.methods, source.world(seed)?.cloud_size())?;
-    let layout = match &overrides.out {
-        Some(out) => RunPaths::new(out.clone()),
-        None => RunPaths::of_study(name),
-    };
-    layout.check_writable(overrides.recording.as_ref(), seed)?;
     let _lock = layout.lock()?;
     let bar = progress_bar(
         overrides.progress,
@@ -174,6 +167,25 @@ fn check_methods(
 }
 
 /// Refuses no runs, and runs whose seeds S + r would wrap around.
+/// A study's runs and first seed (the file's, or the overrides') and its
+/// output folder, checked: the seeds fit, the outputs can be written.
+pub(super) fn study_outputs(
+    name: &str,
+    runs: usize,
+    seed: u64,
+    overrides: &StudyOverrides,
+) -> Result<(usize, u64, RunPaths)> {
+    let runs = overrides.runs.unwrap_or(runs);
+    let seed = overrides.seed.unwrap_or(seed);
+    check_seed_range(seed, runs)?;
+    let layout = match &overrides.out {
+        Some(out) => RunPaths::new(out.clone()),
+        None => RunPaths::of_study(name),
+    };
+    layout.check_writable(overrides.recording.as_ref(), seed)?;
+    Ok((runs, seed, layout))
+}
+
 pub(super) fn check_seed_range(seed: u64, runs: usize) -> Result<()> {
     if runs == 0 {
         return Err(Error::invalid("runs", "at least one run is needed"));

@@ -76,3 +76,22 @@ pub fn prepared_scene(dir: &Path) -> Result<PathBuf, Box<dyn std::error::Error>>
     prepare(&options)?.write(&path)?;
     Ok(path)
 }
+
+/// A CSV file as its header and rows.
+pub type CsvTable = (Vec<String>, Vec<Vec<String>>);
+
+/// A CSV file without its timing columns (any whose name holds "seconds"),
+/// which differ between otherwise identical runs.
+pub fn csv_without_timing(path: &Path) -> Result<CsvTable, Box<dyn std::error::Error>> {
+    let mut reader = csv::Reader::from_path(path)?;
+    let header = reader.headers()?.clone();
+    let keep: Vec<usize> = (0..header.len())
+        .filter(|&i| !header[i].contains("seconds"))
+        .collect();
+    let mut rows = Vec::new();
+    for record in reader.records() {
+        let record = record?;
+        rows.push(keep.iter().map(|&i| record[i].to_string()).collect());
+    }
+    Ok((keep.iter().map(|&i| header[i].to_string()).collect(), rows))
+}

@@ -498,6 +498,8 @@ impl DaBelief {
         let (updated, update, ln_normaliser) =
             geometric_update(prior, &assignment, x_now, detections)?;
         let semantics = self.options.semantics;
+        // An object the parent has classified needs its own class only.
+        let needed = |o: u32, c: usize| parent.classes.get(&o).is_none_or(|&known| known == c);
         let (base, semantic) = match self.options.weights {
             WeightIntegral::Laplace => {
                 let robot = updated.values().pose(x_now)?;
@@ -513,15 +515,16 @@ impl DaBelief {
                         let z = d.semantic.as_ref().ok_or_else(missing_semantic)?;
                         table.push(
                             (0..m)
-                                .map(|c| {
-                                    ln_semantic_evidence(
+                                .map(|c| match needed(o, c) {
+                                    true => ln_semantic_evidence(
                                         self.model.as_ref(),
                                         c,
                                         z,
                                         psi,
                                         variance,
                                         self.options.psi_nodes,
-                                    )
+                                    ),
+                                    false => Ok(f64::NEG_INFINITY),
                                 })
                                 .collect::<Result<Vec<f64>>>()?,
                         );
@@ -567,14 +570,15 @@ impl DaBelief {
                             let z = d.semantic.as_ref().ok_or_else(missing_semantic)?;
                             table.push(
                                 (0..m)
-                                    .map(|c| {
-                                        ln_semantic_likelihood(
+                                    .map(|c| match needed(assignment[i], c) {
+                                        true => ln_semantic_likelihood(
                                             self.model.as_ref(),
                                             c,
                                             z,
                                             &robot,
                                             &object,
-                                        )
+                                        ),
+                                        false => Ok(f64::NEG_INFINITY),
                                     })
                                     .collect::<Result<Vec<f64>>>()?,
                             );

@@ -12,6 +12,11 @@ use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
+/// A step fed to the exact filter: odometry, its variances, (z, object) pairs.
+type FedStep = (Pose2, [f64; 3], Vec<(Pose2, u32)>);
+/// A component told apart by its history and classes.
+type ComponentKey = (Vec<Vec<u32>>, Vec<(u32, usize)>);
+
 fn diag(v: &[f64]) -> DMatrix<f64> {
     DMatrix::from_diagonal(&DVector::from_column_slice(v))
 }
@@ -30,7 +35,7 @@ fn exact_ln_likelihood(
     robot: &Pose2,
     robot_var: &[f64; 3],
     objects: &[(u32, Pose2, [f64; 3])],
-    steps: &[(Pose2, [f64; 3], Vec<(Pose2, u32)>)],
+    steps: &[FedStep],
     geo_var: &[f64; 3],
 ) -> f64 {
     let n = 3 + 3 * objects.len();
@@ -144,7 +149,7 @@ fn weights_of_a_linear_gaussian_case_are_the_exact_marginal_likelihoods() -> Tes
         );
         let mut exact: Vec<(Vec<Vec<u32>>, f64)> = Vec::new();
         for h in &histories {
-            let with_objects: Vec<(Pose2, [f64; 3], Vec<(Pose2, u32)>)> = fed
+            let with_objects: Vec<FedStep> = fed
                 .iter()
                 .zip(h)
                 .map(|((o, zs), beta)| {
@@ -293,7 +298,7 @@ fn laplace_weights_agree_with_monte_carlo() -> TestResult {
             &detections,
             11,
         )?;
-        let mut w: BTreeMap<(Vec<Vec<u32>>, Vec<(u32, usize)>), f64> = BTreeMap::new();
+        let mut w: BTreeMap<ComponentKey, f64> = BTreeMap::new();
         for c in belief.components() {
             w.insert(
                 (

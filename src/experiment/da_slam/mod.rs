@@ -8,4 +8,5 @@ pub mod results;
 mod run;
 
 pub use config::{DaMethod, DaSlamExperiment, DaStudyConfig, DaWorld};
-pub use run::{da_table, run_da_study, DaReport, Snapshot};
+pub use results::Snapshot;
+pub use run::{da_table, run_da_study, DaReport};

@@ -2,8 +2,7 @@
 //! the first run, the DA marginal as bars and the components' robot-pose
 //! ellipses at the snapshot steps (Fig. 3.4).
 
-use super::results::{StepRow, SummaryRow};
-use super::run::Snapshot;
+use super::results::{Snapshot, StepRow, SummaryRow};
 use crate::io::posterior_log::PosePosterior;
 use crate::viz::plot::{LinePlot, Marker, Series};
 use crate::viz::shapes::covariance_ellipse;
@@ -14,6 +13,9 @@ const DRAWN_COMPONENTS: usize = 40;
 const DRAWN_WEIGHT: f64 = 1e-3;
 /// DA histories shown per bar panel.
 const SHOWN_HISTORIES: usize = 12;
+
+/// A plotted metric: its label and how to read it from a row.
+type Metric<R> = (&'static str, fn(&R) -> f64);
 
 fn panel(title: String, x_label: &str, y_label: &str, series: Vec<Series>) -> LinePlot {
     LinePlot {
@@ -27,7 +29,7 @@ fn panel(title: String, x_label: &str, y_label: &str, series: Vec<Series>) -> Li
 
 /// Fig. 3.5: each metric (mean over k, over the runs) against α, per method.
 pub fn alpha_sweep_plot(study: &str, summary: &[SummaryRow]) -> Vec<LinePlot> {
-    let metrics: [(&str, fn(&SummaryRow) -> f64); 4] = [
+    let metrics: [Metric<SummaryRow>; 4] = [
         ("H(w) of the DA marginal", |r| r.da_entropy_mean_over_k),
         ("det Σ of x_k (heaviest)", |r| r.det_sigma_mean_over_k),
         ("x̃ w_max (m)", |r| r.error_wmax_mean_over_k),
@@ -62,7 +64,7 @@ pub fn alpha_sweep_plot(study: &str, summary: &[SummaryRow]) -> Vec<LinePlot> {
 
 /// The first run's metrics along the steps, per method.
 pub fn metrics_plot(label: &str, names: &[String], rows: &[&[StepRow]]) -> Vec<LinePlot> {
-    let metrics: [(&str, fn(&StepRow) -> f64); 5] = [
+    let metrics: [Metric<StepRow>; 5] = [
         ("H(w) of the DA marginal", |r| r.da_entropy),
         ("components", |r| r.components as f64),
         ("det Σ of x_k (heaviest)", |r| r.det_sigma),
@@ -87,7 +89,11 @@ pub fn metrics_plot(label: &str, names: &[String], rows: &[&[StepRow]]) -> Vec<L
                     )
                 })
                 .collect();
-            panel(format!("{label}: {metric}"), "step k", metric, series)
+            let mut plot = panel(format!("{label}: {metric}"), "step k", metric, series);
+            if metric.ends_with("(share)") {
+                plot.y_range = Some((0.0, 1.05));
+            }
+            plot
         })
         .collect()
 }

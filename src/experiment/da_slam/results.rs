@@ -137,6 +137,20 @@ pub struct ObjectRow {
     pub correct_share: f64,
 }
 
+/// The state of one method after one step, kept for the first run's
+/// figures and recording.
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    pub step: usize,
+    /// (weight, robot pose, its 3×3 covariance) per component, heaviest first.
+    pub components: Vec<(f64, crate::math::geometry::Pose2, nalgebra::DMatrix<f64>)>,
+    /// The DA marginal (3.8), heaviest first.
+    pub histories: Vec<(Vec<Vec<u32>>, f64)>,
+    pub true_history: Vec<Vec<u32>>,
+    pub da_entropy: f64,
+    pub true_robot: crate::math::geometry::Pose2,
+}
+
 /// One run's per-run values of every summarised metric.
 #[derive(Debug, Clone, Default)]
 pub struct RunMetrics {
@@ -297,30 +311,17 @@ pub fn paired_rows(
     seed: u64,
 ) -> Vec<PairedRow> {
     let mut rows = Vec::new();
-    let mut metrics: Vec<(&str, Box<dyn Fn(&RunMetrics) -> f64>)> = METRICS
-        .iter()
-        .map(|name| {
-            let name = *name;
-            (
-                name,
-                Box::new(move |r: &RunMetrics| r.values.get(name).copied().unwrap_or(f64::NAN))
-                    as Box<dyn Fn(&RunMetrics) -> f64>,
-            )
-        })
-        .collect();
     // Lower is better everywhere: the error share, not the correct share.
-    metrics.push((
-        "da_error_share",
-        Box::new(|r: &RunMetrics| {
-            if r.detections == 0 {
-                f64::NAN
-            } else {
-                1.0 - r.correct / r.detections as f64
-            }
-        }),
-    ));
-    for (name, f) in &metrics {
-        let d: Vec<f64> = ours.iter().zip(theirs).map(|(a, b)| f(a) - f(b)).collect();
+    let value = |r: &RunMetrics, name: &str| match name {
+        "da_error_share" if r.detections > 0 => 1.0 - r.correct / r.detections as f64,
+        _ => r.values.get(name).copied().unwrap_or(f64::NAN),
+    };
+    for name in METRICS.iter().chain(&["da_error_share"]) {
+        let d: Vec<f64> = ours
+            .iter()
+            .zip(theirs)
+            .map(|(a, b)| value(a, name) - value(b, name))
+            .collect();
         let (mean, lo, hi) = paired_interval(&d, seed);
         rows.push(PairedRow {
             alpha,
@@ -354,7 +355,7 @@ mod tests {
             hi - lo,
             2.0 * 1.96 * sd
         );
-        assert_eq!(paired_interval(&[], 1).0.is_nan(), true);
+        assert!(paired_interval(&[], 1).0.is_nan());
     }
 
     #[test]

@@ -4,13 +4,13 @@
 use super::config::{DaMethod, DaSlamExperiment, DaWorld, RunSpec};
 use super::plots::{alpha_sweep_plot, bars_plot, components_plot, metrics_plot};
 use super::results::{
-    paired_rows, run_metrics, summarise, ObjectRow, PairedRow, RunMetrics, StepRow, SummaryRow,
+    paired_rows, run_metrics, summarise, ObjectRow, PairedRow, RunMetrics, Snapshot, StepRow,
+    SummaryRow,
 };
 use crate::beliefs::da::{DaBelief, DaOptions};
 use crate::experiment::config::StudyOverrides;
-use crate::experiment::paths::RunPaths;
 use crate::experiment::results::{plot_or_warn, write_rows};
-use crate::experiment::run::{check_seed_range, progress_bar};
+use crate::experiment::run::{progress_bar, study_outputs};
 use crate::math::geometry::Pose2;
 use crate::math::random::stream_seed;
 use crate::models::{ProbabilityGaussian, SemanticModel};
@@ -27,20 +27,6 @@ pub struct DaReport {
     pub warnings: Vec<String>,
     pub summary: Vec<SummaryRow>,
     pub paired: Vec<PairedRow>,
-}
-
-/// The state of one method after one step, kept for the first run's
-/// figures and recording.
-#[derive(Debug, Clone)]
-pub struct Snapshot {
-    pub step: usize,
-    /// (weight, robot pose, its 3×3 covariance) per component, heaviest first.
-    pub components: Vec<(f64, Pose2, nalgebra::DMatrix<f64>)>,
-    /// The DA marginal (3.8), heaviest first.
-    pub histories: Vec<(Vec<Vec<u32>>, f64)>,
-    pub true_history: Vec<Vec<u32>>,
-    pub da_entropy: f64,
-    pub true_robot: Pose2,
 }
 
 /// The rows of one method on one run, and its snapshots when kept.
@@ -204,14 +190,7 @@ fn run_method(
 pub fn run_da_study(experiment: &DaSlamExperiment, overrides: &StudyOverrides) -> Result<DaReport> {
     use rayon::prelude::*;
     let study = &experiment.study;
-    let runs = overrides.runs.unwrap_or(study.runs);
-    let seed = overrides.seed.unwrap_or(study.seed);
-    check_seed_range(seed, runs)?;
-    let layout = match &overrides.out {
-        Some(out) => RunPaths::new(out.clone()),
-        None => RunPaths::of_study(&experiment.name),
-    };
-    layout.check_writable(overrides.recording.as_ref(), seed)?;
+    let (runs, seed, layout) = study_outputs(&experiment.name, study.runs, study.seed, overrides)?;
     let specs = experiment.runs(runs, seed);
     // The first scenario is made before anything is written: a bad world
     // fails here.

@@ -12,7 +12,7 @@ use crate::beliefs::sequential::SequentialMethod;
 use crate::experiment::config::StudyOverrides;
 use crate::experiment::paths::RunPaths;
 use crate::experiment::results::{mean_std, median, plot_or_warn, write_rows};
-use crate::experiment::run::{check_seed_range, progress_bar};
+use crate::experiment::run::{progress_bar, study_outputs};
 use crate::math::simplex::msde;
 use crate::models::{ClassFit, DirichletClassifierModel};
 use crate::viz::record::{RecordingTarget, SequenceRecorder};
@@ -137,14 +137,7 @@ pub fn run_sequential_study(
     overrides: &StudyOverrides,
 ) -> Result<SequentialReport> {
     let study = &experiment.study;
-    let runs = overrides.runs.unwrap_or(study.runs);
-    let seed = overrides.seed.unwrap_or(study.seed);
-    check_seed_range(seed, runs)?;
-    let layout = match &overrides.out {
-        Some(out) => RunPaths::new(out.clone()),
-        None => RunPaths::of_study(&experiment.name),
-    };
-    layout.check_writable(overrides.recording.as_ref(), seed)?;
+    let (runs, seed, layout) = study_outputs(&experiment.name, study.runs, study.seed, overrides)?;
     let first_set = experiment.source.generate(seed)?;
     check_sizes(&study.methods, &first_set)?;
     let _lock = layout.lock()?;

@@ -3,10 +3,10 @@
 //! robot-pose ellipse (line width ∝ weight), the DA marginal as bars and
 //! the number of components and H(w) as curves, on the `step` timeline.
 
-use super::recorder::{method_color, open_stream, PartialFile};
+use super::recorder::{finish_stream, method_color, open_stream, study_builder, PartialFile};
 use super::RecordingTarget;
 use crate::io::posterior_log::PosePosterior;
-use crate::io::rrd::{APPLICATION_ID, TIMELINE};
+use crate::io::rrd::TIMELINE;
 use crate::math::geometry::Pose2;
 use crate::viz::shapes::covariance_ellipse;
 use crate::{Error, Result};
@@ -41,10 +41,7 @@ impl DaRecorder {
     /// Opens the recording of run `seed` of `study`; `None` for
     /// [`RecordingTarget::Off`].
     pub fn open(target: &RecordingTarget, study: &str, seed: u64) -> Result<Option<Self>> {
-        let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
-            .recording_id(format!("{study}-run-{seed}"))
-            .recording_name(format!("{study}, run seed {seed}"));
-        let Some((stream, file)) = open_stream(target, builder, seed)? else {
+        let Some((stream, file)) = open_stream(target, study_builder(study, seed), seed)? else {
             return Ok(None);
         };
         Ok(Some(Self {
@@ -129,11 +126,7 @@ impl DaRecorder {
 
     /// Writes what is buffered and, for a file, renames it into place.
     pub fn finish(self) -> Result<Option<PathBuf>> {
-        self.stream
-            .flush_blocking()
-            .map_err(|e| Error::invalid("recording", format!("flushing the recording: {e}")))?;
         let Self { stream, file, .. } = self;
-        drop(stream);
-        file.map(PartialFile::commit).transpose()
+        finish_stream(stream, file)
     }
 }

@@ -105,10 +105,7 @@ impl Recorder {
         if *target == RecordingTarget::Off {
             return Ok(None);
         }
-        let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
-            .recording_id(format!("{study}-run-{seed}"))
-            .recording_name(format!("{study}, run seed {seed}"))
-            .with_blueprint(blueprint(header, methods));
+        let builder = study_builder(study, seed).with_blueprint(blueprint(header, methods));
         let Some((stream, file)) = open_stream(target, builder, seed)? else {
             return Ok(None);
         };
@@ -242,19 +239,11 @@ impl Recorder {
     /// Writes what is buffered and, for a file, renames it into place;
     /// returns the file written.
     pub fn finish(self) -> Result<Option<PathBuf>> {
-        self.stream
-            .flush_blocking()
-            .map_err(|e| rerun_error("flushing the recording", e))?;
         let Recorder { stream, file, .. } = self;
-        // Dropping the stream closes the file (its footer is written).
-        drop(stream);
-        file.map(PartialFile::commit).transpose()
+        finish_stream(stream, file)
     }
 }
 
-/// The stream of `builder` to `target`: a file written under a temporary
-/// name (renamed by [`PartialFile::commit`]) or a running viewer; `None`
-/// for [`RecordingTarget::Off`].
 /// The colour of `method`: its place in `methods` (appended when new) in
 /// the palette, so a method keeps its colour through a recording.
 pub(super) fn method_color(methods: &mut Vec<String>, method: &str) -> rerun::Color {
@@ -269,6 +258,29 @@ pub(super) fn method_color(methods: &mut Vec<String>, method: &str) -> rerun::Co
     rerun::Color::from_rgb(r, g, b)
 }
 
+/// The builder of run `seed` of `study`'s recording (its id and name).
+pub(super) fn study_builder(study: &str, seed: u64) -> rerun::RecordingStreamBuilder {
+    rerun::RecordingStreamBuilder::new(APPLICATION_ID)
+        .recording_id(format!("{study}-run-{seed}"))
+        .recording_name(format!("{study}, run seed {seed}"))
+}
+
+/// Flushes `stream`, closes it (its footer is written) and, for a file,
+/// renames it into place.
+pub(super) fn finish_stream(
+    stream: rerun::RecordingStream,
+    file: Option<PartialFile>,
+) -> Result<Option<PathBuf>> {
+    stream
+        .flush_blocking()
+        .map_err(|e| rerun_error("flushing the recording", e))?;
+    drop(stream);
+    file.map(PartialFile::commit).transpose()
+}
+
+/// The stream of `builder` to `target`: a file written under a temporary
+/// name (renamed by [`PartialFile::commit`]) or a running viewer; `None`
+/// for [`RecordingTarget::Off`].
 pub(super) fn open_stream(
     target: &RecordingTarget,
     builder: rerun::RecordingStreamBuilder,

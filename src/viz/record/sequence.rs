@@ -2,9 +2,9 @@
 //! per object and method, the λ cloud on the simplex, E(λ) and σ as bars,
 //! and σ of each class as a curve, on the `step` timeline (one step per image).
 
-use super::recorder::{method_color, open_stream, PartialFile};
+use super::recorder::{finish_stream, method_color, open_stream, study_builder, PartialFile};
 use super::RecordingTarget;
-use crate::io::rrd::{APPLICATION_ID, TIMELINE};
+use crate::io::rrd::TIMELINE;
 use crate::viz::shapes::simplex_point;
 use crate::{Error, Result};
 use std::path::PathBuf;
@@ -33,10 +33,7 @@ impl SequenceRecorder {
         seed: u64,
         classes: &[String],
     ) -> Result<Option<Self>> {
-        let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID)
-            .recording_id(format!("{study}-run-{seed}"))
-            .recording_name(format!("{study}, run seed {seed}"));
-        let Some((stream, file)) = open_stream(target, builder, seed)? else {
+        let Some((stream, file)) = open_stream(target, study_builder(study, seed), seed)? else {
             return Ok(None);
         };
         Ok(Some(Self {
@@ -143,11 +140,7 @@ impl SequenceRecorder {
 
     /// Writes what is buffered and, for a file, renames it into place.
     pub fn finish(self) -> Result<Option<PathBuf>> {
-        self.stream
-            .flush_blocking()
-            .map_err(|e| Error::invalid("recording", format!("flushing the recording: {e}")))?;
         let Self { stream, file, .. } = self;
-        drop(stream);
-        file.map(PartialFile::commit).transpose()
+        finish_stream(stream, file)
     }
 }

@@ -134,7 +134,7 @@ impl DaSimConfig {
                         "expected 1 to 10000 steps",
                     ));
                 }
-                if !(step_length.abs() <= 1e3) || !(*turn_sigma >= 0.0 && *turn_sigma <= 10.0) {
+                if !(step_length.abs() <= 1e3 && (0.0..=10.0).contains(turn_sigma)) {
                     return Err(Error::invalid(
                         f("track"),
                         "expected |step_length| ≤ 1e3 and turn_sigma in [0, 10]",
