@@ -24,6 +24,8 @@ pub struct Series {
     pub errors: Option<Vec<f64>>,
     /// How each point is drawn.
     pub marker: Marker,
+    /// Line width in pixels (2 unless set; e.g. ∝ a component's weight).
+    pub stroke: u32,
 }
 
 /// The mark at each point of a series.
@@ -48,6 +50,7 @@ impl Series {
             markers_only: false,
             errors: None,
             marker: Marker::Dot,
+            stroke: 2,
         }
     }
 
@@ -211,7 +214,7 @@ fn draw(
         if !series.label.is_empty() || i == 0 {
             colour_index = i;
         }
-        let colour = COLOURS[colour_index % COLOURS.len()].stroke_width(2);
+        let colour = COLOURS[colour_index % COLOURS.len()].stroke_width(series.stroke.max(1));
         let radius = match (series.marker, series.markers_only) {
             (Marker::Point, _) => 2,
             (_, true) => 6,

@@ -172,7 +172,7 @@ pub fn bars_plot(names: &[String], snapshots: &[&[Snapshot]], steps: &[usize]) -
 }
 
 /// Fig. 3.4 (a)–(h): per snapshot step and method, the 2σ ellipse of the
-/// robot pose of every component (the heaviest labelled), the true path
+/// robot pose of every component, line width ∝ weight (the heaviest labelled), the true path
 /// so far and the objects.
 pub fn components_plot(
     scenario: &DaScenario,
@@ -225,13 +225,19 @@ pub fn components_plot(
                     .iter()
                     .map(|p| (f64::from(p[0]), f64::from(p[1])))
                     .collect();
+                // Line width ∝ weight (1 to 6 px), as the thesis' Fig. 3.4.
+                let stroke = 1 + (5.0 * w.clamp(0.0, 1.0)).round() as u32;
                 series.push(if i == 0 {
                     Series {
                         marker: Marker::None,
+                        stroke,
                         ..Series::line(format!("components (heaviest w = {w:.2})"), points)
                     }
                 } else {
-                    Series::outline(points)
+                    Series {
+                        stroke,
+                        ..Series::outline(points)
+                    }
                 });
             }
             panels.push(panel(
