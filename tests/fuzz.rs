@@ -87,6 +87,12 @@ fn formats() -> Vec<Format> {
             |p| eusbsp::experiment::load(p).map(drop),
         ),
         f(
+            "experiment (DA-aware SLAM)",
+            "experiments/da-slam-aliased.toml",
+            "case.toml",
+            |p| eusbsp::experiment::load(p).map(drop),
+        ),
+        f(
             "scene manifest",
             "data-prep/avd-home005.toml",
             "case.toml",

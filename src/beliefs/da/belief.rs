@@ -88,6 +88,8 @@ pub struct DaOptions {
     pub weights: WeightIntegral,
     /// Whether semantic measurements are used: `false` is the baseline, the
     /// same belief with geometry only (passive DA-BSP), classes untracked.
+    /// Set per method by a study, not from its `belief` table.
+    #[serde(skip)]
     pub semantics: bool,
 }
 

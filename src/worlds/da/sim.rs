@@ -73,8 +73,11 @@ pub struct DaSimConfig {
     pub classifier_k: f64,
 }
 
-/// The largest number of steps or objects a simulated world takes.
+/// The largest number of steps a simulated world takes.
 pub const MAX_SIZE: usize = 10_000;
+/// The most objects: every component holds a dense covariance over all of
+/// them, (3N + 3)² numbers.
+pub const MAX_OBJECTS: usize = 200;
 
 fn positive<const N: usize>(v: &[f64; N], field: &str) -> Result<()> {
     if v.iter().all(|x| *x > 0.0 && *x <= 1e6) {
@@ -88,8 +91,11 @@ impl DaSimConfig {
     /// Checks the world; `field` names the table.
     pub fn validate(&self, field: &str) -> Result<()> {
         let f = |name: &str| format!("{field}.{name}");
-        if self.objects.is_empty() || self.objects.len() > MAX_SIZE {
-            return Err(Error::invalid(f("objects"), "expected 1 to 10000 objects"));
+        if self.objects.is_empty() || self.objects.len() > MAX_OBJECTS {
+            return Err(Error::invalid(
+                f("objects"),
+                format!("expected 1 to {MAX_OBJECTS} objects"),
+            ));
         }
         for (i, o) in self.objects.iter().enumerate() {
             if o.class > 1 || o.pose.iter().any(|v| !(v.abs() <= 1e6)) {
@@ -239,5 +245,118 @@ impl DaSimConfig {
             true_start: start,
             steps,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::TestResult;
+
+    fn world() -> DaSimConfig {
+        DaSimConfig {
+            objects: vec![
+                LayoutObject {
+                    id: 1,
+                    pose: [4.0, 1.0, 0.5],
+                    class: 0,
+                },
+                LayoutObject {
+                    id: 2,
+                    pose: [5.0, -1.5, 2.0],
+                    class: 1,
+                },
+                LayoutObject {
+                    id: 3,
+                    pose: [-4.0, 0.0, 0.0],
+                    class: 0,
+                },
+            ],
+            start: [0.0, 0.0, 0.0],
+            track: Track::Fixed {
+                moves: vec![[0.2, 0.0, 0.05]; 4],
+            },
+            camera: CameraConfig {
+                range: 6.0,
+                field_of_view_deg: 90.0,
+            },
+            object_prior_variances: [0.05, 0.05, 5e-4],
+            robot_prior_variances: [100.0, 100.0, 0.04],
+            motion_variances: [7.5e-4, 7.5e-4, 2.5e-4],
+            range_bearing_variances: [0.1, 0.05],
+            classifier_k: 15.0,
+        }
+    }
+
+    /// The detections are the objects in view of the true pose, and the
+    /// measurement noise has the configured law: over 500 seeds the
+    /// residuals' sample covariances match Σ_v and Σ_c = (RᵀR)⁻¹ within 10 %.
+    #[test]
+    fn detections_and_their_noise_follow_the_configuration() -> TestResult {
+        let config = world();
+        config.validate("world")?;
+        let model = ProbabilityGaussian::new(0.25, 15.0, "m")?;
+        let (mut geo, mut sem) = (Vec::new(), Vec::new());
+        for seed in 0..500 {
+            let scenario = config.generate(seed, 0.25)?;
+            for step in &scenario.steps {
+                let seen: Vec<u32> = config
+                    .objects
+                    .iter()
+                    .filter(|o| config.camera.sees(&step.true_robot, &Pose2::from(o.pose)))
+                    .map(|o| o.id)
+                    .collect();
+                assert_eq!(
+                    step.truth, seen,
+                    "seed {seed}: the objects in view, in order"
+                );
+                for (d, id) in step.detections.iter().zip(&step.truth) {
+                    let o = &scenario.objects[*id as usize - 1];
+                    let ([r, b], _, _) = range_bearing_with_jacobians(&step.true_robot, &o.pose);
+                    if let Geometric::RangeBearing { measured, .. } = d.geometric {
+                        geo.push([
+                            measured[0] - r,
+                            crate::math::geometry::wrap_angle(measured[1] - b),
+                        ]);
+                    }
+                    let vp = Viewpoint::from_relative_pose(
+                        &relative_pose(&o.pose, &step.true_robot),
+                        0.0,
+                    );
+                    let h = model.mean(o.class, vp.psi);
+                    let z = d.semantic.as_ref().ok_or("a semantic measurement")?;
+                    sem.push([z[0] - h[0], z[1] - h[1]]);
+                }
+            }
+        }
+        let cov = |v: &[[f64; 2]]| {
+            let n = v.len() as f64;
+            let m = [
+                v.iter().map(|x| x[0]).sum::<f64>() / n,
+                v.iter().map(|x| x[1]).sum::<f64>() / n,
+            ];
+            DMatrix::from_fn(2, 2, |i, j| {
+                v.iter().map(|x| (x[i] - m[i]) * (x[j] - m[j])).sum::<f64>() / (n - 1.0)
+            })
+        };
+        assert!(
+            geo.len() > 1000 && sem.len() == geo.len(),
+            "{} detections",
+            geo.len()
+        );
+        let check = |got: DMatrix<f64>, want: DMatrix<f64>, what: &str| {
+            let scale = want.abs().max();
+            assert!(
+                (got.clone() - &want).abs().max() < 0.1 * scale,
+                "{what}: {got} vs {want}"
+            );
+        };
+        check(
+            cov(&geo),
+            DMatrix::from_row_slice(2, 2, &[0.1, 0.0, 0.0, 0.05]),
+            "Σ_v",
+        );
+        check(cov(&sem), model.covariance(), "Σ_c");
+        Ok(())
     }
 }
