@@ -790,7 +790,8 @@ fn cholesky_factor(p: &DMatrix<f64>) -> Result<DMatrix<f64>> {
 
 /// ln P(the object is inside the camera's range and field of view) under a
 /// joint Gaussian of (x, x^o) (robot rows first), with range and bearing
-/// linearised and taken independent.
+/// linearised and taken independent: the Laplace form's factor of the
+/// visibility model P(β_k | x_k, X_β) of (3.16)–(3.17).
 pub fn ln_visible_probability(
     camera: &CameraConfig,
     robot: &Pose2,
