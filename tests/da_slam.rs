@@ -45,6 +45,20 @@ fn aliased_study_writes_every_output_and_reproduces() -> TestResult {
             assert!(a.out.join(file).is_file(), "{file} missing");
         }
     }
+    // The recording reads back with every method's components, DA bars and
+    // curves over the 30 steps, and the layout.
+    let summary = eusbsp::io::inspect::inspect(&a.out.join("run-1.rrd"))?;
+    for entity in [
+        "world/semantic/components [LineStrips2D]: 30 row(s)",
+        "world/geometric/components [LineStrips2D]: 30 row(s)",
+        "da/semantic/marginal [BarChart]: 30 row(s)",
+        "metrics/geometric/da_entropy [Scalars]: 30 row(s)",
+        "world/truth/robot [Points2D]: 30 row(s)",
+        "world/objects/fronts [Arrows2D]",
+    ] {
+        assert!(summary.contains(entity), "{entity} missing from\n{summary}");
+    }
+    assert!(!summary.contains("blueprint: 0 chunks"), "{summary}");
     // 2 methods × 2 runs × 30 steps.
     let (header, rows) = steps_without_timing(&a.out)?;
     assert_eq!(rows.len(), 120);

@@ -381,7 +381,7 @@ pub fn run_da_study(experiment: &DaSlamExperiment, overrides: &StudyOverrides) -
         // One recording: the first run of the first α or path.
         if !recorded {
             recorded = true;
-            if let Some(mut recorder) = DaRecorder::open(&target, &experiment.name, seed)? {
+            if let Some(mut recorder) = DaRecorder::open(&target, &experiment.name, seed, &names)? {
                 let objects: Vec<(u32, Pose2)> =
                     scenario.objects.iter().map(|o| (o.id, o.pose)).collect();
                 recorder.log_objects(&objects)?;

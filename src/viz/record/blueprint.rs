@@ -69,3 +69,51 @@ pub(super) fn blueprint(
         rerun::blueprint::components::PanelState::Collapsed,
     ))
 }
+
+/// The layout of a DA study's recording: the map (every method's
+/// components, the objects, the true pose) beside H(w) and the number of
+/// components, and one tab per method with its DA marginal.
+pub(super) fn da_blueprint(methods: &[String]) -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::{
+        BarChartView, Blueprint, ContainerLike, Horizontal, Spatial2DView, Tabs, TimeSeriesView,
+        Vertical,
+    };
+    let metric = |name: &str| -> Vec<String> {
+        methods
+            .iter()
+            .map(|m| format!("+ /metrics/{m}/{name}"))
+            .collect()
+    };
+    let bars: Vec<ContainerLike> = methods
+        .iter()
+        .map(|m| {
+            BarChartView::new(format!("{m}: P(β_1:k | H_k), heaviest first"))
+                .with_origin(format!("da/{m}/marginal"))
+                .into()
+        })
+        .collect();
+    Blueprint::new(
+        Vertical::new([
+            Horizontal::new([
+                // Origin at the root, so that the flip logged at `world` applies.
+                Spatial2DView::new("map")
+                    .with_origin("/")
+                    .with_contents(["+ /world/**"])
+                    .into(),
+                Vertical::new([
+                    TimeSeriesView::new("H(w) of the DA marginal")
+                        .with_contents(metric("da_entropy"))
+                        .into(),
+                    TimeSeriesView::new("components")
+                        .with_contents(metric("components"))
+                        .into(),
+                ])
+                .into(),
+            ])
+            .with_column_shares([3.0, 2.0])
+            .into(),
+            Tabs::new(bars).into(),
+        ])
+        .with_row_shares([3.0, 1.0]),
+    )
+}

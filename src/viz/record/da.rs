@@ -3,6 +3,7 @@
 //! robot-pose ellipse (line width ∝ weight), the DA marginal as bars and
 //! the number of components and H(w) as curves, on the `step` timeline.
 
+use super::blueprint::da_blueprint;
 use super::recorder::{finish_stream, method_color, open_stream, study_builder, PartialFile};
 use super::RecordingTarget;
 use crate::io::posterior_log::PosePosterior;
@@ -38,28 +39,53 @@ pub struct DaFrame<'a> {
 }
 
 impl DaRecorder {
-    /// Opens the recording of run `seed` of `study`; `None` for
-    /// [`RecordingTarget::Off`].
-    pub fn open(target: &RecordingTarget, study: &str, seed: u64) -> Result<Option<Self>> {
-        let Some((stream, file)) = open_stream(target, study_builder(study, seed), seed)? else {
+    /// Opens the recording of run `seed` of `study`, comparing `methods`;
+    /// `None` for [`RecordingTarget::Off`].
+    pub fn open(
+        target: &RecordingTarget,
+        study: &str,
+        seed: u64,
+        methods: &[String],
+    ) -> Result<Option<Self>> {
+        let builder = study_builder(study, seed).with_blueprint(da_blueprint(methods));
+        let Some((stream, file)) = open_stream(target, builder, seed)? else {
             return Ok(None);
         };
+        // The map is drawn in a 2-D view, whose y axis points down: flip it
+        // so that the map reads as the world does (x right, y up).
+        stream
+            .log_static("world", &rerun::Transform3D::from_scale([1.0, -1.0, 1.0]))
+            .map_err(rerun_error)?;
         Ok(Some(Self {
             stream,
             file,
-            methods: Vec::new(),
+            methods: methods.to_vec(),
         }))
     }
 
-    /// The objects (true poses, labelled by id), once.
+    /// The objects (true poses, labelled by id, an arrow along each one's
+    /// front: the viewpoint ψ the classifier model depends on), once.
     pub fn log_objects(&self, objects: &[(u32, Pose2)]) -> Result<()> {
+        let grey = rerun::Color::from_rgb(90, 90, 90);
         self.stream
             .log_static(
                 "world/objects",
                 &rerun::Points2D::new(objects.iter().map(|(_, p)| [p.x as f32, p.y as f32]))
                     .with_labels(objects.iter().map(|(id, _)| format!("O{id}")))
-                    .with_colors([rerun::Color::from_rgb(90, 90, 90)])
+                    .with_colors([grey])
                     .with_radii([0.1]),
+            )
+            .map_err(rerun_error)?;
+        self.stream
+            .log_static(
+                "world/objects/fronts",
+                &rerun::Arrows2D::from_vectors(
+                    objects
+                        .iter()
+                        .map(|(_, p)| [0.6 * p.yaw.cos() as f32, 0.6 * p.yaw.sin() as f32]),
+                )
+                .with_origins(objects.iter().map(|(_, p)| [p.x as f32, p.y as f32]))
+                .with_colors([grey]),
             )
             .map_err(rerun_error)
     }
