@@ -326,6 +326,23 @@ impl DaBelief {
                 jobs.push((p, a));
             }
         }
+        if jobs.is_empty() {
+            let why = match self.options.gate_sigmas {
+                Some(g) => format!(
+                    "a detection has no object within the gate of {g} σ: widen `gate_sigmas` or \
+                     remove it"
+                ),
+                None => format!(
+                    "{} detections and {} objects: each detection is of a different object",
+                    detections.len(),
+                    self.objects.len()
+                ),
+            };
+            return Err(Error::invalid(
+                format!("step {k}"),
+                format!("no assignment of the detections is possible: {why}"),
+            ));
+        }
         report.branches = jobs.len();
         let evaluated: Vec<Option<Branch>> = jobs
             .into_par_iter()

@@ -415,3 +415,27 @@ fn the_baseline_tracks_no_classes() -> TestResult {
     assert_eq!(belief.class_marginal(1), vec![0.5, 0.5]);
     Ok(())
 }
+
+/// A gate that leaves a detection no object is one clear error, not a
+/// numerical failure, and the belief is unchanged.
+#[test]
+fn a_gate_that_admits_no_object_is_a_clear_error() -> TestResult {
+    let (mut belief, detections) =
+        scene_belief(WeightIntegral::Laplace, open_camera(), [0.3, 0.15], 0.5)?;
+    belief.options.gate_sigmas = Some(1e-6);
+    let err = belief
+        .step(
+            Pose2::new(0.3, 0.0, 0.0),
+            [0.05, 0.05, 0.02],
+            &detections,
+            1,
+        )
+        .err()
+        .ok_or("a gate admitting nothing must fail")?;
+    assert!(
+        err.to_string().contains("gate_sigmas") && !err.is_numerical(),
+        "{err}"
+    );
+    assert_eq!((belief.step_index(), belief.components().len()), (0, 1));
+    Ok(())
+}

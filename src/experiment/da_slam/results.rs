@@ -193,11 +193,20 @@ pub fn run_metrics(rows: &[&StepRow]) -> RunMetrics {
     values.insert("error_wavg_last", at_last(&|r| r.error_wavg));
     values.insert("components_mean_over_k", mean(&|r| r.components as f64));
     // Resolved from the first step after which the heaviest history keeps
-    // ≥ RESOLVED_WEIGHT to the end.
-    let resolved_from = rows
+    // ≥ RESOLVED_WEIGHT to the end; steps before the first detection are
+    // trivially "resolved" and skipped (for both resolution steps).
+    let active: Vec<&StepRow> = rows
+        .iter()
+        .copied()
+        .skip_while(|r| r.detections == 0)
+        .collect();
+    let resolved_from = match active
         .iter()
         .rposition(|r| r.da_heaviest_weight < RESOLVED_WEIGHT)
-        .map_or(Some(1), |i| (i + 1 < rows.len()).then(|| rows[i + 1].step));
+    {
+        None => active.first().map(|r| r.step),
+        Some(i) => active.get(i + 1).map(|r| r.step),
+    };
     let (mut correct, mut detections) = (0.0, 0);
     for r in rows {
         if r.detections > 0 && r.da_correct_share.is_finite() {
@@ -207,13 +216,11 @@ pub fn run_metrics(rows: &[&StepRow]) -> RunMetrics {
     }
     RunMetrics {
         values,
-        // Steps before the first detection are trivially "resolved".
-        resolved_first: rows
+        resolved_first: active
             .iter()
-            .skip_while(|r| r.detections == 0)
             .find(|r| r.da_heaviest_weight >= RESOLVED_WEIGHT)
             .map(|r| r.step),
-        resolved_from: if rows.is_empty() { None } else { resolved_from },
+        resolved_from,
         resolved_true: last
             .is_some_and(|r| r.da_heaviest_true && r.da_heaviest_weight >= RESOLVED_WEIGHT),
         capped: rows.iter().any(|r| r.capped),
@@ -384,6 +391,17 @@ mod tests {
             run_metrics(&never.iter().collect::<Vec<_>>()).resolved_from,
             None
         );
+        // Steps before the first detection count for neither.
+        let late = [
+            StepRow {
+                detections: 0,
+                ..row(1, 1.0)
+            },
+            row(2, 0.5),
+            row(3, 0.99),
+        ];
+        let m = run_metrics(&late.iter().collect::<Vec<_>>());
+        assert_eq!((m.resolved_first, m.resolved_from), (Some(3), Some(3)));
         let always = [row(1, 0.99), row(2, 0.99)];
         assert_eq!(
             run_metrics(&always.iter().collect::<Vec<_>>()).resolved_from,
