@@ -478,13 +478,13 @@ impl DaBelief {
             None => vec![self.objects.clone(); detections.len()],
             Some(g) => {
                 let robot = component.belief.values().pose(x_now)?;
-                let mut out = Vec::with_capacity(detections.len());
-                for d in detections {
-                    let mut near = Vec::new();
-                    for &o in &self.objects {
-                        let key = Key::Object(o);
-                        let object = component.belief.values().pose(key)?;
-                        let joint = component.belief.joint_marginal(&[x_now, key])?;
+                let mut out = vec![Vec::new(); detections.len()];
+                // Each object's marginal once, for every detection.
+                for &o in &self.objects {
+                    let key = Key::Object(o);
+                    let object = component.belief.values().pose(key)?;
+                    let joint = component.belief.joint_marginal(&[x_now, key])?;
+                    for (d, near) in detections.iter().zip(&mut out) {
                         if d.geometric
                             .mahalanobis_squared(&robot, &object, &joint)
                             .is_some_and(|d2| d2 <= g * g)
@@ -492,7 +492,6 @@ impl DaBelief {
                             near.push(o);
                         }
                     }
-                    out.push(near);
                 }
                 out
             }

@@ -1,9 +1,11 @@
 //! A detection as the DA-aware belief consumes it (3.10): a geometric part
 //! of either kind and an optional semantic part, with no object id.
 
-use crate::graph::factors::{RangeBearing, RelativePose};
+use crate::graph::factors::{
+    whitened_range_bearing, whitened_relative_pose, RangeBearing, RelativePose,
+};
 use crate::graph::{FactorGraph, Key};
-use crate::math::geometry::{range_bearing_with_jacobians, wrap_angle, Pose2};
+use crate::math::geometry::Pose2;
 use nalgebra::{DMatrix, DVector};
 
 /// z^geo with its noise: N(h^geo(x, x^o), Σ_v), Σ_v = diag(σ²).
@@ -62,28 +64,18 @@ impl Geometric {
         robot: &Pose2,
         object: &Pose2,
     ) -> (DVector<f64>, DMatrix<f64>) {
-        match *self {
+        let (e, jr, jo) = match *self {
             Geometric::RangeBearing { measured, sigmas } => {
-                let (h, jr, jo) = range_bearing_with_jacobians(robot, object);
-                let e = DVector::from_vec(vec![
-                    (h[0] - measured[0]) / sigmas[0],
-                    wrap_angle(h[1] - measured[1]) / sigmas[1],
-                ]);
-                let j = DMatrix::from_fn(2, 6, |i, c| {
-                    (if c < 3 { jr[i][c] } else { jo[i][c - 3] }) / sigmas[i]
-                });
-                (e, j)
+                whitened_range_bearing(robot, object, measured, sigmas)
             }
             Geometric::RelativePose { measured, sigmas } => {
-                let (rel, ja, jb) = robot.between_with_jacobians(object);
-                let d = measured.local(&rel);
-                let e = DVector::from_fn(3, |i, _| d[i] / sigmas[i]);
-                let j = DMatrix::from_fn(3, 6, |i, c| {
-                    (if c < 3 { ja[(i, c)] } else { jb[(i, c - 3)] }) / sigmas[i]
-                });
-                (e, j)
+                whitened_relative_pose(robot, object, &measured, sigmas)
             }
-        }
+        };
+        let mut j = DMatrix::zeros(e.len(), 6);
+        j.view_mut((0, 0), (e.len(), 3)).copy_from(&jr);
+        j.view_mut((0, 3), (e.len(), 3)).copy_from(&jo);
+        (e, j)
     }
 
     /// ln N(z; h(x, x^o), Σ_v) at the poses.

@@ -107,12 +107,8 @@ fn run_method(
         true_history.push(step.truth.clone());
         let histories = belief.da_marginal();
         // + 0.0 turns the −0 of a single history into 0.
-        let entropy: f64 = histories
-            .iter()
-            .filter(|h| h.1 > 0.0)
-            .map(|h| -h.1 * h.1.ln())
-            .sum::<f64>()
-            + 0.0;
+        let weights: Vec<f64> = histories.iter().map(|h| h.1).collect();
+        let entropy = crate::math::simplex::shannon_entropy(&weights) + 0.0;
         let (heaviest_history, heaviest_weight) = histories
             .first()
             .map_or((None, f64::NAN), |h| (Some(&h.0), h.1));

@@ -16,8 +16,8 @@ mod vector_prior;
 
 pub use gaussian_prior::GaussianPrior;
 pub use pose_prior::PosePrior;
-pub use range_bearing::RangeBearing;
-pub use relative_pose::RelativePose;
+pub use range_bearing::{whitened_range_bearing, RangeBearing};
+pub use relative_pose::{whitened_relative_pose, RelativePose};
 pub use vector_prior::VectorPrior;
 
 /// Whitening by independent sigmas: diag(1/σ).

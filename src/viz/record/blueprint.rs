@@ -1,17 +1,50 @@
 //! The recording's layout (Rerun blueprint).
 
 use crate::io::measurement_log::MeasurementHeader;
+use rerun::blueprint::{
+    BarChartView, Blueprint, ContainerLike, Grid, Horizontal, Spatial2DView, Tabs, TextLogView,
+    TimeSeriesView, Vertical,
+};
+
+/// The contents of a time-series view: `metrics/<method>/<name>` of every method.
+fn metric(methods: &[String], name: &str) -> Vec<String> {
+    methods
+        .iter()
+        .map(|m| format!("+ /metrics/{m}/{name}"))
+        .collect()
+}
+
+/// The layout both recordings share: the map beside `side` (3 : 2), above
+/// the per-method `tabs` (3 : 1), the side panels collapsed.
+fn map_layout(side: Vec<ContainerLike>, tabs: Vec<ContainerLike>) -> Blueprint {
+    Blueprint::new(
+        Vertical::new([
+            Horizontal::new([
+                // Origin at the root, so that the flip logged at `world`
+                // applies.
+                Spatial2DView::new("map")
+                    .with_origin("/")
+                    .with_contents(["+ /world/**"])
+                    .into(),
+                Vertical::new(side).into(),
+            ])
+            .with_column_shares([3.0, 2.0])
+            .into(),
+            Tabs::new(tabs).into(),
+        ])
+        .with_row_shares([3.0, 1.0]),
+    )
+    .with_blueprint_panel(rerun::blueprint::BlueprintPanel::from_state(
+        rerun::blueprint::components::PanelState::Collapsed,
+    ))
+    .with_selection_panel(rerun::blueprint::SelectionPanel::from_state(
+        rerun::blueprint::components::PanelState::Collapsed,
+    ))
+}
 
 /// The viewer layout: the map beside the metrics and the events, and one
 /// tab per method with every object's E(λ) bars.
-pub(super) fn blueprint(
-    header: &MeasurementHeader,
-    methods: &[String],
-) -> rerun::blueprint::Blueprint {
-    use rerun::blueprint::{
-        BarChartView, Blueprint, ContainerLike, Grid, Horizontal, Spatial2DView, Tabs, TextLogView,
-        TimeSeriesView, Vertical,
-    };
+pub(super) fn blueprint(header: &MeasurementHeader, methods: &[String]) -> Blueprint {
     let objects: Vec<u32> = header.prior.objects.iter().map(|o| o.id).collect();
     let bars: Vec<ContainerLike> = methods
         .iter()
@@ -30,60 +63,24 @@ pub(super) fn blueprint(
             .into()
         })
         .collect();
-    let metric = |name: &str| -> Vec<String> {
-        methods
-            .iter()
-            .map(|m| format!("+ /metrics/{m}/{name}"))
-            .collect()
-    };
-    Blueprint::new(
-        Vertical::new([
-            Horizontal::new([
-                // Origin at the root, so that the flip logged at `world`
-                // applies.
-                Spatial2DView::new("map")
-                    .with_origin("/")
-                    .with_contents(["+ /world/**"])
-                    .into(),
-                Vertical::new([
-                    TimeSeriesView::new("MSDE")
-                        .with_contents(metric("msde"))
-                        .into(),
-                    TimeSeriesView::new("ΣH(λ)")
-                        .with_contents(metric("entropy_sum"))
-                        .into(),
-                    TextLogView::new("events").with_origin("events").into(),
-                ])
+    map_layout(
+        vec![
+            TimeSeriesView::new("MSDE")
+                .with_contents(metric(methods, "msde"))
                 .into(),
-            ])
-            .with_column_shares([3.0, 2.0])
-            .into(),
-            Tabs::new(bars).into(),
-        ])
-        .with_row_shares([3.0, 1.0]),
+            TimeSeriesView::new("ΣH(λ)")
+                .with_contents(metric(methods, "entropy_sum"))
+                .into(),
+            TextLogView::new("events").with_origin("events").into(),
+        ],
+        bars,
     )
-    .with_blueprint_panel(rerun::blueprint::BlueprintPanel::from_state(
-        rerun::blueprint::components::PanelState::Collapsed,
-    ))
-    .with_selection_panel(rerun::blueprint::SelectionPanel::from_state(
-        rerun::blueprint::components::PanelState::Collapsed,
-    ))
 }
 
 /// The layout of a DA study's recording: the map (every method's
 /// components, the objects, the true pose) beside H(w) and the number of
 /// components, and one tab per method with its DA marginal.
-pub(super) fn da_blueprint(methods: &[String]) -> rerun::blueprint::Blueprint {
-    use rerun::blueprint::{
-        BarChartView, Blueprint, ContainerLike, Horizontal, Spatial2DView, Tabs, TimeSeriesView,
-        Vertical,
-    };
-    let metric = |name: &str| -> Vec<String> {
-        methods
-            .iter()
-            .map(|m| format!("+ /metrics/{m}/{name}"))
-            .collect()
-    };
+pub(super) fn da_blueprint(methods: &[String]) -> Blueprint {
     let bars: Vec<ContainerLike> = methods
         .iter()
         .map(|m| {
@@ -92,28 +89,15 @@ pub(super) fn da_blueprint(methods: &[String]) -> rerun::blueprint::Blueprint {
                 .into()
         })
         .collect();
-    Blueprint::new(
-        Vertical::new([
-            Horizontal::new([
-                // Origin at the root, so that the flip logged at `world` applies.
-                Spatial2DView::new("map")
-                    .with_origin("/")
-                    .with_contents(["+ /world/**"])
-                    .into(),
-                Vertical::new([
-                    TimeSeriesView::new("H(w) of the DA marginal")
-                        .with_contents(metric("da_entropy"))
-                        .into(),
-                    TimeSeriesView::new("components")
-                        .with_contents(metric("components"))
-                        .into(),
-                ])
+    map_layout(
+        vec![
+            TimeSeriesView::new("H(w) of the DA marginal")
+                .with_contents(metric(methods, "da_entropy"))
                 .into(),
-            ])
-            .with_column_shares([3.0, 2.0])
-            .into(),
-            Tabs::new(bars).into(),
-        ])
-        .with_row_shares([3.0, 1.0]),
+            TimeSeriesView::new("components")
+                .with_contents(metric(methods, "components"))
+                .into(),
+        ],
+        bars,
     )
 }

@@ -10,7 +10,6 @@
 use super::{diagonal, DaScenario, DaStep, TrueObject};
 use crate::beliefs::da::{Detection, Geometric};
 use crate::math::geometry::Pose2;
-use crate::math::simplex::logit;
 use crate::models::{ClassifierUncertaintyModel, LogitSpace, SemanticModel};
 use crate::worlds::avd_replay::{AvdScene, SceneWorldConfig};
 use crate::worlds::ClosedLoopWorld;
@@ -169,14 +168,10 @@ fn classes_of(scene: &AvdScene) -> Result<Vec<String>> {
         .clone())
 }
 
-/// E(lγ) of a cloud: the mean of its members' logits (6.14).
+/// E(lγ) of a cloud (docs/design.md#cloud-statistics), what WEU is fed too.
 fn mean_logit(cloud: &[Vec<f64>]) -> Result<DVector<f64>> {
-    let first = cloud
-        .first()
-        .ok_or_else(|| Error::invalid("detection", "an empty classifier cloud"))?;
-    let mut mean = DVector::zeros(first.len().saturating_sub(1));
-    for gamma in cloud {
-        mean += DVector::from_vec(logit(gamma));
+    if cloud.is_empty() {
+        return Err(Error::invalid("detection", "an empty classifier cloud"));
     }
-    Ok(mean / cloud.len() as f64)
+    Ok(crate::math::simplex::cloud::cloud_statistics(cloud).0)
 }
