@@ -3,6 +3,7 @@
 //! measurement log, and the sequential λ belief of one object (Ch. 5, (5.7)–(5.14)). May use `math`, `graph`, `models` and `io`.
 
 pub mod da;
+pub mod distributed;
 pub mod hybrid;
 pub mod infer;
 pub mod jlp;

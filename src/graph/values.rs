@@ -8,7 +8,9 @@ use nalgebra::DVector;
 use std::collections::BTreeMap;
 
 /// A typed variable key.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
 pub enum Key {
     /// The robot pose x_k at step k (0 = the prior).
     Robot(u32),

@@ -28,6 +28,6 @@ pub use dirichlet_model::{ClassFit, DirichletClassifierModel, GAMMA_FLOOR, MIN_F
 /// bound that turns an absurd size into an error rather than an aborted
 /// allocation.
 pub const MAX_CLOUD_SIZE: usize = 100_000;
-pub use semantic::{LogitSpace, ProbabilityGaussian, SemanticModel};
+pub use semantic::{LogitSpace, ProbabilityGaussian, Profile, SemanticModel};
 pub use spec::{ClassifierModelSpec, ANALYTIC_MODELS};
 pub use uncertainty_model::{class_informations, ClassifierUncertaintyModel, LogitLikelihood};

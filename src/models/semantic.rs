@@ -57,16 +57,29 @@ impl SemanticModel for LogitSpace {
     }
 }
 
-/// The two-class Gaussian over the probability vector of Sec. 3.3 (3.19):
-/// h_1(θ) = [α sin²(θ/2) + (1 − α), α − α sin²(θ/2)], h_2 the components
-/// swapped, Σ_c = (RᵀR)⁻¹ with R = K·[[1, −0.5], [0, 1]]; θ the angle of
-/// the camera in the object frame (ψ of [`Viewpoint`]). α sets how strongly
-/// the scores depend on the viewpoint (0: not at all); a mirror-symmetric
-/// object (θ and −θ look alike).
+/// The two-class Gaussian over the probability vector, of Sec. 3.3 (3.19)
+/// and of Sec. 4.3: h_1 = [α s + (1 − α), α − α s], h_2 the components
+/// swapped, Σ_c = (RᵀR)⁻¹ with R = K·[[1, −0.5], [0, 1]], where the
+/// [`Profile`] sets s: sin²(θ/2) in (3.19), sin ψ in Ch. 4 (lines 717–719,
+/// α = 0.25, K = 1.5, so R = [[1.5, −0.75], [0, 1.5]] as printed); θ, ψ the
+/// angle of the camera in the object frame (ψ of [`Viewpoint`]). α sets how
+/// strongly the scores depend on the viewpoint (0: not at all).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProbabilityGaussian {
     pub alpha: f64,
     pub k: f64,
+    pub profile: Profile,
+}
+
+/// How h_c of [`ProbabilityGaussian`] varies with the viewpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Profile {
+    /// s = sin²(ψ/2) (3.19): mirror-symmetric, aliased in front (ψ = 0).
+    #[default]
+    HalfAngleSquared,
+    /// s = sin ψ (Ch. 4): aliased at ψ = −90°, where h_c = [0.5, 0.5].
+    Sine,
 }
 
 impl Default for ProbabilityGaussian {
@@ -75,6 +88,7 @@ impl Default for ProbabilityGaussian {
         Self {
             alpha: 0.25,
             k: 15.0,
+            profile: Profile::HalfAngleSquared,
         }
     }
 }
@@ -94,12 +108,24 @@ impl ProbabilityGaussian {
                 "expected a number in (0, 1e6]",
             ));
         }
-        Ok(Self { alpha, k })
+        Ok(Self {
+            alpha,
+            k,
+            profile: Profile::HalfAngleSquared,
+        })
     }
 
-    /// h_c(θ) of (3.19).
+    /// The same model with another [`Profile`].
+    pub fn with_profile(self, profile: Profile) -> Self {
+        Self { profile, ..self }
+    }
+
+    /// h_c(θ) of (3.19) or of Sec. 4.3, by the profile.
     pub fn mean(&self, class: usize, theta: f64) -> [f64; 2] {
-        let s = (0.5 * theta).sin().powi(2);
+        let s = match self.profile {
+            Profile::HalfAngleSquared => (0.5 * theta).sin().powi(2),
+            Profile::Sine => theta.sin(),
+        };
         let h = [
             self.alpha * s + (1.0 - self.alpha),
             self.alpha - self.alpha * s,
@@ -124,7 +150,15 @@ impl SemanticModel for ProbabilityGaussian {
         2
     }
     fn name(&self) -> String {
-        format!("probability-gaussian(alpha={}, k={})", self.alpha, self.k)
+        match self.profile {
+            Profile::HalfAngleSquared => {
+                format!("probability-gaussian(alpha={}, k={})", self.alpha, self.k)
+            }
+            Profile::Sine => format!(
+                "probability-gaussian(alpha={}, k={}, profile=sine)",
+                self.alpha, self.k
+            ),
+        }
     }
     fn measurement(&self, gamma: &[f64]) -> Result<DVector<f64>> {
         if gamma.len() != 2 || gamma.iter().any(|g| !g.is_finite()) {
@@ -154,7 +188,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn probability_gaussian_matches_the_printed_model() {
+    fn probability_gaussian_matches_the_printed_model() -> crate::TestResult {
         let model = ProbabilityGaussian::default();
         // θ = 0: [1 − α, α]; θ = π: [1, 0]; class 2 swapped.
         let front = model.mean(0, 0.0);
@@ -172,6 +206,20 @@ mod tests {
         let product = model.covariance() * (r.transpose() * r);
         assert!((product - DMatrix::<f64>::identity(2, 2)).abs().max() < 1e-12);
         assert!(ProbabilityGaussian::new(1.5, 15.0, "m").is_err());
+        // Sec. 4.3: h_1(ψ) = [0.25 sin ψ + 0.75, 0.25 (1 − sin ψ)], R = [[1.5, −0.75], [0, 1.5]].
+        let ch4 = ProbabilityGaussian::new(0.25, 1.5, "m")?.with_profile(Profile::Sine);
+        for psi in [-1.5707963267948966, -0.4, 0.0, 1.1, 3.0] {
+            let h = ch4.mean(0, psi);
+            assert!((h[0] - (0.25 * psi.sin() + 0.75)).abs() < 1e-15);
+            assert!((h[1] - 0.25 * (1.0 - psi.sin())).abs() < 1e-15);
+            assert_eq!(ch4.mean(1, psi), [h[1], h[0]]);
+        }
+        let aliased = ch4.mean(0, -std::f64::consts::FRAC_PI_2);
+        assert!((aliased[0] - 0.5).abs() < 1e-15 && (aliased[1] - 0.5).abs() < 1e-15);
+        let r = DMatrix::from_row_slice(2, 2, &[1.5, -0.75, 0.0, 1.5]);
+        let product = ch4.covariance() * (r.transpose() * r);
+        assert!((product - DMatrix::<f64>::identity(2, 2)).abs().max() < 1e-12);
         assert!(ProbabilityGaussian::new(0.5, 0.0, "m").is_err());
+        Ok(())
     }
 }

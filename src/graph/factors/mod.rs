@@ -13,12 +13,14 @@ mod relative_pose;
 #[cfg(test)]
 mod tests;
 mod vector_prior;
+mod world_offset;
 
 pub use gaussian_prior::GaussianPrior;
 pub use pose_prior::PosePrior;
 pub use range_bearing::{whitened_range_bearing, RangeBearing};
 pub use relative_pose::{whitened_relative_pose, RelativePose};
 pub use vector_prior::VectorPrior;
+pub use world_offset::{world_offset, WorldOffset};
 
 /// Whitening by independent sigmas: diag(1/σ).
 fn sqrt_information(sigmas: &[f64; 3]) -> Matrix3<f64> {

@@ -63,6 +63,7 @@ proptest! {
         values.insert(Key::Llambda { object: 1, version: 0 }, Value::Vector(DVector::from_vec(v)));
         assert_jacobians(&PosePrior::new(Key::Robot(0), z, [0.1, 0.2, 0.05]), &values)?;
         assert_jacobians(&RelativePose::new(Key::Robot(0), Key::Object(1), z, [0.1, 0.2, 0.05]), &values)?;
+        assert_jacobians(&WorldOffset::new(Key::Robot(0), Key::Object(1), z, [0.1, 0.2, 0.05]), &values)?;
         if a.between(&b).x.hypot(a.between(&b).y) > 0.1 {
             assert_jacobians(&RangeBearing::new(Key::Robot(0), Key::Object(1), [z.x.abs(), z.yaw], [0.3, 0.2]), &values)?;
         }
