@@ -66,6 +66,10 @@ pub enum Command {
     /// infer with each of its methods; writes CSV, PNG plots, logs and
     /// recordings to results/<study>/.
     Run(RunArgs),
+    /// Run one robot of a multi-robot study (Ch. 4) as its own process,
+    /// exchanging stacks with the others over Zenoh on 127.0.0.1 (what
+    /// `run --transport zenoh` starts, one per robot).
+    Robot(RobotArgs),
     /// Infer object classes (and poses) from a measurement log.
     Infer(InferArgs),
     /// Write a training set (CSV, the format `eusbsp train` reads) drawn
@@ -128,6 +132,42 @@ pub struct RunArgs {
     /// Recording of each run (default: <out>/run-<seed>.rrd).
     #[command(flatten)]
     pub recording: RecordingArgs,
+    /// How the robots of a multi-robot study talk: all in this process, or
+    /// one `eusbsp robot` process per robot over Zenoh on 127.0.0.1.
+    #[arg(long, value_enum, default_value_t = Transport::InProcess)]
+    pub transport: Transport,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Transport {
+    InProcess,
+    Zenoh,
+}
+
+#[derive(clap::Args)]
+pub struct RobotArgs {
+    /// The multi-robot study file (`[multirobot]`).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// This robot's id (1, 2, …).
+    #[arg(long)]
+    pub id: u32,
+    /// The run's seed (default: the study's first).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Where this robot's rows go (CSV, the columns of steps.csv).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the recording's frames of this robot here (JSON).
+    #[arg(long)]
+    pub frames: Option<PathBuf>,
+    /// Robot i listens on tcp/127.0.0.1:(port_base + i) (default: the study's).
+    #[arg(long)]
+    pub port_base: Option<u16>,
+    /// Seconds to wait for another robot before treating it as out of range
+    /// (default: the study's).
+    #[arg(long)]
+    pub timeout_s: Option<f64>,
 }
 
 #[derive(clap::Args)]

@@ -34,6 +34,7 @@ pub mod math;
 pub mod models;
 pub mod planning;
 pub mod prep;
+pub mod transport;
 pub mod viz;
 pub mod worlds;
 

@@ -9,7 +9,7 @@ use anyhow::Context;
 use clap::Parser;
 use cli::{
     Cli, Command, EvaluateModelArgs, InferArgs, InspectArgs, Method, PrepAvdArgs, PrepBigbirdArgs,
-    PrepCommand, RunArgs, SimulateArgs, SimulateTrainingSetArgs, TrainArgs,
+    PrepCommand, RobotArgs, RunArgs, SimulateArgs, SimulateTrainingSetArgs, TrainArgs, Transport,
 };
 use eusbsp::experiment::paths::{check_output_path, check_outputs_spare_inputs};
 use eusbsp::experiment::sequential::{run_sequential_study, sequential_table};
@@ -79,6 +79,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Simulate(args) => simulate_log(args),
         Command::Run(args) => run_study(args),
+        Command::Robot(args) => robot(args),
         Command::Infer(args) => infer(args),
         Command::SimulateTrainingSet(args) => simulate_training_set(args),
         Command::Train(args) => train(args),
@@ -113,6 +114,7 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
         seed,
         out,
         recording,
+        transport,
     } = args;
     let experiment = match &study {
         Some(path) => eusbsp::experiment::load(path)?,
@@ -144,7 +146,21 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
             let table = eusbsp::experiment::da_slam::da_table(&report);
             (report.out, report.files, report.warnings, table)
         }
+        Study::MultiRobot(multi) => {
+            use eusbsp::experiment::multirobot::{multirobot_table, run_multirobot_study, TransportKind};
+            let transport = match transport {
+                Transport::InProcess => TransportKind::InProcess,
+                Transport::Zenoh => TransportKind::Zenoh,
+            };
+            let report =
+                run_multirobot_study(multi, &overrides, transport).with_context(context)?;
+            let table = multirobot_table(&report);
+            (report.out, report.files, report.warnings, table)
+        }
     };
+    if transport == Transport::Zenoh && !matches!(experiment, Study::MultiRobot(_)) {
+        eprintln!("warning: --transport applies to multi-robot studies only; ignored");
+    }
     say!(
         "{}: wrote {} files to {}",
         experiment.name(),
@@ -155,6 +171,50 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
         eprintln!("warning: {w}");
     }
     say_raw!("{table}");
+    Ok(())
+}
+
+/// `eusbsp robot`: one robot of a multi-robot study over Zenoh.
+fn robot(args: RobotArgs) -> anyhow::Result<()> {
+    use eusbsp::experiment::multirobot::{run_robot_over_zenoh, write_robot_output, MultiRobotExperiment};
+    let RobotArgs {
+        config,
+        id,
+        seed,
+        out,
+        frames,
+        port_base,
+        timeout_s,
+    } = args;
+    let experiment = MultiRobotExperiment::load(&config)?;
+    let mut options = experiment.study.zenoh;
+    if let Some(p) = port_base {
+        options.port_base = p;
+    }
+    if let Some(t) = timeout_s {
+        options.timeout_s = t;
+    }
+    let seed = seed.unwrap_or(experiment.study.seed);
+    check_outputs_spare_inputs(&inputs(&[Some(config.as_path())]), &[("--out", &out)])?;
+    let progress = |k: usize| eprintln!("robot {id}: step {k}");
+    let output = run_robot_over_zenoh(&experiment, id, seed, options, frames.is_some(), &progress)
+        .with_context(|| format!("robot {id} of {}, run {seed}", experiment.name))?;
+    for (r, k) in &output.silenced {
+        eprintln!("warning: robot {id}: robot {r} silent after step {k}; out of range from then on");
+    }
+    for m in &output.rejected {
+        eprintln!("warning: robot {id}: {m}");
+    }
+    write_robot_output(&output, &out, frames.as_deref())?;
+    let bytes: usize = output.message_bytes.iter().sum();
+    say!(
+        "robot {id}: {} rows to {}; sent {} messages, {bytes} bytes; silent: {:?}; refused: {}",
+        output.rows.len(),
+        out.display(),
+        output.message_bytes.len(),
+        output.silenced.iter().map(|(r, _)| *r).collect::<Vec<_>>(),
+        output.rejected.len()
+    );
     Ok(())
 }
 

@@ -10,6 +10,7 @@
 pub mod closed_loop;
 pub mod config;
 pub mod da_slam;
+pub mod multirobot;
 pub mod paths;
 mod plots;
 pub mod results;

@@ -2,17 +2,21 @@
 
 use crate::experiment::config::{ExperimentConfig, ReplayExperiment, StudySource};
 use crate::experiment::da_slam::DaSlamExperiment;
+use crate::experiment::multirobot::MultiRobotExperiment;
 use crate::experiment::sequential::SequentialExperiment;
 use crate::Result;
 use std::path::Path;
 
-/// Loads a study file: a DA-aware SLAM study when it has `[da_slam]`, a
+/// Loads a study file: a multi-robot study when it has `[multirobot]`, a
+/// DA-aware SLAM study when it has `[da_slam]`, a
 /// sequential study when it has `[sequence]` or `[detections]`, a replayed scene when it has `[scene]`
 /// ([`ReplayExperiment`]), else a simulated world.
 pub fn load(path: &Path) -> Result<Study> {
     let text = crate::fs::read_text(path)?;
     let table: toml::Table = crate::fs::parse_toml(&text, path, "invalid experiment config: ")?;
-    if table.contains_key("da_slam") {
+    if table.contains_key("multirobot") {
+        Ok(Study::MultiRobot(Box::new(MultiRobotExperiment::load(path)?)))
+    } else if table.contains_key("da_slam") {
         Ok(Study::DaSlam(Box::new(DaSlamExperiment::load(path)?)))
     } else if table.contains_key("sequence") || table.contains_key("detections") {
         Ok(Study::Sequential(Box::new(SequentialExperiment::load(
@@ -28,11 +32,13 @@ pub fn load(path: &Path) -> Result<Study> {
 }
 
 /// A study file of any kind: a closed loop in a world (Ch. 6), sequences
-/// of images of single objects (Ch. 5), or DA-aware SLAM (Ch. 3).
+/// of images of single objects (Ch. 5), DA-aware SLAM (Ch. 3), or several
+/// robots (Ch. 4).
 pub enum Study {
     ClosedLoop(Box<dyn StudySource>),
     Sequential(Box<SequentialExperiment>),
     DaSlam(Box<DaSlamExperiment>),
+    MultiRobot(Box<MultiRobotExperiment>),
 }
 
 impl Study {
@@ -42,6 +48,7 @@ impl Study {
             Study::ClosedLoop(s) => s.name(),
             Study::Sequential(s) => &s.name,
             Study::DaSlam(s) => &s.name,
+            Study::MultiRobot(s) => &s.name,
         }
     }
 }

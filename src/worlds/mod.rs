@@ -5,6 +5,7 @@
 
 pub mod avd_replay;
 pub mod da;
+pub mod multirobot;
 pub mod sequences;
 pub mod sim;
 

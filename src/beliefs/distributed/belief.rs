@@ -174,9 +174,20 @@ pub struct RobotStep {
     pub observations: Vec<Observation>,
 }
 
+/// One realization's estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RealizationEstimate {
+    pub weight: f64,
+    pub classes: BTreeMap<u32, usize>,
+    /// Per block: mean and 3×3 marginal covariance.
+    pub poses: BTreeMap<Key, (Pose2, DMatrix<f64>)>,
+}
+
 /// What a step did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StepReport {
+    /// Wall time of the step.
+    pub seconds: f64,
     /// Slots newly fused (or, double counting, multiplied in).
     pub slots_fused: usize,
     /// Realizations dropped by pruning.
@@ -343,9 +354,11 @@ impl MultiRobotBelief {
     /// split of a newly known object and the semantic weight, (e) the
     /// semantic factors.
     pub fn step(&mut self, step: &RobotStep, stack: &Stack) -> Result<StepReport> {
+        let started = std::time::Instant::now();
         let mut next = self.clone();
-        let report = next.step_in_place(step, stack)?;
+        let mut report = next.step_in_place(step, stack)?;
         *self = next;
+        report.seconds = started.elapsed().as_secs_f64();
         Ok(report)
     }
 
@@ -702,17 +715,22 @@ impl MultiRobotBelief {
         p
     }
 
-    /// Per realization: its weight and the mean and covariance of `key`
-    /// (the robot's current pose is `Key::Robot(step)`).
-    pub fn estimates(&self, key: Key) -> Result<Vec<(f64, Pose2, DMatrix<f64>)>> {
+    /// Per realization (heaviest first): its weight and every block's mean
+    /// and marginal covariance (the robot's current pose is
+    /// `Key::Robot(step)`).
+    pub fn estimates(&self) -> Result<Vec<RealizationEstimate>> {
         self.components
             .iter()
             .map(|c| {
-                let t = total(c, &self.held, self.fusion)?;
-                let i = t
-                    .index(key)
-                    .ok_or_else(|| Error::invalid("belief", format!("no {key}")))?;
-                Ok((c.ln_weight.exp(), t.mean()?[i], t.covariance(&[key])?))
+                Ok(RealizationEstimate {
+                    weight: c.ln_weight.exp(),
+                    classes: c.classes.clone(),
+                    poses: total(c, &self.held, self.fusion)?
+                        .block_marginals()?
+                        .into_iter()
+                        .map(|(k, p, cov)| (k, (p, cov)))
+                        .collect(),
+                })
             })
             .collect()
     }

@@ -338,6 +338,19 @@ impl PoseInformation {
         }))
     }
 
+    /// Every block's mean and 3×3 marginal covariance (one inverse of Λ).
+    pub fn block_marginals(&self) -> Result<Vec<(Key, Pose2, DMatrix<f64>)>> {
+        let chol = self.cholesky()?;
+        let mean = self.retracted(&chol.solve(&self.gradient));
+        let inv = chol.inverse();
+        Ok(self
+            .keys
+            .iter()
+            .enumerate()
+            .map(|(i, k)| (*k, mean[i], inv.view((3 * i, 3 * i), (3, 3)).clone_owned()))
+            .collect())
+    }
+
     /// ln |Λ|.
     pub fn ln_det(&self) -> Result<f64> {
         let chol = self.cholesky()?;

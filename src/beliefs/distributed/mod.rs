@@ -14,8 +14,8 @@ mod stack;
 mod tests;
 
 pub use belief::{
-    DistributedOptions, Fusion, MeasurementFrame, MultiRobotBelief, Observation, RobotModels,
-    RobotStep, StepReport,
+    DistributedOptions, Fusion, MeasurementFrame, MultiRobotBelief, Observation,
+    RealizationEstimate, RobotModels, RobotStep, StepReport,
 };
 pub use information::PoseInformation;
 pub use robot::RobotBeliefs;

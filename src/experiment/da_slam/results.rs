@@ -2,9 +2,7 @@
 //! metrics of Sec. 3.3 and their aggregates, with paired comparisons
 //! against the baseline.
 
-use crate::experiment::results::{mean_std, number, plain};
-use crate::math::random::stream_seed;
-use rand::{RngExt, SeedableRng};
+use crate::experiment::results::{mean_std, number, paired_interval, plain};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -278,34 +276,6 @@ pub fn summarise(
         capped_runs: runs.iter().filter(|r| r.capped).count(),
         step_seconds_median: crate::experiment::results::median(seconds),
     }
-}
-
-/// Bootstrap resamples of a paired interval.
-pub const BOOTSTRAP_RESAMPLES: usize = 2000;
-
-/// The mean of `differences` and its 95 % percentile-bootstrap interval
-/// (seeded by `seed`; NaN for no values).
-pub fn paired_interval(differences: &[f64], seed: u64) -> (f64, f64, f64) {
-    let d: Vec<f64> = differences
-        .iter()
-        .copied()
-        .filter(|v| v.is_finite())
-        .collect();
-    if d.is_empty() {
-        return (f64::NAN, f64::NAN, f64::NAN);
-    }
-    let n = d.len();
-    let mean = d.iter().sum::<f64>() / n as f64;
-    let mut rng = rand::rngs::StdRng::seed_from_u64(stream_seed(seed, &[0xB007]));
-    let mut means: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
-        .map(|_| (0..n).map(|_| d[rng.random_range(0..n)]).sum::<f64>() / n as f64)
-        .collect();
-    means.sort_by(f64::total_cmp);
-    let at = |q: f64| {
-        means
-            [((q * (BOOTSTRAP_RESAMPLES - 1) as f64).round() as usize).min(BOOTSTRAP_RESAMPLES - 1)]
-    };
-    (mean, at(0.025), at(0.975))
 }
 
 /// The paired rows of `method` against `baseline` (runs in the same order).

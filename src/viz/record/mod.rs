@@ -10,11 +10,13 @@
 
 mod blueprint;
 mod da;
+mod multirobot;
 mod observer;
 mod recorder;
 mod sequence;
 
 pub use da::{DaFrame, DaRecorder};
+pub use multirobot::{MultiRobotFrame, MultiRobotRecorder};
 pub use observer::{MethodStep, PlanRecord, StepObserver};
 pub use recorder::{Recorder, RecordingTarget, DEFAULT_VIEWER};
 pub use sequence::SequenceRecorder;

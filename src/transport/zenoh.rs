@@ -1,0 +1,297 @@
+//! One robot's link to the others over Zenoh, on the loopback only: robot
+//! i listens on `tcp/127.0.0.1:(port_base + i)` and connects to every other
+//! robot's endpoint; multicast and gossip scouting are off, so nothing is
+//! sent to any other address. Keys: `eusbsp/<run>/stack/<id>` (messages)
+//! and `eusbsp/<run>/alive/<id>` (liveliness tokens, the start barrier).
+//!
+//! Lock step: after step k a robot publishes its stack and then waits for
+//! the step-k stacks of the robots in range; a robot that has not sent its
+//! stack within the timeout (dead or silent) is out of range from then on.
+//! A message that fails its checks ([`super::decode`]) is dropped and
+//! counted, never a crash.
+
+use super::message::{decode, encode, Envelope, MESSAGE_VERSION};
+use crate::beliefs::distributed::Stack;
+use crate::{Error, Result};
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::{Duration, Instant};
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::sample::Sample;
+use zenoh::{Config, Session, Wait};
+
+/// The `[multirobot.zenoh]` table (and `eusbsp robot`'s flags).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ZenohOptions {
+    /// Robot i listens on port_base + i.
+    pub port_base: u16,
+    /// Seconds a robot waits for a stack (and for the others at the start)
+    /// before it treats the sender as out of range.
+    pub timeout_s: f64,
+    /// Larger messages are refused.
+    pub max_message_bytes: usize,
+}
+
+impl Default for ZenohOptions {
+    fn default() -> Self {
+        Self {
+            port_base: 17447,
+            timeout_s: 30.0,
+            max_message_bytes: 256 << 20,
+        }
+    }
+}
+
+impl ZenohOptions {
+    /// Checks the options; `field` names them in errors.
+    pub fn validate(&self, field: &str, robots: &[u32]) -> Result<()> {
+        if !(self.timeout_s > 0.0 && self.timeout_s <= 3600.0) {
+            return Err(Error::invalid(
+                format!("{field}.timeout_s"),
+                "expected 0 to 3600 seconds",
+            ));
+        }
+        let top = robots.iter().max().copied().unwrap_or(0);
+        if self.port_base < 1024 || u32::from(self.port_base) + top > 65535 {
+            return Err(Error::invalid(
+                format!("{field}.port_base"),
+                format!("expected a port from 1024 with port_base + {top} ≤ 65535"),
+            ));
+        }
+        if self.max_message_bytes < 1024 {
+            return Err(Error::invalid(
+                format!("{field}.max_message_bytes"),
+                "expected at least 1024 bytes",
+            ));
+        }
+        Ok(())
+    }
+
+    fn endpoint(&self, robot: u32) -> String {
+        format!("tcp/127.0.0.1:{}", u32::from(self.port_base) + robot)
+    }
+}
+
+/// What a wait for stacks gave.
+#[derive(Debug, Default)]
+pub struct Collected {
+    /// (sender, stack) of every robot waited for that sent in time.
+    pub stacks: Vec<(u32, Stack)>,
+    /// Robots that timed out now.
+    pub silenced: Vec<u32>,
+}
+
+/// One robot's Zenoh session, lock-stepped.
+pub struct ZenohLink {
+    id: u32,
+    run: String,
+    options: ZenohOptions,
+    session: Session,
+    publisher: Publisher<'static>,
+    subscriber: Subscriber<FifoChannelHandler<Sample>>,
+    _token: zenoh::liveliness::LivelinessToken,
+    inbox: BTreeMap<(u32, u32), Stack>,
+    silent: BTreeSet<u32>,
+    /// Why each dropped message was refused.
+    pub rejected: Vec<String>,
+}
+
+fn zenoh_error(what: &str) -> impl Fn(zenoh::Error) -> Error + '_ {
+    move |e| Error::invalid("zenoh", format!("{what}: {e}"))
+}
+
+impl ZenohLink {
+    /// Opens robot `id`'s session among `robots` for run `run` (a key
+    /// chunk: letters, digits, '-', '_') and waits, up to the timeout, for
+    /// the others to be up; those that are not are silent from the start.
+    pub fn open(run: &str, id: u32, robots: &[u32], options: ZenohOptions) -> Result<Self> {
+        options.validate("zenoh", robots)?;
+        if run.is_empty()
+            || !run
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(Error::invalid(
+                "run",
+                "expected letters, digits, '-' or '_' (a Zenoh key chunk)",
+            ));
+        }
+        let mut config = Config::default();
+        let others: Vec<String> = robots
+            .iter()
+            .filter(|r| **r != id)
+            .map(|r| format!("\"{}\"", options.endpoint(*r)))
+            .collect();
+        for (key, value) in [
+            ("mode", "\"peer\"".to_string()),
+            ("listen/endpoints", format!("[\"{}\"]", options.endpoint(id))),
+            ("connect/endpoints", format!("[{}]", others.join(","))),
+            ("scouting/multicast/enabled", "false".into()),
+            ("scouting/gossip/enabled", "false".into()),
+        ] {
+            config
+                .insert_json5(key, &value)
+                .map_err(|e| Error::invalid("zenoh config", format!("{key}: {e}")))?;
+        }
+        let session = zenoh::open(config).wait().map_err(zenoh_error("open"))?;
+        let subscriber = session
+            .declare_subscriber(format!("eusbsp/{run}/stack/*"))
+            .wait()
+            .map_err(zenoh_error("subscribe"))?;
+        let token = session
+            .liveliness()
+            .declare_token(format!("eusbsp/{run}/alive/{id}"))
+            .wait()
+            .map_err(zenoh_error("liveliness token"))?;
+        let publisher = session
+            .declare_publisher(format!("eusbsp/{run}/stack/{id}"))
+            .wait()
+            .map_err(zenoh_error("publisher"))?;
+        let mut link = Self {
+            id,
+            run: run.to_string(),
+            options,
+            session,
+            publisher,
+            subscriber,
+            _token: token,
+            inbox: BTreeMap::new(),
+            silent: BTreeSet::new(),
+            rejected: Vec::new(),
+        };
+        link.barrier(robots)?;
+        Ok(link)
+    }
+
+    /// Waits until every other robot's liveliness token is seen.
+    fn barrier(&mut self, robots: &[u32]) -> Result<()> {
+        let deadline = Instant::now() + Duration::from_secs_f64(self.options.timeout_s);
+        let mut missing: BTreeSet<u32> = robots.iter().copied().filter(|r| *r != self.id).collect();
+        while !missing.is_empty() && Instant::now() < deadline {
+            let replies = self
+                .session
+                .liveliness()
+                .get(format!("eusbsp/{}/alive/*", self.run))
+                .wait()
+                .map_err(zenoh_error("liveliness query"))?;
+            while let Ok(reply) = replies.recv() {
+                if let Ok(sample) = reply.result() {
+                    let key = sample.key_expr().as_str();
+                    if let Some(r) = key.rsplit('/').next().and_then(|s| s.parse::<u32>().ok()) {
+                        missing.remove(&r);
+                    }
+                }
+            }
+            if !missing.is_empty() {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+        self.silent.extend(missing);
+        Ok(())
+    }
+
+    /// Robots treated as out of range for good.
+    pub fn silent(&self) -> &BTreeSet<u32> {
+        &self.silent
+    }
+
+    /// Sends this robot's stack after `step`; returns the message's size.
+    pub fn publish(&mut self, step: u32, stack: &Stack) -> Result<usize> {
+        let bytes = encode(&Envelope {
+            version: MESSAGE_VERSION,
+            run: self.run.clone(),
+            sender: self.id,
+            step,
+            stack: stack.clone(),
+        })?;
+        let size = bytes.len();
+        self.publisher
+            .put(bytes)
+            .wait()
+            .map_err(zenoh_error("publish"))?;
+        Ok(size)
+    }
+
+    /// Publishes raw bytes on this robot's key (tests send corrupt messages).
+    pub fn publish_raw(&mut self, bytes: Vec<u8>) -> Result<()> {
+        self.publisher
+            .put(bytes)
+            .wait()
+            .map_err(zenoh_error("publish"))
+    }
+
+    /// Waits for the step-`step` stacks of `from` (those not silent), up to
+    /// the timeout; the ones that do not come are silent from then on.
+    pub fn collect(&mut self, step: u32, from: &[u32]) -> Result<Collected> {
+        let deadline = Instant::now() + Duration::from_secs_f64(self.options.timeout_s);
+        let wanted: Vec<u32> = from
+            .iter()
+            .copied()
+            .filter(|r| *r != self.id && !self.silent.contains(r))
+            .collect();
+        loop {
+            if wanted.iter().all(|r| self.inbox.contains_key(&(step, *r))) {
+                break;
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                break;
+            }
+            match self.subscriber.recv_timeout(deadline - now) {
+                Ok(Some(sample)) => self.accept(&sample),
+                Ok(None) => break,
+                Err(e) => {
+                    return Err(Error::invalid("zenoh", format!("receive: {e}")));
+                }
+            }
+        }
+        let mut out = Collected::default();
+        for r in wanted {
+            match self.inbox.remove(&(step, r)) {
+                Some(stack) => out.stacks.push((r, stack)),
+                None => {
+                    self.silent.insert(r);
+                    out.silenced.push(r);
+                }
+            }
+        }
+        // Older messages are of no use any more.
+        self.inbox.retain(|(s, _), _| *s > step);
+        Ok(out)
+    }
+
+    fn accept(&mut self, sample: &Sample) {
+        let bytes = sample.payload().to_bytes();
+        match decode(&bytes, self.options.max_message_bytes, &self.run) {
+            Ok(e) if e.sender == self.id => {}
+            Ok(e) => {
+                let key_sender = sample
+                    .key_expr()
+                    .as_str()
+                    .rsplit('/')
+                    .next()
+                    .and_then(|s| s.parse::<u32>().ok());
+                if key_sender != Some(e.sender) {
+                    self.rejected.push(format!(
+                        "a message on {} claims to be from robot {}",
+                        sample.key_expr().as_str(),
+                        e.sender
+                    ));
+                } else {
+                    self.inbox.insert((e.step, e.sender), e.stack);
+                }
+            }
+            Err(e) => self.rejected.push(format!(
+                "message on {} refused: {e}",
+                sample.key_expr().as_str()
+            )),
+        }
+    }
+
+    /// Lets the last messages leave, then closes the session.
+    pub fn close(self) -> Result<()> {
+        std::thread::sleep(Duration::from_millis(300));
+        self.session.close().wait().map_err(zenoh_error("close"))
+    }
+}
