@@ -147,7 +147,9 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
             (report.out, report.files, report.warnings, table)
         }
         Study::MultiRobot(multi) => {
-            use eusbsp::experiment::multirobot::{multirobot_table, run_multirobot_study, TransportKind};
+            use eusbsp::experiment::multirobot::{
+                multirobot_table, run_multirobot_study, TransportKind,
+            };
             let transport = match transport {
                 Transport::InProcess => TransportKind::InProcess,
                 Transport::Zenoh => TransportKind::Zenoh,
@@ -176,7 +178,9 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
 
 /// `eusbsp robot`: one robot of a multi-robot study over Zenoh.
 fn robot(args: RobotArgs) -> anyhow::Result<()> {
-    use eusbsp::experiment::multirobot::{run_robot_over_zenoh, write_robot_output, MultiRobotExperiment};
+    use eusbsp::experiment::multirobot::{
+        run_robot_over_zenoh, write_robot_output, MultiRobotExperiment,
+    };
     let RobotArgs {
         config,
         id,
@@ -200,7 +204,9 @@ fn robot(args: RobotArgs) -> anyhow::Result<()> {
     let output = run_robot_over_zenoh(&experiment, id, seed, options, frames.is_some(), &progress)
         .with_context(|| format!("robot {id} of {}, run {seed}", experiment.name))?;
     for (r, k) in &output.silenced {
-        eprintln!("warning: robot {id}: robot {r} silent after step {k}; out of range from then on");
+        eprintln!(
+            "warning: robot {id}: robot {r} silent after step {k}; out of range from then on"
+        );
     }
     for m in &output.rejected {
         eprintln!("warning: robot {id}: {m}");

@@ -93,6 +93,21 @@ fn formats() -> Vec<Format> {
             |p| eusbsp::experiment::load(p).map(drop),
         ),
         f(
+            "experiment (multi-robot)",
+            "experiments/multirobot-sim.toml",
+            "case.toml",
+            |p| eusbsp::experiment::load(p).map(drop),
+        ),
+        f(
+            "message envelope (multi-robot)",
+            "tests/fuzz/multirobot.message.json",
+            "case.json",
+            |p| {
+                let bytes = std::fs::read(p).map_err(|e| eusbsp::Error::io(p, e))?;
+                eusbsp::transport::decode(&bytes, 1 << 20, "multirobot-sim-1").map(drop)
+            },
+        ),
+        f(
             "scene manifest",
             "data-prep/avd-home005.toml",
             "case.toml",

@@ -27,7 +27,12 @@ fn port_base(offset: u16) -> i64 {
 }
 
 /// The simulated study with `steps` steps and its Zenoh table set, written to `dir`.
-fn sim_study(dir: &Path, steps: i64, port: i64, timeout_s: f64) -> Result<PathBuf, Box<dyn std::error::Error>> {
+fn sim_study(
+    dir: &Path,
+    steps: i64,
+    port: i64,
+    timeout_s: f64,
+) -> Result<PathBuf, Box<dyn std::error::Error>> {
     let path = dir.join("multirobot-sim.toml");
     edited_toml(&repo("experiments/multirobot-sim.toml"), &path, |t| {
         set(t["world"].as_table_mut().unwrap(), "steps", steps);
@@ -45,23 +50,48 @@ fn sim_study_writes_every_output_and_reproduces() -> TestResult {
     let dir = tempfile::tempdir()?;
     let study = sim_study(dir.path(), 20, port_base(0), 10.0)?;
     let experiment = MultiRobotExperiment::load(&study)?;
-    let a = run_multirobot_study(&experiment, &overrides(&dir.path().join("a"), 1), TransportKind::InProcess)?;
-    let b = run_multirobot_study(&experiment, &overrides(&dir.path().join("b"), 1), TransportKind::InProcess)?;
+    let a = run_multirobot_study(
+        &experiment,
+        &overrides(&dir.path().join("a"), 1),
+        TransportKind::InProcess,
+    )?;
+    let b = run_multirobot_study(
+        &experiment,
+        &overrides(&dir.path().join("b"), 1),
+        TransportKind::InProcess,
+    )?;
     for file in ["steps.csv", "summary.csv", "paired.csv", "run-1.rrd"] {
         assert!(a.out.join(file).is_file(), "{file} missing");
     }
     if a.warnings.iter().all(|w| !w.contains("font")) {
-        for file in ["metrics.png", "msde-per-robot.png", "robot-error-per-robot.png", "tracks.png"] {
+        for file in [
+            "metrics.png",
+            "msde-per-robot.png",
+            "robot-error-per-robot.png",
+            "tracks.png",
+        ] {
             assert!(a.out.join(file).is_file(), "{file} missing");
         }
     }
     let (header, rows) = csv_without_timing(&a.out.join("steps.csv"))?;
     assert_eq!(rows.len(), 3 * 3 * 20, "3 robots × 3 methods × 20 steps");
-    assert_eq!(csv_without_timing(&b.out.join("steps.csv"))?, (header.clone(), rows.clone()));
+    assert_eq!(
+        csv_without_timing(&b.out.join("steps.csv"))?,
+        (header.clone(), rows.clone())
+    );
     // Table A.1: r2 holds r3's slot from step 7 (sent after 6), stamped k − 1.
-    let col = |name: &str| header.iter().position(|h| h == name).ok_or(format!("no {name}"));
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .ok_or(format!("no {name}"))
+    };
     let (robot, step, stamps) = (col("robot")?, col("step")?, col("stamps")?);
-    let at = |r: &str, k: &str| rows.iter().find(|row| row[robot] == r && row[step] == k).map(|row| row[stamps].clone());
+    let at = |r: &str, k: &str| {
+        rows.iter()
+            .find(|row| row[robot] == r && row[step] == k)
+            .map(|row| row[stamps].clone())
+    };
     assert_eq!(at("2", "6").as_deref(), Some("2:6"));
     assert_eq!(at("2", "7").as_deref(), Some("2:7;3:6"));
     assert_eq!(at("2", "14").as_deref(), Some("1:13;2:14;3:13"));
@@ -84,10 +114,22 @@ fn zenoh_processes_equal_the_in_process_run() -> TestResult {
     let dir = tempfile::tempdir()?;
     let study = sim_study(dir.path(), 16, port_base(10), 20.0)?;
     let experiment = MultiRobotExperiment::load(&study)?;
-    let local = run_multirobot_study(&experiment, &overrides(&dir.path().join("in-process"), 1), TransportKind::InProcess)?;
+    let local = run_multirobot_study(
+        &experiment,
+        &overrides(&dir.path().join("in-process"), 1),
+        TransportKind::InProcess,
+    )?;
     let out = dir.path().join("zenoh");
     let status = Command::new(env!("CARGO_BIN_EXE_eusbsp"))
-        .args(["run", &study.display().to_string(), "--transport", "zenoh", "--runs", "1", "--out"])
+        .args([
+            "run",
+            &study.display().to_string(),
+            "--transport",
+            "zenoh",
+            "--runs",
+            "1",
+            "--out",
+        ])
         .arg(&out)
         .status()?;
     assert!(status.success(), "eusbsp run --transport zenoh: {status}");
@@ -98,10 +140,12 @@ fn zenoh_processes_equal_the_in_process_run() -> TestResult {
     Ok(())
 }
 
-/// Three robot processes; the test joins their Zenoh mesh, sends corrupt,
-/// truncated, wrong-version and forged messages, then kills robot 3 mid-run:
-/// robots 1 and 2 refuse the messages, treat robot 3 as out of range after
-/// the timeout, and finish every step.
+/// Robots 1 and 2 as processes, robot 3 played by the test: it joins the
+/// Zenoh mesh, sends corrupt, truncated, wrong-version and forged messages
+/// and never a valid stack. Robot 2 waits for robot 3 at step 6 (in range
+/// from then on) and is killed while it waits. Robot 1 refuses the messages,
+/// treats robots 2 and 3 as out of range after the timeout (step 13, when it
+/// comes in range) and finishes every step.
 #[test]
 fn corrupt_messages_and_a_killed_robot_are_survived() -> TestResult {
     use eusbsp::transport::{ZenohLink, ZenohOptions};
@@ -110,52 +154,69 @@ fn corrupt_messages_and_a_killed_robot_are_survived() -> TestResult {
     let study = sim_study(dir.path(), 20, port, 3.0)?;
     let spawn = |id: u32| {
         Command::new(env!("CARGO_BIN_EXE_eusbsp"))
-            .args(["robot", "--config", &study.display().to_string(), "--id", &id.to_string(), "--out"])
+            .args([
+                "robot",
+                "--config",
+                &study.display().to_string(),
+                "--id",
+                &id.to_string(),
+                "--out",
+            ])
             .arg(dir.path().join(format!("robot-{id}.csv")))
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
     };
-    let mut robots = vec![spawn(1)?, spawn(2)?, spawn(3)?];
+    let robot1 = spawn(1)?;
+    let mut robot2 = spawn(2)?;
     let options = ZenohOptions {
         port_base: u16::try_from(port)?,
-        timeout_s: 10.0,
+        timeout_s: 20.0,
         ..ZenohOptions::default()
     };
-    let mut intruder = ZenohLink::open("multirobot-sim-1", 9, &[1, 2, 3, 9], options)?;
-    let good = br#"{"version":1,"run":"multirobot-sim-1","sender":9,"step":1,"stack":{"slots":{}}}"#;
+    let mut robot3 = ZenohLink::open("multirobot-sim-1", 3, &[1, 2, 3], options)?;
+    let good =
+        br#"{"version":1,"run":"multirobot-sim-1","sender":3,"step":6,"stack":{"slots":{}}}"#;
     for bad in [
         b"\x00\xffnot json".to_vec(),
         good[..good.len() / 2].to_vec(),
-        String::from_utf8_lossy(good).replace("\"version\":1", "\"version\":7").into_bytes(),
-        String::from_utf8_lossy(good).replace("\"sender\":9", "\"sender\":2").into_bytes(),
+        String::from_utf8_lossy(good)
+            .replace("\"version\":1", "\"version\":7")
+            .into_bytes(),
+        String::from_utf8_lossy(good)
+            .replace("\"sender\":3", "\"sender\":1")
+            .into_bytes(),
     ] {
-        intruder.publish_raw(bad)?;
+        robot3.publish_raw(bad)?;
     }
-    // Kill robot 3 once it has done a few steps.
-    let stderr = robots[2].stderr.take().ok_or("no stderr")?;
+    // Robot 2 prints step 6, then waits (3 s) for robot 3's stack: kill it then.
+    let stderr = robot2.stderr.take().ok_or("no stderr")?;
+    let mut reached = false;
     for line in std::io::BufReader::new(stderr).lines() {
-        if line?.starts_with("robot 3: step 3") {
+        if line?.starts_with("robot 2: step 6") {
+            reached = true;
             break;
         }
     }
-    robots[2].kill()?;
-    robots[2].wait()?;
-    for id in [1usize, 2] {
-        let out = robots.remove(0).wait_with_output()?;
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(out.status.success(), "robot {id} failed:\n{stderr}");
-        assert!(stdout.contains("silent: [3]"), "robot {id}:\n{stdout}\n{stderr}");
-        assert!(stdout.contains(&format!("robot {id}: 60 rows")), "{stdout}");
-        let refused: usize = stdout
-            .rsplit("refused: ")
-            .next()
-            .and_then(|s| s.trim().parse().ok())
-            .ok_or("no refusal count")?;
-        assert!(refused >= 4, "robot {id} refused {refused} of the 4 bad messages:\n{stderr}");
-    }
-    intruder.close()?;
+    assert!(reached, "robot 2 never reached step 6");
+    robot2.kill()?;
+    robot2.wait()?;
+    let out = robot1.wait_with_output()?;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "robot 1 failed:\n{stderr}");
+    assert!(stdout.contains("robot 1: 60 rows"), "{stdout}");
+    assert!(stdout.contains("silent: [2, 3]"), "{stdout}\n{stderr}");
+    let refused: usize = stdout
+        .rsplit("refused: ")
+        .next()
+        .and_then(|s| s.trim().parse().ok())
+        .ok_or("no refusal count")?;
+    assert_eq!(
+        refused, 4,
+        "robot 1 refused {refused} of the 4 bad messages:\n{stderr}"
+    );
+    robot3.close()?;
     Ok(())
 }
 
@@ -167,24 +228,49 @@ fn real_scene_three_robots_run_all_three_beliefs() -> TestResult {
     let dir = tempfile::tempdir()?;
     let scene = prepared_scene(dir.path())?;
     let config = dir.path().join("study.toml");
-    edited_toml(&repo("experiments/multirobot-avd-home005.toml"), &config, |t| {
-        let s = t["scene"].as_table_mut().unwrap();
-        set(s, "scene", scene.display().to_string());
-        set(s, "ground_truth", repo("data-prep/avd-home005.toml").display().to_string());
-        set(s, "classifier_model", {
-            let mut m = toml::Table::new();
-            m.insert("kind".into(), "file".into());
-            m.insert("path".into(), repo("models/home005-scene").display().to_string().into());
-            m
-        });
-        set(t["robots"].as_table_mut().unwrap(), "steps", 5);
-    })?;
+    edited_toml(
+        &repo("experiments/multirobot-avd-home005.toml"),
+        &config,
+        |t| {
+            let s = t["scene"].as_table_mut().unwrap();
+            set(s, "scene", scene.display().to_string());
+            set(
+                s,
+                "ground_truth",
+                repo("data-prep/avd-home005.toml").display().to_string(),
+            );
+            set(s, "classifier_model", {
+                let mut m = toml::Table::new();
+                m.insert("kind".into(), "file".into());
+                m.insert(
+                    "path".into(),
+                    repo("models/home005-scene").display().to_string().into(),
+                );
+                m
+            });
+            set(t["robots"].as_table_mut().unwrap(), "steps", 5);
+        },
+    )?;
     let experiment = MultiRobotExperiment::load(&config)?;
-    let report = run_multirobot_study(&experiment, &overrides(&dir.path().join("out"), 1), TransportKind::InProcess)?;
+    let report = run_multirobot_study(
+        &experiment,
+        &overrides(&dir.path().join("out"), 1),
+        TransportKind::InProcess,
+    )?;
     let (header, rows) = csv_without_timing(&report.out.join("steps.csv"))?;
     assert_eq!(rows.len(), 3 * 3 * 5, "3 robots × 3 methods × 5 steps");
-    let known = header.iter().position(|h| h == "objects_known").ok_or("no objects_known")?;
-    assert!(rows.iter().any(|r| r[known] != "0"), "the robots see objects");
-    assert!(report.summary.iter().filter(|s| s.metric == "msde_all").all(|s| (0.0..=1.0).contains(&s.final_mean)));
+    let known = header
+        .iter()
+        .position(|h| h == "objects_known")
+        .ok_or("no objects_known")?;
+    assert!(
+        rows.iter().any(|r| r[known] != "0"),
+        "the robots see objects"
+    );
+    assert!(report
+        .summary
+        .iter()
+        .filter(|s| s.metric == "msde_all")
+        .all(|s| (0.0..=1.0).contains(&s.final_mean)));
     Ok(())
 }

@@ -2,8 +2,8 @@
 
 use crate::fs::write_atomic;
 use crate::io::posterior_log::PosteriorStep;
-use crate::{Error, Result};
 use crate::math::random::stream_seed;
+use crate::{Error, Result};
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 use std::collections::BTreeMap;

@@ -15,7 +15,9 @@ pub fn load(path: &Path) -> Result<Study> {
     let text = crate::fs::read_text(path)?;
     let table: toml::Table = crate::fs::parse_toml(&text, path, "invalid experiment config: ")?;
     if table.contains_key("multirobot") {
-        Ok(Study::MultiRobot(Box::new(MultiRobotExperiment::load(path)?)))
+        Ok(Study::MultiRobot(Box::new(MultiRobotExperiment::load(
+            path,
+        )?)))
     } else if table.contains_key("da_slam") {
         Ok(Study::DaSlam(Box::new(DaSlamExperiment::load(path)?)))
     } else if table.contains_key("sequence") || table.contains_key("detections") {

@@ -35,10 +35,7 @@ pub fn decode(bytes: &[u8], max_bytes: usize, run: &str) -> Result<Envelope> {
     if bytes.len() > max_bytes {
         return Err(Error::invalid(
             "message",
-            format!(
-                "{} bytes, more than the limit of {max_bytes}",
-                bytes.len()
-            ),
+            format!("{} bytes, more than the limit of {max_bytes}", bytes.len()),
         ));
     }
     // The version first, so that a message of another format says so.
@@ -66,4 +63,100 @@ pub fn decode(bytes: &[u8], max_bytes: usize, run: &str) -> Result<Envelope> {
         ));
     }
     Ok(envelope)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::beliefs::distributed::{PoseInformation, Slot, SlotRealization};
+    use crate::graph::Key;
+    use crate::math::geometry::Pose2;
+    use crate::TestResult;
+
+    fn envelope() -> Result<Envelope> {
+        let mut xi = PoseInformation::new();
+        xi.add_block(Key::Object(4), Pose2::new(1.0, 2.0, 0.1 + 0.2))?;
+        xi.add_prior(
+            Key::Object(4),
+            &Pose2::new(0.3, -1.0 / 3.0, 2.0),
+            &nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![0.7, 1.1, 0.3])),
+        )?;
+        let mut stack = Stack::new();
+        stack.set(Slot {
+            robot: 2,
+            stamp: 5,
+            objects: vec![4],
+            realizations: vec![SlotRealization {
+                classes: vec![1],
+                ln_phi: -std::f64::consts::LN_2,
+                xi,
+            }],
+        });
+        Ok(Envelope {
+            version: MESSAGE_VERSION,
+            run: "study-1".into(),
+            sender: 2,
+            step: 5,
+            stack,
+        })
+    }
+
+    /// A stack survives the wire bit for bit.
+    #[test]
+    fn envelopes_round_trip_exactly() -> TestResult {
+        let e = envelope()?;
+        let back = decode(&encode(&e)?, 1 << 20, "study-1")?;
+        assert_eq!(back, e);
+        Ok(())
+    }
+
+    /// Every bad message is one error naming what is wrong.
+    #[test]
+    fn bad_messages_are_refused_with_a_reason() -> TestResult {
+        let bytes = encode(&envelope()?)?;
+        let text = String::from_utf8(bytes.clone())?;
+        let cases: Vec<(Vec<u8>, usize, &str, &str)> = vec![
+            (bytes.clone(), 10, "study-1", "more than the limit"),
+            (
+                bytes[..bytes.len() / 2].to_vec(),
+                1 << 20,
+                "study-1",
+                "not a message envelope",
+            ),
+            (
+                b"\xff\x00garbage".to_vec(),
+                1 << 20,
+                "study-1",
+                "not a message envelope",
+            ),
+            (
+                text.replace("\"version\":1", "\"version\":2").into_bytes(),
+                1 << 20,
+                "study-1",
+                "format version 2",
+            ),
+            (bytes.clone(), 1 << 20, "study-2", "from run"),
+            (
+                text.replace("\"stamp\":5", "\"stamp\":-5").into_bytes(),
+                1 << 20,
+                "study-1",
+                "not a valid message",
+            ),
+            (
+                text.replacen("\"info_upper\":[", "\"info_upper\":[1.0,", 1)
+                    .into_bytes(),
+                1 << 20,
+                "study-1",
+                "upper-triangle",
+            ),
+        ];
+        for (bytes, max, run, expected) in cases {
+            let err = decode(&bytes, max, run)
+                .err()
+                .ok_or("accepted")?
+                .to_string();
+            assert!(err.contains(expected), "{expected:?} not in {err:?}");
+        }
+        Ok(())
+    }
 }

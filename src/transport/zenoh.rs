@@ -26,9 +26,12 @@ use zenoh::{Config, Session, Wait};
 pub struct ZenohOptions {
     /// Robot i listens on port_base + i.
     pub port_base: u16,
-    /// Seconds a robot waits for a stack (and for the others at the start)
-    /// before it treats the sender as out of range.
+    /// Seconds a robot waits for a stack before it treats the sender as
+    /// out of range.
     pub timeout_s: f64,
+    /// Seconds a robot waits at the start for the others to be up (their
+    /// liveliness tokens); one still missing is out of range from the start.
+    pub start_timeout_s: f64,
     /// Larger messages are refused.
     pub max_message_bytes: usize,
 }
@@ -38,6 +41,7 @@ impl Default for ZenohOptions {
         Self {
             port_base: 17447,
             timeout_s: 30.0,
+            start_timeout_s: 60.0,
             max_message_bytes: 256 << 20,
         }
     }
@@ -46,11 +50,16 @@ impl Default for ZenohOptions {
 impl ZenohOptions {
     /// Checks the options; `field` names them in errors.
     pub fn validate(&self, field: &str, robots: &[u32]) -> Result<()> {
-        if !(self.timeout_s > 0.0 && self.timeout_s <= 3600.0) {
-            return Err(Error::invalid(
-                format!("{field}.timeout_s"),
-                "expected 0 to 3600 seconds",
-            ));
+        for (name, t) in [
+            ("timeout_s", self.timeout_s),
+            ("start_timeout_s", self.start_timeout_s),
+        ] {
+            if !(t > 0.0 && t <= 3600.0) {
+                return Err(Error::invalid(
+                    format!("{field}.{name}"),
+                    "expected 0 to 3600 seconds",
+                ));
+            }
         }
         let top = robots.iter().max().copied().unwrap_or(0);
         if self.port_base < 1024 || u32::from(self.port_base) + top > 65535 {
@@ -125,7 +134,10 @@ impl ZenohLink {
             .collect();
         for (key, value) in [
             ("mode", "\"peer\"".to_string()),
-            ("listen/endpoints", format!("[\"{}\"]", options.endpoint(id))),
+            (
+                "listen/endpoints",
+                format!("[\"{}\"]", options.endpoint(id)),
+            ),
             ("connect/endpoints", format!("[{}]", others.join(","))),
             ("scouting/multicast/enabled", "false".into()),
             ("scouting/gossip/enabled", "false".into()),
@@ -166,7 +178,7 @@ impl ZenohLink {
 
     /// Waits until every other robot's liveliness token is seen.
     fn barrier(&mut self, robots: &[u32]) -> Result<()> {
-        let deadline = Instant::now() + Duration::from_secs_f64(self.options.timeout_s);
+        let deadline = Instant::now() + Duration::from_secs_f64(self.options.start_timeout_s);
         let mut missing: BTreeSet<u32> = robots.iter().copied().filter(|r| *r != self.id).collect();
         while !missing.is_empty() && Instant::now() < deadline {
             let replies = self
@@ -263,29 +275,19 @@ impl ZenohLink {
 
     fn accept(&mut self, sample: &Sample) {
         let bytes = sample.payload().to_bytes();
+        let key = sample.key_expr().as_str();
+        let key_sender = key.rsplit('/').next().and_then(|s| s.parse::<u32>().ok());
         match decode(&bytes, self.options.max_message_bytes, &self.run) {
+            Ok(e) if key_sender != Some(e.sender) => self.rejected.push(format!(
+                "a message on {key} claims to be from robot {}",
+                e.sender
+            )),
+            // A robot's own messages come back to its own subscriber.
             Ok(e) if e.sender == self.id => {}
             Ok(e) => {
-                let key_sender = sample
-                    .key_expr()
-                    .as_str()
-                    .rsplit('/')
-                    .next()
-                    .and_then(|s| s.parse::<u32>().ok());
-                if key_sender != Some(e.sender) {
-                    self.rejected.push(format!(
-                        "a message on {} claims to be from robot {}",
-                        sample.key_expr().as_str(),
-                        e.sender
-                    ));
-                } else {
-                    self.inbox.insert((e.step, e.sender), e.stack);
-                }
+                self.inbox.insert((e.step, e.sender), e.stack);
             }
-            Err(e) => self.rejected.push(format!(
-                "message on {} refused: {e}",
-                sample.key_expr().as_str()
-            )),
+            Err(e) => self.rejected.push(format!("message on {key} refused: {e}")),
         }
     }
 

@@ -31,10 +31,16 @@ pub struct MultiRobotStudyConfig {
 impl MultiRobotStudyConfig {
     fn validate(&self, robots: &[u32]) -> Result<()> {
         if self.runs == 0 || self.runs > 100_000 {
-            return Err(Error::invalid("multirobot.runs", "expected 1 to 100000 runs"));
+            return Err(Error::invalid(
+                "multirobot.runs",
+                "expected 1 to 100000 runs",
+            ));
         }
         if self.methods.is_empty() {
-            return Err(Error::invalid("multirobot.methods", "expected at least one method"));
+            return Err(Error::invalid(
+                "multirobot.methods",
+                "expected at least one method",
+            ));
         }
         for (i, m) in self.methods.iter().enumerate() {
             if self.methods[..i].contains(m) {

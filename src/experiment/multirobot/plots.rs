@@ -83,7 +83,12 @@ pub fn per_robot_plot(
                 .iter()
                 .map(|m| Series::line(*m, mean_curve(rows, m, &|r| r.robot == *robot, f)))
                 .collect();
-            panel(format!("robot r{robot}: {label}, mean over runs"), "step k", label, series)
+            panel(
+                format!("robot r{robot}: {label}, mean over runs"),
+                "step k",
+                label,
+                series,
+            )
         })
         .collect()
 }

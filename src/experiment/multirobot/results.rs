@@ -198,7 +198,11 @@ pub const METRICS: [(&str, fn(&StepRow) -> f64); 8] = [
 ];
 
 /// Per (run, robot) of a method: the final value and the mean over steps ≥ 10.
-fn per_sample(rows: &[StepRow], method: &str, f: fn(&StepRow) -> f64) -> BTreeMap<(u64, u32), (f64, f64)> {
+fn per_sample(
+    rows: &[StepRow],
+    method: &str,
+    f: fn(&StepRow) -> f64,
+) -> BTreeMap<(u64, u32), (f64, f64)> {
     let mut grouped: BTreeMap<(u64, u32), Vec<&StepRow>> = BTreeMap::new();
     for r in rows.iter().filter(|r| r.method == method) {
         grouped.entry((r.run, r.robot)).or_default().push(r);
@@ -316,7 +320,16 @@ mod tests {
             .next()
             .ok_or("no row")??;
         assert!(back.msde_all.is_nan());
-        assert_eq!(StepRow { msde_all: 0.0, ..back }, StepRow { msde_all: 0.0, ..row });
+        assert_eq!(
+            StepRow {
+                msde_all: 0.0,
+                ..back
+            },
+            StepRow {
+                msde_all: 0.0,
+                ..row
+            }
+        );
         Ok(())
     }
 }

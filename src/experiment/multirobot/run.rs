@@ -7,10 +7,10 @@ use super::config::MultiRobotExperiment;
 use super::plots::{metrics_plot, per_robot_plot, tracks_plot};
 use super::results::{paired, step_row, summarise, PairedRow, StepRow, SummaryRow};
 use crate::beliefs::distributed::{Fusion, RealizationEstimate, RobotBeliefs};
-use crate::graph::Key;
 use crate::experiment::config::StudyOverrides;
 use crate::experiment::results::{plot_or_warn, write_rows};
 use crate::experiment::run::{progress_bar, study_outputs};
+use crate::graph::Key;
 use crate::transport::{ZenohLink, ZenohOptions};
 use crate::viz::record::{MultiRobotFrame, MultiRobotRecorder, RecordingTarget};
 use crate::worlds::multirobot::MultiRobotScenario;
@@ -84,7 +84,13 @@ fn advance(
             scenario, i, belief, &estimates, report, &stamps, run, k,
         )?);
         if keep {
-            out.frames.push(frame_of(robot.id(), belief.fusion(), k, &estimates, out.rows.last()));
+            out.frames.push(frame_of(
+                robot.id(),
+                belief.fusion(),
+                k,
+                &estimates,
+                out.rows.last(),
+            ));
         }
     }
     Ok(())
@@ -128,6 +134,42 @@ fn contacts_of(scenario: &MultiRobotScenario, i: usize, k: usize) -> Vec<usize> 
         .collect()
 }
 
+/// The robots of a run, before their first step.
+pub fn team(
+    experiment: &MultiRobotExperiment,
+    scenario: &MultiRobotScenario,
+) -> Result<Vec<RobotBeliefs>> {
+    (0..scenario.robots.len())
+        .map(|i| robot_beliefs(experiment, scenario, i))
+        .collect()
+}
+
+/// Step `k` of every robot in this process, then (but after the last step)
+/// each robot receives the stacks of those in range.
+#[allow(clippy::too_many_arguments)]
+pub fn team_step(
+    experiment: &MultiRobotExperiment,
+    scenario: &MultiRobotScenario,
+    robots: &mut [RobotBeliefs],
+    k: usize,
+    run: u64,
+    keep: bool,
+    outputs: &mut [RobotOutput],
+) -> Result<()> {
+    for (i, (robot, out)) in robots.iter_mut().zip(outputs.iter_mut()).enumerate() {
+        advance(experiment, scenario, i, robot, k, run, keep, out)?;
+    }
+    if k < scenario.num_steps() {
+        let sent: Vec<_> = robots.iter().map(|r| r.stack().clone()).collect();
+        for (i, robot) in robots.iter_mut().enumerate() {
+            for j in contacts_of(scenario, i, k) {
+                robot.receive(&sent[j]);
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Every robot of a run in this process.
 pub fn run_in_process(
     experiment: &MultiRobotExperiment,
@@ -135,24 +177,18 @@ pub fn run_in_process(
     run: u64,
     keep: bool,
 ) -> Result<Vec<RobotOutput>> {
-    let n = scenario.robots.len();
-    let mut robots = (0..n)
-        .map(|i| robot_beliefs(experiment, scenario, i))
-        .collect::<Result<Vec<_>>>()?;
-    let mut outputs = vec![RobotOutput::default(); n];
-    let steps = scenario.num_steps();
-    for k in 1..=steps {
-        for (i, (robot, out)) in robots.iter_mut().zip(outputs.iter_mut()).enumerate() {
-            advance(experiment, scenario, i, robot, k, run, keep, out)?;
-        }
-        if k < steps {
-            let sent: Vec<_> = robots.iter().map(|r| r.stack().clone()).collect();
-            for (i, robot) in robots.iter_mut().enumerate() {
-                for j in contacts_of(scenario, i, k) {
-                    robot.receive(&sent[j]);
-                }
-            }
-        }
+    let mut robots = team(experiment, scenario)?;
+    let mut outputs = vec![RobotOutput::default(); robots.len()];
+    for k in 1..=scenario.num_steps() {
+        team_step(
+            experiment,
+            scenario,
+            &mut robots,
+            k,
+            run,
+            keep,
+            &mut outputs,
+        )?;
     }
     Ok(outputs)
 }
@@ -185,16 +221,23 @@ pub fn run_robot_over_zenoh(
     }
     let steps = scenario.num_steps();
     for k in 1..=steps {
-        advance(experiment, &scenario, i, &mut robot, k, seed, keep, &mut out)?;
+        advance(
+            experiment, &scenario, i, &mut robot, k, seed, keep, &mut out,
+        )?;
         progress(k);
         if k < steps {
-            out.message_bytes.push(link.publish(k as u32, robot.stack())?);
-            let from: Vec<u32> = contacts_of(&scenario, i, k).iter().map(|j| ids[*j]).collect();
+            out.message_bytes
+                .push(link.publish(k as u32, robot.stack())?);
+            let from: Vec<u32> = contacts_of(&scenario, i, k)
+                .iter()
+                .map(|j| ids[*j])
+                .collect();
             let collected = link.collect(k as u32, &from)?;
             for (_, stack) in &collected.stacks {
                 robot.receive(stack);
             }
-            out.silenced.extend(collected.silenced.iter().map(|r| (*r, k)));
+            out.silenced
+                .extend(collected.silenced.iter().map(|r| (*r, k)));
         }
     }
     out.rejected = std::mem::take(&mut link.rejected);
@@ -338,7 +381,10 @@ pub fn run_multirobot_study(
             std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
             let mut all = Vec::new();
             for s in &seeds {
-                all.push((*s, run_over_zenoh(experiment, *s, *s == seed, &dir, &mut warnings)?));
+                all.push((
+                    *s,
+                    run_over_zenoh(experiment, *s, *s == seed, &dir, &mut warnings)?,
+                ));
                 bar.inc(1);
             }
             std::fs::remove_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
@@ -379,8 +425,14 @@ pub fn run_multirobot_study(
     let names: Vec<&str> = study.methods.iter().map(|m| m.name()).collect();
     let plots = [
         ("metrics.png", metrics_plot(&experiment.name, &names, &rows)),
-        ("msde-per-robot.png", per_robot_plot(&names, &rows, "MSDE, all objects", |r| r.msde_all)),
-        ("robot-error-per-robot.png", per_robot_plot(&names, &rows, "x̃ w_avg robot (m)", |r| r.robot_error)),
+        (
+            "msde-per-robot.png",
+            per_robot_plot(&names, &rows, "MSDE, all objects", |r| r.msde_all),
+        ),
+        (
+            "robot-error-per-robot.png",
+            per_robot_plot(&names, &rows, "x̃ w_avg robot (m)", |r| r.robot_error),
+        ),
         ("tracks.png", tracks_plot(&first)),
     ];
     for (file, panels) in plots {
@@ -473,7 +525,14 @@ pub fn multirobot_table(report: &MultiRobotReport) -> String {
         for p in &report.paired {
             s.push_str(&format!(
                 "  − {:<16} {:<14} {:<13} {:>+9.4} [{:+.4}, {:+.4}]  {}/{}\n",
-                p.baseline, p.metric, p.over, p.mean_difference, p.ci_low, p.ci_high, p.lower, p.samples
+                p.baseline,
+                p.metric,
+                p.over,
+                p.mean_difference,
+                p.ci_low,
+                p.ci_high,
+                p.lower,
+                p.samples
             ));
         }
     }

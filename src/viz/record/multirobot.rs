@@ -69,7 +69,11 @@ impl MultiRobotRecorder {
             .log_static(
                 "world/objects",
                 &rerun::Points2D::new(objects.iter().map(|(_, p, _)| [p.x as f32, p.y as f32]))
-                    .with_labels(objects.iter().map(|(id, _, c)| format!("O{id} (c={})", c + 1)))
+                    .with_labels(
+                        objects
+                            .iter()
+                            .map(|(id, _, c)| format!("O{id} (c={})", c + 1)),
+                    )
                     .with_colors([grey])
                     .with_radii([0.15]),
             )
@@ -78,11 +82,21 @@ impl MultiRobotRecorder {
 
     /// The true robot positions after step `k` and the links between the
     /// robots in range.
-    pub fn log_truth(&self, k: usize, robots: &[(u32, [f64; 2])], links: &[(u32, u32)]) -> Result<()> {
+    pub fn log_truth(
+        &self,
+        k: usize,
+        robots: &[(u32, [f64; 2])],
+        links: &[(u32, u32)],
+    ) -> Result<()> {
         self.stream
             .set_time_sequence(TIMELINE, i64::try_from(k).unwrap_or(i64::MAX));
         let black = rerun::Color::from_rgb(20, 20, 20);
-        let at = |id: u32| robots.iter().find(|(r, _)| *r == id).map(|(_, p)| [p[0] as f32, p[1] as f32]);
+        let at = |id: u32| {
+            robots
+                .iter()
+                .find(|(r, _)| *r == id)
+                .map(|(_, p)| [p[0] as f32, p[1] as f32])
+        };
         self.stream
             .log(
                 "world/truth/robots",
@@ -137,10 +151,15 @@ impl MultiRobotRecorder {
         }
         log(
             format!("{base}/objects"),
-            &rerun::Points2D::new(frame.objects.iter().map(|(_, p)| [p[0] as f32, p[1] as f32]))
-                .with_labels(frame.objects.iter().map(|(id, _)| format!("O{id}")))
-                .with_colors([color])
-                .with_radii([0.08]),
+            &rerun::Points2D::new(
+                frame
+                    .objects
+                    .iter()
+                    .map(|(_, p)| [p[0] as f32, p[1] as f32]),
+            )
+            .with_labels(frame.objects.iter().map(|(id, _)| format!("O{id}")))
+            .with_colors([color])
+            .with_radii([0.08]),
         )?;
         let metrics = format!("metrics/r{}/{}", frame.robot, frame.method);
         log(

@@ -81,7 +81,10 @@ impl MultiSimConfig {
         }
         let [x0, x1, y0, y1] = self.area;
         if !(x0 < x1 && y0 < y1 && self.area.iter().all(|v| v.is_finite())) {
-            return bad("area", "expected [x_min, x_max, y_min, y_max] with min < max");
+            return bad(
+                "area",
+                "expected [x_min, x_max, y_min, y_max] with min < max",
+            );
         }
         if !(1..=16).contains(&self.robots.len()) {
             return bad("robots", "expected 1 to 16 robots");
@@ -209,16 +212,12 @@ impl MultiSimConfig {
                     if (o.pose.x - x.x).hypot(o.pose.y - x.y) > self.sensing_range {
                         continue;
                     }
-                    let geometric = perturb(&x.between(&o.pose), &models.geometric_sigmas, &mut rng);
+                    let geometric =
+                        perturb(&x.between(&o.pose), &models.geometric_sigmas, &mut rng);
                     observations.push(Observation {
                         object: o.id,
                         geometric,
-                        semantic: semantic_measurement(
-                            models.semantic.as_ref(),
-                            o,
-                            &x,
-                            &mut rng,
-                        )?,
+                        semantic: semantic_measurement(models.semantic.as_ref(), o, &x, &mut rng)?,
                     });
                 }
                 steps.push(RobotStep {
