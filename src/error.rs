@@ -108,6 +108,17 @@ impl Error {
 /// Result alias of the library.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
+/// `message` on one line of at most 400 characters: errors of other crates
+/// (Rerun's, serde_json's) can quote input over many lines.
+pub(crate) fn one_line(message: &str) -> String {
+    let line = message.split_whitespace().collect::<Vec<_>>().join(" ");
+    if line.chars().count() > 400 {
+        line.chars().take(400).collect::<String>() + " …"
+    } else {
+        line
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -133,5 +144,18 @@ mod tests {
         assert_eq!(inner.to_string(), "JLP factor: singular whitening");
         assert!(!Error::invalid("study.runs", "expected at least 1").is_numerical());
         Ok(())
+    }
+
+    #[test]
+    fn decoder_messages_are_folded_to_one_short_line() {
+        assert_eq!(
+            one_line("Chunk is not sorted:\n[\n  [1, 2],\n]"),
+            "Chunk is not sorted: [ [1, 2], ]"
+        );
+        let long = one_line(&"x ".repeat(1000));
+        assert!(
+            long.ends_with(" …") && long.chars().count() == 402,
+            "{long}"
+        );
     }
 }

@@ -104,7 +104,11 @@ fn formats() -> Vec<Format> {
             "case.json",
             |p| {
                 let bytes = std::fs::read(p).map_err(|e| eusbsp::Error::io(p, e))?;
-                eusbsp::transport::decode(&bytes, 1 << 20, "multirobot-sim-1").map(drop)
+                let bytes = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(&bytes);
+                // A message is no file: the reader names the file it came from.
+                eusbsp::transport::decode(bytes, 1 << 20, "multirobot-sim-1")
+                    .map(drop)
+                    .map_err(|e| e.in_file(p))
             },
         ),
         f(

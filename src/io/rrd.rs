@@ -111,17 +111,6 @@ pub fn inspect_rrd(path: &Path) -> Result<RecordingSummary> {
     })
 }
 
-/// `message` on one line of at most 400 characters: Rerun's errors can quote
-/// arrays over many lines.
-fn one_line(message: &str) -> String {
-    let line = message.split_whitespace().collect::<Vec<_>>().join(" ");
-    if line.chars().count() > 400 {
-        line.chars().take(400).collect::<String>() + " …"
-    } else {
-        line
-    }
-}
-
 fn decode_rrd(path: &Path) -> Result<RecordingSummary> {
     use rerun::external::re_log_encoding::DecoderApp;
     use rerun::log::{Chunk, LogMsg};
@@ -129,7 +118,7 @@ fn decode_rrd(path: &Path) -> Result<RecordingSummary> {
     let size = file.metadata().map_err(|e| Error::io(path, e))?.len();
     let bad = |message: String| Error::File {
         path: path.to_path_buf(),
-        message: one_line(&message),
+        message: crate::error::one_line(&message),
     };
     let mut summary = RecordingSummary::default();
     // (step, value) of the latest row of each metric.
@@ -265,23 +254,5 @@ impl std::fmt::Display for RecordingSummary {
             writeln!(f, "  {method}: {}", values.join(", "))?;
         }
         Ok(())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn decoder_messages_are_folded_to_one_short_line() {
-        assert_eq!(
-            one_line("Chunk is not sorted:\n[\n  [1, 2],\n]"),
-            "Chunk is not sorted: [ [1, 2], ]"
-        );
-        let long = one_line(&"x ".repeat(1000));
-        assert!(
-            long.ends_with(" …") && long.chars().count() == 402,
-            "{long}"
-        );
     }
 }

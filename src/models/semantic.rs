@@ -208,7 +208,7 @@ mod tests {
         assert!(ProbabilityGaussian::new(1.5, 15.0, "m").is_err());
         // Sec. 4.3: h_1(ψ) = [0.25 sin ψ + 0.75, 0.25 (1 − sin ψ)], R = [[1.5, −0.75], [0, 1.5]].
         let ch4 = ProbabilityGaussian::new(0.25, 1.5, "m")?.with_profile(Profile::Sine);
-        for psi in [-1.5707963267948966, -0.4, 0.0, 1.1, 3.0] {
+        for psi in [-std::f64::consts::FRAC_PI_2, -0.4, 0.0, 1.1, 3.0] {
             let h = ch4.mean(0, psi);
             assert!((h[0] - (0.25 * psi.sin() + 0.75)).abs() < 1e-15);
             assert!((h[1] - 0.25 * (1.0 - psi.sin())).abs() < 1e-15);

@@ -7,6 +7,7 @@
 //! one whose information factors do not check out.
 
 use crate::beliefs::distributed::Stack;
+use crate::error::one_line;
 use crate::{Error, Result};
 
 /// The envelope format; bump it when the shape changes.
@@ -43,8 +44,9 @@ pub fn decode(bytes: &[u8], max_bytes: usize, run: &str) -> Result<Envelope> {
     struct Version {
         version: u32,
     }
-    let version: Version = serde_json::from_slice(bytes)
-        .map_err(|e| Error::invalid("message", format!("not a message envelope: {e}")))?;
+    let version: Version = serde_json::from_slice(bytes).map_err(|e| {
+        Error::invalid("message", one_line(&format!("not a message envelope: {e}")))
+    })?;
     if version.version != MESSAGE_VERSION {
         return Err(Error::invalid(
             "message",
@@ -55,7 +57,7 @@ pub fn decode(bytes: &[u8], max_bytes: usize, run: &str) -> Result<Envelope> {
         ));
     }
     let envelope: Envelope = serde_json::from_slice(bytes)
-        .map_err(|e| Error::invalid("message", format!("not a valid message: {e}")))?;
+        .map_err(|e| Error::invalid("message", one_line(&format!("not a valid message: {e}"))))?;
     if envelope.run != run {
         return Err(Error::invalid(
             "message",

@@ -460,16 +460,16 @@ fn class_weights_equal_the_centralised_posterior_with_known_poses() -> TestResul
         .into_iter()
         .map(|(k, v)| (k, (v - total).exp()))
         .collect();
-    let weights =
-        |f: Fusion| -> Result<BTreeMap<Vec<(u32, usize)>, f64>, Box<dyn std::error::Error>> {
-            Ok(rs[0]
-                .belief(f)
-                .ok_or("belief")?
-                .realizations()
-                .into_iter()
-                .map(|(w, c)| (c.into_iter().collect(), w))
-                .collect())
-        };
+    type Weights = BTreeMap<Vec<(u32, usize)>, f64>;
+    let weights = |f: Fusion| -> Result<Weights, Box<dyn std::error::Error>> {
+        Ok(rs[0]
+            .belief(f)
+            .ok_or("belief")?
+            .realizations()
+            .into_iter()
+            .map(|(w, c)| (c.into_iter().collect(), w))
+            .collect())
+    };
     // Largest |ln w − ln w_expected| over the realizations.
     let ln_error = |w: &BTreeMap<Vec<(u32, usize)>, f64>| {
         expected

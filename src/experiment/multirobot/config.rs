@@ -57,7 +57,7 @@ impl MultiRobotStudyConfig {
 
 /// Where the runs come from.
 pub enum MultiRobotWorld {
-    Simulated(MultiSimConfig),
+    Simulated(Box<MultiSimConfig>),
     Real(Box<MultiAvdWorld>),
 }
 
@@ -92,7 +92,7 @@ impl MultiRobotExperiment {
         let world = match (file.world, file.scene, file.robots) {
             (Some(w), None, None) => {
                 w.validate("world").map_err(in_file)?;
-                MultiRobotWorld::Simulated(w)
+                MultiRobotWorld::Simulated(Box::new(w))
             }
             (None, Some(scene), Some(robots)) => {
                 MultiRobotWorld::Real(Box::new(MultiAvdWorld::load(scene, robots, path)?))

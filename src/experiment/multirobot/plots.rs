@@ -2,7 +2,7 @@
 //! the steps (mean over runs and robots), per robot, and the true tracks
 //! with the objects (Fig. 4.2a).
 
-use super::results::StepRow;
+use super::results::{Metric, StepRow};
 use crate::viz::plot::{LinePlot, Marker, Series};
 use crate::worlds::multirobot::MultiRobotScenario;
 use std::collections::BTreeMap;
@@ -41,7 +41,7 @@ fn mean_curve(
 
 /// Figs. 4.2b–e and 4.3a: each metric over the steps, per method.
 pub fn metrics_plot(study: &str, methods: &[&str], rows: &[StepRow]) -> Vec<LinePlot> {
-    let metrics: [(&str, fn(&StepRow) -> f64); 6] = [
+    let metrics: [Metric; 6] = [
         ("x̃ w_avg robot position (m)", |r| r.robot_error),
         ("x̃ w_avg object positions (m)", |r| r.object_error),
         ("√tr Σ robot position (m)", |r| r.robot_sigma),

@@ -185,8 +185,11 @@ pub struct PairedRow {
     pub lower: usize,
 }
 
-/// The metrics summarised, with how to read them from a row.
-pub const METRICS: [(&str, fn(&StepRow) -> f64); 8] = [
+/// A metric: its name and how to read it from a row.
+pub type Metric = (&'static str, fn(&StepRow) -> f64);
+
+/// The metrics summarised.
+pub const METRICS: [Metric; 8] = [
     ("msde_known", |r| r.msde_known),
     ("msde_all", |r| r.msde_all),
     ("robot_error", |r| r.robot_error),

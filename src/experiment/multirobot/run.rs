@@ -60,6 +60,7 @@ fn robot_beliefs(
 
 /// Robot index `i`'s step `k` (1-based): its beliefs step, and its rows
 /// (and frames when `keep`) are appended to `out`.
+#[allow(clippy::too_many_arguments)]
 fn advance(
     experiment: &MultiRobotExperiment,
     scenario: &MultiRobotScenario,
