@@ -210,22 +210,7 @@ fn real_scene_with_hidden_da_is_scored_against_the_instance_ids() -> TestResult 
         &repo("experiments/da-slam-avd-home005.toml"),
         &config,
         |t| {
-            let s = t["scene"].as_table_mut().unwrap();
-            set(s, "scene", scene.display().to_string());
-            set(
-                s,
-                "ground_truth",
-                repo("data-prep/avd-home005.toml").display().to_string(),
-            );
-            set(s, "classifier_model", {
-                let mut m = toml::Table::new();
-                m.insert("kind".into(), "file".into());
-                m.insert(
-                    "path".into(),
-                    repo("models/home005-scene").display().to_string().into(),
-                );
-                m
-            });
+            common::use_prepared_scene(t["scene"].as_table_mut().unwrap(), &scene);
             let p = t["paths"].as_table_mut().unwrap();
             set(
                 p,

@@ -232,22 +232,7 @@ fn real_scene_three_robots_run_all_three_beliefs() -> TestResult {
         &repo("experiments/multirobot-avd-home005.toml"),
         &config,
         |t| {
-            let s = t["scene"].as_table_mut().unwrap();
-            set(s, "scene", scene.display().to_string());
-            set(
-                s,
-                "ground_truth",
-                repo("data-prep/avd-home005.toml").display().to_string(),
-            );
-            set(s, "classifier_model", {
-                let mut m = toml::Table::new();
-                m.insert("kind".into(), "file".into());
-                m.insert(
-                    "path".into(),
-                    repo("models/home005-scene").display().to_string().into(),
-                );
-                m
-            });
+            common::use_prepared_scene(t["scene"].as_table_mut().unwrap(), &scene);
             set(t["robots"].as_table_mut().unwrap(), "steps", 5);
         },
     )?;

@@ -84,6 +84,19 @@ pub struct LinePlot {
     pub y_range: Option<(f64, f64)>,
 }
 
+impl LinePlot {
+    /// A chart whose y range fits the data.
+    pub fn new(title: String, x_label: &str, y_label: &str, series: Vec<Series>) -> Self {
+        Self {
+            title,
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            series,
+            y_range: None,
+        }
+    }
+}
+
 const FONT_PLACES: [&str; 6] = [
     "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
     "/usr/share/fonts/TTF/DejaVuSans.ttf",

@@ -77,6 +77,24 @@ pub fn prepared_scene(dir: &Path) -> Result<PathBuf, Box<dyn std::error::Error>>
     Ok(path)
 }
 
+/// Points a study's `[scene]` table at a prepared scene file, the repository's
+/// ground truth and the scene model (a study file's paths are relative to it).
+pub fn use_prepared_scene(scene_table: &mut toml::Table, scene: &Path) {
+    set(scene_table, "scene", scene.display().to_string());
+    set(
+        scene_table,
+        "ground_truth",
+        repo("data-prep/avd-home005.toml").display().to_string(),
+    );
+    let mut model = toml::Table::new();
+    model.insert("kind".into(), "file".into());
+    model.insert(
+        "path".into(),
+        repo("models/home005-scene").display().to_string().into(),
+    );
+    set(scene_table, "classifier_model", model);
+}
+
 /// A CSV file as its header and rows.
 pub type CsvTable = (Vec<String>, Vec<Vec<String>>);
 

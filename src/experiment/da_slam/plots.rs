@@ -17,16 +17,6 @@ const SHOWN_HISTORIES: usize = 12;
 /// A plotted metric: its label and how to read it from a row.
 type Metric<R> = (&'static str, fn(&R) -> f64);
 
-fn panel(title: String, x_label: &str, y_label: &str, series: Vec<Series>) -> LinePlot {
-    LinePlot {
-        title,
-        x_label: x_label.into(),
-        y_label: y_label.into(),
-        series,
-        y_range: None,
-    }
-}
-
 /// Fig. 3.5: each metric (mean over k, over the runs) against α, per method.
 pub fn alpha_sweep_plot(study: &str, summary: &[SummaryRow]) -> Vec<LinePlot> {
     let metrics: [Metric<SummaryRow>; 4] = [
@@ -57,7 +47,7 @@ pub fn alpha_sweep_plot(study: &str, summary: &[SummaryRow]) -> Vec<LinePlot> {
                     )
                 })
                 .collect();
-            panel(format!("{study}: {label}, mean over k"), "α", label, series)
+            LinePlot::new(format!("{study}: {label}, mean over k"), "α", label, series)
         })
         .collect()
 }
@@ -89,7 +79,7 @@ pub fn metrics_plot(label: &str, names: &[String], rows: &[&[StepRow]]) -> Vec<L
                     )
                 })
                 .collect();
-            let mut plot = panel(format!("{label}: {metric}"), "step k", metric, series);
+            let mut plot = LinePlot::new(format!("{label}: {metric}"), "step k", metric, series);
             if metric.ends_with("(share)") {
                 plot.y_range = Some((0.0, 1.05));
             }
@@ -160,7 +150,7 @@ pub fn bars_plot(names: &[String], snapshots: &[&[Snapshot]], steps: &[usize]) -
             }
             LinePlot {
                 y_range: Some((0.0, 1.05)),
-                ..panel(
+                ..LinePlot::new(
                     format!("P(β_1:k | H_k) at k = {k}"),
                     "DA history (heaviest first)",
                     "probability",
@@ -240,7 +230,7 @@ pub fn components_plot(
                     }
                 });
             }
-            panels.push(panel(
+            panels.push(LinePlot::new(
                 format!("{name}, k = {k}: {} components", s.components.len()),
                 "x (m)",
                 "y (m)",

@@ -7,16 +7,6 @@ use crate::viz::plot::{LinePlot, Marker, Series};
 use crate::worlds::multirobot::MultiRobotScenario;
 use std::collections::BTreeMap;
 
-fn panel(title: String, x_label: &str, y_label: &str, series: Vec<Series>) -> LinePlot {
-    LinePlot {
-        title,
-        x_label: x_label.into(),
-        y_label: y_label.into(),
-        series,
-        y_range: None,
-    }
-}
-
 /// The mean of `f` per step over the rows of `method` that `keep` admits.
 fn mean_curve(
     rows: &[StepRow],
@@ -56,7 +46,7 @@ pub fn metrics_plot(study: &str, methods: &[&str], rows: &[StepRow]) -> Vec<Line
                 .iter()
                 .map(|m| Series::line(*m, mean_curve(rows, m, &|_| true, *f)))
                 .collect();
-            panel(
+            LinePlot::new(
                 format!("{study}: {label}, mean over runs and robots"),
                 "step k",
                 label,
@@ -83,7 +73,7 @@ pub fn per_robot_plot(
                 .iter()
                 .map(|m| Series::line(*m, mean_curve(rows, m, &|r| r.robot == *robot, f)))
                 .collect();
-            panel(
+            LinePlot::new(
                 format!("robot r{robot}: {label}, mean over runs"),
                 "step k",
                 label,
@@ -125,7 +115,7 @@ pub fn tracks_plot(scenario: &MultiRobotScenario) -> Vec<LinePlot> {
                 .collect(),
         )
     });
-    vec![panel(
+    vec![LinePlot::new(
         format!(
             "{}: true tracks, {} m communication range",
             scenario.label, scenario.communication_range

@@ -4,13 +4,15 @@
 //! the number of components and H(w) as curves, on the `step` timeline.
 
 use super::blueprint::da_blueprint;
-use super::recorder::{finish_stream, method_color, open_stream, study_builder, PartialFile};
+use super::recorder::{
+    finish_stream, logging_error, method_color, open_map_stream, study_builder, PartialFile,
+};
 use super::RecordingTarget;
 use crate::io::posterior_log::PosePosterior;
 use crate::io::rrd::TIMELINE;
 use crate::math::geometry::Pose2;
 use crate::viz::shapes::covariance_ellipse;
-use crate::{Error, Result};
+use crate::Result;
 use nalgebra::DMatrix;
 use std::path::PathBuf;
 
@@ -20,10 +22,6 @@ pub struct DaRecorder {
     /// Declared after `stream` (see [`super::Recorder`]).
     file: Option<PartialFile>,
     methods: Vec<String>,
-}
-
-fn rerun_error(e: impl std::fmt::Display) -> Error {
-    Error::invalid("recording", format!("logging: {e}"))
 }
 
 /// What one method's belief is after one step, as recorded.
@@ -48,14 +46,9 @@ impl DaRecorder {
         methods: &[String],
     ) -> Result<Option<Self>> {
         let builder = study_builder(study, seed).with_blueprint(da_blueprint(methods));
-        let Some((stream, file)) = open_stream(target, builder, seed)? else {
+        let Some((stream, file)) = open_map_stream(target, builder, seed)? else {
             return Ok(None);
         };
-        // The map is drawn in a 2-D view, whose y axis points down: flip it
-        // so that the map reads as the world does (x right, y up).
-        stream
-            .log_static("world", &rerun::Transform3D::from_scale([1.0, -1.0, 1.0]))
-            .map_err(rerun_error)?;
         Ok(Some(Self {
             stream,
             file,
@@ -75,7 +68,7 @@ impl DaRecorder {
                     .with_colors([grey])
                     .with_radii([0.1]),
             )
-            .map_err(rerun_error)?;
+            .map_err(logging_error)?;
         self.stream
             .log_static(
                 "world/objects/fronts",
@@ -87,7 +80,7 @@ impl DaRecorder {
                 .with_origins(objects.iter().map(|(_, p)| [p.x as f32, p.y as f32]))
                 .with_colors([grey]),
             )
-            .map_err(rerun_error)
+            .map_err(logging_error)
     }
 
     /// One method's belief after one step.
@@ -96,7 +89,7 @@ impl DaRecorder {
         self.stream
             .set_time_sequence(TIMELINE, i64::try_from(frame.step).unwrap_or(i64::MAX));
         let log = |path: String, what: &dyn rerun::AsComponents| {
-            self.stream.log(path, what).map_err(rerun_error)
+            self.stream.log(path, what).map_err(logging_error)
         };
         // The truth once per step: with the first method.
         if self.methods.first().map(String::as_str) == Some(method) {

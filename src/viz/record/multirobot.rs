@@ -5,13 +5,15 @@
 //! estimates) and its number of realizations and MSDE as curves, all on
 //! the `step` timeline.
 
-use super::recorder::{finish_stream, method_color, open_stream, study_builder, PartialFile};
+use super::recorder::{
+    finish_stream, logging_error, method_color, open_map_stream, study_builder, PartialFile,
+};
 use super::RecordingTarget;
 use crate::io::posterior_log::PosePosterior;
 use crate::io::rrd::TIMELINE;
 use crate::math::geometry::Pose2;
 use crate::viz::shapes::covariance_ellipse;
-use crate::{Error, Result};
+use crate::Result;
 use std::path::PathBuf;
 
 /// One belief of one robot after one step, as recorded (and as a robot
@@ -40,21 +42,14 @@ pub struct MultiRobotRecorder {
     methods: Vec<String>,
 }
 
-fn rerun_error(e: impl std::fmt::Display) -> Error {
-    Error::invalid("recording", format!("logging: {e}"))
-}
-
 impl MultiRobotRecorder {
     /// Opens the recording of run `seed` of `study`; `None` for
     /// [`RecordingTarget::Off`].
     pub fn open(target: &RecordingTarget, study: &str, seed: u64) -> Result<Option<Self>> {
-        let Some((stream, file)) = open_stream(target, study_builder(study, seed), seed)? else {
+        let Some((stream, file)) = open_map_stream(target, study_builder(study, seed), seed)?
+        else {
             return Ok(None);
         };
-        // The 2-D view's y axis points down: flip the map so it reads x right, y up.
-        stream
-            .log_static("world", &rerun::Transform3D::from_scale([1.0, -1.0, 1.0]))
-            .map_err(rerun_error)?;
         Ok(Some(Self {
             stream,
             file,
@@ -77,7 +72,7 @@ impl MultiRobotRecorder {
                     .with_colors([grey])
                     .with_radii([0.15]),
             )
-            .map_err(rerun_error)
+            .map_err(logging_error)
     }
 
     /// The true robot positions after step `k` and the links between the
@@ -105,7 +100,7 @@ impl MultiRobotRecorder {
                     .with_colors([black])
                     .with_radii([0.12]),
             )
-            .map_err(rerun_error)?;
+            .map_err(logging_error)?;
         let strips: Vec<Vec<[f32; 2]>> = links
             .iter()
             .filter_map(|(a, b)| Some(vec![at(*a)?, at(*b)?]))
@@ -117,7 +112,7 @@ impl MultiRobotRecorder {
                     .with_colors([rerun::Color::from_rgb(150, 150, 150)])
                     .with_radii([0.03]),
             )
-            .map_err(rerun_error)
+            .map_err(logging_error)
     }
 
     /// One robot's belief after one step.
@@ -127,7 +122,7 @@ impl MultiRobotRecorder {
             .set_time_sequence(TIMELINE, i64::try_from(frame.step).unwrap_or(i64::MAX));
         let base = format!("world/{}/r{}", frame.method, frame.robot);
         let log = |path: String, what: &dyn rerun::AsComponents| {
-            self.stream.log(path, what).map_err(rerun_error)
+            self.stream.log(path, what).map_err(logging_error)
         };
         let [x, y, _] = frame.robot_pose;
         log(

@@ -86,6 +86,28 @@ pub(super) const PALETTE: [[u8; 3]; 8] = [
 ];
 const TRUTH: [u8; 3] = [40, 40, 40];
 
+/// [`open_stream`] for a recording whose map is drawn in a 2-D view: that
+/// view's y axis points down, so `world` is flipped to read as the world
+/// does (x right, y up).
+pub(super) fn open_map_stream(
+    target: &RecordingTarget,
+    builder: rerun::RecordingStreamBuilder,
+    seed: u64,
+) -> Result<Option<(rerun::RecordingStream, Option<PartialFile>)>> {
+    let Some((stream, file)) = open_stream(target, builder, seed)? else {
+        return Ok(None);
+    };
+    stream
+        .log_static("world", &rerun::Transform3D::from_scale([1.0, -1.0, 1.0]))
+        .map_err(logging_error)?;
+    Ok(Some((stream, file)))
+}
+
+/// An error of logging to a recording stream.
+pub(super) fn logging_error(e: impl std::fmt::Display) -> Error {
+    Error::invalid("recording", format!("logging: {e}"))
+}
+
 fn rerun_error(what: &str, e: impl std::fmt::Display) -> Error {
     Error::invalid("recording", format!("{what}: {e}"))
 }

@@ -2,11 +2,13 @@
 //! per object and method, the λ cloud on the simplex, E(λ) and σ as bars,
 //! and σ of each class as a curve, on the `step` timeline (one step per image).
 
-use super::recorder::{finish_stream, method_color, open_stream, study_builder, PartialFile};
+use super::recorder::{
+    finish_stream, logging_error, method_color, open_stream, study_builder, PartialFile,
+};
 use super::RecordingTarget;
 use crate::io::rrd::TIMELINE;
 use crate::viz::shapes::simplex_point;
-use crate::{Error, Result};
+use crate::Result;
 use std::path::PathBuf;
 
 /// An open recording of a sequential study.
@@ -18,10 +20,6 @@ pub struct SequenceRecorder {
     /// The objects whose simplex outline is logged.
     outlined: std::collections::BTreeSet<(u32, String)>,
     methods: Vec<String>,
-}
-
-fn rerun_error(e: impl std::fmt::Display) -> Error {
-    Error::invalid("recording", format!("logging: {e}"))
 }
 
 impl SequenceRecorder {
@@ -73,7 +71,7 @@ impl SequenceRecorder {
                 &rerun::LineStrips2D::new([outline])
                     .with_colors([rerun::Color::from_rgb(120, 120, 120)]),
             )
-            .map_err(rerun_error)?;
+            .map_err(logging_error)?;
         self.stream
             .log_static(
                 format!("{entity}/simplex/corners"),
@@ -81,7 +79,7 @@ impl SequenceRecorder {
                     .with_labels(self.classes.clone())
                     .with_colors([rerun::Color::from_rgb(120, 120, 120)]),
             )
-            .map_err(rerun_error)
+            .map_err(logging_error)
     }
 
     /// Step `step` of `method` on object `id`: the shown points of the cloud,
@@ -101,7 +99,7 @@ impl SequenceRecorder {
         self.stream
             .set_time_sequence(TIMELINE, i64::try_from(step).unwrap_or(i64::MAX));
         let log = |path: String, what: &dyn rerun::AsComponents| {
-            self.stream.log(path, what).map_err(rerun_error)
+            self.stream.log(path, what).map_err(logging_error)
         };
         let cloud: Vec<[f32; 2]> = points.iter().filter_map(|p| simplex_point(p)).collect();
         if !cloud.is_empty() {
