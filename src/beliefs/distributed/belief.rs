@@ -645,8 +645,7 @@ impl MultiRobotBelief {
         let object = Key::Object(obs.object);
         for c in self.components.iter_mut() {
             let t = total(c, &self.held, self.fusion)?;
-            let joint = t.covariance(&[robot, object])?;
-            let mean = t.mean()?;
+            let (mean, joint) = t.mean_and_covariance(&[robot, object])?;
             let pose = |k: Key| -> Result<Pose2> {
                 t.index(k)
                     .map(|i| mean[i])

@@ -320,6 +320,12 @@ impl PoseInformation {
     /// The covariance of the blocks `keys`, stacked in that order (columns
     /// of Λ⁻¹ by one Cholesky solve).
     pub fn covariance(&self, keys: &[Key]) -> Result<DMatrix<f64>> {
+        Ok(self.mean_and_covariance(keys)?.1)
+    }
+
+    /// The mean and the covariance of the blocks `keys` from one Cholesky
+    /// factorisation (what a weight integral over ψ needs).
+    pub fn mean_and_covariance(&self, keys: &[Key]) -> Result<(Vec<Pose2>, DMatrix<f64>)> {
         let chol = self.cholesky()?;
         let rows: Vec<usize> = keys
             .iter()
@@ -333,9 +339,8 @@ impl PoseInformation {
             e[(*r, c)] = 1.0;
         }
         let cols = chol.solve(&e);
-        Ok(DMatrix::from_fn(rows.len(), rows.len(), |a, b| {
-            cols[(rows[a], b)]
-        }))
+        let cov = DMatrix::from_fn(rows.len(), rows.len(), |a, b| cols[(rows[a], b)]);
+        Ok((self.retracted(&chol.solve(&self.gradient)), cov))
     }
 
     /// Every block's mean and 3×3 marginal covariance (one inverse of Λ).

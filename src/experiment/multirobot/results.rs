@@ -113,14 +113,13 @@ pub fn step_row(
     let mean_over_known = |f: &dyn Fn(&crate::worlds::da::TrueObject) -> f64| {
         mean_std(&known.iter().map(|o| f(o)).collect::<Vec<_>>()).0
     };
-    let msde_all = mean_std(
-        &scenario
-            .objects
-            .iter()
-            .map(|o| msde(&belief.class_marginal(o.id), o.class))
-            .collect::<Vec<_>>(),
-    )
-    .0;
+    // MSDE of every object once; the known ones are a subset.
+    let msde_of: Vec<(u32, f64)> = scenario
+        .objects
+        .iter()
+        .map(|o| (o.id, msde(&belief.class_marginal(o.id), o.class)))
+        .collect();
+    let msde_all = mean_std(&msde_of.iter().map(|(_, v)| *v).collect::<Vec<_>>()).0;
     Ok(StepRow {
         run,
         robot: scenario.robots[i].id,
@@ -128,7 +127,12 @@ pub fn step_row(
         step: k,
         objects_known: known.len(),
         realizations: belief.num_components(),
-        msde_known: mean_over_known(&|o| msde(&belief.class_marginal(o.id), o.class)),
+        msde_known: mean_over_known(&|o| {
+            msde_of
+                .iter()
+                .find(|(id, _)| *id == o.id)
+                .map_or(f64::NAN, |(_, v)| *v)
+        }),
         msde_all,
         robot_error: weighted(robot, &|p, _| distance(p, truth)),
         object_error: mean_over_known(&|o| {
