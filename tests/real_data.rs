@@ -6,7 +6,7 @@
 
 mod common;
 
-use eusbsp::math::simplex::lg::LogisticGaussian;
+use eusbsp::math::simplex::lg::{Accuracy, LogisticGaussian};
 use nalgebra::DMatrix;
 
 /// The 4×4 Σ(lγ) from its upper triangle, row by row (the file's layout).
@@ -53,7 +53,7 @@ fn real_classifier_clouds_as_logistic_gaussians() {
             detections += 1;
             let lg = LogisticGaussian::new(mean.clone(), from_upper(cov))
                 .unwrap_or_else(|e| panic!("{image}: {e}"));
-            let h = lg.entropy();
+            let h = lg.entropy(Accuracy::REPORTING).value;
             assert!(h.is_finite(), "{image}");
             assert!(
                 lg.entropy_upper_bound() >= h - 1e-9,
@@ -66,7 +66,7 @@ fn real_classifier_clouds_as_logistic_gaussians() {
             // E(λ) of the fitted LG against the cloud's own mean vector: the
             // same class order and reference class (the last) make them agree
             // up to the cloud's departure from an LG.
-            let e = lg.expected_lambda();
+            let e = lg.expected_lambda(Accuracy::REPORTING).value;
             assert!((e.iter().sum::<f64>() - 1.0).abs() < 1e-9);
             let gap = e
                 .iter()

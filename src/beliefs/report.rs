@@ -3,7 +3,7 @@
 
 use crate::io::measurement_log::MeasurementLog;
 use crate::io::posterior_log::PosteriorStep;
-use crate::math::simplex::lg::LogisticGaussian;
+use crate::math::simplex::lg::{Accuracy, LogisticGaussian};
 use crate::math::simplex::msde;
 use crate::Result;
 use nalgebra::DMatrix;
@@ -51,7 +51,11 @@ pub fn summary_table(log: &MeasurementLog, posterior: &[PosteriorStep]) -> Strin
             Some(&c) => {
                 let sigma = match (&o.mean_llambda, &o.cov_llambda) {
                     (Some(mean), Some(cov)) => LogisticGaussian::from_rows(mean.clone(), cov)
-                        .map(|lg| lg.moments().1[(c, c)].max(0.0).sqrt())
+                        .map(|lg| {
+                            lg.moments(Accuracy::REPORTING).value.1[(c, c)]
+                                .max(0.0)
+                                .sqrt()
+                        })
                         .unwrap_or(f64::NAN),
                     _ => f64::NAN,
                 };

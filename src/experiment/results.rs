@@ -89,6 +89,9 @@ pub struct ObjectRow {
     pub msde: Option<f64>,
     #[serde(serialize_with = "number")]
     pub entropy: f64,
+    /// JLP: the estimated error of `entropy` (the posterior log's).
+    #[serde(serialize_with = "optional_number")]
+    pub entropy_error: Option<f64>,
     #[serde(serialize_with = "optional_number")]
     pub entropy_dirichlet: Option<f64>,
     #[serde(serialize_with = "optional_number")]

@@ -363,6 +363,7 @@ fn object_rows(
                 expected_lambda_true: class.map(|c| o.expected_lambda[c]),
                 msde: o.msde,
                 entropy: o.entropy,
+                entropy_error: o.entropy_error,
                 entropy_dirichlet: o.entropy_dirichlet,
                 jlp_gap: s.jlp_gap,
             });

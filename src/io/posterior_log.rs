@@ -1,6 +1,7 @@
 //! The posterior-log interchange format (`*.posterior.jsonl`, docs/design.md#posterior-log):
 //! one line per step and method.
 
+use crate::math::simplex::lg::Accuracy;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
@@ -22,6 +23,13 @@ pub struct ObjectPosterior {
     pub expected_lambda: Vec<f64>,
     /// H(λ) (Lemma 6.4.1) for JLP and MH; H(E(λ)) for WEU.
     pub entropy: f64,
+    /// JLP: the estimated absolute error of `entropy` (its quadrature).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub entropy_error: Option<f64>,
+    /// JLP: whether that error is within the requested tolerance (`false`
+    /// when the work limit stopped the quadrature first).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub entropy_met: Option<bool>,
     /// Absent when the true class is unknown; an explicit `null` is refused.
     #[serde(
         default,
@@ -54,7 +62,7 @@ impl ObjectPosterior {
         if let (Some(mean), Some(cov)) = (&self.mean_llambda, &self.cov_llambda) {
             return match crate::math::simplex::lg::LogisticGaussian::from_rows(mean.clone(), cov) {
                 Ok(lg) => {
-                    let cov = lg.moments().1;
+                    let cov = lg.moments(Accuracy::REPORTING).value.1;
                     (0..m).map(|c| cov[(c, c)].max(0.0).sqrt()).collect()
                 }
                 Err(_) => vec![f64::NAN; m],
@@ -286,6 +294,8 @@ mod tests {
             cov_llambda: None,
             lambda_samples: None,
             entropy_dirichlet: None,
+            entropy_error: None,
+            entropy_met: None,
             pose: None,
         }
     }
@@ -297,7 +307,7 @@ mod tests {
         let mean = vec![0.4, -0.3];
         let cov = vec![vec![0.8, 0.2], vec![0.2, 0.5]];
         let lg = crate::math::simplex::lg::LogisticGaussian::from_rows(mean.clone(), &cov)?;
-        let mut o = object(lg.expected_lambda());
+        let mut o = object(lg.expected_lambda(Accuracy::REPORTING).value);
         o.mean_llambda = Some(mean);
         o.cov_llambda = Some(cov);
         let sigmas = o.lambda_sigmas();

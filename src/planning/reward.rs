@@ -1,6 +1,6 @@
 //! Rewards over the objects' class posteriors: R1 (6.108) and R2 (6.109).
 
-use crate::math::simplex::lg::LogisticGaussian;
+use crate::math::simplex::lg::{Accuracy, LogisticGaussian};
 use crate::math::simplex::shannon_entropy;
 use serde::{Deserialize, Serialize};
 
@@ -14,12 +14,40 @@ pub trait ClassPosterior {
     fn entropy(&self) -> f64;
 }
 
+/// A logistic-Gaussian seen by a reward: E(λ) and H(λ) to
+/// [`Accuracy::PLANNING`].
 impl ClassPosterior for LogisticGaussian {
     fn expected_lambda(&self) -> Vec<f64> {
-        LogisticGaussian::expected_lambda(self)
+        LogisticGaussian::expected_lambda(self, Accuracy::PLANNING).value
     }
     fn entropy(&self) -> f64 {
-        LogisticGaussian::entropy(self)
+        LogisticGaussian::entropy(self, Accuracy::PLANNING).value
+    }
+}
+
+/// A class posterior whose E(λ) and H(λ) were computed once (the l-λ prior
+/// of the objects not seen yet, shared by every predicted belief).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summarised {
+    pub expected_lambda: Vec<f64>,
+    pub entropy: f64,
+}
+
+impl Summarised {
+    pub fn of(posterior: &dyn ClassPosterior) -> Self {
+        Summarised {
+            expected_lambda: posterior.expected_lambda(),
+            entropy: posterior.entropy(),
+        }
+    }
+}
+
+impl ClassPosterior for Summarised {
+    fn expected_lambda(&self) -> Vec<f64> {
+        self.expected_lambda.clone()
+    }
+    fn entropy(&self) -> f64 {
+        self.entropy
     }
 }
 

@@ -7,7 +7,7 @@ use crate::graph::Key;
 use crate::math::camera::CameraConfig;
 use crate::math::geometry::{Pose2, Viewpoint};
 use crate::math::simplex::inverse_logit;
-use crate::math::simplex::lg::LogisticGaussian;
+use crate::math::simplex::lg::{Accuracy, LogisticGaussian};
 use crate::models::ClassifierUncertaintyModel;
 use crate::planning::predict::{sample_categorical, sample_normal};
 use crate::Result;
@@ -70,7 +70,7 @@ fn rewards_by_hand_on_two_classes() -> TestResult {
 fn sampled_classes_follow_the_expected_lambda() -> TestResult {
     let mut rng = rand::rngs::StdRng::seed_from_u64(5);
     let lg = LogisticGaussian::new(vec![0.7], DMatrix::from_element(1, 1, 2.0))?;
-    let e0 = lg.expected_lambda()[0];
+    let e0 = lg.expected_lambda(Accuracy::REPORTING).value[0];
     let n = 40_000;
     let mut zeros = 0;
     for _ in 0..n {

@@ -7,7 +7,7 @@ use crate::io::measurement_log::{MeasurementHeader, MeasurementLog, Step};
 use crate::io::posterior_log::{ComponentCount, ObjectPosterior, PosePosterior, PosteriorStep};
 use crate::math::geometry::Pose2;
 use crate::math::simplex::cloud::{cloud_statistics, particle_entropies};
-use crate::math::simplex::lg::LogisticGaussian;
+use crate::math::simplex::lg::{Accuracy, LogisticGaussian};
 use crate::math::simplex::logit_into;
 use crate::models::ClassifierUncertaintyModel;
 use crate::{Error, Result};
@@ -72,7 +72,8 @@ impl HybridInference {
         let prior = &header.prior;
         let class_prior =
             LogisticGaussian::from_rows(prior.llambda.mean.clone(), &prior.llambda.cov)?
-                .expected_lambda();
+                .expected_lambda(Accuracy::REPORTING)
+                .value;
         let objects: Vec<(u32, Pose2, DMatrix<f64>)> = prior
             .objects
             .iter()
@@ -193,6 +194,8 @@ impl HybridInference {
                 cov_llambda: None,
                 lambda_samples: samples,
                 entropy_dirichlet,
+                entropy_error: None,
+                entropy_met: None,
                 pose: self.beliefs[0]
                     .object(id)
                     .ok()

@@ -10,7 +10,7 @@ use crate::io::measurement_log::{MeasurementHeader, MeasurementLog, Step};
 use crate::io::posterior_log::{ObjectPosterior, PosePosterior, PosteriorStep};
 use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
 use crate::math::simplex::cloud::cloud_statistics;
-use crate::math::simplex::lg::LogisticGaussian;
+use crate::math::simplex::lg::{Accuracy, LogisticGaussian};
 use crate::models::ClassifierUncertaintyModel;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
@@ -52,11 +52,9 @@ pub struct JlpOptions {
     /// ε of the JLP factor's covariance Φ Σ(lγ) Φᵀ + εI.
     pub epsilon: f64,
     pub form: BeliefForm,
-    /// Quadrature budget of the reported E(λ) and H(λ) for m ≥ 3 (see
-    /// [`LogisticGaussian::with_node_budget`]). Reporting dominates the step
-    /// time for m = 5 at large l-λ variance, where the default LG budget
-    /// (2^18) is no more accurate than this one (both are budget-limited).
-    pub quadrature_budget: usize,
+    /// Accuracy of the reported E(λ) and H(λ) (each carries its error
+    /// estimate into the posterior log).
+    pub accuracy: Accuracy,
 }
 
 impl Default for JlpOptions {
@@ -64,7 +62,7 @@ impl Default for JlpOptions {
         Self {
             epsilon: 1e-9,
             form: BeliefForm::Smoothing,
-            quadrature_budget: 1 << 14,
+            accuracy: Accuracy::REPORTING,
         }
     }
 }
@@ -345,13 +343,15 @@ impl JlpInference {
             .zip(&marginals[n + 1..])
         {
             let lg = LogisticGaussian::new(mean.iter().copied().collect(), cov.clone())
-                .map_err(|e| e.context(format!("step {}: object {id}", step.step)))?
-                .with_node_budget(self.options.quadrature_budget);
-            let expected = lg.expected_lambda();
+                .map_err(|e| e.context(format!("step {}: object {id}", step.step)))?;
+            let expected = lg.expected_lambda(self.options.accuracy).value;
+            let entropy = lg.entropy(self.options.accuracy);
             objects.push(ObjectPosterior {
                 id,
                 msde: msde_of(&self.truth, id, &expected)?,
-                entropy: lg.entropy(),
+                entropy: entropy.value,
+                entropy_error: Some(entropy.error),
+                entropy_met: Some(entropy.met),
                 expected_lambda: expected,
                 mean_llambda: Some(mean.iter().copied().collect()),
                 cov_llambda: Some(rows(cov)),

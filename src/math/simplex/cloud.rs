@@ -3,7 +3,7 @@
 //! particles.
 
 use super::dirichlet::{Dirichlet, FitOptions};
-use super::lg::LogisticGaussian;
+use super::lg::{Accuracy, LogisticGaussian};
 use super::logit_into;
 use crate::Result;
 use nalgebra::{DMatrix, DVector};
@@ -62,5 +62,8 @@ pub fn particle_lg_fit(particles: &[Vec<f64>]) -> Result<LogisticGaussian> {
 pub fn particle_entropies(particles: &[Vec<f64>]) -> Result<(f64, f64)> {
     let lg = particle_lg_fit(particles)?;
     let dirichlet = Dirichlet::fit_mle(&floored(particles), &FitOptions::default())?;
-    Ok((lg.entropy(), dirichlet.dirichlet.entropy()))
+    Ok((
+        lg.entropy(Accuracy::REPORTING).value,
+        dirichlet.dirichlet.entropy(),
+    ))
 }

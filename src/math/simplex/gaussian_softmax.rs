@@ -1,14 +1,15 @@
-//! Gaussian expectations of the softmax family: for x ~ N(μ, Σ) in R^{m−1}
-//! (a logit with the last class as reference), the expected log-normaliser
-//! `E ln(1 + Σ_j e^{x_j})` of (6.78) and the moments E(λ), E(λλᵀ) of
-//! λ = softmax([x, 0]) (6.79). The logistic-Gaussian distribution
-//! (`lg`) is their only user.
+//! Gaussian expectations of the softmax family with error control: for
+//! x ~ N(μ, Σ) in R^{m−1} (a logit with the last class as reference), the
+//! expected log-normaliser `E ln(1 + Σ_j e^{x_j})` of (6.78) and the moments
+//! E(λ), E(λλᵀ) of λ = softmax([x, 0]) (6.79), each to a requested absolute
+//! tolerance within a work limit, with an error estimate. The
+//! logistic-Gaussian distribution (`lg`) is their only user.
 //!
 //! The integrands are smooth, but behave like their hard-max limits
 //! (`max(0, x)`, the indicator of the largest class) with bends of width ≈ 1
 //! logit unit along the hyperplanes x_i = 0 and x_i = x_j. Under a wide
 //! Gaussian those bends are narrow in whitened coordinates, which is what
-//! defeats a fixed Gauss–Hermite rule. Two schemes:
+//! defeats a fixed Gauss–Hermite rule. The schemes:
 //!
 //! - **along a line** ([`line_expectation`]), x = a + b t with t ~ N(0, 1):
 //!   the upper envelope of the m lines ℓ_i(t) = a_i + b_i t is found exactly;
@@ -16,22 +17,29 @@
 //!   expectation (Φ and φ at the breakpoints) and the remainder, which
 //!   decays like e^{−gap} away from the bends, is integrated by composite
 //!   Gauss–Legendre with panels sized by the slopes. Exact to ~1e-12 for
-//!   any slope. With all slopes ≤ 1 plain Gauss–Hermite of order 32 is used.
-//! - **m = 3** (two logits), large variance: a *nested* rule — the line
-//!   scheme along a direction q transversal to the three bends, under a
-//!   one-dimensional outer integral over the orthogonal direction w.
-//!   Integrating along q first turns each bend into a feature of width
-//!   √(1 + α²)/|β| in w (α, β: the bend normal's components along q and w
-//!   in whitened coordinates), which does not shrink with the variance; only the projection w* of the point
-//!   where the three bends meet (lλ = 0) keeps a feature of width ≈ 1/σ, so
-//!   the outer integral is split there and uses Gauss–Legendre panels graded
-//!   towards it.
-//! - **any m ≥ 3**: a pruned tensor Gauss–Hermite grid on the eigen-axes of
-//!   Σ (order ≈ 5 + cσ² per axis, under an evaluation budget). For m = 3 it
-//!   is used while its orders fit the budget, the nested rule beyond. For m ≥ 4 the bends meet along
-//!   lines and planes, which no split of a tensor grid follows; the tensor
-//!   rule is used, and its accuracy degrades once eigenvalues exceed ≈ 3
-//!   (stated on `LogisticGaussian::entropy` in `lg`).
+//!   any slope (tested against brute force to 1e-10). With all slopes ≤ 1
+//!   plain Gauss–Hermite of order 32 is used. This is m = 2.
+//! - **grid** on the eigen-axes of Σ: a Gauss–Hermite combination rule
+//!   (tensor products of 1-D rules whose orders follow [`ORDERS`], summed
+//!   with the inclusion–exclusion coefficients of their index set). The
+//!   order an axis needs grows like its variance (a bend seen at standard
+//!   deviation s needs ≈ c·s² nodes), so each axis gets its own target.
+//! - **line × grid**: the line scheme along the widest eigen-axis, exact,
+//!   under a grid over the others. Integrating along that axis first turns
+//!   each bend whose normal has a component along it into a feature whose
+//!   width does not shrink with that axis' variance.
+//! - **plane** (m = 3 only): the line scheme along a direction q transversal
+//!   to the three bends, under a one-dimensional outer integral over the
+//!   orthogonal direction w, split and graded at the projection w* of the
+//!   point where the three bends meet (a feature of width ≈ 1/σ).
+//!
+//! **Error control.** A scheme is a sequence of levels of growing cost. The
+//! value at a level is compared with the one below; the error estimate is
+//! [`SAFETY`] times their difference (plus the line scheme's floor), and
+//! levels are raised until it is below the tolerance or the next level
+//! would exceed the work limit, in which case the result says so. The
+//! scheme is chosen per Gaussian by its predicted cost (measured: the line
+//! scheme's cost along the widest axis is counted at the mean).
 
 use crate::math::simplex::log_normaliser;
 use crate::math::simplex::quadrature::{composite_legendre, gauss_hermite, MAX_ORDER};
@@ -47,18 +55,24 @@ const GH_SLOPE_LINE: f64 = 1.0;
 const GH_ORDER_LINE: usize = 32;
 /// Gauss–Legendre order of the remainder panels.
 const PANEL_ORDER: usize = 10;
-/// Tensor nodes (or nested outer nodes) of relative weight below this are skipped.
+/// Tensor nodes (or plane-rule outer nodes) of relative weight below this are skipped.
 const PRUNE_WEIGHT: f64 = 1e-14;
-/// Integrand evaluations of one steep line integral (measured: ≈ 6 µs).
-const LINE_EVALS: usize = 300;
-/// Candidate inner directions tried by the nested rule (angles in [0, π)).
+/// Candidate inner directions tried by the plane rule (angles in [0, π)).
 const NESTED_ANGLES: usize = 96;
+/// The 1-D Gauss–Hermite orders of the grid levels (×≈1.5 per level).
+const ORDERS: [usize; 15] = [1, 3, 5, 7, 11, 17, 25, 37, 55, 83, 125, 187, 281, 421, 511];
+/// The error estimate is this multiple of the change from the level below.
+pub(crate) const SAFETY: f64 = 4.0;
+/// Error of the line scheme per unit weight (its tested accuracy).
+pub(crate) const LINE_ERROR: f64 = 1e-10;
 
 /// What to integrate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Quantity {
     /// `[E ln(1 + Σ_j e^{x_j})]`.
     LogNormaliser,
+    /// `[E λ_0 … E λ_{m−1}]`.
+    Mean,
     /// `[E λ_0 … E λ_{m−1}, E λ_i λ_j (row-major, lower triangle filled)]`.
     Moments,
 }
@@ -68,74 +82,378 @@ impl Quantity {
     pub(crate) fn len(self, m: usize) -> usize {
         match self {
             Quantity::LogNormaliser => 1,
+            Quantity::Mean => m,
             Quantity::Moments => m + m * m,
         }
     }
 }
 
+/// How an expectation was computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scheme {
+    /// m = 2: exact along the one line.
+    Line,
+    /// The Gauss–Hermite combination rule on all eigen-axes, at `level`.
+    Grid { level: i32 },
+    /// The line scheme along the widest eigen-axis under a grid on the others.
+    LineGrid { level: i32 },
+    /// m = 3: the line scheme under a graded outer rule, at `level`.
+    Plane { level: i32 },
+}
+
+impl std::fmt::Display for Scheme {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Scheme::Line => write!(f, "line"),
+            Scheme::Grid { level } => write!(f, "grid level {level}"),
+            Scheme::LineGrid { level } => write!(f, "line × grid level {level}"),
+            Scheme::Plane { level } => write!(f, "plane level {level}"),
+        }
+    }
+}
+
+/// An expectation with its error estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Integral {
+    /// `quantity.len(m)` values.
+    pub values: Vec<f64>,
+    /// Estimated absolute error of every value.
+    pub error: f64,
+    /// Integrand evaluations spent.
+    pub evaluations: usize,
+    pub scheme: Scheme,
+}
+
 /// A Gaussian N(μ, Σ) given by its mean and eigen-axes, ready to integrate.
 pub(crate) struct GaussianSoftmax<'a> {
     pub mean: &'a [f64],
-    /// (standard deviation s_k, unit eigenvector v_k), any order.
+    /// (standard deviation s_k, unit eigenvector v_k), largest first.
     pub axes: &'a [(f64, Vec<f64>)],
-    /// Maximal number of integrand evaluations.
-    pub budget: usize,
 }
 
-/// How a d ≥ 2 expectation is computed.
-#[derive(Debug, Clone, PartialEq)]
-enum Plan {
-    /// Tensor Gauss–Hermite: x-space displacement per unit z of each axis, and orders.
-    Tensor {
-        axes: Vec<Vec<f64>>,
-        orders: Vec<usize>,
-    },
-    /// d = 2: the line scheme along `line` (x-space per unit t) at the outer
-    /// nodes μ + w·`outer`, with weights that already include φ(w).
-    Nested {
-        line: Vec<f64>,
-        outer: Vec<f64>,
-        nodes: Vec<(f64, f64)>,
-    },
+/// A family of schemes, indexed by level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Family {
+    Grid,
+    LineGrid,
+    Plane,
 }
 
 impl GaussianSoftmax<'_> {
-    /// E[quantity], written into `out` (length `quantity.len(m)`).
-    pub(crate) fn expectation(&self, quantity: Quantity, out: &mut [f64]) {
+    /// E[quantity] to the absolute `tolerance` (on every value), spending at
+    /// most `max_evaluations` integrand evaluations beyond the first level.
+    ///
+    /// First the classes out of the race are dropped: with r the class of
+    /// largest mean logit and y_j = x_j − x_r, dropping class j changes
+    /// ln Z by at most E ln(1 + e^{y_j}) and each λ_i (λ_iλ_k: twice) by at
+    /// most E σ(y_j), one-dimensional expectations the line scheme computes
+    /// exactly. Classes are dropped, smallest bound first, while the bounds
+    /// sum to at most a quarter of the tolerance (only those with
+    /// E(y_j) < −3 sd(y_j) are tried); the rest is integrated with r as the
+    /// reference class, the bounds added to the error.
+    pub(crate) fn integrate(
+        &self,
+        quantity: Quantity,
+        tolerance: f64,
+        max_evaluations: usize,
+    ) -> Integral {
         let d = self.mean.len();
         let m = d + 1;
-        out.iter_mut().for_each(|v| *v = 0.0);
+        let mean = |j: usize| if j < d { self.mean[j] } else { 0.0 };
+        let cov = |i: usize, j: usize| -> f64 {
+            if i == d || j == d {
+                return 0.0;
+            }
+            self.axes.iter().map(|(s, v)| s * s * v[i] * v[j]).sum()
+        };
+        let r = (0..m)
+            .rev()
+            .fold(d, |best, j| if mean(j) > mean(best) { j } else { best });
+        let mut scratch = Scratch::new(2);
+        let mut candidates: Vec<(usize, f64)> = Vec::new();
+        for j in (0..m).filter(|&j| j != r) {
+            let (a, var) = (mean(j) - mean(r), cov(j, j) + cov(r, r) - 2.0 * cov(j, r));
+            let sd = var.max(0.0).sqrt();
+            if a >= -3.0 * sd || a >= -3.0 {
+                continue;
+            }
+            let mut out = [0.0; 2];
+            let bound = match quantity {
+                Quantity::LogNormaliser => {
+                    line_expectation(
+                        Quantity::LogNormaliser,
+                        &[a],
+                        &[sd],
+                        1.0,
+                        &mut out,
+                        &mut scratch,
+                    );
+                    out[0]
+                }
+                Quantity::Mean => {
+                    line_expectation(Quantity::Mean, &[a], &[sd], 1.0, &mut out, &mut scratch);
+                    out[0]
+                }
+                Quantity::Moments => {
+                    line_expectation(Quantity::Mean, &[a], &[sd], 1.0, &mut out, &mut scratch);
+                    2.0 * out[0]
+                }
+            };
+            candidates.push((j, bound + LINE_ERROR));
+        }
+        candidates.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let mut dropped_error = 0.0;
+        let mut dropped = vec![false; m];
+        for (j, bound) in candidates {
+            if dropped_error + bound > 0.25 * tolerance {
+                break;
+            }
+            dropped_error += bound;
+            dropped[j] = true;
+        }
+        if r == d && !dropped.iter().any(|&x| x) {
+            let mut result = self.integrate_all(quantity, tolerance, max_evaluations);
+            result.evaluations += scratch.evaluations;
+            return result;
+        }
+        // The kept classes other than r, then r as the reference.
+        let kept: Vec<usize> = (0..m).filter(|&j| j != r && !dropped[j]).collect();
+        let k = kept.len();
+        let mut values = vec![0.0; quantity.len(m)];
+        let (reduced, error, evaluations, scheme) = if k == 0 {
+            let mut only = vec![0.0; quantity.len(1)];
+            if quantity != Quantity::LogNormaliser {
+                only[0] = 1.0;
+                if quantity == Quantity::Moments {
+                    only[1] = 1.0;
+                }
+            }
+            (only, 0.0, 0, Scheme::Line)
+        } else {
+            let y_mean: Vec<f64> = kept.iter().map(|&j| mean(j) - mean(r)).collect();
+            let y_cov = nalgebra::DMatrix::from_fn(k, k, |a, b| {
+                let (i, j) = (kept[a], kept[b]);
+                cov(i, j) - cov(i, r) - cov(j, r) + cov(r, r)
+            });
+            let eig = y_cov.symmetric_eigen();
+            let mut axes: Vec<(f64, Vec<f64>)> = (0..k)
+                .map(|i| {
+                    (
+                        eig.eigenvalues[i].max(0.0).sqrt(),
+                        eig.eigenvectors.column(i).iter().copied().collect(),
+                    )
+                })
+                .collect();
+            axes.sort_by(|a, b| b.0.total_cmp(&a.0));
+            let inner = GaussianSoftmax {
+                mean: &y_mean,
+                axes: &axes,
+            }
+            .integrate_all(quantity, tolerance - dropped_error, max_evaluations);
+            (inner.values, inner.error, inner.evaluations, inner.scheme)
+        };
+        // Reduced index i < k is class kept[i]; index k is r.
+        let full = |i: usize| if i < k { kept[i] } else { r };
+        match quantity {
+            Quantity::LogNormaliser => values[0] = mean(r) + reduced[0],
+            Quantity::Mean | Quantity::Moments => {
+                for i in 0..=k {
+                    values[full(i)] = reduced[i];
+                }
+                if quantity == Quantity::Moments {
+                    for i in 0..=k {
+                        for j in 0..=i {
+                            let (a, b) = (full(i), full(j));
+                            let (hi, lo) = if a >= b { (a, b) } else { (b, a) };
+                            values[m + hi * m + lo] = reduced[k + 1 + i * (k + 1) + j];
+                        }
+                    }
+                }
+            }
+        }
+        Integral {
+            values,
+            error: error + dropped_error,
+            evaluations: evaluations + scratch.evaluations,
+            scheme,
+        }
+    }
+
+    /// [`Self::integrate`] over every class, with the last as reference.
+    fn integrate_all(
+        &self,
+        quantity: Quantity,
+        tolerance: f64,
+        max_evaluations: usize,
+    ) -> Integral {
+        let d = self.mean.len();
+        let m = d + 1;
         let mut scratch = Scratch::new(m);
+        let mut out = vec![0.0; quantity.len(m)];
         if d == 1 {
             let b = [self.axes[0].0 * self.axes[0].1[0]];
-            line_expectation(quantity, self.mean, &b, 1.0, out, &mut scratch);
-            return;
+            line_expectation(quantity, self.mean, &b, 1.0, &mut out, &mut scratch);
+            return Integral {
+                values: out,
+                error: LINE_ERROR,
+                evaluations: scratch.evaluations,
+                scheme: Scheme::Line,
+            };
         }
-        match self.plan(quantity) {
-            Plan::Tensor { axes, orders } => walk_tensor(self.mean, &axes, &orders, |x, w| {
-                add_full(quantity, x, w, out, &mut scratch)
-            }),
-            Plan::Nested { line, outer, nodes } => {
-                let mut a = vec![0.0; d];
-                for (w, weight) in nodes {
-                    for i in 0..d {
-                        a[i] = self.mean[i] + w * outer[i];
-                    }
-                    line_expectation(quantity, &a, &line, weight, out, &mut scratch);
-                }
+        let targets = self.target_levels(quantity, tolerance);
+        let line_cost = self.line_cost(quantity, &mut scratch);
+        let budget = max_evaluations as f64;
+        let (family, mut level) = self.choose(&targets, line_cost, budget);
+        let mut previous = self.evaluate(quantity, family, level, &targets, &mut out, &mut scratch);
+        let mut error = f64::INFINITY;
+        loop {
+            let next = level + 1;
+            let cost = self.cost(family, next, &targets, line_cost);
+            if !(scratch.evaluations as f64 + cost <= budget) {
+                break;
+            }
+            let current = self.evaluate(quantity, family, next, &targets, &mut out, &mut scratch);
+            let change = previous
+                .iter()
+                .zip(&current)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0_f64, f64::max);
+            error = SAFETY * change + LINE_ERROR;
+            previous = current;
+            level = next;
+            if error <= tolerance {
+                break;
+            }
+        }
+        let scheme = match family {
+            Family::Grid => Scheme::Grid { level },
+            Family::LineGrid => Scheme::LineGrid { level },
+            Family::Plane => Scheme::Plane { level },
+        };
+        Integral {
+            values: previous,
+            error,
+            evaluations: scratch.evaluations,
+            scheme,
+        }
+    }
+
+    /// Per axis, the index into [`ORDERS`] of the Gauss–Hermite order that
+    /// resolves a bend seen at the axis' standard deviation s to the
+    /// tolerance: n ≈ 3 + c·s²·(ln(1/tol)/ln 10⁷)², from the analyticity
+    /// strip of half-width π/s (the error of an n-point rule decays like
+    /// e^{−(π/s)√(2n)}), with c measured against converged rules (E ln Z:
+    /// c = 5; the step-like softmax moments: c = 12).
+    fn target_levels(&self, quantity: Quantity, tolerance: f64) -> Vec<usize> {
+        let c = match quantity {
+            Quantity::LogNormaliser => 5.0,
+            Quantity::Mean | Quantity::Moments => 12.0,
+        };
+        let digits = (tolerance.clamp(1e-14, 1e-1).ln() / 1e-7f64.ln()).powi(2);
+        self.axes
+            .iter()
+            .map(|(s, _)| {
+                let n = 3.0 + c * s * s * digits;
+                ORDERS
+                    .iter()
+                    .position(|&o| o as f64 >= n)
+                    .unwrap_or(ORDERS.len() - 1)
+            })
+            .collect()
+    }
+
+    /// Evaluations of one line integral along the widest axis through the
+    /// mean (the line × grid and plane rules' unit of cost).
+    fn line_cost(&self, quantity: Quantity, scratch: &mut Scratch) -> f64 {
+        let (s, v) = &self.axes[0];
+        let b: Vec<f64> = v.iter().map(|c| s * c).collect();
+        let mut sink = vec![0.0; quantity.len(self.mean.len() + 1)];
+        let before = scratch.evaluations;
+        line_expectation(quantity, self.mean, &b, 1.0, &mut sink, scratch);
+        (scratch.evaluations - before) as f64
+    }
+
+    /// The family whose levels −1 and 0 (0: every axis at its target) cost
+    /// least, and the level to start from: −1, or lower while the first two
+    /// levels would exceed the work limit (at least one level is computed).
+    fn choose(&self, targets: &[usize], line_cost: f64, budget: f64) -> (Family, i32) {
+        let d = self.mean.len();
+        let mut families = vec![Family::Grid];
+        if self.axes[0].0 > GH_SLOPE_LINE {
+            families.push(Family::LineGrid);
+            if d == 2 {
+                families.push(Family::Plane);
+            }
+        }
+        let pair = |f: Family, level: i32| {
+            self.cost(f, level, targets, line_cost) + self.cost(f, level + 1, targets, line_cost)
+        };
+        let family = families
+            .into_iter()
+            .min_by(|a, b| pair(*a, -1).total_cmp(&pair(*b, -1)))
+            .unwrap_or(Family::Grid);
+        let lowest = -(ORDERS.len() as i32);
+        let mut level = -1;
+        while level > lowest && !(pair(family, level) <= budget) {
+            level -= 1;
+        }
+        (family, level)
+    }
+
+    /// Predicted evaluations of a family at a level (∞ beyond the rules).
+    fn cost(&self, family: Family, level: i32, targets: &[usize], line_cost: f64) -> f64 {
+        match family {
+            Family::Grid => grid_terms(targets, level).map_or(f64::INFINITY, |t| terms_cost(&t)),
+            Family::LineGrid => grid_terms(&targets[1..], level)
+                .map_or(f64::INFINITY, |t| terms_cost(&t) * line_cost),
+            Family::Plane => {
+                plane_nodes(self, level).map_or(f64::INFINITY, |n| n.nodes.len() as f64 * line_cost)
             }
         }
     }
 
-    /// The scheme [`Self::expectation`] uses, for diagnostics.
-    pub(crate) fn describe(&self, quantity: Quantity) -> String {
-        if self.mean.len() == 1 {
-            return "line".into();
+    /// The values of one family at one level (a fresh buffer).
+    fn evaluate(
+        &self,
+        quantity: Quantity,
+        family: Family,
+        level: i32,
+        targets: &[usize],
+        out: &mut [f64],
+        s: &mut Scratch,
+    ) -> Vec<f64> {
+        out.iter_mut().for_each(|v| *v = 0.0);
+        let columns = self.columns();
+        match family {
+            Family::Grid => {
+                for (coefficient, orders) in grid_terms(targets, level).unwrap_or_default() {
+                    walk_tensor(self.mean, &columns, &orders, |x, w| {
+                        add_full(quantity, x, coefficient * w, out, s)
+                    });
+                }
+            }
+            Family::LineGrid => {
+                let line = columns[0].clone();
+                for (coefficient, orders) in grid_terms(&targets[1..], level).unwrap_or_default() {
+                    walk_tensor(self.mean, &columns[1..], &orders, |x, w| {
+                        line_expectation(quantity, x, &line, coefficient * w, out, s)
+                    });
+                }
+            }
+            Family::Plane => {
+                if let Some(plan) = plane_nodes(self, level) {
+                    let d = self.mean.len();
+                    let mut a = vec![0.0; d];
+                    for (w, weight) in plan.nodes {
+                        for i in 0..d {
+                            a[i] = self.mean[i] + w * plan.outer[i];
+                        }
+                        line_expectation(quantity, &a, &plan.line, weight, out, s);
+                    }
+                }
+            }
         }
-        match self.plan(quantity) {
-            Plan::Tensor { orders, .. } => format!("tensor {orders:?}"),
-            Plan::Nested { nodes, .. } => format!("nested ({} outer nodes)", nodes.len()),
-        }
+        out.to_vec()
     }
 
     /// The columns s_k v_k of L (Σ = L Lᵀ) in x-space.
@@ -145,74 +463,155 @@ impl GaussianSoftmax<'_> {
             .map(|(s, v)| v.iter().map(|c| s * c).collect())
             .collect()
     }
+}
 
-    /// Chooses the scheme: the tensor rule when its orders fit the budget
-    /// (it is the cheaper one then), else for d = 2 the nested rule if it
-    /// fits, else the tensor rule shrunk to the budget.
-    fn plan(&self, quantity: Quantity) -> Plan {
-        let d = self.mean.len();
-        let l = self.columns();
-        let mut orders: Vec<usize> = self
-            .axes
-            .iter()
-            .map(|(s, _)| order_for(quantity, d, *s))
-            .collect();
-        let fits = orders.iter().all(|&n| n < MAX_ORDER) && cost(&orders) <= self.budget as f64;
-        if !fits && d == 2 {
-            if let Some(plan) = self.nested_plan(&l) {
-                if matches!(&plan, Plan::Nested { nodes, .. } if nodes.len() * LINE_EVALS <= self.budget)
-                {
-                    return plan;
+/// Up to this many axes the grid is the full tensor box; beyond, sparse.
+const TENSOR_AXES: usize = 4;
+
+/// The terms (coefficient, per-axis orders) of the grid at `level` (0:
+/// every axis at its target t_k; the levels differ by one entry of
+/// [`ORDERS`] on the widest axis). `None` past the largest order.
+///
+/// Up to [`TENSOR_AXES`] axes, the tensor box l_k ≤ t_k + level. Beyond,
+/// Smolyak's combination technique on the anisotropic index set
+/// {l : Σ_k l_k / t_k ≤ 1 + level / T} (T the largest target; an axis with
+/// t_k = 0 stays at order 1), so each axis alone reaches its target at
+/// level 0, with coefficients Σ_{e ∈ {0,1}^d} (−1)^{|e|} [l + e ∈ I].
+fn grid_terms(targets: &[usize], level: i32) -> Option<Vec<(f64, Vec<usize>)>> {
+    if targets.len() <= TENSOR_AXES {
+        let mut orders = Vec::with_capacity(targets.len());
+        for &t in targets {
+            let l = (t as i32 + level).max(0) as usize;
+            orders.push(*ORDERS.get(l)?);
+        }
+        return Some(vec![(1.0, orders)]);
+    }
+    let top = targets.iter().copied().max().unwrap_or(0);
+    if top == 0 {
+        return Some(vec![(1.0, vec![1; targets.len()])]);
+    }
+    let reach = 1.0 + level as f64 / top as f64;
+    if reach < 0.0 || (top as f64 * reach).floor() as usize >= ORDERS.len() {
+        return None;
+    }
+    let inside = |l: &[usize]| -> bool {
+        let mut used = 0.0;
+        for (&lk, &t) in l.iter().zip(targets) {
+            if lk > 0 {
+                if t == 0 {
+                    return false;
                 }
+                used += lk as f64 / t as f64;
             }
         }
-        fit_budget(&mut orders, self.budget);
-        Plan::Tensor { axes: l, orders }
+        used <= reach + 1e-12
+    };
+    let d = targets.len();
+    let mut indices: Vec<Vec<usize>> = Vec::new();
+    let mut l = vec![0usize; d];
+    // Depth-first over the downward-closed set.
+    fn collect(
+        k: usize,
+        l: &mut Vec<usize>,
+        inside: &dyn Fn(&[usize]) -> bool,
+        out: &mut Vec<Vec<usize>>,
+    ) {
+        if k == l.len() {
+            out.push(l.clone());
+            return;
+        }
+        loop {
+            collect(k + 1, l, inside, out);
+            l[k] += 1;
+            if !inside(l) {
+                l[k] = 0;
+                return;
+            }
+        }
     }
+    collect(0, &mut l, &inside, &mut indices);
+    let mut terms = Vec::new();
+    let mut probe = vec![0usize; d];
+    for index in &indices {
+        let mut coefficient = 0i64;
+        for e in 0..(1u32 << d) {
+            for k in 0..d {
+                probe[k] = index[k] + ((e >> k) & 1) as usize;
+            }
+            if inside(&probe) {
+                coefficient += if e.count_ones() % 2 == 0 { 1 } else { -1 };
+            }
+        }
+        if coefficient != 0 {
+            terms.push((
+                coefficient as f64,
+                index.iter().map(|&i| ORDERS[i]).collect(),
+            ));
+        }
+    }
+    Some(terms)
+}
 
-    /// The nested rule for d = 2: inner and outer directions (x-space) and
-    /// the outer nodes with weights.
-    fn nested_plan(&self, l: &[Vec<f64>]) -> Option<Plan> {
-        // x = μ + L z; a bend normal n becomes Lᵀn in z.
-        let to_z = |n: [f64; 2]| {
-            [
-                l[0][0] * n[0] + l[0][1] * n[1],
-                l[1][0] * n[0] + l[1][1] * n[1],
-            ]
-        };
-        let normals = [to_z([1.0, 0.0]), to_z([0.0, 1.0]), to_z([1.0, -1.0])];
-        let to_x = |z: [f64; 2]| {
-            vec![
-                l[0][0] * z[0] + l[1][0] * z[1],
-                l[0][1] * z[0] + l[1][1] * z[1],
-            ]
-        };
-        // Inner direction q maximising the narrowest outer bend width |α/β|.
-        let (q, width) = (0..NESTED_ANGLES)
-            .map(|k| {
-                let a = std::f64::consts::PI * k as f64 / NESTED_ANGLES as f64;
-                let (q, u) = ([a.cos(), a.sin()], [-a.sin(), a.cos()]);
-                let width = normals
-                    .iter()
-                    .map(|n| {
-                        let (alpha, beta) = (n[0] * q[0] + n[1] * q[1], n[0] * u[0] + n[1] * u[1]);
-                        (1.0 + alpha * alpha).sqrt() / beta.abs().max(1e-300)
-                    })
-                    .fold(f64::INFINITY, f64::min);
-                (q, width)
-            })
-            .max_by(|a, b| a.1.total_cmp(&b.1))?;
-        let u = [-q[1], q[0]];
-        let (line, outer) = (to_x(q), to_x(u));
-        // w* where the line through μ + w·outer along `line` meets lλ = 0.
-        let det = outer[0] * line[1] - outer[1] * line[0];
-        let w_star = (-self.mean[0] * line[1] + self.mean[1] * line[0]) / det;
-        // Feature width at w*: one logit unit in x per |outer| per unit w.
-        let eps = 1.0 / outer[0].hypot(outer[1]).max(1.0);
-        let panel = (0.5 * width).min(0.5);
-        let nodes = graded_normal_nodes(w_star, eps, panel);
-        Some(Plan::Nested { line, outer, nodes })
+fn terms_cost(terms: &[(f64, Vec<usize>)]) -> f64 {
+    terms
+        .iter()
+        .map(|(_, o)| o.iter().map(|&n| n as f64).product::<f64>())
+        .sum()
+}
+
+/// The plane rule for d = 2 at `level`: inner and outer directions (x-space)
+/// and the outer nodes with weights; panels halve per level.
+struct PlanePlan {
+    line: Vec<f64>,
+    outer: Vec<f64>,
+    nodes: Vec<(f64, f64)>,
+}
+
+fn plane_nodes(g: &GaussianSoftmax<'_>, level: i32) -> Option<PlanePlan> {
+    if g.mean.len() != 2 || !(-2..=8).contains(&level) {
+        return None;
     }
+    let l = g.columns();
+    // x = μ + L z; a bend normal n becomes Lᵀn in z.
+    let to_z = |n: [f64; 2]| {
+        [
+            l[0][0] * n[0] + l[0][1] * n[1],
+            l[1][0] * n[0] + l[1][1] * n[1],
+        ]
+    };
+    let normals = [to_z([1.0, 0.0]), to_z([0.0, 1.0]), to_z([1.0, -1.0])];
+    let to_x = |z: [f64; 2]| {
+        vec![
+            l[0][0] * z[0] + l[1][0] * z[1],
+            l[0][1] * z[0] + l[1][1] * z[1],
+        ]
+    };
+    // Inner direction q maximising the narrowest outer bend width |α/β|.
+    let (q, width) = (0..NESTED_ANGLES)
+        .map(|k| {
+            let a = std::f64::consts::PI * k as f64 / NESTED_ANGLES as f64;
+            let (q, u) = ([a.cos(), a.sin()], [-a.sin(), a.cos()]);
+            let width = normals
+                .iter()
+                .map(|n| {
+                    let (alpha, beta) = (n[0] * q[0] + n[1] * q[1], n[0] * u[0] + n[1] * u[1]);
+                    (1.0 + alpha * alpha).sqrt() / beta.abs().max(1e-300)
+                })
+                .fold(f64::INFINITY, f64::min);
+            (q, width)
+        })
+        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+    let u = [-q[1], q[0]];
+    let (line, outer) = (to_x(q), to_x(u));
+    // w* where the line through μ + w·outer along `line` meets lλ = 0.
+    let det = outer[0] * line[1] - outer[1] * line[0];
+    let w_star = (-g.mean[0] * line[1] + g.mean[1] * line[0]) / det;
+    // Feature width at w*: one logit unit in x per |outer| per unit w.
+    let eps = 1.0 / outer[0].hypot(outer[1]).max(1.0);
+    let scale = 0.5f64.powi(level + 1);
+    let panel = (0.5 * width).min(0.5) * 2.0 * scale;
+    let nodes = graded_normal_nodes(w_star, eps * 2.0 * scale, panel);
+    Some(PlanePlan { line, outer, nodes })
 }
 
 /// Panel edges on [lo, hi]: split at each anchor inside, with widths
@@ -245,43 +644,13 @@ fn graded_normal_nodes(w_star: f64, eps: f64, panel: f64) -> Vec<(f64, f64)> {
     let mut nodes = Vec::new();
     for pair in graded_edges(-T_WINDOW, T_WINDOW, &[w_star], 0.5 * eps, panel).windows(2) {
         composite_legendre(pair[0], pair[1], panel, PANEL_ORDER, |w, wt| {
-            nodes.push((w, wt * std_normal_pdf(w)))
+            let weight = wt * std_normal_pdf(w);
+            if weight > PRUNE_WEIGHT {
+                nodes.push((w, weight))
+            }
         });
     }
     nodes
-}
-
-/// Gauss–Hermite order for a bend seen at standard deviation `s` (in
-/// whitened units per logit unit): 5 + c·s², with c measured against
-/// converged rules for an error ≈ 1e-7: E ln Z needs c = 8 in 2-D (the
-/// error oscillates with the order; c = 5 missed by 10× on one case) and
-/// c = 5 in 3-D/4-D where the cost grows like the fourth power; the
-/// step-like softmax moments need c = 12.
-fn order_for(quantity: Quantity, dim: usize, s: f64) -> usize {
-    let c = match (quantity, dim) {
-        (Quantity::LogNormaliser, 2) => 8.0,
-        (Quantity::LogNormaliser, _) => 5.0,
-        (Quantity::Moments, _) => 12.0,
-    };
-    ((5.0 + c * s * s).ceil() as usize).clamp(1, MAX_ORDER)
-}
-
-fn cost(orders: &[usize]) -> f64 {
-    orders.iter().map(|&n| n as f64).product::<f64>()
-}
-
-/// Shrinks the largest orders until their product fits `budget`.
-fn fit_budget(orders: &mut [usize], budget: usize) {
-    let budget = budget.max(1) as f64;
-    while cost(orders) > budget {
-        let Some(i) = (0..orders.len()).max_by_key(|&i| orders[i]) else {
-            return;
-        };
-        if orders[i] <= 2 {
-            return;
-        }
-        orders[i] = (orders[i] * 7 / 8).max(2);
-    }
 }
 
 /// Walks the pruned tensor Gauss–Hermite grid x = origin + Σ_k z_k axes[k]
@@ -298,7 +667,10 @@ fn walk_tensor(
         f(origin, 1.0);
         return;
     }
-    let rules: Vec<_> = orders.iter().map(|&n| gauss_hermite(n)).collect();
+    let rules: Vec<_> = orders
+        .iter()
+        .map(|&n| gauss_hermite(n.min(MAX_ORDER)))
+        .collect();
     // offsets[k][i·d..] = z_i · axes[k]: the node's displacement on axis k.
     let offsets: Vec<Vec<f64>> = rules
         .iter()
@@ -322,7 +694,7 @@ fn walk_tensor(
     let mut index = vec![0usize; levels];
     let mut k = 0;
     loop {
-        if index[k] == orders[k] {
+        if index[k] == rules[k].nodes.len() {
             if k == 0 {
                 break;
             }
@@ -367,6 +739,8 @@ struct Scratch {
     slopes: Vec<f64>,
     /// A logit point of m − 1 entries.
     point: Vec<f64>,
+    /// Integrand evaluations so far.
+    evaluations: usize,
 }
 
 impl Scratch {
@@ -378,14 +752,22 @@ impl Scratch {
             offsets: z.clone(),
             slopes: z,
             point: vec![0.0; m - 1],
+            evaluations: 0,
         }
     }
 }
 
 /// out += w · f(x) for the full integrand at the logit x.
 fn add_full(quantity: Quantity, x: &[f64], w: f64, out: &mut [f64], s: &mut Scratch) {
+    s.evaluations += 1;
     match quantity {
         Quantity::LogNormaliser => out[0] += w * log_normaliser(x),
+        Quantity::Mean => {
+            crate::math::simplex::inverse_logit_into(x, &mut s.probabilities);
+            for (o, p) in out.iter_mut().zip(&s.probabilities) {
+                *o += w * p;
+            }
+        }
         Quantity::Moments => {
             crate::math::simplex::inverse_logit_into(x, &mut s.probabilities);
             let m = s.probabilities.len();
@@ -492,11 +874,13 @@ fn segment(
             out[0] +=
                 weight * (la[top] * dcdf + lb[top] * (std_normal_pdf(s0) - std_normal_pdf(s1)))
         }
+        Quantity::Mean => out[top] += weight * dcdf,
         Quantity::Moments => {
             out[top] += weight * dcdf;
             out[m + top * m + top] += weight * dcdf;
         }
     }
+    s.evaluations += 1;
     // Remainder: where some other line is within GAP_CUTOFF of the top.
     let (w0, w1) = (s0.max(-T_WINDOW), s1.min(T_WINDOW));
     if w0 >= w1 {
@@ -535,11 +919,12 @@ fn segment(
     } else {
         1.0
     };
-    let (p, e) = (&mut s.probabilities, &mut s.exp_gaps);
+    let (p, e, count) = (&mut s.probabilities, &mut s.exp_gaps, &mut s.evaluations);
     let edges = graded_edges(lo, hi, &[s0, s1], first, 1.0);
     for pair in edges.windows(2) {
         composite_legendre(pair[0], pair[1], 1.0, PANEL_ORDER, |t, wt| {
             let g = weight * wt * std_normal_pdf(t);
+            *count += 1;
             let mut sum = 0.0;
             for j in 0..m {
                 e[j] = if j == top {
@@ -551,6 +936,12 @@ fn segment(
             }
             match quantity {
                 Quantity::LogNormaliser => out[0] += g * sum.ln_1p(),
+                Quantity::Mean => {
+                    let inv = 1.0 / (1.0 + sum);
+                    for j in 0..m {
+                        out[j] += g * if j == top { -sum * inv } else { e[j] * inv };
+                    }
+                }
                 Quantity::Moments => {
                     let inv = 1.0 / (1.0 + sum);
                     for j in 0..m {

@@ -3,20 +3,91 @@
 //!
 //! Its moments and its differential entropy have no closed form; they are
 //! Gaussian expectations of the log-normaliser and of the softmax, computed
-//! by deterministic quadrature whose scheme and order adapt to Σ
-//! ([`super::gaussian_softmax`]).
+//! by deterministic quadrature whose scheme and order adapt to Σ and to the
+//! requested [`Accuracy`] ([`super::gaussian_softmax`]); each comes as an
+//! [`Estimate`] with its error estimate.
 
-use crate::math::simplex::gaussian_softmax::{GaussianSoftmax, Quantity};
+pub use crate::math::simplex::gaussian_softmax::Scheme;
+use crate::math::simplex::gaussian_softmax::{GaussianSoftmax, Integral, Quantity};
 use crate::math::simplex::{inverse_logit_into, logit_into, max_with_zero};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-/// Default upper bound on the number of integrand evaluations for m ≥ 3.
-pub const DEFAULT_NODE_BUDGET: usize = 1 << 18;
-/// Budget of the fast mode for planning ([`LogisticGaussian::for_planning`]).
-pub const PLANNING_NODE_BUDGET: usize = 1 << 12;
+/// The accuracy a caller asks of an expectation: an absolute tolerance on
+/// the value it reports (H(λ); every entry of E(λ) or Cov(λ)) and the most
+/// integrand evaluations it may spend.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Accuracy {
+    pub tolerance: f64,
+    pub max_evaluations: usize,
+}
+
+impl Accuracy {
+    /// Planning: H(λ) to 1e-4 within 2^14 evaluations (≈ 1 ms at m = 5).
+    pub const PLANNING: Accuracy = Accuracy {
+        tolerance: 1e-4,
+        max_evaluations: 1 << 14,
+    };
+    /// Reporting (posterior logs, study tables): 1e-6 within 2^18 evaluations.
+    pub const REPORTING: Accuracy = Accuracy {
+        tolerance: 1e-6,
+        max_evaluations: 1 << 18,
+    };
+
+    /// Checks the fields (for accuracies read from a config).
+    pub fn validate(&self, field: &str) -> Result<()> {
+        if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
+            return Err(Error::invalid(
+                format!("{field}.tolerance"),
+                format!("must be a positive number, got {}", self.tolerance),
+            ));
+        }
+        if self.max_evaluations == 0 {
+            return Err(Error::invalid(
+                format!("{field}.max_evaluations"),
+                "must be at least 1",
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Default for Accuracy {
+    fn default() -> Self {
+        Accuracy::REPORTING
+    }
+}
+
+/// A value computed to a requested [`Accuracy`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimate<T> {
+    pub value: T,
+    /// Estimated absolute error: the change from the scheme's level below
+    /// times a safety factor (tested to bound the true error), or a proved
+    /// bound where that is smaller.
+    pub error: f64,
+    /// Whether `error` is within the requested tolerance; `false` when the
+    /// work limit stopped the refinement first.
+    pub met: bool,
+    /// Integrand evaluations spent.
+    pub evaluations: usize,
+    pub scheme: Scheme,
+}
+
+impl<T> Estimate<T> {
+    fn from_integral(value: T, error: f64, integral: &Integral, accuracy: Accuracy) -> Self {
+        Estimate {
+            value,
+            error,
+            met: error <= accuracy.tolerance,
+            evaluations: integral.evaluations,
+            scheme: integral.scheme,
+        }
+    }
+}
 
 /// A logistic-Gaussian LG(μ, Σ) over m-class probability vectors, with
 /// μ = E(lλ) ∈ R^{m−1} and Σ = Cov(lλ) positive definite.
@@ -28,7 +99,6 @@ pub struct LogisticGaussian {
     ln_det: f64,
     /// Eigen-axes of Σ: (standard deviation, unit direction), largest first.
     axes: Vec<(f64, Vec<f64>)>,
-    node_budget: usize,
 }
 
 impl LogisticGaussian {
@@ -77,7 +147,6 @@ impl LogisticGaussian {
             chol_lower,
             ln_det,
             axes,
-            node_budget: DEFAULT_NODE_BUDGET,
         })
     }
 
@@ -91,22 +160,6 @@ impl LogisticGaussian {
             ));
         }
         Self::new(mean, DMatrix::from_fn(d, d, |i, j| cov[i][j]))
-    }
-
-    /// Sets the maximal number of tensor quadrature nodes used for m ≥ 3
-    /// (default [`DEFAULT_NODE_BUDGET`]); smaller is faster and less accurate.
-    pub fn with_node_budget(mut self, budget: usize) -> Self {
-        self.node_budget = budget.max(1);
-        self
-    }
-
-    /// The fast mode for planning, which evaluates H(λ) millions of times:
-    /// the quadrature budget drops to [`PLANNING_NODE_BUDGET`] evaluations.
-    /// Error of H (tested): m = 2 unchanged (< 1e-8, the line scheme is
-    /// cheap); m = 3 < 1e-5 for eigenvalues ≤ 3; m = 5 < 5e-6 for
-    /// eigenvalues ≤ 1 and < 1e-3 for eigenvalues ≤ 3.
-    pub fn for_planning(self) -> Self {
-        self.with_node_budget(PLANNING_NODE_BUDGET)
     }
 
     /// Number of classes m.
@@ -182,41 +235,38 @@ impl LogisticGaussian {
         0.5 * (d * (2.0 * std::f64::consts::PI * std::f64::consts::E).ln() + self.ln_det)
     }
 
-    /// E[ln(1 + Σ_j e^{lλ_j})], the expected log-normaliser of (6.78).
-    pub fn expected_log_normaliser(&self) -> f64 {
-        let mut out = [0.0];
-        self.quadrature()
-            .expectation(Quantity::LogNormaliser, &mut out);
-        out[0]
+    /// E[ln(1 + Σ_j e^{lλ_j})], the expected log-normaliser of (6.78), to
+    /// the accuracy asked.
+    pub fn expected_log_normaliser(&self, accuracy: Accuracy) -> Estimate<f64> {
+        let integral = self.integrate(Quantity::LogNormaliser, accuracy.tolerance, accuracy);
+        Estimate::from_integral(integral.values[0], integral.error, &integral, accuracy)
     }
 
-    fn quadrature(&self) -> GaussianSoftmax<'_> {
+    fn integrate(&self, quantity: Quantity, tolerance: f64, accuracy: Accuracy) -> Integral {
         GaussianSoftmax {
             mean: &self.mean,
             axes: &self.axes,
-            budget: self.node_budget,
         }
-    }
-
-    /// The quadrature scheme used for the entropy at this Σ (diagnostics).
-    pub fn quadrature_scheme(&self) -> String {
-        self.quadrature().describe(Quantity::LogNormaliser)
+        .integrate(quantity, tolerance, accuracy.max_evaluations)
     }
 
     /// Differential entropy H(λ), Lemma 6.4.1 (6.78) with the factor m of (6.86):
-    /// `H(λ) = H(lλ) + Σ_i E(lλ_i) − m·E[ln(1 + Σ_j e^{lλ_j})]`.
+    /// `H(λ) = H(lλ) + Σ_i E(lλ_i) − m·E[ln(1 + Σ_j e^{lλ_j})]`, to the
+    /// accuracy asked (E ln Z to tolerance / m). The estimate is kept within
+    /// the proved bounds [`Self::entropy_lower_bound`],
+    /// [`Self::entropy_upper_bound`], and its error never exceeds their gap.
     ///
-    /// Accuracy (absolute error of H, tested against independent references):
-    /// - m = 2: < 1e-8 for every σ² ≤ 10³ and |μ| ≤ 50 (line scheme);
-    /// - m = 3: < 1e-6 for every eigenvalue of Σ ≤ 10³ and |μ| ≤ 50 (tensor
-    ///   rule up to eigenvalues ≈ 30, nested rule beyond);
-    /// - m = 4, 5: < 1e-6 while every eigenvalue of Σ is ≤ 3; beyond, the
-    ///   tensor rule is limited by its budget: at Σ = 10·I and 100·I (m = 5)
-    ///   it agrees with 4·10⁶-sample Monte Carlo within the standard error
-    ///   (2.5e-3 and 1e-2), so the 1e-6 target is not met there.
-    pub fn entropy(&self) -> f64 {
+    /// Measured (tests against converged tensor rules, brute force and
+    /// 10⁸-sample Monte Carlo): m = 2 exact to 1e-10 at any variance; m = 3
+    /// to 1e-6 at eigenvalues up to 10³; m = 5 to 1e-6 up to eigenvalues ≈ 10
+    /// within the reporting limit, beyond that `met` is false.
+    pub fn entropy(&self, accuracy: Accuracy) -> Estimate<f64> {
         let m = self.num_classes() as f64;
-        self.logit_entropy() + self.mean.iter().sum::<f64>() - m * self.expected_log_normaliser()
+        let integral = self.integrate(Quantity::LogNormaliser, accuracy.tolerance / m, accuracy);
+        let (lower, upper) = (self.entropy_lower_bound(), self.entropy_upper_bound());
+        let h = self.logit_entropy() + self.mean.iter().sum::<f64>() - m * integral.values[0];
+        let error = (m * integral.error).min(upper - lower);
+        Estimate::from_integral(h.clamp(lower, upper), error, &integral, accuracy)
     }
 
     /// Upper bound (6.87) of Lemma 6.4.2:
@@ -245,17 +295,22 @@ impl LogisticGaussian {
         self.logit_entropy() + self.mean.iter().sum::<f64>() - m * (m.ln() + max_mean + spread)
     }
 
-    /// E(λ), the expected probability vector (by quadrature).
-    pub fn expected_lambda(&self) -> Vec<f64> {
-        self.moments().0
+    /// E(λ), the expected probability vector, to the accuracy asked (each
+    /// entry); the second moments are not computed.
+    pub fn expected_lambda(&self, accuracy: Accuracy) -> Estimate<Vec<f64>> {
+        let integral = self.integrate(Quantity::Mean, accuracy.tolerance, accuracy);
+        let error = integral.error.min(1.0);
+        Estimate::from_integral(integral.values.clone(), error, &integral, accuracy)
     }
 
     /// E(λ) and Cov(λ) (m×m) of LG(μ, Σ) (6.16), by quadrature: λ is the
-    /// inverse logit (6.79) of lλ ~ N(μ, Σ).
-    pub fn moments(&self) -> (Vec<f64>, DMatrix<f64>) {
+    /// inverse logit (6.79) of lλ ~ N(μ, Σ). The tolerance holds for every
+    /// entry of both: Cov = E[λλᵀ] − E λ E λᵀ carries up to three times the
+    /// error of one moment, so the moments are integrated to a third of it.
+    pub fn moments(&self, accuracy: Accuracy) -> Estimate<(Vec<f64>, DMatrix<f64>)> {
         let m = self.num_classes();
-        let mut out = vec![0.0; Quantity::Moments.len(m)];
-        self.quadrature().expectation(Quantity::Moments, &mut out);
+        let integral = self.integrate(Quantity::Moments, accuracy.tolerance / 3.0, accuracy);
+        let out = &integral.values;
         let mean = out[..m].to_vec();
         let mut cov = DMatrix::<f64>::zeros(m, m);
         for i in 0..m {
@@ -265,7 +320,8 @@ impl LogisticGaussian {
                 cov[(j, i)] = c;
             }
         }
-        (mean, cov)
+        let error = (3.0 * integral.error).min(1.0);
+        Estimate::from_integral((mean, cov), error, &integral, accuracy)
     }
 }
 
@@ -279,19 +335,30 @@ mod tests {
     use proptest::prelude::*;
     use rand::SeedableRng;
 
-    /// Plain tensor Gauss–Hermite of a fixed order on the Cholesky factor,
-    /// without pruning: an implementation independent of the library's.
-    pub(super) fn plain_tensor_reference(mean: &[f64], cov: &DMatrix<f64>, order: usize) -> f64 {
+    /// Plain tensor Gauss–Hermite of a fixed order on the Cholesky factor
+    /// (an implementation independent of the library's): [E ln Z, E λ,
+    /// E λλᵀ row-major]. Nodes of weight below 1e-20 are skipped.
+    fn plain_tensor(mean: &[f64], cov: &DMatrix<f64>, order: usize) -> Vec<f64> {
         let d = mean.len();
+        let m = d + 1;
         let l = cov.clone().cholesky().unwrap().l();
         let rule = crate::math::simplex::quadrature::gauss_hermite(order);
         let mut idx = vec![0usize; d];
-        let mut acc = 0.0;
+        let mut acc = vec![0.0; 1 + m + m * m];
         loop {
-            let z = DVector::from_iterator(d, idx.iter().map(|&i| rule.nodes[i]));
             let w: f64 = idx.iter().map(|&i| rule.weights[i]).product();
-            let x: Vec<f64> = (&l * z).iter().zip(mean).map(|(a, b)| a + b).collect();
-            acc += w * log_normaliser(&x);
+            if w > 1e-20 {
+                let z = DVector::from_iterator(d, idx.iter().map(|&i| rule.nodes[i]));
+                let x: Vec<f64> = (&l * z).iter().zip(mean).map(|(a, b)| a + b).collect();
+                acc[0] += w * log_normaliser(&x);
+                let p = crate::math::simplex::inverse_logit(&x);
+                for i in 0..m {
+                    acc[1 + i] += w * p[i];
+                    for j in 0..m {
+                        acc[1 + m + i * m + j] += w * p[i] * p[j];
+                    }
+                }
+            }
             let mut k = 0;
             while k < d {
                 idx[k] += 1;
@@ -305,6 +372,113 @@ mod tests {
                 return acc;
             }
         }
+    }
+
+    /// The plain tensor rule with its order raised ×1.5 until no value moves
+    /// by more than 1e-10: the converged reference and the order reached.
+    fn converged_tensor(mean: &[f64], cov: &DMatrix<f64>) -> (Vec<f64>, usize) {
+        let mut order = 20;
+        let mut previous = plain_tensor(mean, cov, order);
+        loop {
+            order = order * 3 / 2;
+            let current = plain_tensor(mean, cov, order);
+            let change = previous
+                .iter()
+                .zip(&current)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            if change < 1e-10 {
+                return (current, order);
+            }
+            assert!(
+                order < 225,
+                "the reference did not converge (change {change:e})"
+            );
+            previous = current;
+        }
+    }
+
+    /// Σ with largest eigenvalue `largest`: λ_max·(0.8 I + 0.2·11ᵀ)/(0.8 +
+    /// 0.2 d), the benchmarks' shape, or a random rotation of eigenvalues
+    /// largest·(1, 1/2, 1/4, …).
+    fn shaped_cov(d: usize, largest: f64, rotated: Option<u64>) -> DMatrix<f64> {
+        match rotated {
+            None => {
+                let scale = largest / (0.8 + 0.2 * d as f64);
+                DMatrix::from_fn(d, d, |i, j| scale * (0.2 + if i == j { 0.8 } else { 0.0 }))
+            }
+            Some(seed) => {
+                let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+                let q = DMatrix::from_fn(d, d, |_, _| rng.random_range(-1.0..1.0))
+                    .qr()
+                    .q();
+                let eigs = DVector::from_fn(d, |i, _| largest * 0.5f64.powi(i as i32));
+                &q * DMatrix::from_diagonal(&eigs) * q.transpose()
+            }
+        }
+    }
+
+    fn bench_mean(d: usize) -> Vec<f64> {
+        (0..d).map(|i| [0.5, -0.2, 1.0, -1.5][i % 4]).collect()
+    }
+
+    /// Checks one LG against reference values [E ln Z, E λ, E λλᵀ] (each
+    /// with an allowance `slack` for the reference's own error) at both
+    /// accuracies: the error estimate bounds the true error, and a met
+    /// tolerance holds. Returns the largest true error of H seen.
+    fn check_against(lg: &LogisticGaussian, reference: &[f64], slack: f64, label: &str) -> f64 {
+        let m = lg.num_classes();
+        let mut worst = 0.0_f64;
+        for accuracy in [Accuracy::PLANNING, Accuracy::REPORTING] {
+            let tol = accuracy.tolerance;
+            let h = lg.entropy(accuracy);
+            let h_ref =
+                lg.logit_entropy() + lg.mean_logit().iter().sum::<f64>() - m as f64 * reference[0];
+            let true_h = (h.value - h_ref).abs();
+            worst = worst.max(true_h);
+            assert!(
+                true_h <= h.error + m as f64 * slack,
+                "{label} tol {tol:e}: H error {true_h:e} above its estimate {:e} ({})",
+                h.error,
+                h.scheme
+            );
+            assert!(
+                !h.met || true_h <= tol + m as f64 * slack,
+                "{label}: met but {true_h:e}"
+            );
+            let mean = lg.expected_lambda(accuracy);
+            let (moments_mean, cov) = lg.moments(accuracy).value;
+            let moments = lg.moments(accuracy);
+            for i in 0..m {
+                let e = (mean.value[i] - reference[1 + i]).abs();
+                assert!(
+                    e <= mean.error + slack,
+                    "{label} tol {tol:e}: E λ{i} error {e:e} above {:e} ({})",
+                    mean.error,
+                    mean.scheme
+                );
+                assert!(
+                    !mean.met || e <= tol + slack,
+                    "{label}: E λ{i} met but {e:e}"
+                );
+                assert!((moments_mean[i] - reference[1 + i]).abs() <= moments.error + slack);
+                for j in 0..m {
+                    let c_ref = reference[1 + m + i * m + j] - reference[1 + i] * reference[1 + j];
+                    let e = (cov[(i, j)] - c_ref).abs();
+                    assert!(
+                        e <= moments.error + 3.0 * slack,
+                        "{label} tol {tol:e}: Cov λ{i}λ{j} error {e:e} above {:e} ({})",
+                        moments.error,
+                        moments.scheme
+                    );
+                    assert!(
+                        !moments.met || e <= tol + 3.0 * slack,
+                        "{label}: Cov met but {e:e}"
+                    );
+                }
+            }
+        }
+        worst
     }
 
     fn logistic(x: f64) -> f64 {
@@ -342,36 +516,24 @@ mod tests {
     fn entropy_of_the_thesis_prior() {
         // −H(λ) for LG(1.218, 1.219), m = 2: 0.42580509733 (adaptive
         // quadrature, scipy.integrate.quad, error estimate 1e-10).
-        let h = lg1(1.218, 1.219).entropy();
+        let h = lg1(1.218, 1.219).entropy(Accuracy::REPORTING).value;
         assert!((-h - 0.425_805_097_33).abs() < 1e-8, "−H = {}", -h);
     }
 
+    /// m = 2 against brute force over the whole range: every integrand
+    /// within its error estimate (the line scheme's 1e-10) and the tolerance.
     #[test]
-    fn entropy_accuracy_m2_over_the_whole_range() {
+    fn error_control_m2_over_the_whole_range() {
         for &var in &[
             1e-4, 0.01, 0.5, 1.0, 1.0001, 2.0, 10.0, 50.0, 100.0, 500.0, 1000.0,
         ] {
             for &mu in &[-50.0, -20.0, -3.0, -0.7, 0.0, 0.3, 1.0, 8.0, 35.0, 50.0] {
                 let lg = lg1(mu, var);
-                let r = reference_1d(mu, var);
-                let e = lg.expected_log_normaliser();
-                assert!(
-                    (e - r[0]).abs() < 1e-9,
-                    "E ln Z: mu={mu} var={var}: {e} vs {}",
-                    r[0]
-                );
-                let (mean, cov) = lg.moments();
-                assert!(
-                    (mean[0] - r[1]).abs() < 1e-9,
-                    "E λ0: mu={mu} var={var}: {} vs {}",
-                    mean[0],
-                    r[1]
-                );
-                let var_ref = r[2] - r[1] * r[1];
-                assert!(
-                    (cov[(0, 0)] - var_ref).abs() < 1e-9,
-                    "Var λ0: mu={mu} var={var}"
-                );
+                let [z, p, pp] = reference_1d(mu, var);
+                let q = 1.0 - p;
+                let reference = [z, p, q, pp, p - pp, p - pp, 1.0 - 2.0 * p + pp];
+                check_against(&lg, &reference, 1e-10, &format!("m=2 μ={mu} σ²={var}"));
+                let mean = lg.expected_lambda(Accuracy::REPORTING).value;
                 assert!((mean[0] + mean[1] - 1.0).abs() < 1e-10);
             }
         }
@@ -429,7 +591,7 @@ mod tests {
         for (m, scale) in [(3, 0.5), (3, 2.0), (5, 0.5), (5, 1.5)] {
             let mean: Vec<f64> = (0..m - 1).map(|_| rng.random_range(-2.0..2.0)).collect();
             let lg = LogisticGaussian::new(mean, random_spd(m - 1, scale, &mut rng))?;
-            let h = lg.entropy();
+            let h = lg.entropy(Accuracy::REPORTING).value;
             let (mc, se) = mc_entropy(&lg, 200_000, 11 + m as u64);
             assert!(
                 (h - mc).abs() < 4.0 * se,
@@ -463,12 +625,12 @@ mod tests {
     /// against the joint Gaussian density by composite Gauss–Legendre in
     /// logit space over ±9σ, with 0.25-wide panels within 40 logit units of
     /// the bends (x₁ = 0, x₂ = 0, x₁ = x₂) and σ/4 elsewhere.
-    fn reference_2d(lg: &LogisticGaussian) -> [f64; 4] {
+    fn reference_2d(lg: &LogisticGaussian) -> Vec<f64> {
         let mu = lg.mean_logit();
         let cov = lg.cov_logit();
         let (s0, s1) = (cov[(0, 0)].sqrt(), cov[(1, 1)].sqrt());
         let coarse = |s: f64| (s / 4.0).max(0.25);
-        let mut acc = [0.0; 4];
+        let mut acc = vec![0.0; 1 + 3 + 9];
         let outer = graded_edges(
             mu[1] - 9.0 * s1,
             mu[1] + 9.0 * s1,
@@ -492,9 +654,12 @@ mod tests {
                         let w = wx * wy * lg.ln_pdf_logit(&[x, y]).exp();
                         let p = crate::math::simplex::inverse_logit(&[x, y]);
                         acc[0] += w * log_normaliser(&[x, y]);
-                        acc[1] += w * p[0];
-                        acc[2] += w * p[1];
-                        acc[3] += w * p[0] * p[1];
+                        for i in 0..3 {
+                            acc[1 + i] += w * p[i];
+                            for j in 0..3 {
+                                acc[4 + 3 * i + j] += w * p[i] * p[j];
+                            }
+                        }
                     })
                 }
             })
@@ -502,10 +667,10 @@ mod tests {
         acc
     }
 
+    /// m = 3 against brute force in logit space, eigenvalues up to 10³.
     #[test]
-    fn entropy_accuracy_m3_up_to_variance_1000() -> TestResult {
-        // H(λ) = … − 3·E ln Z: an error below 3e-7 in E ln Z keeps H within 1e-6.
-        for (mu, c) in [
+    fn error_control_m3_up_to_variance_1000() -> TestResult {
+        let mut cases: Vec<(Vec<f64>, DMatrix<f64>)> = [
             (vec![0.3, -0.5], [[1.0, 0.3], [0.3, 0.5]]),
             (vec![2.0, 1.0], [[3.0, -1.0], [-1.0, 4.0]]),
             (vec![-1.0, 0.5], [[10.0, 0.0], [0.0, 10.0]]),
@@ -513,92 +678,128 @@ mod tests {
             (vec![0.4, -0.8], [[100.0, 30.0], [30.0, 80.0]]),
             (vec![50.0, -50.0], [[1000.0, -400.0], [-400.0, 600.0]]),
             (vec![0.0, 0.0], [[1000.0, 0.0], [0.0, 1000.0]]),
+        ]
+        .into_iter()
+        .map(|(mu, c)| {
+            (
+                mu,
+                DMatrix::from_row_slice(2, 2, &[c[0][0], c[0][1], c[1][0], c[1][1]]),
+            )
+        })
+        .collect();
+        for largest in [1.0, 10.0, 100.0] {
+            cases.push((bench_mean(2), shaped_cov(2, largest, None)));
+            cases.push((bench_mean(2), shaped_cov(2, largest, Some(3))));
+        }
+        for (mu, cov) in cases {
+            let lg = LogisticGaussian::new(mu.clone(), cov.clone())?;
+            let reference = reference_2d(&lg);
+            check_against(&lg, &reference, 2e-9, &format!("m=3 μ={mu:?} Σ={cov:?}"));
+        }
+        Ok(())
+    }
+
+    /// m = 4 and 5 against the converged plain tensor rule (eigenvalues up
+    /// to 10 at m = 4 and 3 at m = 5: beyond, the reference itself needs
+    /// orders whose 4-D grids take minutes; Monte Carlo covers them).
+    #[test]
+    fn error_control_m4_m5_against_converged_tensor() -> TestResult {
+        for (d, largest, rotated) in [
+            (3, 1.0, None),
+            (3, 10.0, Some(5)),
+            (4, 0.3, None),
+            (4, 1.0, None),
+            (4, 1.0, Some(7)),
+            (4, 3.0, None),
         ] {
-            let lg = LogisticGaussian::from_rows(mu, &[c[0].to_vec(), c[1].to_vec()])?;
-            let r = reference_2d(&lg);
-            let e = lg.expected_log_normaliser();
-            let scheme = lg.quadrature_scheme();
-            assert!(
-                (e - r[0]).abs() < 3e-7,
-                "{c:?} ({scheme}): E ln Z {e} vs {} (diff {:e})",
-                r[0],
-                e - r[0]
-            );
-            let (mean, cov) = lg.moments();
-            assert!(
-                (mean[0] - r[1]).abs() < 1e-7,
-                "{c:?} ({scheme}): E λ0 {} vs {}",
-                mean[0],
-                r[1]
-            );
-            assert!(
-                (mean[1] - r[2]).abs() < 1e-7,
-                "{c:?} ({scheme}): E λ1 {} vs {}",
-                mean[1],
-                r[2]
-            );
-            let cov01 = r[3] - r[1] * r[2];
-            assert!(
-                (cov[(0, 1)] - cov01).abs() < 1e-7,
-                "{c:?} ({scheme}): Cov λ0λ1 {} vs {cov01}",
-                cov[(0, 1)]
-            );
-        }
-        Ok(())
-    }
-
-    #[test]
-    fn entropy_accuracy_m5_small_variance() -> TestResult {
-        // Against a plain (unpruned, Cholesky-axes) tensor rule of order 30.
-        for var in [0.3, 1.0, 3.0] {
-            let mean = vec![0.5, -0.2, 1.0, -1.5];
-            let cov = DMatrix::from_fn(4, 4, |i, j| if i == j { var } else { 0.2 * var });
+            let (mean, cov) = (bench_mean(d), shaped_cov(d, largest, rotated));
             let lg = LogisticGaussian::new(mean.clone(), cov.clone())?;
-            let r = plain_tensor_reference(&mean, &cov, 30);
-            let e = lg.expected_log_normaliser();
-            // H error = 5 × this.
-            assert!(
-                (e - r).abs() < 2e-7,
-                "var {var}: {e} vs {r} (diff {:e})",
-                e - r
+            let (reference, order) = converged_tensor(&mean, &cov);
+            let worst = check_against(
+                &lg,
+                &reference,
+                1e-10,
+                &format!("m={} λ_max={largest} {rotated:?}", d + 1),
+            );
+            eprintln!(
+                "m={} λ_max={largest}: reference order {order}, worst H error {worst:e}",
+                d + 1
             );
         }
         Ok(())
     }
 
+    /// Σ → 0: the plug-in values ln Z(μ) and softmax(μ).
     #[test]
-    fn planning_mode_error_is_as_stated() -> TestResult {
-        for (var, bound) in [(0.3, 5e-6), (1.0, 5e-6), (3.0, 1e-3)] {
-            let mean = vec![0.5, -0.2, 1.0, -1.5];
-            let cov = DMatrix::from_fn(4, 4, |i, j| if i == j { var } else { 0.2 * var });
-            let fast = LogisticGaussian::new(mean.clone(), cov.clone())?.for_planning();
-            let exact = fast.logit_entropy() + mean.iter().sum::<f64>()
-                - 5.0 * plain_tensor_reference(&mean, &cov, 30);
-            let h = fast.entropy();
+    fn small_variance_gives_the_plug_in_values() -> TestResult {
+        for d in [1, 2, 4, 9] {
+            let mean = bench_mean(d);
+            let lg = LogisticGaussian::new(mean.clone(), DMatrix::identity(d, d) * 1e-14)?;
+            let z = lg.expected_log_normaliser(Accuracy::REPORTING);
             assert!(
-                (h - exact).abs() < bound,
-                "m=5 var {var}: {h} vs {exact} ({:e})",
-                h - exact
+                (z.value - log_normaliser(&mean)).abs() < 1e-9 && z.met,
+                "d={d}: {z:?}"
             );
+            let e = lg.expected_lambda(Accuracy::REPORTING);
+            let p = crate::math::simplex::inverse_logit(&mean);
+            for (a, b) in e.value.iter().zip(&p) {
+                assert!((a - b).abs() < 1e-9, "d={d}: {a} vs {b}");
+            }
         }
-        for var in [1.0, 3.0] {
-            let fast = LogisticGaussian::from_rows(
-                vec![0.7, -0.4],
-                &[vec![var, 0.2 * var], vec![0.2 * var, 0.7 * var]],
-            )?
-            .for_planning();
-            let exact = LogisticGaussian::from_rows(
-                vec![0.7, -0.4],
-                &[vec![var, 0.2 * var], vec![0.2 * var, 0.7 * var]],
-            )?;
-            let r = reference_2d(&exact)[0];
-            let h_exact = exact.logit_entropy() + 0.3 - 3.0 * r;
-            assert!(
-                (fast.entropy() - h_exact).abs() < 1e-5,
-                "m=3 var {var}: {:e}",
-                fast.entropy() - h_exact
-            );
+        Ok(())
+    }
+
+    /// A tolerance that cannot be met within the work limit says so, and its
+    /// error estimate stays within the proved bounds' gap.
+    #[test]
+    fn an_unmet_tolerance_is_reported() -> TestResult {
+        let lg = LogisticGaussian::new(bench_mean(4), shaped_cov(4, 100.0, None))?;
+        let h = lg.entropy(Accuracy::REPORTING);
+        assert!(!h.met && h.error > 1e-6, "{h:?}");
+        assert!(h.error <= lg.entropy_upper_bound() - lg.entropy_lower_bound());
+        assert!(h.evaluations <= Accuracy::REPORTING.max_evaluations + 2 * 100_000);
+        let tiny = Accuracy {
+            tolerance: 1e-8,
+            max_evaluations: 10,
+        };
+        let lg3 = LogisticGaussian::new(bench_mean(2), shaped_cov(2, 10.0, None))?;
+        let h = lg3.entropy(tiny);
+        assert!(!h.met, "{h:?}");
+        assert!(Accuracy {
+            tolerance: 0.0,
+            max_evaluations: 1
         }
+        .validate("a")
+        .is_err());
+        assert!(Accuracy {
+            tolerance: 1e-4,
+            max_evaluations: 0
+        }
+        .validate("a")
+        .is_err());
+        Ok(())
+    }
+
+    /// A class far below the others is dropped with its bound: an
+    /// AVD-like posterior (means tens of σ apart) against the same LG with
+    /// those classes' logits lowered further, which moves nothing.
+    #[test]
+    fn classes_out_of_the_race_are_dropped_within_their_bound() -> TestResult {
+        let mean = vec![-117.2, -8.5, -14.7, -78.4];
+        let cov = shaped_cov(4, 274.0, Some(3)) * 0.05 + DMatrix::identity(4, 4) * 2.0;
+        let lg = LogisticGaussian::new(mean.clone(), cov.clone())?;
+        let h = lg.entropy(Accuracy::REPORTING);
+        assert!(h.met, "{h:?}");
+        let mut lower = mean.clone();
+        lower[0] -= 100.0;
+        lower[3] -= 100.0;
+        let lg2 = LogisticGaussian::new(lower, cov)?;
+        let z1 = lg.expected_log_normaliser(Accuracy::REPORTING);
+        let z2 = lg2.expected_log_normaliser(Accuracy::REPORTING);
+        assert!(
+            (z1.value - z2.value).abs() <= z1.error + z2.error,
+            "{z1:?} {z2:?}"
+        );
         Ok(())
     }
 
@@ -606,7 +807,7 @@ mod tests {
     fn moments_are_consistent_m4() -> TestResult {
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         let lg = LogisticGaussian::new(vec![0.5, -1.0, 0.2], random_spd(3, 1.0, &mut rng))?;
-        let (mean, cov) = lg.moments();
+        let (mean, cov) = lg.moments(Accuracy::REPORTING).value;
         assert!((mean.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         for i in 0..4 {
             let row: f64 = (0..4).map(|j| cov[(i, j)]).sum();
@@ -662,14 +863,14 @@ mod tests {
         #![proptest_config(ProptestConfig::with_cases(64))]
         #[test]
         fn bounds_bracket_the_entropy(lg in arb_lg()) {
-            let h = lg.entropy();
+            let h = lg.entropy(Accuracy::REPORTING).value;
             prop_assert!(lg.entropy_upper_bound() >= h - 1e-9, "upper {} < H {}", lg.entropy_upper_bound(), h);
             prop_assert!(lg.entropy_lower_bound() <= h + 1e-9, "lower {} > H {}", lg.entropy_lower_bound(), h);
         }
 
         #[test]
         fn expected_lambda_is_a_probability_vector(lg in arb_lg()) {
-            let e = lg.expected_lambda();
+            let e = lg.expected_lambda(Accuracy::REPORTING).value;
             prop_assert!((e.iter().sum::<f64>() - 1.0).abs() < 1e-10);
             prop_assert!(e.iter().all(|&v| (-1e-12..=1.0 + 1e-12).contains(&v)));
         }
@@ -689,33 +890,97 @@ mod tests {
         let m: f64 = 2.0;
         let printed =
             lg.logit_entropy() - m * m.ln() - (1000.0 / (2.0 * std::f64::consts::PI)).sqrt();
-        let h = lg.entropy();
+        let h = lg.entropy(Accuracy::REPORTING).value;
         assert!(printed > h, "the erratum is real: {printed} > {h}");
         assert!(lg.entropy_lower_bound() <= h);
     }
 }
 
 #[cfg(test)]
-mod slow_tests {
+mod monte_carlo_tests {
     use super::*;
+    use crate::math::simplex::log_normaliser;
+    use rand::SeedableRng;
+    use rayon::prelude::*;
 
-    /// The stated m = 5 accuracy at large variance: agreement with Monte
-    /// Carlo within 4 standard errors (the quadrature error is below the
-    /// Monte-Carlo resolution, not below 1e-6).
-    #[test]
-    #[ignore = "slow: 4·10⁶ Monte-Carlo samples per case; run with --ignored"]
-    fn entropy_m5_large_variance_agrees_with_monte_carlo() -> crate::Result<()> {
-        for var in [10.0, 100.0] {
-            let mean = vec![0.5, -0.2, 1.0, -1.5];
-            let cov = DMatrix::from_fn(4, 4, |i, j| if i == j { var } else { 0.2 * var });
-            let lg = LogisticGaussian::new(mean, cov)?;
-            let (mc, se) = tests::mc_entropy(&lg, 4_000_000, 1);
-            let h = lg.entropy();
-            eprintln!(
-                "m=5 Σ={var}·(0.8 I + 0.2 11ᵀ): {} H {h} vs MC {mc} ± {se}",
-                lg.quadrature_scheme()
+    /// Monte Carlo over n draws (chunks of 10⁶ with seeds seed + chunk, in
+    /// parallel): means and standard errors of [ln Z, λ_0 … λ_{m−1}].
+    fn monte_carlo(lg: &LogisticGaussian, n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
+        let m = lg.num_classes();
+        let chunk = 1_000_000;
+        let sums = (0..n.div_ceil(chunk))
+            .into_par_iter()
+            .map(|c| {
+                let mut rng = rand::rngs::StdRng::seed_from_u64(seed + c as u64);
+                let mut acc = vec![0.0; 2 * (m + 1)];
+                let mut p = vec![0.0; m];
+                for _ in 0..chunk.min(n - c * chunk) {
+                    let l = lg.sample_logit(&mut rng);
+                    crate::math::simplex::inverse_logit_into(&l, &mut p);
+                    let z = log_normaliser(&l);
+                    acc[0] += z;
+                    acc[m + 1] += z * z;
+                    for i in 0..m {
+                        acc[1 + i] += p[i];
+                        acc[m + 2 + i] += p[i] * p[i];
+                    }
+                }
+                acc
+            })
+            .reduce(
+                || vec![0.0; 2 * (m + 1)],
+                |a, b| a.iter().zip(&b).map(|(x, y)| x + y).collect(),
             );
-            assert!((h - mc).abs() < 4.0 * se, "var {var}: {h} vs {mc} ± {se}");
+        let nf = n as f64;
+        let mean: Vec<f64> = sums[..=m].iter().map(|s| s / nf).collect();
+        let se = (0..=m)
+            .map(|i| ((sums[m + 1 + i] / nf - mean[i] * mean[i]).max(0.0) / nf).sqrt())
+            .collect();
+        (mean, se)
+    }
+
+    /// The sanity check at m = 5 and 10, eigenvalues up to 100 (10⁸ draws
+    /// for two cases, 10⁷ for the others): H(λ) and E(λ) agree with Monte
+    /// Carlo within their error estimates plus 4.5 standard errors.
+    #[test]
+    fn expectations_agree_with_monte_carlo_at_m5_and_m10() -> crate::Result<()> {
+        for (d, largest, n) in [
+            (4, 10.0, 10_000_000),
+            (4, 100.0, 100_000_000),
+            (9, 1.0, 10_000_000),
+            (9, 10.0, 100_000_000),
+            (9, 100.0, 10_000_000),
+        ] {
+            let mean: Vec<f64> = (0..d).map(|i| [0.5, -0.2, 1.0, -1.5][i % 4]).collect();
+            let scale = largest / (0.8 + 0.2 * d as f64);
+            let cov = DMatrix::from_fn(d, d, |i, j| scale * (0.2 + if i == j { 0.8 } else { 0.0 }));
+            let lg = LogisticGaussian::new(mean, cov)?;
+            let (mc, se) = monte_carlo(&lg, n, 1000 * d as u64);
+            let m = (d + 1) as f64;
+            for accuracy in [Accuracy::PLANNING, Accuracy::REPORTING] {
+                let h = lg.entropy(accuracy);
+                let h_mc = lg.logit_entropy() + lg.mean_logit().iter().sum::<f64>() - m * mc[0];
+                let diff = (h.value - h_mc).abs();
+                eprintln!(
+                    "m={} λ_max={largest} tol {:e}: H {} ± {:e} ({}, met {}) vs MC {h_mc} ± {:e}",
+                    d + 1,
+                    accuracy.tolerance,
+                    h.value,
+                    h.error,
+                    h.scheme,
+                    h.met,
+                    m * se[0]
+                );
+                assert!(diff <= h.error + 4.5 * m * se[0], "H: {diff:e}");
+                let e = lg.expected_lambda(accuracy);
+                for i in 0..=d {
+                    let diff = (e.value[i] - mc[1 + i]).abs();
+                    assert!(
+                        diff <= e.error + 4.5 * se[1 + i],
+                        "E λ{i}: {diff:e} ({e:?})"
+                    );
+                }
+            }
         }
         Ok(())
     }

@@ -5,7 +5,6 @@ use super::{sample_categorical, sample_normal, PlanningBelief, PredictionContext
 use crate::graph::Key;
 use crate::math::geometry::perturb;
 use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
-use crate::math::simplex::lg::LogisticGaussian;
 use crate::planning::reward::{Categorical, ClassPosterior};
 use crate::Result;
 use rand::{Rng, RngExt};
@@ -54,7 +53,7 @@ impl ClassPosterior for Particles {
     }
     fn entropy(&self) -> f64 {
         crate::math::simplex::cloud::particle_lg_fit(&self.0)
-            .map(|lg| lg.for_planning().entropy())
+            .map(|lg| ClassPosterior::entropy(&lg))
             .unwrap_or(f64::NAN)
     }
 }
@@ -127,13 +126,7 @@ impl PlanningBelief for HybridPrediction {
                         Box::new(Categorical(self.beliefs[0].class_prior()))
                             as Box<dyn ClassPosterior>
                     }
-                    0 => Box::new(
-                        LogisticGaussian::new(
-                            self.context.llambda0.iter().copied().collect(),
-                            self.context.llambda0_cov.clone(),
-                        )?
-                        .for_planning(),
-                    ),
+                    0 => self.context.shared.prior_posterior()?,
                     1 => Box::new(Categorical(particles[0].clone())),
                     _ => Box::new(Particles(particles)),
                 })

@@ -214,23 +214,14 @@ impl PlanningBelief for JlpPrediction {
 
     fn class_posteriors(&self) -> Result<Vec<Box<dyn ClassPosterior>>> {
         let values = self.belief.values();
-        let prior = || {
-            LogisticGaussian::new(
-                self.context.llambda0.iter().copied().collect(),
-                self.context.llambda0_cov.clone(),
-            )
-        };
         self.objects
             .iter()
-            .map(|o| {
-                let lg = match self.llambda.get(o) {
-                    Some(&k) => LogisticGaussian::new(
-                        values.vector(k)?.iter().copied().collect(),
-                        self.belief.marginal(k)?,
-                    )?,
-                    None => prior()?,
-                };
-                Ok(Box::new(lg.for_planning()) as Box<dyn ClassPosterior>)
+            .map(|o| match self.llambda.get(o) {
+                Some(&k) => Ok(Box::new(LogisticGaussian::new(
+                    values.vector(k)?.iter().copied().collect(),
+                    self.belief.marginal(k)?,
+                )?) as Box<dyn ClassPosterior>),
+                None => self.context.shared.prior_posterior(),
             })
             .collect()
     }

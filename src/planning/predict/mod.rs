@@ -3,8 +3,9 @@
 
 use crate::math::camera::CameraConfig;
 use crate::math::geometry::Pose2;
+use crate::math::simplex::lg::LogisticGaussian;
 use crate::models::ClassifierUncertaintyModel;
-use crate::planning::reward::ClassPosterior;
+use crate::planning::reward::{ClassPosterior, Summarised};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, RngExt};
@@ -25,6 +26,9 @@ pub struct PredictionContext {
     pub geometric_sigmas: [f64; 3],
     pub llambda0: DVector<f64>,
     pub llambda0_cov: DMatrix<f64>,
+    /// E(λ) and H(λ) of the l-λ prior, computed on first use (`None`: the
+    /// prior is not a logistic-Gaussian).
+    prior_summary: std::sync::OnceLock<Option<Summarised>>,
 }
 
 impl PredictionContext {
@@ -43,7 +47,30 @@ impl PredictionContext {
             geometric_sigmas: noise.geometric_sigmas,
             llambda0,
             llambda0_cov,
+            prior_summary: std::sync::OnceLock::new(),
         }
+    }
+
+    /// The class posterior of an object not seen yet: the l-λ prior's E(λ)
+    /// and H(λ), integrated once for the whole planning run.
+    pub fn prior_posterior(&self) -> Result<Box<dyn ClassPosterior>> {
+        self.prior_summary
+            .get_or_init(|| {
+                LogisticGaussian::new(
+                    self.llambda0.iter().copied().collect(),
+                    self.llambda0_cov.clone(),
+                )
+                .ok()
+                .map(|lg| Summarised::of(&lg))
+            })
+            .clone()
+            .map(|s| Box::new(s) as Box<dyn ClassPosterior>)
+            .ok_or_else(|| {
+                Error::numerical(
+                    "llambda0_cov",
+                    "the l-λ prior is not a logistic-Gaussian (Σ₀ not positive definite)",
+                )
+            })
     }
 }
 

@@ -565,6 +565,13 @@ impl Recorder {
             format!("{entity}/entropy"),
             &rerun::Scalars::single(o.entropy),
         )?;
+        if let Some(error) = o.entropy_error {
+            // The quadrature's estimated error of H(λ) (JLP).
+            self.log(
+                format!("{entity}/entropy_error"),
+                &rerun::Scalars::single(error),
+            )?;
+        }
         if let Some(msde) = o.msde {
             self.log(format!("{entity}/msde"), &rerun::Scalars::single(msde))?;
         }
