@@ -95,6 +95,40 @@ fn a_study_writes_its_results_and_reproduces_them() {
     assert_eq!(row.runs, 2);
     assert!((row.msde_mean - (x + y) / 2.0).abs() < 1e-12);
     assert!((row.msde_std - (x - y).abs() / 2f64.sqrt()).abs() < 1e-12);
+
+    // paired.csv: per-run final differences, each method against those after it.
+    let jlp = read(&a.out.join("jlp-latest.csv"));
+    let final_msde = |text: &str, run: &str| -> f64 {
+        text.lines()
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .find(|f| f[0] == run && f[1] == "10")
+            .unwrap()[4]
+            .parse()
+            .unwrap()
+    };
+    let paired = read(&a.out.join("paired.csv"));
+    let mut lines = paired.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "metric,method,baseline,runs,mean,low,high"
+    );
+    let row: Vec<&str> = lines
+        .find(|l| l.starts_with("msde,jlp-latest,weu,"))
+        .unwrap()
+        .split(',')
+        .collect();
+    assert_eq!(row[3], "2");
+    let expected = ((final_msde(&jlp, "4") - msde_at("4", "10"))
+        + (final_msde(&jlp, "5") - msde_at("5", "10")))
+        / 2.0;
+    let (mean, low, high): (f64, f64, f64) = (
+        row[4].parse().unwrap(),
+        row[5].parse().unwrap(),
+        row[6].parse().unwrap(),
+    );
+    assert!((mean - expected).abs() < 1e-12, "{mean} vs {expected}");
+    assert!(low <= mean && mean <= high);
+    assert_eq!(paired.lines().count(), 1 + 3 * 2, "3 pairs × 2 metrics");
     assert!(a.warnings.is_empty(), "{:?}", a.warnings);
     let table = eusbsp::experiment::final_table(&a);
     assert!(

@@ -169,6 +169,10 @@ impl RunPaths {
         self.out.join("objects.csv")
     }
 
+    pub fn paired_csv(&self) -> PathBuf {
+        self.out.join("paired.csv")
+    }
+
     pub fn summary_plot(&self) -> PathBuf {
         self.out.join("msde.png")
     }

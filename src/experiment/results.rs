@@ -170,6 +170,67 @@ pub(super) fn plot_or_warn(
     }
 }
 
+/// One row of `paired.csv`: a metric's per-run difference `method −
+/// baseline` at the last step, over the runs (same seed: same start, noise
+/// and clouds) where both are finite, with its 95 % bootstrap interval.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct PairedRow {
+    pub metric: String,
+    pub method: String,
+    pub baseline: String,
+    pub runs: usize,
+    #[serde(serialize_with = "number")]
+    pub mean: f64,
+    #[serde(serialize_with = "number")]
+    pub low: f64,
+    #[serde(serialize_with = "number")]
+    pub high: f64,
+}
+
+/// Paired final differences of every method against each method after it
+/// in the study's list, for the final MSDE and ΣH(λ).
+pub(super) fn paired_finals(methods: &[(String, &[MethodRow])], seed: u64) -> Vec<PairedRow> {
+    let finals = |rows: &[MethodRow]| -> BTreeMap<u64, (f64, f64)> {
+        let mut last: BTreeMap<u64, &MethodRow> = BTreeMap::new();
+        for r in rows {
+            if last.get(&r.run).is_none_or(|l| r.step >= l.step) {
+                last.insert(r.run, r);
+            }
+        }
+        last.into_iter()
+            .map(|(run, r)| (run, (r.msde, r.entropy_sum)))
+            .collect()
+    };
+    let mut out = Vec::new();
+    for (i, (method, rows)) in methods.iter().enumerate() {
+        let mine = finals(rows);
+        for (baseline, other) in &methods[i + 1..] {
+            let theirs = finals(other);
+            for (metric, pick) in [("msde", 0usize), ("entropy_sum", 1)] {
+                let differences: Vec<f64> = mine
+                    .iter()
+                    .filter_map(|(run, a)| {
+                        let b = theirs.get(run)?;
+                        let (x, y) = if pick == 0 { (a.0, b.0) } else { (a.1, b.1) };
+                        Some(x - y).filter(|d| d.is_finite())
+                    })
+                    .collect();
+                let (mean, low, high) = paired_interval(&differences, seed);
+                out.push(PairedRow {
+                    metric: metric.into(),
+                    method: method.clone(),
+                    baseline: baseline.clone(),
+                    runs: differences.len(),
+                    mean,
+                    low,
+                    high,
+                });
+            }
+        }
+    }
+    out
+}
+
 /// Bootstrap resamples of a paired interval.
 pub const BOOTSTRAP_RESAMPLES: usize = 2000;
 

@@ -8,7 +8,7 @@ use crate::experiment::plots::{
     final_probabilities, observed_objects, summary_plots, trajectories_plot,
 };
 use crate::experiment::results::{
-    plot_or_warn, summarise, write_rows, MethodRow, ObjectRow, StudyReport,
+    paired_finals, plot_or_warn, summarise, write_rows, MethodRow, ObjectRow, StudyReport,
 };
 use crate::io::measurement_log::MeasurementLog;
 use crate::io::posterior_log::PosteriorStep;
@@ -94,6 +94,14 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
     }
     write_rows(&layout.summary_csv(), &summary)?;
     files.push(layout.summary_csv());
+    let named: Vec<(String, &[MethodRow])> = study
+        .methods
+        .iter()
+        .zip(&rows)
+        .map(|(m, r)| (m.name(), r.as_slice()))
+        .collect();
+    write_rows(&layout.paired_csv(), &paired_finals(&named, seed))?;
+    files.push(layout.paired_csv());
     write_rows(&layout.objects_csv(), &object_rows)?;
     files.push(layout.objects_csv());
     let panels = summary_plots(name, &summary, runs);

@@ -37,7 +37,9 @@
 //! value at a level is compared with the one below; the error estimate is
 //! [`SAFETY`] times their difference (plus the line scheme's floor), and
 //! levels are raised until it is below the tolerance or the next level
-//! would exceed the work limit, in which case the result says so. The
+//! would exceed the work limit, in which case the result says so. A level
+//! more than three steps under the bends' resolution gives no estimate (∞):
+//! the caller bounds the error by other means. The
 //! scheme is chosen per Gaussian by its predicted cost (measured: the line
 //! scheme's cost along the widest axis is counted at the mean).
 
@@ -62,7 +64,11 @@ const NESTED_ANGLES: usize = 96;
 /// The 1-D Gauss–Hermite orders of the grid levels (×≈1.5 per level).
 const ORDERS: [usize; 15] = [1, 3, 5, 7, 11, 17, 25, 37, 55, 83, 125, 187, 281, 421, 511];
 /// The error estimate is this multiple of the change from the level below.
-pub(crate) const SAFETY: f64 = 4.0;
+pub(crate) const SAFETY: f64 = 2.0;
+/// Below this level (orders this many steps of [`ORDERS`] under the ones
+/// that resolve the bends) no error estimate is given: the caller falls
+/// back on proved bounds.
+const LOWEST_TRUSTED_LEVEL: i32 = -3;
 /// Error of the line scheme per unit weight (its tested accuracy).
 pub(crate) const LINE_ERROR: f64 = 1e-10;
 
@@ -301,18 +307,24 @@ impl GaussianSoftmax<'_> {
             };
         }
         let targets = self.target_levels(quantity, tolerance);
-        let line_cost = self.line_cost(quantity, &mut scratch);
+        // Only the line-based families need the line's cost.
+        let line_cost = if self.axes[0].0 > GH_SLOPE_LINE {
+            self.line_cost(quantity, &mut scratch)
+        } else {
+            f64::INFINITY
+        };
         let budget = max_evaluations as f64;
-        let (family, mut level) = self.choose(&targets, line_cost, budget);
-        let mut previous = self.evaluate(quantity, family, level, &targets, &mut out, &mut scratch);
+        let terms = Terms::new(&targets);
+        let (family, mut level) = self.choose(&terms, line_cost, budget);
+        let mut previous = self.evaluate(quantity, family, level, &terms, &mut out, &mut scratch);
         let mut error = f64::INFINITY;
         loop {
             let next = level + 1;
-            let cost = self.cost(family, next, &targets, line_cost);
+            let cost = self.cost(family, next, &terms, line_cost);
             if !(scratch.evaluations as f64 + cost <= budget) {
                 break;
             }
-            let current = self.evaluate(quantity, family, next, &targets, &mut out, &mut scratch);
+            let current = self.evaluate(quantity, family, next, &terms, &mut out, &mut scratch);
             let change = previous
                 .iter()
                 .zip(&current)
@@ -324,6 +336,11 @@ impl GaussianSoftmax<'_> {
             if error <= tolerance {
                 break;
             }
+        }
+        if level < LOWEST_TRUSTED_LEVEL {
+            // Too coarse for the bends: the change between levels says
+            // nothing about the error (measured: it missed by 2× at level −8).
+            error = f64::INFINITY;
         }
         let scheme = match family {
             Family::Grid => Scheme::Grid { level },
@@ -376,7 +393,7 @@ impl GaussianSoftmax<'_> {
     /// The family whose levels −1 and 0 (0: every axis at its target) cost
     /// least, and the level to start from: −1, or lower while the first two
     /// levels would exceed the work limit (at least one level is computed).
-    fn choose(&self, targets: &[usize], line_cost: f64, budget: f64) -> (Family, i32) {
+    fn choose(&self, terms: &Terms, line_cost: f64, budget: f64) -> (Family, i32) {
         let d = self.mean.len();
         let mut families = vec![Family::Grid];
         if self.axes[0].0 > GH_SLOPE_LINE {
@@ -386,7 +403,7 @@ impl GaussianSoftmax<'_> {
             }
         }
         let pair = |f: Family, level: i32| {
-            self.cost(f, level, targets, line_cost) + self.cost(f, level + 1, targets, line_cost)
+            self.cost(f, level, terms, line_cost) + self.cost(f, level + 1, terms, line_cost)
         };
         let family = families
             .into_iter()
@@ -401,10 +418,13 @@ impl GaussianSoftmax<'_> {
     }
 
     /// Predicted evaluations of a family at a level (∞ beyond the rules).
-    fn cost(&self, family: Family, level: i32, targets: &[usize], line_cost: f64) -> f64 {
+    fn cost(&self, family: Family, level: i32, terms: &Terms, line_cost: f64) -> f64 {
         match family {
-            Family::Grid => grid_terms(targets, level).map_or(f64::INFINITY, |t| terms_cost(&t)),
-            Family::LineGrid => grid_terms(&targets[1..], level)
+            Family::Grid => terms
+                .get(0, level)
+                .map_or(f64::INFINITY, |t| terms_cost(&t)),
+            Family::LineGrid => terms
+                .get(1, level)
                 .map_or(f64::INFINITY, |t| terms_cost(&t) * line_cost),
             Family::Plane => {
                 plane_nodes(self, level).map_or(f64::INFINITY, |n| n.nodes.len() as f64 * line_cost)
@@ -418,7 +438,7 @@ impl GaussianSoftmax<'_> {
         quantity: Quantity,
         family: Family,
         level: i32,
-        targets: &[usize],
+        terms: &Terms,
         out: &mut [f64],
         s: &mut Scratch,
     ) -> Vec<f64> {
@@ -426,16 +446,26 @@ impl GaussianSoftmax<'_> {
         let columns = self.columns();
         match family {
             Family::Grid => {
-                for (coefficient, orders) in grid_terms(targets, level).unwrap_or_default() {
-                    walk_tensor(self.mean, &columns, &orders, |x, w| {
+                for (coefficient, orders) in terms
+                    .get(0, level)
+                    .as_deref()
+                    .map_or(&[][..], |t| t.as_slice())
+                {
+                    let coefficient = *coefficient;
+                    walk_tensor(self.mean, &columns, orders, |x, w| {
                         add_full(quantity, x, coefficient * w, out, s)
                     });
                 }
             }
             Family::LineGrid => {
                 let line = columns[0].clone();
-                for (coefficient, orders) in grid_terms(&targets[1..], level).unwrap_or_default() {
-                    walk_tensor(self.mean, &columns[1..], &orders, |x, w| {
+                for (coefficient, orders) in terms
+                    .get(1, level)
+                    .as_deref()
+                    .map_or(&[][..], |t| t.as_slice())
+                {
+                    let coefficient = *coefficient;
+                    walk_tensor(self.mean, &columns[1..], orders, |x, w| {
                         line_expectation(quantity, x, &line, coefficient * w, out, s)
                     });
                 }
@@ -462,6 +492,34 @@ impl GaussianSoftmax<'_> {
             .iter()
             .map(|(s, v)| v.iter().map(|c| s * c).collect())
             .collect()
+    }
+}
+
+/// The grid terms of one integration, by (first axis, level), each built
+/// once: the sparse grids' coefficients cost more than their cheapest levels.
+struct Terms<'a> {
+    targets: &'a [usize],
+    built:
+        std::cell::RefCell<std::collections::HashMap<(usize, i32), Option<std::rc::Rc<GridTerms>>>>,
+}
+
+type GridTerms = Vec<(f64, Vec<usize>)>;
+
+impl<'a> Terms<'a> {
+    fn new(targets: &'a [usize]) -> Self {
+        Terms {
+            targets,
+            built: Default::default(),
+        }
+    }
+
+    /// The terms over the axes from `first` on at `level`.
+    fn get(&self, first: usize, level: i32) -> Option<std::rc::Rc<GridTerms>> {
+        self.built
+            .borrow_mut()
+            .entry((first, level))
+            .or_insert_with(|| grid_terms(&self.targets[first..], level).map(std::rc::Rc::new))
+            .clone()
     }
 }
 
@@ -533,10 +591,25 @@ fn grid_terms(targets: &[usize], level: i32) -> Option<Vec<(f64, Vec<usize>)>> {
     let mut terms = Vec::new();
     let mut probe = vec![0usize; d];
     for index in &indices {
+        // Only axes that can step up inside I matter (I is downward closed),
+        // and if all of them can together the signed sum cancels to 0.
+        let free: Vec<usize> = (0..d)
+            .filter(|&k| {
+                probe.copy_from_slice(index);
+                probe[k] += 1;
+                inside(&probe)
+            })
+            .collect();
+        probe.copy_from_slice(index);
+        free.iter().for_each(|&k| probe[k] += 1);
+        if !free.is_empty() && inside(&probe) {
+            continue;
+        }
         let mut coefficient = 0i64;
-        for e in 0..(1u32 << d) {
-            for k in 0..d {
-                probe[k] = index[k] + ((e >> k) & 1) as usize;
+        for e in 0..(1u32 << free.len()) {
+            probe.copy_from_slice(index);
+            for (bit, &k) in free.iter().enumerate() {
+                probe[k] += ((e >> bit) & 1) as usize;
             }
             if inside(&probe) {
                 coefficient += if e.count_ones() % 2 == 0 { 1 } else { -1 };

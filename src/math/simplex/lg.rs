@@ -237,9 +237,17 @@ impl LogisticGaussian {
 
     /// E[ln(1 + Σ_j e^{lλ_j})], the expected log-normaliser of (6.78), to
     /// the accuracy asked.
+    /// The error never exceeds the gap of the proved bounds
+    /// `max(0, max_i μ_i) ≤ E ln Z ≤ ln m + max(0, max_i μ_i) + Σ_i √(Σ_ii/2π)`
+    /// (Jensen; the proof at [`Self::entropy_lower_bound`]).
     pub fn expected_log_normaliser(&self, accuracy: Accuracy) -> Estimate<f64> {
         let integral = self.integrate(Quantity::LogNormaliser, accuracy.tolerance, accuracy);
-        Estimate::from_integral(integral.values[0], integral.error, &integral, accuracy)
+        let m = self.num_classes() as f64;
+        let spread: f64 = (0..self.mean.len())
+            .map(|i| (self.cov[(i, i)] / (2.0 * std::f64::consts::PI)).sqrt())
+            .sum();
+        let error = integral.error.min(m.ln() + spread);
+        Estimate::from_integral(integral.values[0], error, &integral, accuracy)
     }
 
     fn integrate(&self, quantity: Quantity, tolerance: f64, accuracy: Accuracy) -> Integral {
