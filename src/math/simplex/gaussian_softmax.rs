@@ -314,7 +314,7 @@ impl GaussianSoftmax<'_> {
             f64::INFINITY
         };
         let budget = max_evaluations as f64;
-        let terms = Terms::new(&targets);
+        let terms = Terms::new(&targets, max_evaluations as f64);
         let (family, mut level) = self.choose(&terms, line_cost, budget);
         let mut previous = self.evaluate(quantity, family, level, &terms, &mut out, &mut scratch);
         let mut error = f64::INFINITY;
@@ -409,10 +409,17 @@ impl GaussianSoftmax<'_> {
             .into_iter()
             .min_by(|a, b| pair(*a, -1).total_cmp(&pair(*b, -1)))
             .unwrap_or(Family::Grid);
-        let lowest = -(ORDERS.len() as i32);
-        let mut level = -1;
-        while level > lowest && !(pair(family, level) <= budget) {
-            level -= 1;
+        // Upwards from the coarsest (every order 1; the plane rule's widest
+        // panels), so that no large grid is built in vain.
+        let widest = |first: usize| terms.targets[first..].iter().copied().max().unwrap_or(0);
+        let lowest = match family {
+            Family::Grid => -(widest(0) as i32),
+            Family::LineGrid => -(widest(1) as i32),
+            Family::Plane => -2,
+        };
+        let mut level = lowest.min(-1);
+        while level < -1 && pair(family, level + 1) <= budget {
+            level += 1;
         }
         (family, level)
     }
@@ -499,6 +506,8 @@ impl GaussianSoftmax<'_> {
 /// once: the sparse grids' coefficients cost more than their cheapest levels.
 struct Terms<'a> {
     targets: &'a [usize],
+    /// Sparse index sets whose tensors hold more nodes than this are not built.
+    max_nodes: f64,
     built:
         std::cell::RefCell<std::collections::HashMap<(usize, i32), Option<std::rc::Rc<GridTerms>>>>,
 }
@@ -506,19 +515,23 @@ struct Terms<'a> {
 type GridTerms = Vec<(f64, Vec<usize>)>;
 
 impl<'a> Terms<'a> {
-    fn new(targets: &'a [usize]) -> Self {
+    fn new(targets: &'a [usize], max_nodes: f64) -> Self {
         Terms {
             targets,
+            max_nodes,
             built: Default::default(),
         }
     }
 
-    /// The terms over the axes from `first` on at `level`.
+    /// The terms over the axes from `first` on at `level` (`None` past the
+    /// largest order or beyond `max_nodes`).
     fn get(&self, first: usize, level: i32) -> Option<std::rc::Rc<GridTerms>> {
         self.built
             .borrow_mut()
             .entry((first, level))
-            .or_insert_with(|| grid_terms(&self.targets[first..], level).map(std::rc::Rc::new))
+            .or_insert_with(|| {
+                grid_terms(&self.targets[first..], level, self.max_nodes).map(std::rc::Rc::new)
+            })
             .clone()
     }
 }
@@ -535,7 +548,10 @@ const TENSOR_AXES: usize = 4;
 /// {l : Σ_k l_k / t_k ≤ 1 + level / T} (T the largest target; an axis with
 /// t_k = 0 stays at order 1), so each axis alone reaches its target at
 /// level 0, with coefficients Σ_{e ∈ {0,1}^d} (−1)^{|e|} [l + e ∈ I].
-fn grid_terms(targets: &[usize], level: i32) -> Option<Vec<(f64, Vec<usize>)>> {
+/// A sparse index set whose tensors hold more than `max_nodes` nodes in all
+/// is not built (`None`): it is past the work limit (its terms of non-zero
+/// coefficient are a subset).
+fn grid_terms(targets: &[usize], level: i32, max_nodes: f64) -> Option<GridTerms> {
     if targets.len() <= TENSOR_AXES {
         let mut orders = Vec::with_capacity(targets.len());
         for &t in targets {
@@ -567,27 +583,34 @@ fn grid_terms(targets: &[usize], level: i32) -> Option<Vec<(f64, Vec<usize>)>> {
     let d = targets.len();
     let mut indices: Vec<Vec<usize>> = Vec::new();
     let mut l = vec![0usize; d];
-    // Depth-first over the downward-closed set.
+    // Depth-first over the downward-closed set; false once it is too large.
     fn collect(
         k: usize,
         l: &mut Vec<usize>,
         inside: &dyn Fn(&[usize]) -> bool,
         out: &mut Vec<Vec<usize>>,
-    ) {
+        nodes: &mut f64,
+        cap: f64,
+    ) -> bool {
         if k == l.len() {
+            *nodes += l.iter().map(|&i| ORDERS[i] as f64).product::<f64>();
             out.push(l.clone());
-            return;
+            return *nodes <= cap;
         }
         loop {
-            collect(k + 1, l, inside, out);
+            if !collect(k + 1, l, inside, out, nodes, cap) {
+                return false;
+            }
             l[k] += 1;
             if !inside(l) {
                 l[k] = 0;
-                return;
+                return true;
             }
         }
     }
-    collect(0, &mut l, &inside, &mut indices);
+    if !collect(0, &mut l, &inside, &mut indices, &mut 0.0, max_nodes) {
+        return None;
+    }
     let mut terms = Vec::new();
     let mut probe = vec![0usize; d];
     for index in &indices {
