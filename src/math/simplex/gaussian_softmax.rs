@@ -59,6 +59,9 @@ const GH_ORDER_LINE: usize = 32;
 const PANEL_ORDER: usize = 10;
 /// Tensor nodes (or plane-rule outer nodes) of relative weight below this are skipped.
 const PRUNE_WEIGHT: f64 = 1e-14;
+/// Grids whose first two levels cost at most this many evaluations are
+/// used without weighing the line families.
+const LINE_FAMILY_FROM: f64 = 2000.0;
 /// Candidate inner directions tried by the plane rule (angles in [0, π)).
 const NESTED_ANGLES: usize = 96;
 /// The 1-D Gauss–Hermite orders of the grid levels (×≈1.5 per level).
@@ -307,15 +310,9 @@ impl GaussianSoftmax<'_> {
             };
         }
         let targets = self.target_levels(quantity, tolerance);
-        // Only the line-based families need the line's cost.
-        let line_cost = if self.axes[0].0 > GH_SLOPE_LINE {
-            self.line_cost(quantity, &mut scratch)
-        } else {
-            f64::INFINITY
-        };
         let budget = max_evaluations as f64;
         let terms = Terms::new(&targets, max_evaluations as f64);
-        let (family, mut level) = self.choose(&terms, line_cost, budget);
+        let (family, mut level, line_cost) = self.choose(quantity, &terms, budget, &mut scratch);
         let mut previous = self.evaluate(quantity, family, level, &terms, &mut out, &mut scratch);
         let mut error = f64::INFINITY;
         loop {
@@ -393,18 +390,32 @@ impl GaussianSoftmax<'_> {
     /// The family whose levels −1 and 0 (0: every axis at its target) cost
     /// least, and the level to start from: −1, or lower while the first two
     /// levels would exceed the work limit (at least one level is computed).
-    fn choose(&self, terms: &Terms, line_cost: f64, budget: f64) -> (Family, i32) {
+    /// Also returns the cost of one line (∞ where no line family is weighed).
+    fn choose(
+        &self,
+        quantity: Quantity,
+        terms: &Terms,
+        budget: f64,
+        scratch: &mut Scratch,
+    ) -> (Family, i32, f64) {
         let d = self.mean.len();
+        let pair_at = |f: Family, level: i32, line_cost: f64| {
+            self.cost(f, level, terms, line_cost) + self.cost(f, level + 1, terms, line_cost)
+        };
+        // A line costs tens to hundreds of evaluations: the line families
+        // are only weighed against a grid that is larger than that.
         let mut families = vec![Family::Grid];
-        if self.axes[0].0 > GH_SLOPE_LINE {
+        let mut line_cost = f64::INFINITY;
+        if self.axes[0].0 > GH_SLOPE_LINE
+            && !(pair_at(Family::Grid, -1, line_cost) <= LINE_FAMILY_FROM)
+        {
+            line_cost = self.line_cost(quantity, scratch);
             families.push(Family::LineGrid);
             if d == 2 {
                 families.push(Family::Plane);
             }
         }
-        let pair = |f: Family, level: i32| {
-            self.cost(f, level, terms, line_cost) + self.cost(f, level + 1, terms, line_cost)
-        };
+        let pair = |f: Family, level: i32| pair_at(f, level, line_cost);
         let family = families
             .into_iter()
             .min_by(|a, b| pair(*a, -1).total_cmp(&pair(*b, -1)))
@@ -421,7 +432,7 @@ impl GaussianSoftmax<'_> {
         while level < -1 && pair(family, level + 1) <= budget {
             level += 1;
         }
-        (family, level)
+        (family, level, line_cost)
     }
 
     /// Predicted evaluations of a family at a level (∞ beyond the rules).
