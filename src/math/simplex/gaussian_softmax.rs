@@ -186,28 +186,16 @@ impl GaussianSoftmax<'_> {
             if a >= -3.0 * sd || a >= -3.0 {
                 continue;
             }
-            let mut out = [0.0; 2];
-            let bound = match quantity {
-                Quantity::LogNormaliser => {
-                    line_expectation(
-                        Quantity::LogNormaliser,
-                        &[a],
-                        &[sd],
-                        1.0,
-                        &mut out,
-                        &mut scratch,
-                    );
-                    out[0]
-                }
-                Quantity::Mean => {
-                    line_expectation(Quantity::Mean, &[a], &[sd], 1.0, &mut out, &mut scratch);
-                    out[0]
-                }
-                Quantity::Moments => {
-                    line_expectation(Quantity::Mean, &[a], &[sd], 1.0, &mut out, &mut scratch);
-                    2.0 * out[0]
-                }
+            // ln(1 + e^y) for ln Z; σ(y) (the first entry of E λ at m = 2) for
+            // the moments, twice for the products.
+            let (integrand, factor) = match quantity {
+                Quantity::LogNormaliser => (Quantity::LogNormaliser, 1.0),
+                Quantity::Mean => (Quantity::Mean, 1.0),
+                Quantity::Moments => (Quantity::Mean, 2.0),
             };
+            let mut out = [0.0; 2];
+            line_expectation(integrand, &[a], &[sd], 1.0, &mut out, &mut scratch);
+            let bound = factor * out[0];
             candidates.push((j, bound + LINE_ERROR));
         }
         candidates.sort_by(|a, b| a.1.total_cmp(&b.1));
