@@ -507,11 +507,11 @@ struct Terms<'a> {
     targets: &'a [usize],
     /// Sparse index sets whose tensors hold more nodes than this are not built.
     max_nodes: f64,
-    built:
-        std::cell::RefCell<std::collections::HashMap<(usize, i32), Option<std::rc::Rc<GridTerms>>>>,
+    built: std::cell::RefCell<std::collections::HashMap<(usize, i32), BuiltTerms>>,
 }
 
 type GridTerms = Vec<(f64, Vec<usize>)>;
+type BuiltTerms = Option<std::rc::Rc<GridTerms>>;
 
 impl<'a> Terms<'a> {
     fn new(targets: &'a [usize], max_nodes: f64) -> Self {
@@ -524,7 +524,7 @@ impl<'a> Terms<'a> {
 
     /// The terms over the axes from `first` on at `level` (`None` past the
     /// largest order or beyond `max_nodes`).
-    fn get(&self, first: usize, level: i32) -> Option<std::rc::Rc<GridTerms>> {
+    fn get(&self, first: usize, level: i32) -> BuiltTerms {
         self.built
             .borrow_mut()
             .entry((first, level))
