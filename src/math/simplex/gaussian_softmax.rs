@@ -150,7 +150,8 @@ enum Family {
 
 impl GaussianSoftmax<'_> {
     /// E[quantity] to the absolute `tolerance` (on every value), spending at
-    /// most `max_evaluations` integrand evaluations beyond the first level.
+    /// most `max_evaluations` integrand evaluations (the coarsest level, one
+    /// evaluation per axis order 1, is computed whatever the limit).
     ///
     /// First the classes out of the race are dropped: with r the class of
     /// largest mean logit and y_j = x_j − x_r, dropping class j changes
