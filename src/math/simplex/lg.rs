@@ -264,10 +264,11 @@ impl LogisticGaussian {
     /// the proved bounds [`Self::entropy_lower_bound`],
     /// [`Self::entropy_upper_bound`], and its error never exceeds their gap.
     ///
-    /// Measured (tests against converged tensor rules, brute force and
-    /// 10⁸-sample Monte Carlo): m = 2 exact to 1e-10 at any variance; m = 3
-    /// to 1e-6 at eigenvalues up to 10³; m = 5 to 1e-6 up to eigenvalues ≈ 10
-    /// within the reporting limit, beyond that `met` is false.
+    /// Measured (tests against brute force, converged tensor rules and
+    /// 10⁸-sample Monte Carlo; the error estimate bounded the true error in
+    /// every case): m = 2 to 1e-10 at any variance; at the reporting limit
+    /// m = 3 meets 1e-6 up to λ_max = 100, m = 5 at λ_max = 1 but not at 3
+    /// or beyond (`met` false), m = 10 at λ_max = 1.
     pub fn entropy(&self, accuracy: Accuracy) -> Estimate<f64> {
         let m = self.num_classes() as f64;
         let integral = self.integrate(Quantity::LogNormaliser, accuracy.tolerance / m, accuracy);
