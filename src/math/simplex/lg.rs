@@ -309,7 +309,9 @@ impl LogisticGaussian {
     pub fn expected_lambda(&self, accuracy: Accuracy) -> Estimate<Vec<f64>> {
         let integral = self.integrate(Quantity::Mean, accuracy.tolerance, accuracy);
         let error = integral.error.min(1.0);
-        Estimate::from_integral(integral.values.clone(), error, &integral, accuracy)
+        let mut estimate = Estimate::from_integral(Vec::new(), error, &integral, accuracy);
+        estimate.value = integral.values;
+        estimate
     }
 
     /// E(λ) and Cov(λ) (m×m) of LG(μ, Σ) (6.16), by quadrature: λ is the
