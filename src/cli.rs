@@ -88,6 +88,8 @@ pub enum Command {
     /// Print a summary of a file eusbsp wrote (measurement or posterior
     /// log, `.rrd` recording), or why it is invalid.
     Inspect(InspectArgs),
+    /// Rebuild a study's report.html from the files of its results folder.
+    Report(ReportArgs),
 }
 
 #[derive(Subcommand)]
@@ -136,6 +138,9 @@ pub struct RunArgs {
     /// one `eusbsp robot` process per robot over Zenoh on 127.0.0.1.
     #[arg(long, value_enum, default_value_t = Transport::InProcess)]
     pub transport: Transport,
+    /// The figures' files: png, svg, or png,svg (both, the default).
+    #[arg(long, default_value = "png,svg")]
+    pub figures: eusbsp::viz::style::FigureFormats,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -271,6 +276,12 @@ pub struct InspectArgs {
     /// For a recording: print the summary as JSON, for scripts.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(clap::Args)]
+pub struct ReportArgs {
+    /// The study's results folder (e.g. results/sim-planning-multi-object).
+    pub dir: PathBuf,
 }
 
 #[derive(clap::Args)]

@@ -9,7 +9,8 @@ use anyhow::Context;
 use clap::Parser;
 use cli::{
     Cli, Command, EvaluateModelArgs, InferArgs, InspectArgs, Method, PrepAvdArgs, PrepBigbirdArgs,
-    PrepCommand, RobotArgs, RunArgs, SimulateArgs, SimulateTrainingSetArgs, TrainArgs, Transport,
+    PrepCommand, ReportArgs, RobotArgs, RunArgs, SimulateArgs, SimulateTrainingSetArgs, TrainArgs,
+    Transport,
 };
 use eusbsp::experiment::paths::{check_output_path, check_outputs_spare_inputs};
 use eusbsp::experiment::sequential::{run_sequential_study, sequential_table};
@@ -87,6 +88,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Prep(PrepCommand::Bigbird(args)) => prep_bigbird(args),
         Command::Prep(PrepCommand::Avd(args)) => prep_avd(args),
         Command::Inspect(args) => inspect(args),
+        Command::Report(args) => report(args),
     }
 }
 
@@ -115,10 +117,19 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
         out,
         recording,
         transport,
+        figures,
     } = args;
-    let experiment = match &study {
-        Some(path) => eusbsp::experiment::load(path)?,
-        None => Study::ClosedLoop(Box::new(ExperimentConfig::embedded_study()?)),
+    let started = std::time::SystemTime::now();
+    let clock = std::time::Instant::now();
+    let (experiment, study_text) = match &study {
+        Some(path) => (
+            eusbsp::experiment::load(path)?,
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?,
+        ),
+        None => (
+            Study::ClosedLoop(Box::new(ExperimentConfig::embedded_study()?)),
+            eusbsp::experiment::config::DEFAULT_STUDY.to_string(),
+        ),
     };
     let overrides = eusbsp::experiment::StudyOverrides {
         runs,
@@ -126,6 +137,7 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
         out,
         progress: true,
         recording: recording.target(),
+        figures,
     };
     let context = || format!("running the study {}", experiment.name());
     let (out, files, warnings, table) = match &experiment {
@@ -163,16 +175,42 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
     if transport == Transport::Zenoh && !matches!(experiment, Study::MultiRobot(_)) {
         eprintln!("warning: --transport applies to multi-robot studies only; ignored");
     }
+    let provenance = eusbsp::experiment::report::Provenance {
+        study: experiment.name().to_string(),
+        kind: experiment.kind().to_string(),
+        crate_version: env!("CARGO_PKG_VERSION").to_string(),
+        git_commit: eusbsp::experiment::report::git_commit(),
+        command: std::env::args().collect(),
+        config_file: study.as_ref().map(|p| p.display().to_string()),
+        seeds: experiment.seeds(&overrides),
+        started_utc: eusbsp::experiment::report::utc_timestamp(
+            started
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs()),
+        ),
+        seconds: clock.elapsed().as_secs_f64(),
+        threads: rayon::current_num_threads(),
+    };
+    let report = eusbsp::experiment::report::record_run(&out, &provenance, &table, &study_text)?;
     say!(
-        "{}: wrote {} files to {}",
+        "{}: wrote {} files to {}; the report: {}",
         experiment.name(),
-        files.len(),
-        out.display()
+        files.len() + 4,
+        out.display(),
+        report.display()
     );
     for w in &warnings {
         eprintln!("warning: {w}");
     }
     say_raw!("{table}");
+    Ok(())
+}
+
+/// `eusbsp report`.
+fn report(args: ReportArgs) -> anyhow::Result<()> {
+    let path =
+        eusbsp::experiment::report::write_report(&args.dir, &args.dir.display().to_string())?;
+    say!("wrote {}", path.display());
     Ok(())
 }
 

@@ -213,9 +213,11 @@ fn classification_curves_are_drawn_and_need_ground_truth() {
     let png = dir.path().join("curves.png");
     eusbsp::viz::plot::write_png(&png, &panels).unwrap();
     let image = image::open(&png).unwrap().to_rgb8();
-    assert_eq!(image.dimensions(), (1000, 840));
-    let blue = image.pixels().filter(|p| p.0 == [31, 119, 180]).count();
-    assert!(blue > 200, "object 1's curve: {blue} pixels");
+    assert_eq!(image.dimensions(), (1100, 880));
+    // Object 1's curve: the dark end of the sequential scale of 5 objects.
+    let first = eusbsp::viz::style::sequential(0, 5).rgb();
+    let drawn = image.pixels().filter(|p| p.0 == first).count();
+    assert!(drawn > 200, "object 1's curve: {drawn} pixels");
     // Nothing but the PNG is left in the folder (written atomically).
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
 

@@ -437,6 +437,8 @@ pub struct StudyOverrides {
     pub progress: bool,
     /// Where each run's recording goes; default `<out>/run-<seed>.rrd`.
     pub recording: Option<RecordingTarget>,
+    /// The figures' files: PNG and SVG beside it unless asked otherwise.
+    pub figures: crate::viz::style::FigureFormats,
 }
 
 /// A replay experiment file: name, `[scene]`, `[study]` (as in simulation).

@@ -13,6 +13,7 @@ pub mod da_slam;
 pub mod multirobot;
 pub mod paths;
 mod plots;
+pub mod report;
 pub mod results;
 mod run;
 pub mod sequential;

@@ -157,15 +157,17 @@ pub struct StudyReport {
     pub warnings: Vec<String>,
 }
 
-/// Plots are for people: a missing font must not lose a study's results.
+/// Writes the figure `path` (a PNG, and its SVG as `formats` asks). Plots
+/// are for people: a missing font must not lose a study's results.
 pub(super) fn plot_or_warn(
     path: &Path,
     panels: &[crate::viz::plot::LinePlot],
+    formats: crate::viz::style::FigureFormats,
     files: &mut Vec<PathBuf>,
     warnings: &mut Vec<String>,
 ) {
-    match crate::viz::plot::write_png(path, panels) {
-        Ok(()) => files.push(path.to_path_buf()),
+    match crate::viz::plot::write_figure(path, panels, formats) {
+        Ok(written) => files.extend(written),
         Err(e) => warnings.push(format!("{} not written: {e}", path.display())),
     }
 }

@@ -5,7 +5,7 @@ use crate::experiment::closed_loop::{closed_loop, observe_log};
 use crate::experiment::config::{InferenceSpec, MethodSpec, StudyOverrides, StudySource};
 use crate::experiment::paths::RunPaths;
 use crate::experiment::plots::{
-    final_probabilities, observed_objects, summary_plots, trajectories_plot,
+    final_probabilities, observed_objects, summary_plots, trajectories_plot, Observed,
 };
 use crate::experiment::results::{
     paired_finals, plot_or_warn, summarise, write_rows, MethodRow, ObjectRow, StudyReport,
@@ -15,8 +15,9 @@ use crate::io::posterior_log::PosteriorStep;
 use crate::math::geometry::Pose2;
 use crate::viz::plot::Series;
 use crate::viz::record::{Recorder, RecordingTarget, StepObserver};
+use crate::viz::style::Palette;
 use crate::{Error, Result};
-use std::collections::{BTreeMap, BTreeSet, HashSet};
+use std::collections::{BTreeMap, HashSet};
 use std::path::PathBuf;
 
 /// What the runs of a study gather for its files.
@@ -28,10 +29,11 @@ struct Gathered {
     paths: Vec<Series>,
     /// First run: each method's last posterior step.
     finals: Vec<(String, PosteriorStep)>,
-    /// First run: the true classes.
+    /// First run: the true classes, and the classes' names.
     first_truth: BTreeMap<u32, usize>,
+    classes: Vec<String>,
     /// First run: the objects each method observed, for the final plot.
-    observed: BTreeMap<String, BTreeSet<u32>>,
+    observed: Observed,
     /// Per method (in the study's order): its rows of `<method>.csv`.
     rows: Vec<Vec<MethodRow>>,
     object_rows: Vec<ObjectRow>,
@@ -71,15 +73,19 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
         paths,
         finals,
         first_truth,
+        classes,
         observed,
         rows,
         object_rows,
     } = gathered;
+    let palette = Palette::new(&method_names(source));
+    let figures = overrides.figures;
     if !paths.is_empty() {
-        let plot = trajectories_plot(source, seed, paths, &finals)?;
+        let plot = trajectories_plot(source, seed, paths, &finals, &observed, &palette)?;
         plot_or_warn(
             &layout.trajectories_plot(seed),
             &[plot],
+            figures,
             &mut files,
             &mut warnings,
         );
@@ -104,13 +110,20 @@ pub fn run_study(source: &dyn StudySource, overrides: &StudyOverrides) -> Result
     files.push(layout.paired_csv());
     write_rows(&layout.objects_csv(), &object_rows)?;
     files.push(layout.objects_csv());
-    let panels = summary_plots(name, &summary, runs);
-    plot_or_warn(&layout.summary_plot(), &panels, &mut files, &mut warnings);
+    let panels = summary_plots(name, &summary, runs, &palette);
+    plot_or_warn(
+        &layout.summary_plot(),
+        &panels,
+        figures,
+        &mut files,
+        &mut warnings,
+    );
     if !first_truth.is_empty() {
-        let panel = final_probabilities(name, &finals, &first_truth, &observed);
+        let panel = final_probabilities(name, &finals, &first_truth, &classes, &observed, &palette);
         plot_or_warn(
             &layout.final_probabilities_plot(seed),
             &[panel],
+            figures,
             &mut files,
             &mut warnings,
         );
@@ -250,7 +263,7 @@ fn run_once(
         gathered.files.push(path);
     }
     let truth = header.true_classes();
-    let method_names: Vec<String> = study.methods.iter().map(|m| m.name()).collect();
+    let method_names = method_names(source);
     let target = match &overrides.recording {
         Some(t) => t.clone(),
         None => RecordingTarget::File(layout.recording_template()),
@@ -303,6 +316,7 @@ fn run_once(
                 gathered.finals.push((name.clone(), last.clone()));
             }
             gathered.first_truth.clone_from(&truth);
+            gathered.classes.clone_from(&header.classes);
         }
         let path = layout.posterior(run_seed, &name);
         crate::io::posterior_log::write(&path, &posterior)?;
@@ -319,6 +333,7 @@ fn run_once(
             plot_or_warn(
                 &layout.objects_plot(&name, run_seed),
                 &panels,
+                overrides.figures,
                 files,
                 warnings,
             );
@@ -337,6 +352,11 @@ fn run_once(
         gathered.files.push(path);
     }
     Ok(())
+}
+
+/// The study's method names, in its order (their colours' order).
+fn method_names(source: &dyn StudySource) -> Vec<String> {
+    source.study().methods.iter().map(|m| m.name()).collect()
 }
 
 /// A closed loop's true path, from its start.

@@ -44,6 +44,33 @@ pub enum Study {
 }
 
 impl Study {
+    /// The study's kind, in words.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Study::ClosedLoop(_) => "closed-loop classification (Ch. 6)",
+            Study::Sequential(_) => "sequential classification (Ch. 5)",
+            Study::DaSlam(_) => "DA-aware semantic SLAM (Ch. 3)",
+            Study::MultiRobot(_) => "multi-robot classification (Ch. 4)",
+        }
+    }
+
+    /// The seeds a run with `overrides` uses: S, S + 1, … for its runs.
+    pub fn seeds(&self, overrides: &crate::experiment::StudyOverrides) -> Vec<u64> {
+        let (runs, seed) = match self {
+            Study::ClosedLoop(s) => (s.study().runs, s.study().seed),
+            Study::Sequential(s) => (s.study.runs, s.study.seed),
+            Study::DaSlam(s) => (s.study.runs, s.study.seed),
+            Study::MultiRobot(s) => (s.study.runs, s.study.seed),
+        };
+        let (runs, seed) = (
+            overrides.runs.unwrap_or(runs),
+            overrides.seed.unwrap_or(seed),
+        );
+        (0..runs as u64)
+            .map_while(|r| seed.checked_add(r))
+            .collect()
+    }
+
     /// The study's name (its results folder).
     pub fn name(&self) -> &str {
         match self {

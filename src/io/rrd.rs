@@ -34,6 +34,8 @@ pub struct EntitySummary {
     pub static_rows: usize,
     /// Rows per step.
     pub rows_per_step: BTreeMap<i64, usize>,
+    /// The colours logged (`#rrggbb`, `#rrggbbaa` when see-through).
+    pub colours: BTreeSet<String>,
 }
 
 thread_local! {
@@ -167,6 +169,13 @@ fn decode_rrd(path: &Path) -> Result<RecordingSummary> {
                     if let Some(a) = d.archetype {
                         entity.archetypes.insert(a.short_name().to_string());
                     }
+                    if d.component.as_str().ends_with(":colors") {
+                        for colours in chunk.iter_slices::<u32>(d.component) {
+                            entity
+                                .colours
+                                .extend(colours.iter().map(|&c| colour_hex(c)));
+                        }
+                    }
                 }
                 if chunk.is_static() {
                     entity.static_rows += chunk.num_rows();
@@ -219,6 +228,16 @@ fn decode_rrd(path: &Path) -> Result<RecordingSummary> {
     Ok(summary)
 }
 
+/// A Rerun colour (0xRRGGBBAA) as `#rrggbb`, with `aa` when not opaque.
+fn colour_hex(rgba: u32) -> String {
+    let [r, g, b, a] = rgba.to_be_bytes();
+    if a == 255 {
+        format!("#{r:02x}{g:02x}{b:02x}")
+    } else {
+        format!("#{r:02x}{g:02x}{b:02x}{a:02x}")
+    }
+}
+
 impl std::fmt::Display for RecordingSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let join = |s: &BTreeSet<String>| s.iter().cloned().collect::<Vec<_>>().join(", ");
@@ -245,6 +264,9 @@ impl std::fmt::Display for RecordingSummary {
             }
             if e.static_rows > 0 {
                 parts.push(format!("{} static row(s)", e.static_rows));
+            }
+            if !e.colours.is_empty() {
+                parts.push(format!("colours {}", join(&e.colours)));
             }
             writeln!(f, "  {path} [{archetypes}]: {}", parts.join(", "))?;
         }

@@ -75,6 +75,7 @@ pub fn model_plots(
             y_label: "logit".into(),
             series: mean_series,
             y_range: None,
+            x_axis: super::plot::XAxis::Real,
         });
         panels.push(LinePlot {
             title: title("Σ_c"),
@@ -82,6 +83,7 @@ pub fn model_plots(
             y_label: "variance".into(),
             series: cov_series,
             y_range: None,
+            x_axis: super::plot::XAxis::Real,
         });
     }
     Ok(panels)

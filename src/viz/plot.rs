@@ -1,6 +1,8 @@
-//! PNG plots for people (the posterior logs and CSV files are for
-//! machines): line charts drawn with plotters into a bitmap and written
-//! atomically.
+//! Figures for people (the posterior logs and CSV files are for machines):
+//! line and marker charts drawn with plotters, as PNG for screens and SVG
+//! for papers, written atomically, in the one style of [`super::style`]:
+//! explicit colours, integer step axes, categorical object axes, point
+//! labels (object ids on maps) and the legend beside the data, never on it.
 //!
 //! Text needs a TrueType font, read at run time so no system font library
 //! is linked: `EUSBSP_FONT` names one, otherwise the usual places of DejaVu
@@ -8,14 +10,18 @@
 
 use crate::fs::write_atomic;
 use crate::io::posterior_log::PosteriorStep;
+use crate::viz::style::{sequential, FigureFormats, Rgb};
 use crate::{Error, Result};
+use plotters::coord::Shift;
 use plotters::prelude::*;
-use std::path::Path;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-/// One curve.
+/// One curve or set of markers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Series {
+    /// The legend entry; empty: none.
     pub label: String,
     pub points: Vec<(f64, f64)>,
     /// Markers only, no line (e.g. object positions on a map).
@@ -26,6 +32,12 @@ pub struct Series {
     pub marker: Marker,
     /// Line width in pixels (2 unless set; e.g. ∝ a component's weight).
     pub stroke: u32,
+    /// The colour (a method's from its study's palette, a layer's grey).
+    /// `None`: an unlabelled series takes the colour of the series before
+    /// it; labelled ones take the sequential scale in their order.
+    pub colour: Option<Rgb>,
+    /// Text beside each point (e.g. object ids on a map).
+    pub point_labels: Option<Vec<String>>,
 }
 
 /// The mark at each point of a series.
@@ -39,6 +51,10 @@ pub enum Marker {
     None,
     /// A small dot, for clouds of many points.
     Point,
+    /// A filled square (true objects).
+    Square,
+    /// A filled triangle.
+    Triangle,
 }
 
 impl Series {
@@ -51,12 +67,12 @@ impl Series {
             errors: None,
             marker: Marker::Dot,
             stroke: 2,
+            colour: None,
+            point_labels: None,
         }
     }
 
-    /// An outline without markers or legend entry. Like every series with
-    /// an empty label, it is drawn in the colour of the last labelled
-    /// series before it.
+    /// An outline without markers or legend entry.
     pub fn outline(points: Vec<(f64, f64)>) -> Self {
         Self {
             marker: Marker::None,
@@ -71,9 +87,30 @@ impl Series {
             ..Self::line(label, points)
         }
     }
+
+    /// The same series in `colour`.
+    pub fn coloured(self, colour: Rgb) -> Self {
+        Self {
+            colour: Some(colour),
+            ..self
+        }
+    }
 }
 
-/// A line chart.
+/// What the x axis is.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum XAxis {
+    /// Real values, ticks where plotters puts them.
+    #[default]
+    Real,
+    /// Integers (steps, images): integer ticks, the axis ends at the last.
+    Steps,
+    /// Categories at x = 0, 1, …, labelled by these names (rotated when
+    /// many); series may be dodged about each integer.
+    Categories(Vec<String>),
+}
+
+/// A chart.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinePlot {
     pub title: String,
@@ -82,10 +119,11 @@ pub struct LinePlot {
     pub series: Vec<Series>,
     /// Fixed y range; `None` fits the data.
     pub y_range: Option<(f64, f64)>,
+    pub x_axis: XAxis,
 }
 
 impl LinePlot {
-    /// A chart whose y range fits the data.
+    /// A chart whose y range fits the data, on a real x axis.
     pub fn new(title: String, x_label: &str, y_label: &str, series: Vec<Series>) -> Self {
         Self {
             title,
@@ -93,6 +131,15 @@ impl LinePlot {
             y_label: y_label.into(),
             series,
             y_range: None,
+            x_axis: XAxis::Real,
+        }
+    }
+
+    /// The same chart on `axis`.
+    pub fn with_x_axis(self, axis: XAxis) -> Self {
+        Self {
+            x_axis: axis,
+            ..self
         }
     }
 }
@@ -104,20 +151,6 @@ const FONT_PLACES: [&str; 6] = [
     "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
     "/System/Library/Fonts/Supplemental/Arial.ttf",
     "C:\\Windows\\Fonts\\arial.ttf",
-];
-
-/// Distinct colours that read on white (Tableau 10).
-const COLOURS: [RGBColor; 10] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-    RGBColor(188, 189, 34),
-    RGBColor(23, 190, 207),
 ];
 
 /// Fails, naming what to install, when no font for plot labels is found:
@@ -156,19 +189,39 @@ fn plot_error(e: impl std::fmt::Display) -> Error {
     Error::invalid("plot", e.to_string())
 }
 
+/// The figure's pixel size: panels one above the other.
+fn figure_size(panels: &[LinePlot]) -> (u32, u32) {
+    (1100, 440 * panels.len().max(1) as u32)
+}
+
+/// Writes `panels` as the figure `png` and, as `formats` asks, its SVG
+/// beside it (same stem); returns the files written.
+pub fn write_figure(
+    png: &Path,
+    panels: &[LinePlot],
+    formats: FigureFormats,
+) -> Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    if formats.png() {
+        write_png(png, panels)?;
+        written.push(png.to_path_buf());
+    }
+    if formats.svg() {
+        let svg = png.with_extension("svg");
+        write_svg(&svg, panels)?;
+        written.push(svg);
+    }
+    Ok(written)
+}
+
 /// Draws `panels` one above the other into a PNG at `path`.
 pub fn write_png(path: &Path, panels: &[LinePlot]) -> Result<()> {
     ensure_font()?;
-    let (width, height) = (1000u32, 420 * panels.len().max(1) as u32);
+    let (width, height) = figure_size(panels);
     let mut buffer = vec![0u8; (width * height * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_error)?;
-        let areas = root.split_evenly((panels.len().max(1), 1));
-        for (panel, area) in panels.iter().zip(&areas) {
-            draw(panel, area)?;
-        }
-        root.present().map_err(plot_error)?;
+        draw_panels(&root, panels)?;
     }
     write_atomic(path, |w| {
         use image::ImageEncoder;
@@ -178,56 +231,217 @@ pub fn write_png(path: &Path, panels: &[LinePlot]) -> Result<()> {
     })
 }
 
-fn draw(
-    plot: &LinePlot,
-    area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
-) -> Result<()> {
-    let points = plot.series.iter().flat_map(|s| s.points.iter());
+/// Draws `panels` one above the other into an SVG at `path`.
+pub fn write_svg(path: &Path, panels: &[LinePlot]) -> Result<()> {
+    ensure_font()?;
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, figure_size(panels)).into_drawing_area();
+        draw_panels(&root, panels)?;
+    }
+    write_atomic(path, |w| std::io::Write::write_all(w, text.as_bytes()))
+}
+
+fn draw_panels<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, panels: &[LinePlot]) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(plot_error)?;
+    let areas = root.split_evenly((panels.len().max(1), 1));
+    for (panel, area) in panels.iter().zip(&areas) {
+        draw(panel, area)?;
+    }
+    root.present().map_err(plot_error)
+}
+
+fn colour_of(rgb: Rgb) -> RGBColor {
+    RGBColor(rgb.0, rgb.1, rgb.2)
+}
+
+/// Each series' colour: its own, the one before it for an unlabelled
+/// series without one, else the sequential scale over the labelled ones.
+fn resolve_colours(series: &[Series]) -> Vec<Rgb> {
+    let labelled = series
+        .iter()
+        .filter(|s| !s.label.is_empty() && s.colour.is_none())
+        .count();
+    let mut next = 0;
+    let mut previous = sequential(0, 1);
+    series
+        .iter()
+        .map(|s| {
+            let c = match s.colour {
+                Some(c) => c,
+                None if s.label.is_empty() => previous,
+                None => {
+                    next += 1;
+                    sequential(next - 1, labelled)
+                }
+            };
+            previous = c;
+            c
+        })
+        .collect()
+}
+
+const LEGEND_FONT: u32 = 14;
+const LEGEND_ROW: i32 = 19;
+
+/// The legend's width in pixels: columns of its entries beside the chart.
+fn legend_layout(entries: &[&str], height: u32) -> (u32, usize) {
+    if entries.is_empty() {
+        return (0, 0);
+    }
+    let rows_fit = ((height.saturating_sub(60)) / LEGEND_ROW as u32).max(1) as usize;
+    let columns = entries.len().div_ceil(rows_fit).max(1);
+    let longest = entries.iter().map(|e| e.chars().count()).max().unwrap_or(0);
+    let column = (36 + 8 * longest as u32).min(300);
+    (column * columns as u32 + 16, rows_fit)
+}
+
+/// The data range of `plot`, padded, and its axis.
+fn ranges(plot: &LinePlot) -> ((f64, f64), (f64, f64)) {
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
         f64::INFINITY,
         f64::NEG_INFINITY,
     );
-    for &(x, y) in points.filter(|(x, y)| x.is_finite() && y.is_finite()) {
-        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+    for s in &plot.series {
+        for (i, &(x, y)) in s.points.iter().enumerate() {
+            if !(x.is_finite() && y.is_finite()) {
+                continue;
+            }
+            let e = s
+                .errors
+                .as_ref()
+                .and_then(|e| e.get(i))
+                .copied()
+                .filter(|e| e.is_finite())
+                .unwrap_or(0.0);
+            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y - e), y1.max(y + e));
+        }
     }
     if x0 > x1 {
         (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
     }
     if let Some((a, b)) = plot.y_range {
         (y0, y1) = (a, b);
+    } else {
+        let pad = 0.04 * (y1 - y0);
+        (y0, y1) = (y0 - pad, y1 + pad);
     }
-    // Room on the right for the legend.
-    x1 += 0.22 * (x1 - x0).max(1.0);
+    match &plot.x_axis {
+        XAxis::Categories(names) => (x0, x1) = (-0.5, names.len().max(1) as f64 - 0.5),
+        XAxis::Steps => {
+            (x0, x1) = (x0.round(), x1.round());
+            let pad = if x1 > x0 { 0.015 * (x1 - x0) } else { 0.5 };
+            (x0, x1) = (x0 - pad, x1 + pad);
+        }
+        XAxis::Real => {
+            let pad = 0.03 * (x1 - x0);
+            (x0, x1) = (x0 - pad, x1 + pad);
+        }
+    }
     // Degenerate ranges still need a visible span.
     if x1 - x0 < 1e-12 {
-        x1 = x0 + 1.0;
+        (x0, x1) = (x0 - 0.5, x1 + 0.5);
     }
     if y1 - y0 < 1e-12 {
         (y0, y1) = (y0 - 0.5, y1 + 0.5);
     }
-    let mut chart = ChartBuilder::on(area)
-        .caption(&plot.title, ("sans-serif", 22))
+    ((x0, x1), (y0, y1))
+}
+
+/// A tick of a real axis without trailing zeros ("0.25", "8", not "8.0").
+fn real_tick(v: f64) -> String {
+    let s = format!("{v:.6}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.to_string()
+    }
+}
+
+/// The label of an integer tick `v`, empty off the integers.
+fn integer_tick(v: f64) -> Option<i64> {
+    ((v - v.round()).abs() < 1e-6).then_some(v.round() as i64)
+}
+
+fn draw<DB: DrawingBackend>(plot: &LinePlot, area: &DrawingArea<DB, Shift>) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let colours = resolve_colours(&plot.series);
+    let entries: Vec<(usize, &Series)> = plot
+        .series
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| !s.label.is_empty())
+        .collect();
+    let (width, height) = area.dim_in_pixel();
+    let names: Vec<&str> = entries.iter().map(|(_, s)| s.label.as_str()).collect();
+    let (legend_width, rows) = legend_layout(&names, height);
+    let legend_width = legend_width.min(width / 2);
+    let (chart_area, legend_area) = area.split_horizontally(width - legend_width);
+    let ((x0, x1), (y0, y1)) = ranges(plot);
+    let categories = match &plot.x_axis {
+        XAxis::Categories(names) => Some(names),
+        _ => None,
+    };
+    // Many categories: their names stand upright.
+    let upright = categories.is_some_and(|c| c.len() > 12);
+    let longest = categories
+        .map(|c| c.iter().map(|n| n.chars().count()).max().unwrap_or(0))
+        .unwrap_or(0);
+    let x_label_area = if upright { 30 + 8 * longest as u32 } else { 44 };
+    let mut chart = ChartBuilder::on(&chart_area)
+        .caption(&plot.title, ("sans-serif", 20))
         .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
+        .x_label_area_size(x_label_area)
+        .y_label_area_size(64)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(plot_error)?;
+    let x_ticks = match &plot.x_axis {
+        XAxis::Real => 10,
+        XAxis::Steps => ((x1 - x0).round() as usize + 1).clamp(2, 11),
+        XAxis::Categories(names) => names.len() + 1,
+    };
+    let format_x = |v: &f64| -> String {
+        match &plot.x_axis {
+            XAxis::Real => real_tick(*v),
+            XAxis::Steps => integer_tick(*v).map(|i| i.to_string()).unwrap_or_default(),
+            XAxis::Categories(names) => integer_tick(*v)
+                .and_then(|i| usize::try_from(i).ok())
+                .and_then(|i| names.get(i).cloned())
+                .unwrap_or_default(),
+        }
+    };
+    let x_style = if upright {
+        ("sans-serif", 13)
+            .into_font()
+            .transform(FontTransform::Rotate270)
+            .into_text_style(&chart_area)
+    } else {
+        ("sans-serif", 14).into_font().into_text_style(&chart_area)
+    };
     chart
         .configure_mesh()
         .x_desc(&plot.x_label)
         .y_desc(&plot.y_label)
-        .label_style(("sans-serif", 14))
+        .x_labels(x_ticks)
+        .x_label_formatter(&format_x)
+        .x_label_style(x_style)
+        .y_label_formatter(&|v| real_tick(*v))
+        .y_label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(RGBColor(246, 246, 246))
+        .bold_line_style(RGBColor(222, 222, 222))
         .draw()
         .map_err(plot_error)?;
-    // Outlines take the colour of the labelled series before them.
-    let mut colour_index = 0;
-    for (i, series) in plot.series.iter().enumerate() {
-        if !series.label.is_empty() || i == 0 {
-            colour_index = i;
-        }
-        let colour = COLOURS[colour_index % COLOURS.len()].stroke_width(series.stroke.max(1));
+    for (series, &rgb) in plot.series.iter().zip(&colours) {
+        let colour = colour_of(rgb).stroke_width(series.stroke.max(1));
         let radius = match (series.marker, series.markers_only) {
             (Marker::Point, _) => 2,
             (_, true) => 6,
@@ -236,64 +450,106 @@ fn draw(
         if let Some(errors) = &series.errors {
             chart
                 .draw_series(
-                    series.points.iter().zip(errors).map(|(&(x, y), &e)| {
-                        PathElement::new(vec![(x, y - e), (x, y + e)], colour)
-                    }),
+                    series
+                        .points
+                        .iter()
+                        .zip(errors)
+                        .filter(|(_, e)| e.is_finite())
+                        .map(|(&(x, y), &e)| {
+                            PathElement::new(vec![(x, y - e), (x, y + e)], colour)
+                        }),
                 )
                 .map_err(plot_error)?;
         }
-        let labelled = !series.label.is_empty();
-        match series.marker {
-            Marker::Dot | Marker::Point => {
-                let markers = chart
-                    .draw_series(
-                        series
-                            .points
-                            .iter()
-                            .map(|&p| Circle::new(p, radius, colour.filled())),
-                    )
-                    .map_err(plot_error)?;
-                if series.markers_only && labelled {
-                    markers
-                        .label(&series.label)
-                        .legend(move |(x, y)| Circle::new((x + 9, y), 5, colour.filled()));
-                }
-            }
-            Marker::Cross => {
-                let markers = chart
-                    .draw_series(
-                        series
-                            .points
-                            .iter()
-                            .map(|&p| Cross::new(p, radius + 1, colour)),
-                    )
-                    .map_err(plot_error)?;
-                if series.markers_only && labelled {
-                    markers
-                        .label(&series.label)
-                        .legend(move |(x, y)| Cross::new((x + 9, y), 5, colour));
-                }
-            }
-            Marker::None => {}
-        }
-        if !series.markers_only {
-            let line = chart
+        if !series.markers_only && series.points.len() > 1 {
+            chart
                 .draw_series(LineSeries::new(series.points.iter().copied(), colour))
                 .map_err(plot_error)?;
-            if labelled {
-                line.label(&series.label)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour));
+        }
+        for &p in &series.points {
+            match series.marker {
+                Marker::Dot | Marker::Point => chart
+                    .draw_series(std::iter::once(Circle::new(p, radius, colour.filled())))
+                    .map(|_| ()),
+                Marker::Cross => chart
+                    .draw_series(std::iter::once(Cross::new(p, radius + 1, colour)))
+                    .map(|_| ()),
+                Marker::Square => chart
+                    .draw_series(std::iter::once(
+                        EmptyElement::at(p)
+                            + Rectangle::new(
+                                [(-radius, -radius), (radius, radius)],
+                                colour.filled(),
+                            ),
+                    ))
+                    .map(|_| ()),
+                Marker::Triangle => chart
+                    .draw_series(std::iter::once(TriangleMarker::new(
+                        p,
+                        radius + 1,
+                        colour.filled(),
+                    )))
+                    .map(|_| ()),
+                Marker::None => Ok(()),
             }
+            .map_err(plot_error)?;
+        }
+        if let Some(labels) = &series.point_labels {
+            let font = ("sans-serif", 13).into_font().color(&colour_of(rgb));
+            chart
+                .draw_series(series.points.iter().zip(labels).map(|(&p, text)| {
+                    EmptyElement::at(p)
+                        + Text::new(text.clone(), (radius + 3, -radius - 12), font.clone())
+                }))
+                .map_err(plot_error)?;
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
+    draw_legend(&legend_area, &entries, &colours, rows)
+}
+
+/// The legend in its own strip right of the chart: it never covers data.
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[(usize, &Series)],
+    colours: &[Rgb],
+    rows: usize,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    if entries.is_empty() {
+        return Ok(());
+    }
+    let (width, _) = area.dim_in_pixel();
+    let columns = entries.len().div_ceil(rows.max(1)).max(1) as i32;
+    let column = (width as i32 - 16) / columns;
+    let font = ("sans-serif", LEGEND_FONT)
+        .into_font()
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Center));
+    for (n, (i, series)) in entries.iter().enumerate() {
+        let (col, row) = ((n / rows.max(1)) as i32, (n % rows.max(1)) as i32);
+        let (x, y) = (8 + col * column, 48 + row * LEGEND_ROW);
+        let colour = colour_of(colours[*i]).stroke_width(series.stroke.clamp(1, 4));
+        if !series.markers_only {
+            area.draw(&PathElement::new(vec![(x, y), (x + 22, y)], colour))
+                .map_err(plot_error)?;
+        }
+        let centre = (x + 11, y);
+        match series.marker {
+            Marker::Dot | Marker::Point => area.draw(&Circle::new(centre, 4, colour.filled())),
+            Marker::Cross => area.draw(&Cross::new(centre, 5, colour)),
+            Marker::Square => area.draw(&Rectangle::new(
+                [(centre.0 - 4, y - 4), (centre.0 + 4, y + 4)],
+                colour.filled(),
+            )),
+            Marker::Triangle => area.draw(&TriangleMarker::new(centre, 5, colour.filled())),
+            Marker::None => Ok(()),
+        }
         .map_err(plot_error)?;
+        area.draw(&Text::new(series.label.clone(), (x + 30, y), font.clone()))
+            .map_err(plot_error)?;
+    }
     Ok(())
 }
 
@@ -342,6 +598,7 @@ pub fn classification_curves(posterior: &[PosteriorStep]) -> Result<[LinePlot; 2
                     .fold(0.3f64, |a, p| a.max(p.1 * 1.05)),
             )),
             series: series(msde),
+            x_axis: XAxis::Steps,
         },
         LinePlot {
             title: format!("{method}: H(λ) per object"),
@@ -349,6 +606,7 @@ pub fn classification_curves(posterior: &[PosteriorStep]) -> Result<[LinePlot; 2
             y_label: "H(λ)".into(),
             series: series(entropy),
             y_range: None,
+            x_axis: XAxis::Steps,
         },
     ])
 }

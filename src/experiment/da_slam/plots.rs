@@ -4,8 +4,9 @@
 
 use super::results::{Snapshot, StepRow, SummaryRow};
 use crate::io::posterior_log::PosePosterior;
-use crate::viz::plot::{LinePlot, Marker, Series};
+use crate::viz::plot::{LinePlot, Marker, Series, XAxis};
 use crate::viz::shapes::covariance_ellipse;
+use crate::viz::style::{Layer, Palette};
 use crate::worlds::da::DaScenario;
 
 /// Components drawn per panel, the heaviest first, and the lightest drawn.
@@ -31,6 +32,7 @@ pub fn alpha_sweep_plot(study: &str, summary: &[SummaryRow]) -> Vec<LinePlot> {
             methods.push(&r.method);
         }
     }
+    let mut palette = Palette::new(&methods);
     metrics
         .iter()
         .map(|(label, f)| {
@@ -45,6 +47,7 @@ pub fn alpha_sweep_plot(study: &str, summary: &[SummaryRow]) -> Vec<LinePlot> {
                             .filter_map(|r| Some((r.alpha?, f(r))))
                             .collect(),
                     )
+                    .coloured(palette.colour(m))
                 })
                 .collect();
             LinePlot::new(format!("{study}: {label}, mean over k"), "α", label, series)
@@ -63,6 +66,7 @@ pub fn metrics_plot(label: &str, names: &[String], rows: &[&[StepRow]]) -> Vec<L
             r.da_correct_share
         }),
     ];
+    let palette = Palette::new(names);
     metrics
         .iter()
         .map(|(metric, f)| {
@@ -77,9 +81,11 @@ pub fn metrics_plot(label: &str, names: &[String], rows: &[&[StepRow]]) -> Vec<L
                             .filter(|p| p.1.is_finite())
                             .collect(),
                     )
+                    .coloured(palette.listed(n).unwrap_or(Layer::Truth.colour()))
                 })
                 .collect();
-            let mut plot = LinePlot::new(format!("{label}: {metric}"), "step k", metric, series);
+            let mut plot = LinePlot::new(format!("{label}: {metric}"), "step k", metric, series)
+                .with_x_axis(XAxis::Steps);
             if metric.ends_with("(share)") {
                 plot.y_range = Some((0.0, 1.05));
             }
@@ -91,6 +97,7 @@ pub fn metrics_plot(label: &str, names: &[String], rows: &[&[StepRow]]) -> Vec<L
 /// Fig. 3.4 (i)–(l): P(β_{1:k} | H_k) of the heaviest histories at each
 /// snapshot step, one bar per history and method; the true history marked.
 pub fn bars_plot(names: &[String], snapshots: &[&[Snapshot]], steps: &[usize]) -> Vec<LinePlot> {
+    let palette = Palette::new(names);
     steps
         .iter()
         .map(|&k| {
@@ -140,12 +147,14 @@ pub fn bars_plot(names: &[String], snapshots: &[&[Snapshot]], steps: &[usize]) -
                 series.push(Series {
                     marker: Marker::None,
                     ..Series::line(name.clone(), bars)
+                        .coloured(palette.listed(name).unwrap_or(Layer::Truth.colour()))
                 });
             }
             if let Some(x) = truth.and_then(|t| shown.iter().position(|h| *h == t)) {
                 series.push(Series {
                     marker: Marker::Cross,
                     ..Series::markers("true DA", vec![(x as f64 + 1.0, 0.0)])
+                        .coloured(Layer::Truth.colour())
                 });
             }
             LinePlot {
@@ -156,6 +165,7 @@ pub fn bars_plot(names: &[String], snapshots: &[&[Snapshot]], steps: &[usize]) -
                     "probability",
                     series,
                 )
+                .with_x_axis(XAxis::Steps)
             }
         })
         .collect()
@@ -170,9 +180,11 @@ pub fn components_plot(
     snapshots: &[&[Snapshot]],
     steps: &[usize],
 ) -> Vec<LinePlot> {
+    let palette = Palette::new(names);
     let mut panels = Vec::new();
     for &k in steps {
         for (name, snaps) in names.iter().zip(snapshots) {
+            let colour = palette.listed(name).unwrap_or(Layer::Truth.colour());
             let Some(s) = snaps.iter().find(|s| s.step == k) else {
                 continue;
             };
@@ -185,15 +197,23 @@ pub fn components_plot(
                     .map(|st| (st.true_robot.x, st.true_robot.y)),
             );
             let mut series = vec![
-                Series::line("true path", path),
-                Series::markers(
-                    "objects",
-                    scenario
-                        .objects
-                        .iter()
-                        .map(|o| (o.pose.x, o.pose.y))
-                        .collect(),
-                ),
+                Series {
+                    marker: Marker::None,
+                    ..Series::line("true path", path).coloured(Layer::Truth.colour())
+                },
+                Series {
+                    marker: Marker::Square,
+                    point_labels: Some(scenario.objects.iter().map(|o| o.id.to_string()).collect()),
+                    ..Series::markers(
+                        "objects (id)",
+                        scenario
+                            .objects
+                            .iter()
+                            .map(|o| (o.pose.x, o.pose.y))
+                            .collect(),
+                    )
+                    .coloured(Layer::Truth.colour())
+                },
             ];
             for (i, (w, pose, cov)) in s
                 .components
@@ -222,11 +242,12 @@ pub fn components_plot(
                         marker: Marker::None,
                         stroke,
                         ..Series::line(format!("components (heaviest w = {w:.2})"), points)
+                            .coloured(colour)
                     }
                 } else {
                     Series {
                         stroke,
-                        ..Series::outline(points)
+                        ..Series::outline(points).coloured(colour)
                     }
                 });
             }

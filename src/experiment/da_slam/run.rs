@@ -320,6 +320,7 @@ pub fn run_da_study(experiment: &DaSlamExperiment, overrides: &StudyOverrides) -
         plot_or_warn(
             &path,
             &alpha_sweep_plot(&experiment.name, &summary),
+            overrides.figures,
             &mut files,
             &mut warnings,
         );
@@ -344,6 +345,7 @@ pub fn run_da_study(experiment: &DaSlamExperiment, overrides: &StudyOverrides) -
         plot_or_warn(
             &path,
             &metrics_plot(&scenario.label, &names, &method_rows),
+            overrides.figures,
             &mut files,
             &mut warnings,
         );
@@ -363,6 +365,7 @@ pub fn run_da_study(experiment: &DaSlamExperiment, overrides: &StudyOverrides) -
             plot_or_warn(
                 &path,
                 &bars_plot(&names, &snapshots, &steps),
+                overrides.figures,
                 &mut files,
                 &mut warnings,
             );
@@ -370,6 +373,7 @@ pub fn run_da_study(experiment: &DaSlamExperiment, overrides: &StudyOverrides) -
             plot_or_warn(
                 &path,
                 &components_plot(scenario, &names, &snapshots, &steps),
+                overrides.figures,
                 &mut files,
                 &mut warnings,
             );

@@ -3,7 +3,8 @@
 //! with the objects (Fig. 4.2a).
 
 use super::results::{Metric, StepRow};
-use crate::viz::plot::{LinePlot, Marker, Series};
+use crate::viz::plot::{LinePlot, Marker, Series, XAxis};
+use crate::viz::style::{Layer, Palette};
 use crate::worlds::multirobot::MultiRobotScenario;
 use std::collections::BTreeMap;
 
@@ -31,6 +32,7 @@ fn mean_curve(
 
 /// Figs. 4.2b–e and 4.3a: each metric over the steps, per method.
 pub fn metrics_plot(study: &str, methods: &[&str], rows: &[StepRow]) -> Vec<LinePlot> {
+    let mut palette = Palette::new(methods);
     let metrics: [Metric; 6] = [
         ("x̃ w_avg robot position (m)", |r| r.robot_error),
         ("x̃ w_avg object positions (m)", |r| r.object_error),
@@ -44,7 +46,9 @@ pub fn metrics_plot(study: &str, methods: &[&str], rows: &[StepRow]) -> Vec<Line
         .map(|(label, f)| {
             let series = methods
                 .iter()
-                .map(|m| Series::line(*m, mean_curve(rows, m, &|_| true, *f)))
+                .map(|m| {
+                    Series::line(*m, mean_curve(rows, m, &|_| true, *f)).coloured(palette.colour(m))
+                })
                 .collect();
             LinePlot::new(
                 format!("{study}: {label}, mean over runs and robots"),
@@ -52,6 +56,7 @@ pub fn metrics_plot(study: &str, methods: &[&str], rows: &[StepRow]) -> Vec<Line
                 label,
                 series,
             )
+            .with_x_axis(XAxis::Steps)
         })
         .collect()
 }
@@ -66,12 +71,16 @@ pub fn per_robot_plot(
     let mut robots: Vec<u32> = rows.iter().map(|r| r.robot).collect();
     robots.sort_unstable();
     robots.dedup();
+    let mut palette = Palette::new(methods);
     robots
         .iter()
         .map(|robot| {
             let series = methods
                 .iter()
-                .map(|m| Series::line(*m, mean_curve(rows, m, &|r| r.robot == *robot, f)))
+                .map(|m| {
+                    Series::line(*m, mean_curve(rows, m, &|r| r.robot == *robot, f))
+                        .coloured(palette.colour(m))
+                })
                 .collect();
             LinePlot::new(
                 format!("robot r{robot}: {label}, mean over runs"),
@@ -79,11 +88,13 @@ pub fn per_robot_plot(
                 label,
                 series,
             )
+            .with_x_axis(XAxis::Steps)
         })
         .collect()
 }
 
-/// Fig. 4.2a: the true tracks (start marked) and the objects by class.
+/// Fig. 4.2a: the true tracks (start marked), one sequential colour per
+/// robot, and the objects in grey, one shape per class, labelled by id.
 pub fn tracks_plot(scenario: &MultiRobotScenario) -> Vec<LinePlot> {
     let mut series = Vec::new();
     for r in &scenario.robots {
@@ -93,15 +104,16 @@ pub fn tracks_plot(scenario: &MultiRobotScenario) -> Vec<LinePlot> {
         ));
     }
     for (c, name) in scenario.classes.iter().enumerate() {
-        let points: Vec<(f64, f64)> = scenario
-            .objects
-            .iter()
-            .filter(|o| o.class == c)
-            .map(|o| (o.pose.x, o.pose.y))
-            .collect();
+        let objects: Vec<_> = scenario.objects.iter().filter(|o| o.class == c).collect();
+        let shapes = [Marker::Square, Marker::Triangle, Marker::Dot, Marker::Cross];
         series.push(Series {
-            marker: if c == 0 { Marker::Dot } else { Marker::Cross },
-            ..Series::markers(format!("objects: {name}"), points)
+            marker: shapes[c % shapes.len()],
+            point_labels: Some(objects.iter().map(|o| o.id.to_string()).collect()),
+            ..Series::markers(
+                format!("objects: {name}"),
+                objects.iter().map(|o| (o.pose.x, o.pose.y)).collect(),
+            )
+            .coloured(Layer::Truth.colour())
         });
     }
     series.push(Series {
@@ -114,6 +126,7 @@ pub fn tracks_plot(scenario: &MultiRobotScenario) -> Vec<LinePlot> {
                 .filter_map(|r| r.truth.first().map(|p| (p.x, p.y)))
                 .collect(),
         )
+        .coloured(Layer::Unseen.colour())
     });
     vec![LinePlot::new(
         format!(

@@ -437,14 +437,22 @@ pub fn run_multirobot_study(
         ("tracks.png", tracks_plot(&first)),
     ];
     for (file, panels) in plots {
-        plot_or_warn(&out.join(file), &panels, &mut files, &mut warnings);
+        plot_or_warn(
+            &out.join(file),
+            &panels,
+            overrides.figures,
+            &mut files,
+            &mut warnings,
+        );
     }
     let target = match &overrides.recording {
         Some(t) => t.clone(),
         None => RecordingTarget::File(layout.recording_template()),
     };
     if let Some((_, outputs)) = results.iter().find(|(s, _)| *s == seed) {
-        if let Some(mut recorder) = MultiRobotRecorder::open(&target, &experiment.name, seed)? {
+        if let Some(mut recorder) =
+            MultiRobotRecorder::open(&target, &experiment.name, seed, &names)?
+        {
             recorder.log_objects(
                 &first
                     .objects

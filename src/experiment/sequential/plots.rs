@@ -4,8 +4,9 @@
 
 use super::results::SubsamplingRow;
 use super::trace::TraceStep;
-use crate::viz::plot::{LinePlot, Marker, Series};
+use crate::viz::plot::{LinePlot, Marker, Series, XAxis};
 use crate::viz::shapes::simplex_point;
+use crate::viz::style::{Layer, Palette};
 use crate::worlds::sequences::ObjectSequence;
 
 /// Most simplex panels drawn per method and object (steps evenly spaced).
@@ -45,6 +46,7 @@ pub(super) fn expected_plot(
                 })
                 .collect(),
             y_range: Some((0.0, 1.0)),
+            x_axis: XAxis::Steps,
         })
         .collect()
 }
@@ -56,7 +58,9 @@ pub(super) fn simplex_plot(
     object: &ObjectSequence,
     method: &str,
     steps: &[TraceStep],
+    palette: &Palette,
 ) -> Option<Vec<LinePlot>> {
+    let colour = palette.listed(method).unwrap_or(Layer::Truth.colour());
     let corners: Vec<[f64; 2]> = (0..classes.len())
         .map(|i| {
             let mut e = vec![0.0; classes.len()];
@@ -109,17 +113,22 @@ pub(super) fn simplex_plot(
                     x_label: String::new(),
                     y_label: String::new(),
                     series: vec![
-                        Series::line("simplex", outline.clone()),
+                        Series {
+                            marker: Marker::None,
+                            ..Series::line("simplex", outline.clone())
+                                .coloured(Layer::Front.colour())
+                        },
                         Series {
                             marker: Marker::Point,
-                            ..Series::markers(format!("λ_{}", t + 1), points)
+                            ..Series::markers(format!("λ_{}", t + 1), points).coloured(colour)
                         },
                         Series {
                             marker: Marker::Cross,
-                            ..Series::markers("E(λ)", mean)
+                            ..Series::markers("E(λ)", mean).coloured(Layer::Truth.colour())
                         },
                     ],
                     y_range: Some((-0.05, 0.92)),
+                    x_axis: XAxis::Real,
                 }
             })
             .collect(),
@@ -128,15 +137,22 @@ pub(super) fn simplex_plot(
 
 /// Fig. 5.9: median time per step of AP and of SS at each N_ss, and SS's
 /// mean squared error of E(λ) against AP's, per N_ss.
-pub(super) fn subsampling_plot(study: &str, rows: &[SubsamplingRow]) -> Vec<LinePlot> {
+pub(super) fn subsampling_plot(
+    study: &str,
+    rows: &[SubsamplingRow],
+    palette: &Palette,
+) -> Vec<LinePlot> {
     let mut timing: Vec<Series> = Vec::new();
     for r in rows {
         match timing.iter_mut().find(|s| s.label == r.method) {
             Some(s) => s.points.push((r.step as f64, r.step_seconds_median * 1e3)),
-            None => timing.push(Series::line(
-                r.method.clone(),
-                vec![(r.step as f64, r.step_seconds_median * 1e3)],
-            )),
+            None => timing.push(
+                Series::line(
+                    r.method.clone(),
+                    vec![(r.step as f64, r.step_seconds_median * 1e3)],
+                )
+                .coloured(palette.listed(&r.method).unwrap_or(Layer::Truth.colour())),
+            ),
         }
     }
     let mut by_samples: Vec<(usize, Vec<f64>)> = Vec::new();
@@ -159,6 +175,7 @@ pub(super) fn subsampling_plot(study: &str, rows: &[SubsamplingRow]) -> Vec<Line
             y_label: "median ms per step".into(),
             series: timing,
             y_range: None,
+            x_axis: XAxis::Steps,
         },
         LinePlot {
             title: format!(
@@ -166,8 +183,10 @@ pub(super) fn subsampling_plot(study: &str, rows: &[SubsamplingRow]) -> Vec<Line
             ),
             x_label: "N_ss".into(),
             y_label: "MSE".into(),
-            series: vec![Series::line("seq-ss", mse)],
+            series: vec![Series::line("seq-ss", mse)
+                .coloured(palette.listed("seq-ss").unwrap_or(Layer::Truth.colour()))],
             y_range: None,
+            x_axis: XAxis::Steps,
         },
     ]
 }

@@ -178,7 +178,15 @@ pub fn run_sequential_study(
         Some(t) => t.clone(),
         None => RecordingTarget::File(layout.recording_template()),
     };
-    write_outputs(experiment, &layout, seed, &names, &target, gathered)
+    write_outputs(
+        experiment,
+        &layout,
+        seed,
+        &names,
+        &target,
+        overrides.figures,
+        gathered,
+    )
 }
 
 fn model_rows(
@@ -351,6 +359,7 @@ fn write_outputs(
     seed: u64,
     names: &[String],
     target: &RecordingTarget,
+    figures: crate::viz::style::FigureFormats,
     gathered: Gathered,
 ) -> Result<SequentialReport> {
     let Gathered {
@@ -401,10 +410,11 @@ fn write_outputs(
     csv("clouds.csv", &|p| {
         write_clouds(p, seed, names, &classes_names, &first)
     })?;
+    let palette = crate::viz::style::Palette::new(names);
     for (object, traces) in &first {
         let path = out.join(format!("expected-object-{}-run-{seed}.png", object.id));
         let panels = expected_plot(&experiment.name, &classes_names, object, names, traces);
-        plot_or_warn(&path, &panels, &mut files, &mut warnings);
+        plot_or_warn(&path, &panels, figures, &mut files, &mut warnings);
         for (name, (entry, steps)) in names
             .iter()
             .zip(experiment.study.methods.iter().zip(traces))
@@ -412,12 +422,12 @@ fn write_outputs(
             if !entry.method().uses_cloud() {
                 continue;
             }
-            if let Some(panels) = simplex_plot(&classes_names, object, name, steps) {
+            if let Some(panels) = simplex_plot(&classes_names, object, name, steps, &palette) {
                 let path = out.join(format!(
                     "simplex-{name}-object-{}-run-{seed}.png",
                     object.id
                 ));
-                plot_or_warn(&path, &panels, &mut files, &mut warnings);
+                plot_or_warn(&path, &panels, figures, &mut files, &mut warnings);
             }
         }
     }
@@ -425,13 +435,14 @@ fn write_outputs(
         let path = out.join("subsampling.png");
         plot_or_warn(
             &path,
-            &subsampling_plot(&experiment.name, &sub_rows),
+            &subsampling_plot(&experiment.name, &sub_rows, &palette),
+            figures,
             &mut files,
             &mut warnings,
         );
     }
     if let Some(mut recorder) =
-        SequenceRecorder::open(target, &experiment.name, seed, &classes_names)?
+        SequenceRecorder::open(target, &experiment.name, seed, &classes_names, names)?
     {
         for (object, traces) in &first {
             for (name, steps) in names.iter().zip(traces) {

@@ -5,13 +5,14 @@
 
 use super::blueprint::da_blueprint;
 use super::recorder::{
-    finish_stream, logging_error, method_color, open_map_stream, study_builder, PartialFile,
+    finish_stream, logging_error, method_color, open_map_stream, rgb, study_builder, PartialFile,
 };
 use super::RecordingTarget;
 use crate::io::posterior_log::PosePosterior;
 use crate::io::rrd::TIMELINE;
 use crate::math::geometry::Pose2;
 use crate::viz::shapes::covariance_ellipse;
+use crate::viz::style::{Layer, Palette};
 use crate::Result;
 use nalgebra::DMatrix;
 use std::path::PathBuf;
@@ -22,6 +23,7 @@ pub struct DaRecorder {
     /// Declared after `stream` (see [`super::Recorder`]).
     file: Option<PartialFile>,
     methods: Vec<String>,
+    palette: Palette,
 }
 
 /// What one method's belief is after one step, as recorded.
@@ -53,13 +55,14 @@ impl DaRecorder {
             stream,
             file,
             methods: methods.to_vec(),
+            palette: Palette::new(methods),
         }))
     }
 
     /// The objects (true poses, labelled by id, an arrow along each one's
     /// front: the viewpoint ψ the classifier model depends on), once.
     pub fn log_objects(&self, objects: &[(u32, Pose2)]) -> Result<()> {
-        let grey = rerun::Color::from_rgb(90, 90, 90);
+        let grey = rgb(Layer::Truth.colour());
         self.stream
             .log_static(
                 "world/objects",
@@ -85,7 +88,7 @@ impl DaRecorder {
 
     /// One method's belief after one step.
     pub fn log_step(&mut self, method: &str, frame: &DaFrame) -> Result<()> {
-        let color = method_color(&mut self.methods, method);
+        let color = method_color(&mut self.palette, method);
         self.stream
             .set_time_sequence(TIMELINE, i64::try_from(frame.step).unwrap_or(i64::MAX));
         let log = |path: String, what: &dyn rerun::AsComponents| {
@@ -96,7 +99,7 @@ impl DaRecorder {
             log(
                 "world/truth/robot".into(),
                 &rerun::Points2D::new([[frame.true_robot.x as f32, frame.true_robot.y as f32]])
-                    .with_colors([rerun::Color::from_rgb(20, 20, 20)])
+                    .with_colors([rgb(Layer::Truth.colour())])
                     .with_radii([0.08])
                     .with_labels(["true x_k"]),
             )?;

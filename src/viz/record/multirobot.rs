@@ -6,13 +6,14 @@
 //! the `step` timeline.
 
 use super::recorder::{
-    finish_stream, logging_error, method_color, open_map_stream, study_builder, PartialFile,
+    finish_stream, logging_error, method_color, open_map_stream, rgb, study_builder, PartialFile,
 };
 use super::RecordingTarget;
 use crate::io::posterior_log::PosePosterior;
 use crate::io::rrd::TIMELINE;
 use crate::math::geometry::Pose2;
 use crate::viz::shapes::covariance_ellipse;
+use crate::viz::style::{Layer, Palette};
 use crate::Result;
 use std::path::PathBuf;
 
@@ -39,13 +40,19 @@ pub struct MultiRobotRecorder {
     stream: rerun::RecordingStream,
     /// Declared after `stream` (see [`super::Recorder`]).
     file: Option<PartialFile>,
-    methods: Vec<String>,
+    palette: Palette,
 }
 
 impl MultiRobotRecorder {
-    /// Opens the recording of run `seed` of `study`; `None` for
+    /// Opens the recording of run `seed` of `study`, comparing `methods`
+    /// (in the study's order: their colours); `None` for
     /// [`RecordingTarget::Off`].
-    pub fn open(target: &RecordingTarget, study: &str, seed: u64) -> Result<Option<Self>> {
+    pub fn open(
+        target: &RecordingTarget,
+        study: &str,
+        seed: u64,
+        methods: &[&str],
+    ) -> Result<Option<Self>> {
         let Some((stream, file)) = open_map_stream(target, study_builder(study, seed), seed)?
         else {
             return Ok(None);
@@ -53,13 +60,13 @@ impl MultiRobotRecorder {
         Ok(Some(Self {
             stream,
             file,
-            methods: Vec::new(),
+            palette: Palette::new(methods),
         }))
     }
 
     /// The objects (true poses, labelled by id and class), once.
     pub fn log_objects(&self, objects: &[(u32, Pose2, usize)]) -> Result<()> {
-        let grey = rerun::Color::from_rgb(90, 90, 90);
+        let grey = rgb(Layer::Truth.colour());
         self.stream
             .log_static(
                 "world/objects",
@@ -85,7 +92,7 @@ impl MultiRobotRecorder {
     ) -> Result<()> {
         self.stream
             .set_time_sequence(TIMELINE, i64::try_from(k).unwrap_or(i64::MAX));
-        let black = rerun::Color::from_rgb(20, 20, 20);
+        let black = rgb(Layer::Truth.colour());
         let at = |id: u32| {
             robots
                 .iter()
@@ -109,7 +116,7 @@ impl MultiRobotRecorder {
             .log(
                 "world/truth/links",
                 &rerun::LineStrips2D::new(strips)
-                    .with_colors([rerun::Color::from_rgb(150, 150, 150)])
+                    .with_colors([rgb(Layer::Front.colour())])
                     .with_radii([0.03]),
             )
             .map_err(logging_error)
@@ -117,7 +124,7 @@ impl MultiRobotRecorder {
 
     /// One robot's belief after one step.
     pub fn log_frame(&mut self, frame: &MultiRobotFrame) -> Result<()> {
-        let color = method_color(&mut self.methods, &frame.method);
+        let color = method_color(&mut self.palette, &frame.method);
         self.stream
             .set_time_sequence(TIMELINE, i64::try_from(frame.step).unwrap_or(i64::MAX));
         let base = format!("world/{}/r{}", frame.method, frame.robot);

@@ -9,6 +9,7 @@ use crate::math::geometry::Pose2;
 use crate::viz::shapes::{
     cone_strips, covariance_ellipse, heading, low_uncertainty_psi, point, simplex_point,
 };
+use crate::viz::style::{Layer, Palette, Rgb};
 use crate::{Error, Result};
 use rand::SeedableRng;
 use std::collections::{BTreeMap, BTreeSet, HashSet};
@@ -60,7 +61,7 @@ pub struct Recorder {
     classes: Vec<String>,
     rng: rand::rngs::StdRng,
     methods: BTreeMap<String, MethodTrack>,
-    palette: BTreeMap<String, [u8; 3]>,
+    palette: Palette,
     /// Steps whose shared true robot pose is logged (once, whichever
     /// inference method reports the step first).
     shared_truth: BTreeSet<i64>,
@@ -74,17 +75,19 @@ struct MethodTrack {
     seen: HashSet<u32>,
 }
 
-pub(super) const PALETTE: [[u8; 3]; 8] = [
-    [31, 119, 180],
-    [255, 127, 14],
-    [44, 160, 44],
-    [214, 39, 40],
-    [148, 103, 189],
-    [140, 86, 75],
-    [227, 119, 194],
-    [23, 190, 207],
-];
-const TRUTH: [u8; 3] = [40, 40, 40];
+/// Ground truth's grey (docs/design.md#figures).
+fn truth_grey() -> rerun::Color {
+    rgb(Layer::Truth.colour())
+}
+
+pub(super) fn rgb(c: Rgb) -> rerun::Color {
+    rerun::Color::from_rgb(c.0, c.1, c.2)
+}
+
+/// A data layer's grey, see-through (cones, candidate actions).
+fn translucent(c: Rgb) -> rerun::Color {
+    rerun::Color::from_unmultiplied_rgba(c.0, c.1, c.2, 150)
+}
 
 /// [`open_stream`] for a recording whose map is drawn in a 2-D view: that
 /// view's y axis points down, so `world` is flipped to read as the world
@@ -131,11 +134,7 @@ impl Recorder {
         let Some((stream, file)) = open_stream(target, builder, seed)? else {
             return Ok(None);
         };
-        let palette = methods
-            .iter()
-            .enumerate()
-            .map(|(i, m)| (m.clone(), PALETTE[i % PALETTE.len()]))
-            .collect();
+        let palette = Palette::new(methods);
         let recorder = Recorder {
             stream,
             file,
@@ -192,7 +191,7 @@ impl Recorder {
             "world/ground_truth/start",
             &rerun::Points2D::new([point(&start)])
                 .with_radii([0.12])
-                .with_colors([rerun::Color::from_rgb(TRUTH[0], TRUTH[1], TRUTH[2])])
+                .with_colors([truth_grey()])
                 .with_labels(["start"]),
         )?;
         let Some(truth) = &header.ground_truth else {
@@ -213,7 +212,7 @@ impl Recorder {
                 format!("world/ground_truth/objects/{}", o.id),
                 &rerun::Arrows2D::from_vectors([heading(&pose, scale)])
                     .with_origins([point(&pose)])
-                    .with_colors([rerun::Color::from_rgb(TRUTH[0], TRUTH[1], TRUTH[2])])
+                    .with_colors([truth_grey()])
                     .with_labels([format!("{}: {class}", o.id)]),
             )?;
             let psi = low_uncertainty_psi(model.as_ref(), o.class, 72)?;
@@ -222,7 +221,7 @@ impl Recorder {
                 self.log_static(
                     format!("world/ground_truth/objects/{}/viewpoint_cone", o.id),
                     &rerun::LineStrips2D::new(cones)
-                        .with_colors([rerun::Color::from_unmultiplied_rgba(44, 160, 44, 160)]),
+                        .with_colors([translucent(Layer::Front.colour())]),
                 )?;
             }
         }
@@ -238,7 +237,7 @@ impl Recorder {
             "world/floor_plan",
             &rerun::Points2D::new(points.iter().map(|&(x, y)| [x as f32, y as f32]))
                 .with_radii([0.04])
-                .with_colors([rerun::Color::from_rgb(170, 170, 170)]),
+                .with_colors([rgb(Layer::CapturePoints.colour())]),
         )
     }
 
@@ -250,8 +249,7 @@ impl Recorder {
     }
 
     fn color(&self, method: &str) -> rerun::Color {
-        let [r, g, b] = self.palette.get(method).copied().unwrap_or(TRUTH);
-        rerun::Color::from_rgb(r, g, b)
+        rgb(self.palette.listed(method).unwrap_or(Layer::Truth.colour()))
     }
 
     fn event(&self, level: &str, text: String) -> Result<()> {
@@ -266,18 +264,9 @@ impl Recorder {
     }
 }
 
-/// The colour of `method`: its place in `methods` (appended when new) in
-/// the palette, so a method keeps its colour through a recording.
-pub(super) fn method_color(methods: &mut Vec<String>, method: &str) -> rerun::Color {
-    let i = match methods.iter().position(|m| m == method) {
-        Some(i) => i,
-        None => {
-            methods.push(method.to_string());
-            methods.len() - 1
-        }
-    };
-    let [r, g, b] = PALETTE[i % PALETTE.len()];
-    rerun::Color::from_rgb(r, g, b)
+/// The colour of `method` in the study's palette, as in its figures.
+pub(super) fn method_color(palette: &mut Palette, method: &str) -> rerun::Color {
+    rgb(palette.colour(method))
 }
 
 /// The builder of run `seed` of `study`'s recording (its id and name).
@@ -471,10 +460,7 @@ impl Recorder {
             let (path, tint) = if s.own_path {
                 (format!("{world}/true_robot"), color)
             } else {
-                (
-                    "world/ground_truth/robot".to_string(),
-                    rerun::Color::from_rgb(TRUTH[0], TRUTH[1], TRUTH[2]),
-                )
+                ("world/ground_truth/robot".to_string(), truth_grey())
             };
             track.true_trajectory.push(point(&truth));
             self.log(
@@ -493,44 +479,56 @@ impl Recorder {
         Ok(())
     }
 
-    /// The planner's root actions from the current estimate, the chosen one
-    /// in the method's colour.
+    /// The planner's root actions from the current estimate: the
+    /// candidates as grey arrows without labels (labels of a dozen arrows
+    /// from one point overlap into a blot), the chosen one in the method's
+    /// colour with its name and value; every candidate's value goes to the
+    /// step's event.
     fn log_plan(&mut self, s: &MethodStep<'_>, robot: &Pose2, plan: &PlanRecord<'_>) -> Result<()> {
         let (k, method, color) = (s.posterior.step as i64, s.method, self.color(s.method));
         let world = format!("world/{method}");
         let origin = point(robot);
-        let vectors: Vec<[f32; 2]> = plan
+        let vector = |t: &Pose2| {
+            let p = point(t);
+            [p[0] - origin[0], p[1] - origin[1]]
+        };
+        let others: Vec<[f32; 2]> = plan
             .targets
             .iter()
-            .map(|t| {
-                let p = point(t);
-                [p[0] - origin[0], p[1] - origin[1]]
-            })
-            .collect();
-        let labels: Vec<String> = plan
-            .names
-            .iter()
-            .zip(plan.values)
-            .map(|(n, v)| format!("{n}: {v:.3}"))
-            .collect();
-        let colors: Vec<rerun::Color> = (0..vectors.len())
-            .map(|i| {
-                if i == plan.chosen {
-                    color
-                } else {
-                    rerun::Color::from_unmultiplied_rgba(150, 150, 150, 140)
-                }
-            })
+            .enumerate()
+            .filter(|(i, _)| *i != plan.chosen)
+            .map(|(_, t)| vector(t))
             .collect();
         self.log(
             format!("{world}/plan/candidates"),
-            &rerun::Arrows2D::from_vectors(vectors)
-                .with_origins(std::iter::repeat_n(origin, plan.targets.len()))
-                .with_colors(colors)
-                .with_labels(labels),
+            &rerun::Arrows2D::from_vectors(others.iter().copied())
+                .with_origins(std::iter::repeat_n(origin, others.len()))
+                .with_colors([translucent(Layer::Front.colour())]),
         )?;
-        if let Some(name) = plan.names.get(plan.chosen) {
-            self.event("DEBUG", format!("step {k}: {method} chose {name}"))?;
+        if let (Some(target), Some(name)) =
+            (plan.targets.get(plan.chosen), plan.names.get(plan.chosen))
+        {
+            let value = plan.values.get(plan.chosen).copied().unwrap_or(f64::NAN);
+            self.log(
+                format!("{world}/plan/chosen"),
+                &rerun::Arrows2D::from_vectors([vector(target)])
+                    .with_origins([origin])
+                    .with_colors([color])
+                    .with_labels([format!("{name}: {value:.3}")]),
+            )?;
+            let values: Vec<String> = plan
+                .names
+                .iter()
+                .zip(plan.values)
+                .map(|(n, v)| format!("{n} {v:.3}"))
+                .collect();
+            self.event(
+                "DEBUG",
+                format!(
+                    "step {k}: {method} chose {name} (values: {})",
+                    values.join(", ")
+                ),
+            )?;
         }
         Ok(())
     }

@@ -3,11 +3,12 @@
 //! and σ of each class as a curve, on the `step` timeline (one step per image).
 
 use super::recorder::{
-    finish_stream, logging_error, method_color, open_stream, study_builder, PartialFile,
+    finish_stream, logging_error, method_color, open_stream, rgb, study_builder, PartialFile,
 };
 use super::RecordingTarget;
 use crate::io::rrd::TIMELINE;
 use crate::viz::shapes::simplex_point;
+use crate::viz::style::{Layer, Palette};
 use crate::Result;
 use std::path::PathBuf;
 
@@ -19,17 +20,19 @@ pub struct SequenceRecorder {
     classes: Vec<String>,
     /// The objects whose simplex outline is logged.
     outlined: std::collections::BTreeSet<(u32, String)>,
-    methods: Vec<String>,
+    palette: Palette,
 }
 
 impl SequenceRecorder {
-    /// Opens the recording of run `seed` of `study`; `None` for
+    /// Opens the recording of run `seed` of `study`, comparing `methods`
+    /// (in the study's order: their colours); `None` for
     /// [`RecordingTarget::Off`].
     pub fn open(
         target: &RecordingTarget,
         study: &str,
         seed: u64,
         classes: &[String],
+        methods: &[String],
     ) -> Result<Option<Self>> {
         let Some((stream, file)) = open_stream(target, study_builder(study, seed), seed)? else {
             return Ok(None);
@@ -39,12 +42,12 @@ impl SequenceRecorder {
             file,
             classes: classes.to_vec(),
             outlined: Default::default(),
-            methods: Vec::new(),
+            palette: Palette::new(methods),
         }))
     }
 
     fn color(&mut self, method: &str) -> rerun::Color {
-        method_color(&mut self.methods, method)
+        method_color(&mut self.palette, method)
     }
 
     /// The simplex of object `id` under `method`: outline and corner names, once.
@@ -68,8 +71,7 @@ impl SequenceRecorder {
         self.stream
             .log_static(
                 format!("{entity}/simplex/outline"),
-                &rerun::LineStrips2D::new([outline])
-                    .with_colors([rerun::Color::from_rgb(120, 120, 120)]),
+                &rerun::LineStrips2D::new([outline]).with_colors([rgb(Layer::Front.colour())]),
             )
             .map_err(logging_error)?;
         self.stream
@@ -77,7 +79,7 @@ impl SequenceRecorder {
                 format!("{entity}/simplex/corners"),
                 &rerun::Points2D::new(corners)
                     .with_labels(self.classes.clone())
-                    .with_colors([rerun::Color::from_rgb(120, 120, 120)]),
+                    .with_colors([rgb(Layer::Front.colour())]),
             )
             .map_err(logging_error)
     }
@@ -114,7 +116,7 @@ impl SequenceRecorder {
             log(
                 format!("{entity}/simplex/expected"),
                 &rerun::Points2D::new([mean])
-                    .with_colors([rerun::Color::from_rgb(20, 20, 20)])
+                    .with_colors([rgb(Layer::Truth.colour())])
                     .with_radii([0.012])
                     .with_labels(["E(λ)"]),
             )?;

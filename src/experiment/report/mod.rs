@@ -1,0 +1,32 @@
+//! A study's report (docs/design.md#results): `report.html` beside its
+//! results, from the files alone, with the run's provenance.
+
+mod html;
+mod provenance;
+
+pub use html::{write_report, FINAL_TABLE, REPORT, STUDY_COPY};
+pub use provenance::{git_commit, utc_timestamp, Provenance};
+
+use crate::fs::write_atomic;
+use crate::Result;
+use std::path::{Path, PathBuf};
+
+/// What `eusbsp run` keeps for the report beside the results: the
+/// provenance, the printed final table and the study file's text; then the
+/// report. Returns the report's path.
+pub fn record_run(
+    out: &Path,
+    provenance: &Provenance,
+    final_table: &str,
+    study_text: &str,
+) -> Result<PathBuf> {
+    provenance.write(out)?;
+    let write = |name: &str, text: &str| {
+        write_atomic(&out.join(name), |w| {
+            std::io::Write::write_all(w, text.as_bytes())
+        })
+    };
+    write(FINAL_TABLE, final_table)?;
+    write(STUDY_COPY, study_text)?;
+    write_report(out, &out.display().to_string())
+}
