@@ -223,9 +223,14 @@ fn write_recording_seed() -> common::TestResult {
     std::fs::create_dir_all(path.parent().ok_or("no folder")?)?;
     let target = eusbsp::viz::record::RecordingTarget::File(path);
     let classes = ["a".to_string(), "b".into(), "c".into()];
-    let mut recorder =
-        eusbsp::viz::record::SequenceRecorder::open(&target, "fuzz-seed", 1, &classes)?
-            .ok_or("no recorder")?;
+    let mut recorder = eusbsp::viz::record::SequenceRecorder::open(
+        &target,
+        "fuzz-seed",
+        1,
+        &classes,
+        &["seq-ss-100".to_string()],
+    )?
+    .ok_or("no recorder")?;
     for step in 1..=3 {
         let points = vec![vec![0.2, 0.3, 0.5], vec![0.6, 0.2, 0.2]];
         recorder.log_step(

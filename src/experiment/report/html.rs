@@ -172,7 +172,16 @@ fn summary_table(path: &Path, palette: &mut Palette) -> Result<String> {
     let Some(method) = table.column("method") else {
         return Ok(String::new());
     };
-    if table.column("msde_mean").is_none() {
+    // Other kinds' summaries have other columns: their printed table is shown.
+    let needed = [
+        "runs",
+        "msde_mean",
+        "msde_std",
+        "entropy_sum_mean",
+        "entropy_sum_std",
+        "step_seconds_median",
+    ];
+    if needed.iter().any(|c| table.column(c).is_none()) {
         return Ok(String::new());
     }
     // Last row per method, and its step times, in the file's order.
@@ -222,11 +231,33 @@ fn swatch(palette: &mut Palette, method: &str) -> String {
     )
 }
 
+/// The first of `names` that `table` has as a column.
+fn first_column<'a>(table: &Table, names: &[&'a str]) -> Option<&'a str> {
+    names.iter().copied().find(|n| table.column(n).is_some())
+}
+
 /// `paired.csv`: per-run differences of the final metrics with their 95 %
-/// bootstrap intervals, one row per pair of methods; intervals that
-/// exclude 0 in bold.
+/// bootstrap intervals, one row per pair of methods (and α or scope, where
+/// the study has them); intervals that exclude 0 in bold. The studies'
+/// column names differ (closed loop: `mean,low,high,runs`; DA and
+/// multi-robot: `mean_difference,ci_low,ci_high` with `runs` or
+/// `samples`); a file with neither is linked, not tabled.
 fn paired_table(path: &Path) -> Result<String> {
     let table = Table::read(path)?;
+    let (Some(mean_c), Some(low_c), Some(high_c)) = (
+        first_column(&table, &["mean", "mean_difference"]),
+        first_column(&table, &["low", "ci_low"]),
+        first_column(&table, &["high", "ci_high"]),
+    ) else {
+        return Ok(String::new());
+    };
+    if ["metric", "method", "baseline"]
+        .iter()
+        .any(|c| table.column(c).is_none())
+    {
+        return Ok(String::new());
+    }
+    let count_c = first_column(&table, &["runs", "samples"]);
     let text = |row: &[String], c: &str| {
         table
             .column(c)
@@ -234,15 +265,15 @@ fn paired_table(path: &Path) -> Result<String> {
             .cloned()
             .unwrap_or_default()
     };
-    // (method, baseline) → runs and, per metric, the cell.
+    // The pair (with its α or scope) → runs and, per metric, the cell.
     let mut metrics: Vec<String> = Vec::new();
-    let mut pairs: Vec<((String, String), String, Vec<(String, String)>)> = Vec::new();
+    let mut pairs: Vec<(String, String, Vec<(String, String)>)> = Vec::new();
     for (i, row) in table.rows.iter().enumerate() {
         let line = i + 2;
         let (mean, low, high) = (
-            table.number(row, "mean", path, line)?,
-            table.number(row, "low", path, line)?,
-            table.number(row, "high", path, line)?,
+            table.number(row, mean_c, path, line)?,
+            table.number(row, low_c, path, line)?,
+            table.number(row, high_c, path, line)?,
         );
         let cell = format!(
             "{} [{}, {}]",
@@ -259,10 +290,21 @@ fn paired_table(path: &Path) -> Result<String> {
         if !metrics.contains(&metric) {
             metrics.push(metric.clone());
         }
-        let key = (text(row, "method"), text(row, "baseline"));
+        let mut key = format!(
+            "{} − {}",
+            escape(&text(row, "method")),
+            escape(&text(row, "baseline"))
+        );
+        for (c, shown) in [("alpha", "α = "), ("over", "")] {
+            let v = text(row, c);
+            if !v.is_empty() {
+                let _ = write!(key, " ({shown}{})", escape(&v));
+            }
+        }
+        let count = count_c.map(|c| text(row, c)).unwrap_or_default();
         match pairs.iter_mut().find(|(k, _, _)| *k == key) {
             Some((_, _, cells)) => cells.push((metric, cell)),
-            None => pairs.push((key, text(row, "runs"), vec![(metric, cell)])),
+            None => pairs.push((key, count, vec![(metric, cell)])),
         }
     }
     if pairs.is_empty() {
@@ -273,19 +315,16 @@ fn paired_table(path: &Path) -> Result<String> {
         "entropy_sum" => "Δ final ΣH(λ)".to_string(),
         other => format!("Δ {}", escape(other)),
     };
-    let mut s = String::from("<table><thead><tr><th>method − baseline</th><th>runs</th>");
+    let mut s = format!(
+        "<table><thead><tr><th>method − baseline</th><th>{}</th>",
+        count_c.unwrap_or("n")
+    );
     for m in &metrics {
         let _ = write!(s, "<th>{} (mean [95 %])</th>", title(m));
     }
     s.push_str("</tr></thead><tbody>\n");
-    for ((method, baseline), runs, cells) in &pairs {
-        let _ = write!(
-            s,
-            "<tr><td>{} − {}</td><td>{}</td>",
-            escape(method),
-            escape(baseline),
-            escape(runs)
-        );
+    for (key, count, cells) in &pairs {
+        let _ = write!(s, "<tr><td>{key}</td><td>{}</td>", escape(count));
         for m in &metrics {
             let cell = cells
                 .iter()
@@ -359,9 +398,10 @@ pub fn write_report(dir: &Path, shown_dir: &str) -> Result<PathBuf> {
         if !table.is_empty() {
             page.push_str(
                 "<h2 id=\"paired\">Paired differences</h2>\n<p>Per run (same seed: same \
-                 start, noise and clouds), method − baseline at the last step; 95 % \
-                 percentile bootstrap intervals, in bold where they exclude 0. ΣH of WEU (Shannon entropy of E(λ)) is not \
-                 comparable with JLP's H(λ).</p>\n",
+                 start, noise and clouds), method − baseline (closed-loop studies: at the \
+                 last step); 95 % percentile bootstrap intervals, in bold where they exclude \
+                 0. ΣH of WEU (Shannon entropy of E(λ)) is not comparable with JLP's \
+                 H(λ).</p>\n",
             );
             page.push_str(&table);
         }

@@ -1,4 +1,4 @@
-//! A study's report (docs/design.md#results): `report.html` beside its
+//! A study's report (docs/design.md#report): `report.html` beside its
 //! results, from the files alone, with the run's provenance.
 
 mod html;
