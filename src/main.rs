@@ -190,6 +190,11 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
         ),
         seconds: clock.elapsed().as_secs_f64(),
         threads: rayon::current_num_threads(),
+        files: files
+            .iter()
+            .filter_map(|f| f.strip_prefix(&out).ok())
+            .map(|f| f.display().to_string())
+            .collect(),
     };
     let report = eusbsp::experiment::report::record_run(&out, &provenance, &table, &study_text)?;
     say!(

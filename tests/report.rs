@@ -257,18 +257,35 @@ fn the_report_shows_the_study_and_rebuilds_from_its_files() -> TestResult {
     assert_eq!(provenance["seeds"], serde_json::json!([3, 4]));
     assert!(provenance["seconds"].as_f64().ok_or("seconds")? > 0.0);
 
-    // `eusbsp report` rebuilds the same page from the files.
-    std::fs::remove_file(out.join("report.html"))?;
+    // `eusbsp report` rebuilds the same page from the files, leaving out
+    // what an earlier run left in the folder. On a copy: the other tests
+    // read this folder meanwhile.
+    let copy = tempfile::tempdir()?;
+    for e in std::fs::read_dir(out)? {
+        let e = e?;
+        if e.file_name() != "report.html" {
+            std::fs::copy(e.path(), copy.path().join(e.file_name()))?;
+        }
+    }
+    std::fs::write(copy.path().join("run-9.rrd"), b"an earlier run's")?;
+    std::fs::write(copy.path().join("old-figure.png"), b"an earlier run's")?;
     let rebuilt = Command::new(env!("CARGO_BIN_EXE_eusbsp"))
         .arg("report")
-        .arg(out)
+        .arg(copy.path())
         .output()?;
     assert!(
         rebuilt.status.success(),
         "{}",
         String::from_utf8_lossy(&rebuilt.stderr)
     );
-    assert_eq!(std::fs::read_to_string(out.join("report.html"))?, html);
+    let page = std::fs::read_to_string(copy.path().join("report.html"))?;
+    assert_eq!(
+        page.replace(
+            &copy.path().display().to_string(),
+            &out.display().to_string()
+        ),
+        html
+    );
 
     // A folder that is not there: one line naming it.
     let missing = out.join("no-such-study");

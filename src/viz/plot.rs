@@ -390,12 +390,16 @@ where
         XAxis::Categories(names) => Some(names),
         _ => None,
     };
-    // Many categories: their names stand upright.
-    let upright = categories.is_some_and(|c| c.len() > 12);
     let longest = categories
         .map(|c| c.iter().map(|n| n.chars().count()).max().unwrap_or(0))
         .unwrap_or(0);
-    let x_label_area = if upright { 30 + 8 * longest as u32 } else { 44 };
+    // Categories whose names would not fit side by side stand upright
+    // (about 8 px per character at the tick font, 90 px of y axis).
+    let upright = categories.is_some_and(|c| {
+        let room = f64::from(width.saturating_sub(legend_width + 90)) / c.len().max(1) as f64;
+        8.0 * longest as f64 > 0.9 * room
+    });
+    let x_label_area = if upright { 36 + 7 * longest as u32 } else { 44 };
     let mut chart = ChartBuilder::on(&chart_area)
         .caption(&plot.title, ("sans-serif", 20))
         .margin(12)
@@ -419,10 +423,12 @@ where
         }
     };
     let x_style = if upright {
+        // Read top to bottom, starting at the tick.
         ("sans-serif", 13)
             .into_font()
-            .transform(FontTransform::Rotate270)
+            .transform(FontTransform::Rotate90)
             .into_text_style(&chart_area)
+            .pos(Pos::new(HPos::Left, VPos::Center))
     } else {
         ("sans-serif", 14).into_font().into_text_style(&chart_area)
     };

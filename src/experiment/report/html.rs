@@ -206,15 +206,24 @@ fn summary_table(path: &Path, palette: &mut Palette) -> Result<String> {
         let line = last + 2;
         let get = |c: &str| table.number(row, c, path, line);
         let time = crate::experiment::results::median(&mut times);
+        let runs = get("runs")?;
+        // One run has no spread to show.
+        let spread = |v: f64, digits: usize| {
+            if runs >= 2.0 {
+                format!(" ± {}", number(v, digits))
+            } else {
+                String::new()
+            }
+        };
         let _ = writeln!(
             s,
-            "<tr><td>{}</td><td>{}</td><td>{} ± {}</td><td>{} ± {}</td><td>{}</td></tr>",
+            "<tr><td>{}</td><td>{}</td><td>{}{}</td><td>{}{}</td><td>{}</td></tr>",
             swatch(palette, &name),
-            number(get("runs")?, 0),
+            number(runs, 0),
             number(get("msde_mean")?, 4),
-            number(get("msde_std")?, 4),
+            spread(get("msde_std")?, 4),
             number(get("entropy_sum_mean")?, 3),
-            number(get("entropy_sum_std")?, 3),
+            spread(get("entropy_sum_std")?, 3),
             number(time * 1e3, 1),
         );
     }
@@ -275,16 +284,24 @@ fn paired_table(path: &Path) -> Result<String> {
             table.number(row, low_c, path, line)?,
             table.number(row, high_c, path, line)?,
         );
-        let cell = format!(
-            "{} [{}, {}]",
-            number(mean, 4),
-            number(low, 4),
-            number(high, 4)
-        );
-        let cell = if low > 0.0 || high < 0.0 {
-            format!("<b>{cell}</b>")
+        let count = count_c.map(|c| text(row, c)).unwrap_or_default();
+        // A single pair of runs has no interval (the bootstrap's collapses).
+        let cell = if count.parse::<usize>().is_ok_and(|n| n < 2) {
+            format!("{} (one run: no interval)", number(mean, 4))
+        } else if low > 0.0 || high < 0.0 {
+            format!(
+                "<b>{} [{}, {}]</b>",
+                number(mean, 4),
+                number(low, 4),
+                number(high, 4)
+            )
         } else {
-            cell
+            format!(
+                "{} [{}, {}]",
+                number(mean, 4),
+                number(low, 4),
+                number(high, 4)
+            )
         };
         let metric = text(row, "metric");
         if !metrics.contains(&metric) {
@@ -301,7 +318,6 @@ fn paired_table(path: &Path) -> Result<String> {
                 let _ = write!(key, " ({shown}{})", escape(&v));
             }
         }
-        let count = count_c.map(|c| text(row, c)).unwrap_or_default();
         match pairs.iter_mut().find(|(k, _, _)| *k == key) {
             Some((_, _, cells)) => cells.push((metric, cell)),
             None => pairs.push((key, count, vec![(metric, cell)])),
@@ -351,8 +367,16 @@ margin-right:6px;vertical-align:-2px;border-radius:2px}code{font-size:14px}";
 /// Writes `dir/report.html` from the files in `dir`; `shown_dir` is how the
 /// folder is named in the commands it prints. Returns the report's path.
 pub fn write_report(dir: &Path, shown_dir: &str) -> Result<PathBuf> {
-    let names = listing(dir)?;
     let provenance = Provenance::read(dir)?;
+    // The run's own files where it recorded them (an earlier run's may lie
+    // beside them), else the folder's.
+    let mut names = listing(dir)?;
+    if let Some(p) = provenance.as_ref().filter(|p| !p.files.is_empty()) {
+        names.retain(|n| {
+            p.files.contains(n)
+                || [FINAL_TABLE, STUDY_COPY, "provenance.json"].contains(&n.as_str())
+        });
+    }
     let study = provenance
         .as_ref()
         .map(|p| p.study.clone())

@@ -28,6 +28,10 @@ pub struct Provenance {
     pub seconds: f64,
     /// Worker threads (rayon's pool: the cores used).
     pub threads: usize,
+    /// The files the run wrote (names in the folder): the report shows
+    /// these, not what an earlier run left beside them (empty: the folder's).
+    #[serde(default)]
+    pub files: Vec<String>,
 }
 
 impl Provenance {
@@ -126,6 +130,7 @@ mod tests {
             started_utc: utc_timestamp(0),
             seconds: 1.5,
             threads: 2,
+            files: vec!["summary.csv".into()],
         };
         assert_eq!(Provenance::read(dir.path()).unwrap(), None);
         p.write(dir.path()).unwrap();
