@@ -416,21 +416,13 @@ where
         match &plot.x_axis {
             XAxis::Real => real_tick(*v),
             XAxis::Steps => integer_tick(*v).map(|i| i.to_string()).unwrap_or_default(),
+            // Upright names are drawn below, by hand.
+            XAxis::Categories(_) if upright => String::new(),
             XAxis::Categories(names) => integer_tick(*v)
                 .and_then(|i| usize::try_from(i).ok())
                 .and_then(|i| names.get(i).cloned())
                 .unwrap_or_default(),
         }
-    };
-    let x_style = if upright {
-        // Read top to bottom, starting at the tick.
-        ("sans-serif", 13)
-            .into_font()
-            .transform(FontTransform::Rotate90)
-            .into_text_style(&chart_area)
-            .pos(Pos::new(HPos::Left, VPos::Center))
-    } else {
-        ("sans-serif", 14).into_font().into_text_style(&chart_area)
     };
     chart
         .configure_mesh()
@@ -438,7 +430,7 @@ where
         .y_desc(&plot.y_label)
         .x_labels(x_ticks)
         .x_label_formatter(&format_x)
-        .x_label_style(x_style)
+        .x_label_style(("sans-serif", 14))
         .y_label_formatter(&|v| real_tick(*v))
         .y_label_style(("sans-serif", 14))
         .axis_desc_style(("sans-serif", 15))
@@ -446,6 +438,25 @@ where
         .bold_line_style(RGBColor(222, 222, 222))
         .draw()
         .map_err(plot_error)?;
+    if let (true, Some(names)) = (upright, categories) {
+        // Each name read top to bottom, starting just under its tick
+        // (plotters centres rotated tick labels on the axis).
+        let font = ("sans-serif", 13)
+            .into_font()
+            .transform(FontTransform::Rotate90)
+            .color(&BLACK);
+        let (base_x, base_y) = chart_area.get_base_pixel();
+        for (i, name) in names.iter().enumerate() {
+            let (px, py) = chart.backend_coord(&(i as f64, y0));
+            chart_area
+                .draw(&Text::new(
+                    name.clone(),
+                    (px - base_x + 7, py - base_y + 8),
+                    font.clone(),
+                ))
+                .map_err(plot_error)?;
+        }
+    }
     for (series, &rgb) in plot.series.iter().zip(&colours) {
         let colour = colour_of(rgb).stroke_width(series.stroke.max(1));
         let radius = match (series.marker, series.markers_only) {
