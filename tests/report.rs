@@ -302,11 +302,12 @@ fn the_report_shows_the_study_and_rebuilds_from_its_files() -> TestResult {
     Ok(())
 }
 
+/// Each request a server answered: its path and status.
+type RequestLog = std::sync::Arc<std::sync::Mutex<Vec<(String, u16)>>>;
+
 /// Serves `dir` over HTTP on 127.0.0.1 (GET only), logging each request's
 /// path and status, until the process ends.
-fn serve(
-    dir: PathBuf,
-) -> Result<(u16, std::sync::Arc<std::sync::Mutex<Vec<(String, u16)>>>), Box<dyn Error>> {
+fn serve(dir: PathBuf) -> Result<(u16, RequestLog), Box<dyn Error>> {
     use std::io::{BufRead, BufReader, Write};
     let listener = std::net::TcpListener::bind("127.0.0.1:0")?;
     let port = listener.local_addr()?.port();

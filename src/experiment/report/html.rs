@@ -119,7 +119,7 @@ fn listing(dir: &Path) -> Result<Vec<String>> {
             }
         }
     }
-    names.sort_by(|a, b| natural_key(a).cmp(&natural_key(b)));
+    names.sort_by_key(|n| natural_key(n));
     Ok(names)
 }
 
@@ -240,6 +240,10 @@ fn swatch(palette: &mut Palette, method: &str) -> String {
     )
 }
 
+/// One row of the paired table: the pair (with its α or scope), its
+/// count of runs, and per metric its cell.
+type PairedRow = (String, String, Vec<(String, String)>);
+
 /// The first of `names` that `table` has as a column.
 fn first_column<'a>(table: &Table, names: &[&'a str]) -> Option<&'a str> {
     names.iter().copied().find(|n| table.column(n).is_some())
@@ -276,7 +280,7 @@ fn paired_table(path: &Path) -> Result<String> {
     };
     // The pair (with its α or scope) → runs and, per metric, the cell.
     let mut metrics: Vec<String> = Vec::new();
-    let mut pairs: Vec<(String, String, Vec<(String, String)>)> = Vec::new();
+    let mut pairs: Vec<PairedRow> = Vec::new();
     for (i, row) in table.rows.iter().enumerate() {
         let line = i + 2;
         let (mean, low, high) = (
@@ -573,7 +577,7 @@ mod tests {
         assert_eq!(escape("a<b & \"c\""), "a&lt;b &amp; &quot;c&quot;");
         assert_eq!(href("run 1#.png"), "run%201%23.png");
         let mut names = vec!["run-10.rrd", "run-9.rrd", "run-1.rrd"];
-        names.sort_by(|a, b| natural_key(a).cmp(&natural_key(b)));
+        names.sort_by_key(|n| natural_key(n));
         assert_eq!(names, ["run-1.rrd", "run-9.rrd", "run-10.rrd"]);
         assert!(figure_rank("msde.png") < figure_rank("objects-weu-run-1.png"));
     }
