@@ -120,7 +120,6 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
         figures,
     } = args;
     let started = std::time::SystemTime::now();
-    let clock = std::time::Instant::now();
     let (experiment, study_text) = match &study {
         Some(path) => (
             eusbsp::experiment::load(path)?,
@@ -175,34 +174,22 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
     if transport == Transport::Zenoh && !matches!(experiment, Study::MultiRobot(_)) {
         eprintln!("warning: --transport applies to multi-robot studies only; ignored");
     }
-    let provenance = eusbsp::experiment::report::Provenance {
-        study: experiment.name().to_string(),
-        kind: experiment.kind().to_string(),
-        crate_version: env!("CARGO_PKG_VERSION").to_string(),
-        git_commit: eusbsp::experiment::report::git_commit(),
-        command: std::env::args().collect(),
-        config_file: study.as_ref().map(|p| p.display().to_string()),
-        seeds: experiment.seeds(&overrides),
-        started_utc: eusbsp::experiment::report::utc_timestamp(
-            started
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs()),
-        ),
-        seconds: clock.elapsed().as_secs_f64(),
-        threads: rayon::current_num_threads(),
-        files: files
-            .iter()
-            .filter_map(|f| f.strip_prefix(&out).ok())
-            .map(|f| f.display().to_string())
-            .collect(),
-    };
-    let report = eusbsp::experiment::report::record_run(&out, &provenance, &table, &study_text)?;
+    let provenance = eusbsp::experiment::report::Provenance::of_run(
+        &experiment,
+        &overrides,
+        study.as_deref(),
+        std::env::args().collect(),
+        started,
+        &files,
+        &out,
+    );
+    let kept = eusbsp::experiment::report::record_run(&out, &provenance, &table, &study_text)?;
     say!(
         "{}: wrote {} files to {}; the report: {}",
         experiment.name(),
-        files.len() + 4,
+        files.len() + kept.len(),
         out.display(),
-        report.display()
+        out.join(eusbsp::experiment::report::REPORT).display()
     );
     for w in &warnings {
         eprintln!("warning: {w}");

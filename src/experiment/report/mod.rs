@@ -13,20 +13,23 @@ use std::path::{Path, PathBuf};
 
 /// What `eusbsp run` keeps for the report beside the results: the
 /// provenance, the printed final table and the study file's text; then the
-/// report. Returns the report's path.
+/// report. Returns these four files, the report last.
 pub fn record_run(
     out: &Path,
     provenance: &Provenance,
     final_table: &str,
     study_text: &str,
-) -> Result<PathBuf> {
+) -> Result<Vec<PathBuf>> {
     provenance.write(out)?;
-    let write = |name: &str, text: &str| {
-        write_atomic(&out.join(name), |w| {
-            std::io::Write::write_all(w, text.as_bytes())
-        })
+    let write = |name: &str, text: &str| -> Result<PathBuf> {
+        let path = out.join(name);
+        write_atomic(&path, |w| std::io::Write::write_all(w, text.as_bytes()))?;
+        Ok(path)
     };
-    write(FINAL_TABLE, final_table)?;
-    write(STUDY_COPY, study_text)?;
-    write_report(out, &out.display().to_string())
+    Ok(vec![
+        Provenance::path(out),
+        write(FINAL_TABLE, final_table)?,
+        write(STUDY_COPY, study_text)?,
+        write_report(out, &out.display().to_string())?,
+    ])
 }

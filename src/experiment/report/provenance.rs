@@ -2,10 +2,12 @@
 //! crate and commit that made them, the command, the seeds, when and how
 //! long. Written by `eusbsp run`, read back by `eusbsp report`.
 
+use crate::experiment::{Study, StudyOverrides};
 use crate::fs::write_atomic;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::time::SystemTime;
 
 /// The provenance of one `eusbsp run`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -35,8 +37,43 @@ pub struct Provenance {
 }
 
 impl Provenance {
+    /// The provenance of `study` run with `overrides` from `config_file`
+    /// (`None`: the embedded default) by `command`, started at `started`
+    /// and ending now, having written `files` (those in `out` are kept).
+    pub fn of_run(
+        study: &Study,
+        overrides: &StudyOverrides,
+        config_file: Option<&Path>,
+        command: Vec<String>,
+        started: SystemTime,
+        files: &[PathBuf],
+        out: &Path,
+    ) -> Self {
+        Provenance {
+            study: study.name().to_string(),
+            kind: study.kind().to_string(),
+            crate_version: env!("CARGO_PKG_VERSION").to_string(),
+            git_commit: git_commit(),
+            command,
+            config_file: config_file.map(|p| p.display().to_string()),
+            seeds: study.seeds(overrides),
+            started_utc: utc_timestamp(
+                started
+                    .duration_since(SystemTime::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_secs()),
+            ),
+            seconds: started.elapsed().map_or(0.0, |d| d.as_secs_f64()),
+            threads: rayon::current_num_threads(),
+            files: files
+                .iter()
+                .filter_map(|f| f.strip_prefix(out).ok())
+                .map(|f| f.display().to_string())
+                .collect(),
+        }
+    }
+
     /// The provenance file of a study folder.
-    pub fn path(out: &Path) -> std::path::PathBuf {
+    pub fn path(out: &Path) -> PathBuf {
         out.join("provenance.json")
     }
 
