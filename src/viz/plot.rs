@@ -353,14 +353,22 @@ fn ranges(plot: &LinePlot) -> ((f64, f64), (f64, f64)) {
     ((x0, x1), (y0, y1))
 }
 
-/// A tick of a real axis without trailing zeros ("0.25", "8", not "8.0").
+/// A tick of a real axis without trailing zeros ("0.25", "8", not "8.0");
+/// tiny and huge values in scientific notation ("1.5e-9").
 fn real_tick(v: f64) -> String {
-    let s = format!("{v:.6}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
+    let trim = |s: &str| s.trim_end_matches('0').trim_end_matches('.').to_string();
+    if v != 0.0 && (v.abs() < 1e-3 || v.abs() >= 1e7) {
+        let s = format!("{v:.4e}");
+        return match s.split_once('e') {
+            Some((mantissa, exponent)) => format!("{}e{exponent}", trim(mantissa)),
+            None => s,
+        };
+    }
+    let s = trim(&format!("{v:.6}"));
     if s == "-0" {
         "0".into()
     } else {
-        s.to_string()
+        s
     }
 }
 
@@ -399,7 +407,11 @@ where
         let room = f64::from(width.saturating_sub(legend_width + 90)) / c.len().max(1) as f64;
         8.0 * longest as f64 > 0.9 * room
     });
-    let x_label_area = if upright { 36 + 7 * longest as u32 } else { 44 };
+    let x_label_area = if upright {
+        (36 + 7 * longest as u32).min(200)
+    } else {
+        44
+    };
     let mut chart = ChartBuilder::on(&chart_area)
         .caption(&plot.title, ("sans-serif", 20))
         .margin(12)
@@ -626,4 +638,51 @@ pub fn classification_curves(posterior: &[PosteriorStep]) -> Result<[LinePlot; 2
             x_axis: XAxis::Steps,
         },
     ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_read_as_written_by_hand() {
+        assert_eq!(real_tick(8.0), "8");
+        assert_eq!(real_tick(0.25), "0.25");
+        assert_eq!(real_tick(-0.0), "0");
+        assert_eq!(real_tick(-1e-12 * 0.0), "0");
+        assert_eq!(real_tick(1.5e-9), "1.5e-9");
+        assert_eq!(real_tick(2e7), "2e7");
+        assert_eq!(integer_tick(5.0000001), Some(5));
+        assert_eq!(integer_tick(4.5), None);
+    }
+
+    #[test]
+    fn a_figure_is_written_as_png_and_svg_in_its_colours() {
+        let dir = tempfile::tempdir().unwrap();
+        let png = dir.path().join("f.png");
+        let colour = crate::viz::style::METHOD_COLOURS[1];
+        let plot = LinePlot::new(
+            "t".into(),
+            "step",
+            "y",
+            vec![Series::line("m", vec![(1.0, 0.0), (2.0, 1.0), (3.0, 0.5)]).coloured(colour)],
+        )
+        .with_x_axis(XAxis::Steps);
+        let written = write_figure(&png, &[plot], FigureFormats::PngAndSvg).unwrap();
+        assert_eq!(written, [png.clone(), dir.path().join("f.svg")]);
+        let svg = std::fs::read_to_string(&written[1])
+            .unwrap()
+            .to_ascii_lowercase();
+        assert!(
+            svg.matches(&colour.hex()).count() >= 3,
+            "line, markers, legend"
+        );
+        // Integer ticks only, ending at the last step (plotters writes a
+        // text's content on its own line).
+        let tick = |t: &str| svg.contains(&format!(">\n{t}\n</text>"));
+        assert!(tick("1") && tick("2") && tick("3"));
+        assert!(!tick("2.5") && !tick("4") && !tick("1.5"));
+        let image = image::open(&png).unwrap().to_rgb8();
+        assert!(image.pixels().filter(|p| p.0 == colour.rgb()).count() > 100);
+    }
 }

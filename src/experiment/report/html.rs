@@ -100,6 +100,20 @@ fn href(name: &str) -> String {
     s
 }
 
+/// A link to the file `name` beside the report.
+fn link(name: &str) -> String {
+    format!("<a href=\"{}\">{}</a>", href(name), escape(name))
+}
+
+/// List items linking the files of `names` that end with `suffix`.
+fn list_items(names: &[String], suffix: &str) -> Vec<String> {
+    names
+        .iter()
+        .filter(|n| n.ends_with(suffix))
+        .map(|n| format!("<li>{}</li>", link(n)))
+        .collect()
+}
+
 fn number(v: f64, digits: usize) -> String {
     if v.is_finite() {
         format!("{v:.digits$}")
@@ -473,26 +487,15 @@ pub fn write_report(dir: &Path, shown_dir: &str) -> Result<PathBuf> {
             escape(&format!("{}/{}", shown_dir.trim_end_matches('/'), recordings[0]))
         );
         page.push_str("<p>Recordings: ");
-        let links: Vec<String> = recordings
-            .iter()
-            .map(|n| format!("<a href=\"{}\">{}</a>", href(n), escape(n)))
-            .collect();
+        let links: Vec<String> = recordings.iter().map(|n| link(n)).collect();
         page.push_str(&links.join(", "));
         page.push_str("</p>\n");
     }
-    let csvs: Vec<String> = names
-        .iter()
-        .filter(|n| n.ends_with(".csv"))
-        .map(|n| format!("<li><a href=\"{}\">{}</a></li>", href(n), escape(n)))
-        .collect();
+    let csvs = list_items(&names, ".csv");
     if !csvs.is_empty() {
         let _ = writeln!(page, "<p>CSV files:</p><ul>{}</ul>", csvs.join(""));
     }
-    let logs: Vec<String> = names
-        .iter()
-        .filter(|n| n.ends_with(".jsonl"))
-        .map(|n| format!("<li><a href=\"{}\">{}</a></li>", href(n), escape(n)))
-        .collect();
+    let logs = list_items(&names, ".jsonl");
     if !logs.is_empty() {
         let _ = writeln!(
             page,
