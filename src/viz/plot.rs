@@ -495,34 +495,27 @@ where
                 .draw_series(LineSeries::new(series.points.iter().copied(), colour))
                 .map_err(plot_error)?;
         }
-        for &p in &series.points {
-            match series.marker {
-                Marker::Dot | Marker::Point => chart
-                    .draw_series(std::iter::once(Circle::new(p, radius, colour.filled())))
-                    .map(|_| ()),
-                Marker::Cross => chart
-                    .draw_series(std::iter::once(Cross::new(p, radius + 1, colour)))
-                    .map(|_| ()),
-                Marker::Square => chart
-                    .draw_series(std::iter::once(
-                        EmptyElement::at(p)
-                            + Rectangle::new(
-                                [(-radius, -radius), (radius, radius)],
-                                colour.filled(),
-                            ),
-                    ))
-                    .map(|_| ()),
-                Marker::Triangle => chart
-                    .draw_series(std::iter::once(TriangleMarker::new(
-                        p,
-                        radius + 1,
-                        colour.filled(),
-                    )))
-                    .map(|_| ()),
-                Marker::None => Ok(()),
-            }
-            .map_err(plot_error)?;
+        // One draw call per series: every point's marker.
+        let points = series.points.iter().copied();
+        match series.marker {
+            Marker::Dot | Marker::Point => chart
+                .draw_series(points.map(|p| Circle::new(p, radius, colour.filled())))
+                .map(|_| ()),
+            Marker::Cross => chart
+                .draw_series(points.map(|p| Cross::new(p, radius + 1, colour)))
+                .map(|_| ()),
+            Marker::Square => chart
+                .draw_series(points.map(|p| {
+                    EmptyElement::at(p)
+                        + Rectangle::new([(-radius, -radius), (radius, radius)], colour.filled())
+                }))
+                .map(|_| ()),
+            Marker::Triangle => chart
+                .draw_series(points.map(|p| TriangleMarker::new(p, radius + 1, colour.filled())))
+                .map(|_| ()),
+            Marker::None => Ok(()),
         }
+        .map_err(plot_error)?;
         if let Some(labels) = &series.point_labels {
             let font = ("sans-serif", 13).into_font().color(&colour_of(rgb));
             chart
@@ -657,8 +650,9 @@ mod tests {
     }
 
     #[test]
-    fn a_figure_is_written_as_png_and_svg_in_its_colours() {
-        let dir = tempfile::tempdir().unwrap();
+    fn a_figure_is_written_as_png_and_svg_in_its_colours(
+    ) -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let dir = tempfile::tempdir()?;
         let png = dir.path().join("f.png");
         let colour = crate::viz::style::METHOD_COLOURS[1];
         let plot = LinePlot::new(
@@ -668,11 +662,9 @@ mod tests {
             vec![Series::line("m", vec![(1.0, 0.0), (2.0, 1.0), (3.0, 0.5)]).coloured(colour)],
         )
         .with_x_axis(XAxis::Steps);
-        let written = write_figure(&png, &[plot], FigureFormats::PngAndSvg).unwrap();
+        let written = write_figure(&png, &[plot], FigureFormats::PngAndSvg)?;
         assert_eq!(written, [png.clone(), dir.path().join("f.svg")]);
-        let svg = std::fs::read_to_string(&written[1])
-            .unwrap()
-            .to_ascii_lowercase();
+        let svg = std::fs::read_to_string(&written[1])?.to_ascii_lowercase();
         assert!(
             svg.matches(&colour.hex()).count() >= 3,
             "line, markers, legend"
@@ -682,7 +674,8 @@ mod tests {
         let tick = |t: &str| svg.contains(&format!(">\n{t}\n</text>"));
         assert!(tick("1") && tick("2") && tick("3"));
         assert!(!tick("2.5") && !tick("4") && !tick("1.5"));
-        let image = image::open(&png).unwrap().to_rgb8();
+        let image = image::open(&png)?.to_rgb8();
         assert!(image.pixels().filter(|p| p.0 == colour.rgb()).count() > 100);
+        Ok(())
     }
 }

@@ -586,20 +586,24 @@ mod tests {
     }
 
     #[test]
-    fn a_bad_summary_names_file_line_and_column() {
-        let dir = tempfile::tempdir().unwrap();
+    fn a_bad_summary_names_file_line_and_column(
+    ) -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let dir = tempfile::tempdir()?;
         let path = dir.path().join("summary.csv");
         std::fs::write(
             &path,
             "method,step,runs,msde_mean,msde_std,entropy_sum_mean,entropy_sum_std,\
              step_seconds_median\nweu,1,2,0.1,0.0,1,0,0.5\nweu,2,2,x,0.0,1,0,0.5\n",
-        )
-        .unwrap();
-        let e = write_report(dir.path(), "d").unwrap_err().to_string();
+        )?;
+        let e = match write_report(dir.path(), "d") {
+            Ok(_) => return Err("a bad summary.csv was accepted".into()),
+            Err(e) => e.to_string(),
+        };
         assert!(
             e.contains("summary.csv") && e.contains("line 3") && e.contains("msde_mean"),
             "{e}"
         );
         assert!(!dir.path().join(REPORT).exists(), "nothing half-written");
+        Ok(())
     }
 }

@@ -154,8 +154,9 @@ mod tests {
     }
 
     #[test]
-    fn provenance_round_trips_and_a_bad_file_names_itself() {
-        let dir = tempfile::tempdir().unwrap();
+    fn provenance_round_trips_and_a_bad_file_names_itself(
+    ) -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let dir = tempfile::tempdir()?;
         let p = Provenance {
             study: "s".into(),
             kind: "closed loop".into(),
@@ -169,11 +170,15 @@ mod tests {
             threads: 2,
             files: vec!["summary.csv".into()],
         };
-        assert_eq!(Provenance::read(dir.path()).unwrap(), None);
-        p.write(dir.path()).unwrap();
-        assert_eq!(Provenance::read(dir.path()).unwrap(), Some(p));
-        std::fs::write(Provenance::path(dir.path()), "{\"study\": 3}").unwrap();
-        let e = Provenance::read(dir.path()).unwrap_err().to_string();
+        assert_eq!(Provenance::read(dir.path())?, None);
+        p.write(dir.path())?;
+        assert_eq!(Provenance::read(dir.path())?, Some(p));
+        std::fs::write(Provenance::path(dir.path()), "{\"study\": 3}")?;
+        let e = match Provenance::read(dir.path()) {
+            Ok(_) => return Err("a malformed provenance.json was accepted".into()),
+            Err(e) => e.to_string(),
+        };
         assert!(e.contains("provenance.json") && e.contains("line 1"), "{e}");
+        Ok(())
     }
 }
