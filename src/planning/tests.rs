@@ -126,7 +126,7 @@ fn predicted_vectors_have_the_model_moments() -> TestResult {
 }
 
 /// The first 6 steps of the five-object study simulated with seed 3
-/// (`tests/simulate.rs` checks that the fixture is exactly that).
+/// (`tests/it/simulate.rs` checks that the fixture is exactly that).
 const FIVE_OBJECTS_SEED3: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/tests/fixtures/five-objects-seed3-6steps.measurements.jsonl"

@@ -145,7 +145,7 @@ static GENERATOR: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// burn's autodiff keeps process-wide state (node ids, the graph server):
 /// two trainings in parallel threads were measured to give different models
-/// for the same seed (`tests/learned.rs`). A training holds this lock from
+/// for the same seed (`tests/it/learned.rs`). A training holds this lock from
 /// start to end, so that it is a function of its seed alone.
 pub(crate) static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
 

@@ -1,6 +1,6 @@
 //! The sequential-classification studies (thesis Ch. 5) end to end, at CI size.
 
-mod common;
+use crate::common;
 
 use common::{edited_toml, repo, set, shared_data, TestResult};
 use eusbsp::experiment::sequential::{run_sequential_study, SequentialExperiment};

@@ -1,7 +1,7 @@
 //! Rerun recordings: a short study writes `run-<seed>.rrd`, and
 //! `eusbsp inspect` reads it back, consistent with the CSV results.
 
-mod common;
+use crate::common;
 use common::TestResult;
 
 use eusbsp::experiment::{run_study, StudyOverrides, StudyReport};

@@ -3,7 +3,7 @@
 //! image_structs.mat, annotations.json and classifier summaries, then
 //! replayed with the committed model models/home005-scene.
 
-mod common;
+use crate::common;
 use common::{prepared_scene, repo, TestResult};
 
 use eusbsp::experiment::ReplayExperiment;

@@ -2,7 +2,7 @@
 //! recovery of the analytic model, the effect of κ, saving and reloading,
 //! bad model folders, and a study driven by a learned model.
 
-mod common;
+use crate::common;
 use common::TestResult;
 
 use eusbsp::math::geometry::Viewpoint;

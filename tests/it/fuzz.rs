@@ -10,7 +10,7 @@
 //! under `target/fuzz-failures/` with its mutation, to become a regression
 //! case below.
 
-mod common;
+use crate::common;
 
 use common::mutate::mutate;
 use common::repo;

@@ -4,7 +4,7 @@
 //! environment variable `EUSBSP_SHARED_DATA` (the `shared/data` folder),
 //! which `.ci/run` sets; without it the test says it is skipped.
 
-mod common;
+use crate::common;
 
 use eusbsp::math::simplex::lg::{Accuracy, LogisticGaussian};
 use nalgebra::DMatrix;

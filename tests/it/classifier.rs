@@ -3,7 +3,7 @@
 //! with numpy's forward pass in reference.json). ONNX Runtime is loaded from
 //! ORT_DYLIB_PATH, which scripts/test sets up.
 
-mod common;
+use crate::common;
 use common::TestResult;
 
 use eusbsp::prep::classifier::{

@@ -3,7 +3,7 @@
 //! same beliefs as the in-process run; corrupt messages and a killed robot
 //! survived; the real scene.
 
-mod common;
+use crate::common;
 
 use common::{csv_without_timing, edited_toml, prepared_scene, repo, set, shared_data, TestResult};
 use eusbsp::experiment::multirobot::{run_multirobot_study, MultiRobotExperiment, TransportKind};

@@ -2,7 +2,7 @@
 //! (`$EUSBSP_SHARED_DATA/avd-home005/`: image_structs.mat, annotations.json,
 //! classification_data_vgg.json) and on small files in the real formats.
 
-mod common;
+use crate::common;
 use common::TestResult;
 
 use eusbsp::prep::avd::{

@@ -4,7 +4,7 @@
 //! by `eusbsp report`, and rendered in headless Chromium with every figure
 //! loaded.
 
-mod common;
+use crate::common;
 use common::{edited_toml, repo, TestResult};
 
 use eusbsp::viz::style::Palette;

@@ -1,4 +1,4 @@
-//! The fuzzers' mutator (`tests/fuzz.rs`, `tests/bigbird.rs`): one seeded
+//! The fuzzers' mutator (`tests/it/fuzz.rs`, `tests/it/bigbird.rs`): one seeded
 //! mutation of a valid file's bytes.
 
 use rand::rngs::StdRng;

@@ -1,5 +1,5 @@
-//! Helpers shared by the integration tests (each test file includes this
-//! module with `mod common;`, so not every file uses every helper).
+//! Helpers shared by the integration tests (the modules of `tests/it/`;
+//! not every module uses every helper).
 #![allow(dead_code)]
 
 pub mod mutate;

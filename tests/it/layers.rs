@@ -3,7 +3,7 @@
 //! re-exports, child modules, names a `use` binds, test modules, doc links),
 //! while plain comments and string literals do not count.
 
-mod common;
+use crate::common;
 use common::{repo, TestResult};
 use std::process::Command;
 

@@ -2,7 +2,7 @@
 //! output written, the same seed giving the same results, the baseline
 //! paired across α, and bad study files refused with one clear error.
 
-mod common;
+use crate::common;
 
 use common::{
     csv_without_timing, edited_toml, prepared_scene, repo, set, shared_data, CsvTable, TestResult,

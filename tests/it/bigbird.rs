@@ -5,7 +5,7 @@
 //! NP{i}_{a}.jpg images and their masks/NP{i}_{a}_mask.pbm (raw P4, object
 //! black).
 
-mod common;
+use crate::common;
 use common::TestResult;
 
 use eusbsp::prep::bigbird::{
