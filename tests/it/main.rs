@@ -10,6 +10,7 @@ mod avd;
 mod bigbird;
 mod classifier;
 mod da_slam;
+mod dependencies;
 mod fuzz;
 mod infer;
 mod layers;
