@@ -33,33 +33,36 @@ fn the_committed_list_is_the_build() -> TestResult {
     Ok(())
 }
 
+/// The guard refuses the edited list, printing each of `expected`.
+fn refused(edit: impl Fn(String) -> String, expected: &[&str]) -> TestResult {
+    let (ok, text) = check(edit)?;
+    assert!(!ok, "the guard passed:\n{text}");
+    for e in expected {
+        assert!(text.contains(e), "expected {e:?} in:\n{text}");
+    }
+    Ok(())
+}
+
 #[test]
 fn a_crate_the_list_does_not_name_is_refused() -> TestResult {
-    let (ok, text) = check(|list| list.replace("\nzenoh-link-tcp\n", "\n"))?;
-    assert!(
-        !ok && text.contains("gained 1 crate") && text.contains("zenoh-link-tcp v"),
-        "{text}"
-    );
-    Ok(())
+    refused(
+        |list| list.replace("\nzenoh-link-tcp\n", "\n"),
+        &["gained 1 crate", "zenoh-link-tcp v"],
+    )
 }
 
 #[test]
 fn a_crate_no_longer_built_is_refused() -> TestResult {
-    let (ok, text) = check(|list| list + "aws-lc-sys-not-a-crate\n")?;
-    assert!(
-        !ok && text.contains("no longer has") && text.contains("aws-lc-sys-not-a-crate"),
-        "{text}"
-    );
-    Ok(())
+    refused(
+        |list| list + "aws-lc-sys-not-a-crate\n",
+        &["no longer has", "aws-lc-sys-not-a-crate"],
+    )
 }
 
 #[test]
 fn a_forbidden_crate_is_refused_with_its_reason() -> TestResult {
-    let (ok, text) =
-        check(|list| list.replace("\nzenoh-link-tcp\n", "\n!zenoh-link-tcp  no TCP today\n"))?;
-    assert!(
-        !ok && text.contains("zenoh-link-tcp is built, and must not be: no TCP today"),
-        "{text}"
-    );
-    Ok(())
+    refused(
+        |list| list.replace("\nzenoh-link-tcp\n", "\n!zenoh-link-tcp  no TCP today\n"),
+        &["zenoh-link-tcp is built, and must not be: no TCP today"],
+    )
 }
