@@ -34,6 +34,12 @@ pub enum Error {
     /// (a covariance that lost positive definiteness, a singular system).
     #[error("{what}: {why}")]
     Numerical { what: String, why: String },
+    /// A capability left out of this build (a Cargo feature not enabled).
+    #[error("{what} is not in this build: build with `--features {feature}` (e.g. `cargo build --release --features {feature}`; docs/design.md#build)")]
+    NotBuilt {
+        what: &'static str,
+        feature: &'static str,
+    },
     /// An error with where it happened (`step 3: object 2`), the error kept
     /// as the source (its message repeated, as for [`Error::InFile`]).
     #[error("{context}: {source}")]

@@ -68,6 +68,10 @@ fn reference(name: &str) -> Result<Box<dyn ClassifierUncertaintyModel>, Box<dyn 
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "train"),
+    ignore = "needs the `train` feature (burn); scripts/test builds it"
+)]
 fn training_recovers_the_analytic_model() -> TestResult {
     let dir = tempfile::tempdir()?;
     // The defaults of `eusbsp train` on 1000 viewpoints × 2 classes.
@@ -96,6 +100,10 @@ fn training_recovers_the_analytic_model() -> TestResult {
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "train"),
+    ignore = "needs the `train` feature (burn); scripts/test builds it"
+)]
 fn a_larger_kappa_closes_the_lemma_gap() -> TestResult {
     // sim-unequal-cov violates Lemma 6.3.1 on purpose: κ = 0 fits the two
     // covariances apart, κ = 0.5 pulls them together.
@@ -131,6 +139,10 @@ fn a_larger_kappa_closes_the_lemma_gap() -> TestResult {
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "train"),
+    ignore = "needs the `train` feature (burn); scripts/test builds it"
+)]
 fn a_saved_model_reloads_bit_identically_and_training_reproduces() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-equal-cov", 60, 3)?;
@@ -167,6 +179,10 @@ fn a_saved_model_reloads_bit_identically_and_training_reproduces() -> TestResult
 /// in several threads (same seed, and other seeds interleaving their draws)
 /// are bit-identical to one trained alone.
 #[test]
+#[cfg_attr(
+    not(feature = "train"),
+    ignore = "needs the `train` feature (burn); scripts/test builds it"
+)]
 fn trainings_in_parallel_threads_reproduce_bit_for_bit() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-unequal-cov", 60, 7)?;
@@ -222,6 +238,10 @@ fn trainings_in_parallel_threads_reproduce_bit_for_bit() -> TestResult {
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "train"),
+    ignore = "needs the `train` feature (burn); scripts/test builds it"
+)]
 fn the_grid_agrees_with_the_networks() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-unequal-cov", 100, 5)?;
@@ -263,6 +283,10 @@ fn expect_error(dir: &Path, needle: &str) -> TestResult {
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "train"),
+    ignore = "needs the `train` feature (burn); scripts/test builds it"
+)]
 fn bad_model_folders_are_rejected_with_the_file_named() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-equal-cov", 30, 7)?;
@@ -344,6 +368,10 @@ fn bad_model_folders_are_rejected_with_the_file_named() -> TestResult {
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "train"),
+    ignore = "needs the `train` feature (burn); scripts/test builds it"
+)]
 fn a_learned_model_drives_simulation_and_inference() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-equal-cov", 200, 8)?;
@@ -378,6 +406,10 @@ fn a_learned_model_drives_simulation_and_inference() -> TestResult {
 /// of other files or a plain file at `--out` is refused before training,
 /// and left as it was.
 #[test]
+#[cfg_attr(
+    not(feature = "train"),
+    ignore = "needs the `train` feature (burn); scripts/test builds it"
+)]
 fn training_never_replaces_what_is_not_a_model_folder() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-equal-cov", 20, 3)?;
@@ -401,5 +433,34 @@ fn training_never_replaces_what_is_not_a_model_folder() -> TestResult {
     train_to_folder(&data, &config, &model, &hidden_bar())?;
     train_to_folder(&data, &config, &model, &hidden_bar())?;
     assert!(LearnedModel::load(&model).is_ok());
+    Ok(())
+}
+
+/// Training is in this build (the `train` feature), or it says how to get
+/// it: the same call, with a training set that does not exist, fails on the
+/// missing file with the feature and on the missing feature without it.
+#[test]
+fn training_is_built_or_says_how_to_build_it() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let data = dir.path().join("absent.csv");
+    let err = train_to_folder(
+        &data,
+        &quick_config(0.005, 2),
+        &dir.path().join("m"),
+        &hidden_bar(),
+    )
+    .err()
+    .ok_or("trained on a file that does not exist")?
+    .to_string();
+    if cfg!(feature = "train") {
+        assert!(err.contains("absent.csv"), "{err}");
+    } else {
+        assert_eq!(
+            err,
+            "training (`eusbsp train`) is not in this build: build with `--features train` \
+             (e.g. `cargo build --release --features train`; docs/design.md#build)"
+        );
+    }
+    assert!(!dir.path().join("m").exists());
     Ok(())
 }

@@ -17,6 +17,7 @@ mod layers;
 mod learned;
 mod measurement_log;
 mod multirobot;
+mod profiles;
 mod real_data;
 mod record;
 mod replay;

@@ -2,13 +2,35 @@
 //! reference against which the fast grid of the model folder (`store`) is checked,
 //! and the source of its nodes.
 
-use super::network::{encode, tril_index, Activation, Architecture, UncertaintyNetworks};
+use super::architecture::{encode, tril_index, Activation, Architecture};
+use super::burnpack::PackedTensor;
+#[cfg(feature = "train")]
+use super::network::UncertaintyNetworks;
 use crate::math::geometry::Viewpoint;
-use crate::{Error, Result};
-use burn::module::Param;
-use burn::nn::Linear;
-use burn::tensor::Tensor;
+use crate::Error;
+#[cfg(feature = "train")]
+use crate::Result;
 use nalgebra::{DMatrix, DVector};
+use std::collections::BTreeMap;
+
+/// Why a weights file does not give the networks of an architecture.
+#[derive(Debug)]
+pub enum WeightsError {
+    /// A tensor is missing, has another shape, or has no place.
+    Architecture(String),
+    /// A value is unusable (non-finite), naming the layer.
+    Value(Error),
+}
+
+impl WeightsError {
+    /// As the library's error; `what` names the weights' source.
+    pub fn into_error(self, what: &str) -> Error {
+        match self {
+            WeightsError::Architecture(m) => Error::invalid(what, m),
+            WeightsError::Value(e) => e,
+        }
+    }
+}
 
 /// One affine layer, y = b + xW, W row-major [inputs][outputs].
 #[derive(Debug, Clone, PartialEq)]
@@ -25,30 +47,37 @@ struct DenseMlp {
     layers: Vec<DenseLayer>,
 }
 
-fn values<const D: usize>(p: &Param<Tensor<D>>, what: &str) -> Result<Vec<f64>> {
-    p.val()
-        .into_data()
-        .try_to_vec::<f32>()
-        .map(|v| v.into_iter().map(f64::from).collect())
-        .map_err(|e| Error::invalid(what, format!("cannot read the weights: {e:?}")))
-}
-
 impl DenseLayer {
-    fn from_linear(layer: &Linear, what: &str) -> Result<Self> {
-        let [inputs, outputs] = layer.weight.val().dims();
-        let weight = values(&layer.weight, what)?;
-        let bias = match &layer.bias {
-            Some(b) => values(b, what)?,
-            None => vec![0.0; outputs],
+    /// The layer `{name}.weight` ([inputs, outputs]) and `{name}.bias`
+    /// ([outputs]) of `tensors`, taken out of the map; `what` names the
+    /// layer in the errors (`mean[0].layers[1]`).
+    fn take(
+        tensors: &mut BTreeMap<String, PackedTensor>,
+        name: &str,
+        inputs: usize,
+        outputs: usize,
+        what: &str,
+    ) -> std::result::Result<Self, WeightsError> {
+        let mut take = |part: &str, shape: Vec<usize>| {
+            let key = format!("{name}.{part}");
+            let t = tensors
+                .remove(&key)
+                .ok_or_else(|| WeightsError::Architecture(format!("no tensor {key:?}")))?;
+            if t.shape != shape {
+                return Err(WeightsError::Architecture(format!(
+                    "{key:?} has shape {:?}, the architecture needs {shape:?}",
+                    t.shape
+                )));
+            }
+            Ok(t.values.into_iter().map(f64::from).collect::<Vec<f64>>())
         };
-        if weight.len() != inputs * outputs || bias.len() != outputs {
-            return Err(Error::invalid(what, "weight and bias sizes disagree"));
-        }
+        let weight = take("weight", vec![inputs, outputs])?;
+        let bias = take("bias", vec![outputs])?;
         if let Some(v) = weight.iter().chain(&bias).find(|v| !v.is_finite()) {
-            return Err(Error::invalid(
+            return Err(WeightsError::Value(Error::invalid(
                 what,
                 format!("holds the non-finite weight {v}: the weights file is corrupt"),
-            ));
+            )));
         }
         Ok(Self {
             inputs,
@@ -97,29 +126,74 @@ pub struct NetworkOutput {
 }
 
 impl DenseNetworks {
-    /// Copies the weights out of the burn modules.
-    pub fn from_networks(arch: &Architecture, nets: &UncertaintyNetworks) -> Result<Self> {
-        let convert = |mlps: &[super::network::Mlp], kind: &str| -> Result<Vec<DenseMlp>> {
-            mlps.iter()
-                .enumerate()
-                .map(|(c, mlp)| {
-                    let layers = mlp
-                        .layers
-                        .iter()
+    /// The networks of `arch` from the tensors of its weights file (burn's
+    /// names: `mean.{c}.layers.{k}.weight`, `[inputs, outputs]`, and `.bias`).
+    /// Every tensor must be there with its shape, and no other.
+    pub fn from_weights(
+        arch: &Architecture,
+        mut tensors: BTreeMap<String, PackedTensor>,
+    ) -> std::result::Result<Self, WeightsError> {
+        let mut networks = |kind: &str, outputs: usize| {
+            let widths = arch.widths(outputs);
+            (0..arch.classes)
+                .map(|c| {
+                    let layers = widths
+                        .windows(2)
                         .enumerate()
-                        .map(|(k, l)| {
-                            DenseLayer::from_linear(l, &format!("{kind}[{c}].layers[{k}]"))
+                        .map(|(k, w)| {
+                            DenseLayer::take(
+                                &mut tensors,
+                                &format!("{kind}.{c}.layers.{k}"),
+                                w[0],
+                                w[1],
+                                &format!("{kind}[{c}].layers[{k}]"),
+                            )
                         })
-                        .collect::<Result<Vec<_>>>()?;
+                        .collect::<std::result::Result<Vec<_>, _>>()?;
                     Ok(DenseMlp { layers })
                 })
-                .collect()
+                .collect::<std::result::Result<Vec<_>, WeightsError>>()
         };
+        let mean = networks("mean", arch.logit_dim())?;
+        let cov = networks("cov", arch.cholesky_len())?;
+        if let Some(extra) = tensors.keys().next() {
+            return Err(WeightsError::Architecture(format!(
+                "holds the tensor {extra:?}, which the architecture has no place for"
+            )));
+        }
         Ok(Self {
             arch: arch.clone(),
-            mean: convert(&nets.mean, "mean")?,
-            cov: convert(&nets.cov, "cov")?,
+            mean,
+            cov,
         })
+    }
+
+    /// The weights of burn modules in memory, under the names burn's
+    /// writer gives them.
+    #[cfg(feature = "train")]
+    pub fn from_networks(arch: &Architecture, nets: &UncertaintyNetworks) -> Result<Self> {
+        fn packed<const D: usize>(
+            p: &burn::module::Param<burn::tensor::Tensor<D>>,
+        ) -> Result<PackedTensor> {
+            let shape = p.val().dims().to_vec();
+            let values = p.val().into_data().try_to_vec::<f32>().map_err(|e| {
+                Error::invalid("networks", format!("cannot read the weights: {e:?}"))
+            })?;
+            Ok(PackedTensor { shape, values })
+        }
+        let mut tensors = BTreeMap::new();
+        for (kind, mlps) in [("mean", &nets.mean), ("cov", &nets.cov)] {
+            for (c, mlp) in mlps.iter().enumerate() {
+                for (k, layer) in mlp.layers.iter().enumerate() {
+                    let name = format!("{kind}.{c}.layers.{k}");
+                    tensors.insert(format!("{name}.weight"), packed(&layer.weight)?);
+                    if let Some(bias) = &layer.bias {
+                        tensors.insert(format!("{name}.bias"), packed(bias)?);
+                    }
+                }
+            }
+        }
+        Self::from_weights(arch, tensors).map_err(|e| e.into_error("networks"))
     }
 
     pub fn architecture(&self) -> &Architecture {
@@ -164,23 +238,91 @@ pub fn covariance(cholesky: &[f64], d: usize) -> DMatrix<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::nn::LinearConfig;
+    use crate::models::learned::architecture::INPUT_WIDTH;
+
+    /// Tensors of the right shapes for `arch`, every weight `value`.
+    fn tensors(arch: &Architecture, value: f32) -> BTreeMap<String, PackedTensor> {
+        let mut out = BTreeMap::new();
+        for (kind, outputs) in [("mean", arch.logit_dim()), ("cov", arch.cholesky_len())] {
+            for c in 0..arch.classes {
+                for (k, w) in arch.widths(outputs).windows(2).enumerate() {
+                    let name = format!("{kind}.{c}.layers.{k}");
+                    let t = |shape: Vec<usize>| PackedTensor {
+                        values: vec![value; shape.iter().product()],
+                        shape,
+                    };
+                    out.insert(format!("{name}.weight"), t(vec![w[0], w[1]]));
+                    out.insert(format!("{name}.bias"), t(vec![w[1]]));
+                }
+            }
+        }
+        out
+    }
+
+    fn arch() -> Architecture {
+        Architecture {
+            classes: 3,
+            hidden: vec![4],
+            activation: Activation::Tanh,
+        }
+    }
+
+    fn message(e: WeightsError) -> String {
+        e.into_error("weights").to_string()
+    }
 
     /// A NaN in a layer (a corrupt weights file whose hash was rewritten to
-    /// match) is refused when the weights are read, naming the layer.
+    /// match) is refused when the weights are read, naming the layer; a
+    /// tensor missing, of another shape or without a place is refused too.
     #[test]
-    fn non_finite_weights_are_refused() {
-        let device = burn::tensor::Device::flex();
-        let mut layer = LinearConfig::new(2, 3).init(&device);
-        assert!(DenseLayer::from_linear(&layer, "mean[0].layers[0]").is_ok());
-        let values = vec![0.5, f32::NAN, 0.1, 0.2, 0.3, 0.4];
-        layer.weight = Param::from_tensor(super::super::network::tensor2(values, 2, 3, &device));
-        let err = DenseLayer::from_linear(&layer, "mean[0].layers[0]")
-            .unwrap_err()
-            .to_string();
+    fn weights_that_do_not_fit_are_refused() -> crate::TestResult {
+        let arch = arch();
+        DenseNetworks::from_weights(&arch, tensors(&arch, 0.5)).map_err(message)?;
+        let mut nan = tensors(&arch, 0.5);
+        nan.get_mut("mean.0.layers.0.weight")
+            .ok_or("no layer")?
+            .values[1] = f32::NAN;
+        let err = DenseNetworks::from_weights(&arch, nan)
+            .map(|_| ())
+            .map_err(message);
+        let err = err.err().ok_or("NaN accepted")?;
         assert!(
             err.starts_with("mean[0].layers[0]: holds the non-finite weight NaN"),
             "{err}"
         );
+        let mut missing = tensors(&arch, 0.5);
+        missing.remove("cov.2.layers.1.bias");
+        let err = DenseNetworks::from_weights(&arch, missing)
+            .map(|_| ())
+            .map_err(message);
+        assert_eq!(
+            err.err().as_deref(),
+            Some("weights: no tensor \"cov.2.layers.1.bias\"")
+        );
+        let wider = Architecture {
+            hidden: vec![5],
+            ..arch.clone()
+        };
+        let err = DenseNetworks::from_weights(&wider, tensors(&arch, 0.5))
+            .map(|_| ())
+            .map_err(message);
+        assert_eq!(
+            err.err().as_deref(),
+            Some("weights: \"mean.0.layers.0.weight\" has shape [3, 4], the architecture needs [3, 5]")
+        );
+        let mut extra = tensors(&arch, 0.5);
+        extra.insert(
+            "mean.3.layers.0.bias".into(),
+            PackedTensor {
+                shape: vec![2],
+                values: vec![0.0; 2],
+            },
+        );
+        let err = DenseNetworks::from_weights(&arch, extra)
+            .map(|_| ())
+            .map_err(message);
+        assert!(err.err().is_some_and(|e| e.contains("no place for")));
+        assert_eq!(arch.widths(2), vec![INPUT_WIDTH, 4, 2]);
+        Ok(())
     }
 }

@@ -6,7 +6,7 @@
 //! over ψ like the thesis' model figures.
 
 use super::store::{data_hash, LearnedModel};
-use super::train::split_by_viewpoint;
+use super::training_config::split_by_viewpoint;
 use crate::math::geometry::Viewpoint;
 use crate::math::simplex::special::chi_square_cdf;
 use crate::models::training_set::{TrainingSample, TrainingSet};

@@ -2,24 +2,36 @@
 //! predicting h_c(ψ, θ) and Σ_c(ψ, θ) of (6.15) from MC-dropout clouds,
 //! trained with the Frobenius soft constraint (6.111)-(6.113).
 //!
-//! - [`network`]: the burn modules and the batched small-matrix algebra;
-//! - [`train`]: the losses, the training loop and its config;
+//! - [`architecture`]: the networks' shape and input encoding;
+//! - [`training_config`]: the hyper-parameters, the metrics a manifest
+//!   stores, the validation split;
+//! - `network` and `train` (feature `train`, burn): the burn modules, the
+//!   batched small-matrix algebra, the losses and the training loop;
 //! - [`store`]: the model folder (manifest and weights) and
 //!   [`store::LearnedModel`], the [`crate::models::ClassifierUncertaintyModel`]
 //!   that inference and planning use;
+//! - [`burnpack`]: burn's weights format, read without burn;
 //! - [`dense`]: the networks evaluated in f64 without burn;
 //! - [`evaluate`]: held-out NLL, calibration, the Lemma 6.3.1 gap (the
 //!   plots are drawn by the viz layer's `model_plots`).
 
+pub mod architecture;
+pub mod burnpack;
 pub mod dense;
 pub mod evaluate;
+#[cfg(feature = "train")]
 pub mod network;
 pub mod store;
+#[cfg(feature = "train")]
 pub mod train;
+pub mod training_config;
 
 pub use store::LearnedModel;
-pub use train::{train, TrainingConfig};
+#[cfg(feature = "train")]
+pub use train::train;
+pub use training_config::TrainingConfig;
 
+#[cfg(feature = "train")]
 use crate::models::training_set::TrainingSet;
 use crate::{Error, Result};
 use std::path::Path;
@@ -27,6 +39,8 @@ use std::path::Path;
 /// `eusbsp train`: reads the training set at `data`, trains, and writes the
 /// model folder `out` (whole or not at all; an existing model folder is
 /// replaced, anything else at `out` refused). Returns the loaded model.
+/// Without the `train` feature (burn), an error that says how to build it.
+#[cfg(feature = "train")]
 pub fn train_to_folder(
     data: &Path,
     config: &TrainingConfig,
@@ -48,13 +62,27 @@ pub fn train_to_folder(
         hash: store::data_hash(&bytes),
         theta_range,
     };
-    let nets = trained.networks.clone();
-    let manifest = store::save(
+    store::save(
         out,
         trained,
         set.classes.clone(),
         config.clone(),
         provenance,
     )?;
-    LearnedModel::from_networks(out.to_path_buf(), manifest, &nets)
+    // Read back as every later run reads it.
+    LearnedModel::load(out)
+}
+
+/// See the `train` build's [`train_to_folder`].
+#[cfg(not(feature = "train"))]
+pub fn train_to_folder(
+    _data: &Path,
+    _config: &TrainingConfig,
+    _out: &Path,
+    _progress: &indicatif::ProgressBar,
+) -> Result<LearnedModel> {
+    Err(Error::NotBuilt {
+        what: "training (`eusbsp train`)",
+        feature: "train",
+    })
 }

@@ -9,14 +9,17 @@
 //! stay available ([`LearnedModel::likelihood_exact`]) and the grid is
 //! checked against them in the tests.
 
-use super::dense::DenseNetworks;
-use super::network::{tril_index, Architecture, UncertaintyNetworks, INPUT_ENCODING};
-use super::train::{TrainedNetworks, TrainingConfig, TrainingMetrics};
+use super::architecture::{tril_index, Architecture, INPUT_ENCODING};
+use super::burnpack;
+use super::dense::{DenseNetworks, WeightsError};
+#[cfg(feature = "train")]
+use super::train::TrainedNetworks;
+use super::training_config::{TrainingConfig, TrainingMetrics};
 use crate::math::geometry::Viewpoint;
 use crate::models::{ClassifierModelSpec, ClassifierUncertaintyModel, LogitLikelihood};
 use crate::{Error, Result};
+#[cfg(feature = "train")]
 use burn::module::Module;
-use burn::tensor::Device;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -29,6 +32,8 @@ pub const MANIFEST_VERSION: u32 = 1;
 /// How the Σ networks' output is read.
 pub const COV_OUTPUT: &str = "cholesky-lower-rowmajor-exp-diagonal";
 const MANIFEST: &str = "manifest.json";
+/// The weights file a training writes.
+#[cfg(feature = "train")]
 const WEIGHTS: &str = "weights.bpk";
 
 /// Where the training data came from.
@@ -92,6 +97,7 @@ pub fn check_replaceable(dir: &Path) -> Result<()> {
     }
 }
 
+#[cfg(feature = "train")]
 pub fn save(
     dir: &Path,
     trained: TrainedNetworks,
@@ -220,11 +226,8 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest> {
             crate::models::MAX_CLASSES
         )));
     }
-    super::network::Architecture::check_hidden(
-        &manifest.architecture.hidden,
-        "architecture.hidden",
-    )
-    .map_err(|e| file_error(e.to_string()))?;
+    Architecture::check_hidden(&manifest.architecture.hidden, "architecture.hidden")
+        .map_err(|e| file_error(e.to_string()))?;
     // The weights lie in the folder: a bare file name, no path that leaves it.
     let mut parts = Path::new(&manifest.weights).components();
     if !matches!(
@@ -348,8 +351,8 @@ impl LearnedModel {
                 ),
             });
         }
+        let bytes = std::fs::read(&weights).map_err(|e| Error::io(&weights, e))?;
         if let Some(want) = &manifest.weights_hash {
-            let bytes = std::fs::read(&weights).map_err(|e| Error::io(&weights, e))?;
             let got = data_hash(&bytes);
             if got != *want {
                 return Err(Error::File {
@@ -361,30 +364,25 @@ impl LearnedModel {
                 });
             }
         }
-        let device = Device::flex();
-        let nets = UncertaintyNetworks::new(&manifest.architecture, &device)
-            .try_load_file(&weights)
-            .map_err(|e| Error::File {
-                path: weights.clone(),
-                message: format!(
-                    "cannot load weights for the architecture of {MANIFEST} \
-                     ({} classes, hidden {:?}): {e:?}",
-                    manifest.architecture.classes, manifest.architecture.hidden
-                ),
+        let tensors = burnpack::parse(&bytes).map_err(|message| Error::File {
+            path: weights.clone(),
+            message,
+        })?;
+        let networks =
+            DenseNetworks::from_weights(&manifest.architecture, tensors).map_err(|e| match e {
+                WeightsError::Architecture(why) => Error::File {
+                    path: weights.clone(),
+                    message: format!(
+                        "cannot load weights for the architecture of {MANIFEST} \
+                         ({} classes, hidden {:?}): {why}",
+                        manifest.architecture.classes, manifest.architecture.hidden
+                    ),
+                },
+                WeightsError::Value(e) => e.in_file(&weights),
             })?;
-        Self::from_networks(dir.to_path_buf(), manifest, &nets)
-    }
-
-    /// The model of networks already in memory (just trained).
-    pub fn from_networks(
-        dir: PathBuf,
-        manifest: Manifest,
-        nets: &UncertaintyNetworks,
-    ) -> Result<Self> {
-        let networks = DenseNetworks::from_networks(&manifest.architecture, nets)?;
         let grid = LikelihoodGrid::new(&networks, manifest.data.theta_range);
         Ok(Self {
-            dir,
+            dir: dir.to_path_buf(),
             manifest,
             networks,
             grid,
@@ -472,4 +470,50 @@ fn covariance_packed(cholesky: &[f64], d: usize) -> DMatrix<f64> {
         }
     }
     sigma
+}
+
+// burn's own loader is the reference, so these need the `train` feature; the
+// reader's own tests are `burnpack.rs`'s and `dense.rs`'s.
+#[cfg(all(test, feature = "train"))]
+mod tests {
+    use super::super::architecture::Activation;
+    use super::super::network::UncertaintyNetworks;
+    use super::*;
+
+    /// The weights read without burn are the bits burn's own loader gives,
+    /// for the checked-in model and for networks just initialised and
+    /// written by burn's writer.
+    #[test]
+    fn the_reader_without_burn_gives_what_burn_loads() -> crate::TestResult {
+        use burn::module::Module;
+        let device = burn::tensor::Device::flex();
+        let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/home005-scene");
+        let manifest = read_manifest(std::path::Path::new(model))?;
+        let file = std::path::Path::new(model).join("weights.bpk");
+        let by_burn = UncertaintyNetworks::new(&manifest.architecture, &device)
+            .try_load_file(&file)
+            .map_err(|e| format!("{e:?}"))?;
+        let by_burn = DenseNetworks::from_networks(&manifest.architecture, &by_burn)?;
+        let read = burnpack::parse(&std::fs::read(&file)?)?;
+        let without = DenseNetworks::from_weights(&manifest.architecture, read)
+            .map_err(|e| e.into_error("weights"))?;
+        assert_eq!(without, by_burn);
+
+        let dir = tempfile::tempdir()?;
+        let arch = Architecture {
+            classes: 4,
+            hidden: vec![6, 5],
+            activation: Activation::Relu,
+        };
+        let nets = UncertaintyNetworks::seeded(&arch, &device, 9);
+        let file = dir.path().join("w.bpk");
+        nets.clone()
+            .save_file(&file)
+            .map_err(|e| format!("{e:?}"))?;
+        let read = burnpack::parse(&std::fs::read(&file)?)?;
+        let without =
+            DenseNetworks::from_weights(&arch, read).map_err(|e| e.into_error("weights"))?;
+        assert_eq!(without, DenseNetworks::from_networks(&arch, &nets)?);
+        Ok(())
+    }
 }
