@@ -8,9 +8,10 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use eusbsp::math::geometry::Viewpoint;
-use eusbsp::models::learned::{train_to_folder, TrainingConfig};
+use eusbsp::models::learned::TrainingConfig;
 use eusbsp::models::training_set::{simulate, ViewpointLayout};
 use eusbsp::models::{ClassifierUncertaintyModel, SimMClass};
+use eusbsp_train::train_to_folder;
 use rand::SeedableRng;
 use std::hint::black_box;
 

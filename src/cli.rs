@@ -77,8 +77,14 @@ pub enum Command {
     /// and class, summarised by E(lγ) and Σ(lγ).
     SimulateTrainingSet(SimulateTrainingSetArgs),
     /// Train a classifier uncertainty model (h_c and Σ_c networks for every
-    /// class, loss (6.110)-(6.113)) and write models/NAME/.
-    Train(TrainArgs),
+    /// class, loss (6.110)-(6.113)) and write models/NAME/: runs the binary
+    /// `eusbsp-train` beside this one with the arguments (`eusbsp train
+    /// --help` lists them; build it with `cargo build --release -p eusbsp-train`).
+    #[command(disable_help_flag = true)]
+    Train {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<std::ffi::OsString>,
+    },
     /// Evaluate a model on a training set: held-out NLL, σ-ellipse
     /// coverage, Lemma 6.3.1 gap; plots h_c and Σ_c over ψ.
     EvaluateModel(EvaluateModelArgs),
@@ -227,26 +233,6 @@ pub struct SimulateTrainingSetArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Output CSV.
-    #[arg(long)]
-    pub out: PathBuf,
-}
-
-#[derive(clap::Args)]
-pub struct TrainArgs {
-    /// Training set CSV (from `eusbsp prep` or `simulate-training-set`).
-    #[arg(long)]
-    pub data: PathBuf,
-    /// Hyper-parameters (TOML, fields of the training config; see README).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// κ of the Frobenius soft constraint (overrides the config).
-    #[arg(long)]
-    pub kappa: Option<f64>,
-    /// Seed (overrides the config).
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Model folder to write (a model folder there is replaced whole; anything
-    /// else there is refused).
     #[arg(long)]
     pub out: PathBuf,
 }

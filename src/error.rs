@@ -34,12 +34,6 @@ pub enum Error {
     /// (a covariance that lost positive definiteness, a singular system).
     #[error("{what}: {why}")]
     Numerical { what: String, why: String },
-    /// A capability left out of this build (a Cargo feature not enabled).
-    #[error("{what} is not in this build: build with `--features {feature}` (e.g. `cargo build --release --features {feature}`; docs/design.md#build)")]
-    NotBuilt {
-        what: &'static str,
-        feature: &'static str,
-    },
     /// An error with where it happened (`step 3: object 2`), the error kept
     /// as the source (its message repeated, as for [`Error::InFile`]).
     #[error("{context}: {source}")]
@@ -113,6 +107,24 @@ impl Error {
 
 /// Result alias of the library.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// How the binaries print an error: the error and its sources, each source left out when the message above
+/// it already says it (the library's errors repeat their source's message).
+pub fn chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        let text = s.to_string();
+        // The library's errors end with their source's message.
+        if !out.ends_with(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+        source = s.source();
+    }
+    // One line, whatever the message quotes (a key with a newline in it).
+    out.replace('\n', "\\n").replace('\r', "\\r")
+}
 
 /// `message` on one line of at most 400 characters: errors of other crates
 /// (Rerun's, serde_json's) can quote input over many lines.

@@ -9,8 +9,7 @@ use anyhow::Context;
 use clap::Parser;
 use cli::{
     Cli, Command, EvaluateModelArgs, InferArgs, InspectArgs, Method, PrepAvdArgs, PrepBigbirdArgs,
-    PrepCommand, ReportArgs, RobotArgs, RunArgs, SimulateArgs, SimulateTrainingSetArgs, TrainArgs,
-    Transport,
+    PrepCommand, ReportArgs, RobotArgs, RunArgs, SimulateArgs, SimulateTrainingSetArgs, Transport,
 };
 use eusbsp::experiment::paths::{check_output_path, check_outputs_spare_inputs};
 use eusbsp::experiment::sequential::{run_sequential_study, sequential_table};
@@ -52,27 +51,9 @@ fn main() {
         {
             return;
         }
-        eprintln!("error: {}", error_chain(e.as_ref()));
+        eprintln!("error: {}", eusbsp::error::chain(e.as_ref()));
         std::process::exit(1);
     }
-}
-
-/// The error and its sources, each source left out when the message above
-/// it already says it (the library's errors repeat their source's message).
-fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut out = e.to_string();
-    let mut source = e.source();
-    while let Some(s) = source {
-        let text = s.to_string();
-        // The library's errors end with their source's message.
-        if !out.ends_with(&text) {
-            out.push_str(": ");
-            out.push_str(&text);
-        }
-        source = s.source();
-    }
-    // One line, whatever the message quotes (a key with a newline in it).
-    out.replace('\n', "\\n").replace('\r', "\\r")
 }
 
 /// Runs the subcommand.
@@ -83,7 +64,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Robot(args) => robot(args),
         Command::Infer(args) => infer(args),
         Command::SimulateTrainingSet(args) => simulate_training_set(args),
-        Command::Train(args) => train(args),
+        Command::Train { args } => train(args),
         Command::EvaluateModel(args) => evaluate_model(args),
         Command::Prep(PrepCommand::Bigbird(args)) => prep_bigbird(args),
         Command::Prep(PrepCommand::Avd(args)) => prep_avd(args),
@@ -385,44 +366,25 @@ fn simulate_training_set(args: SimulateTrainingSetArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `eusbsp train`.
-fn train(args: TrainArgs) -> anyhow::Result<()> {
-    let TrainArgs {
-        data,
-        config,
-        kappa,
-        seed,
-        out,
-    } = args;
-    let mut training = match &config {
-        Some(path) => eusbsp::models::learned::TrainingConfig::read_toml(path)?,
-        None => Default::default(),
-    };
-    if let Some(k) = kappa {
-        training.kappa = k;
+/// `eusbsp train`: training needs burn, which this binary is built
+/// without (docs/design.md#build); the binary `eusbsp-train` beside it trains.
+fn train(args: Vec<std::ffi::OsString>) -> anyhow::Result<()> {
+    let exe = std::env::current_exe()?.with_file_name("eusbsp-train");
+    if !exe.is_file() {
+        anyhow::bail!(
+            "`eusbsp train` runs the binary eusbsp-train, which is not built beside {}: \
+             build it with `cargo build --release -p eusbsp-train` (or run `cargo run --release \
+             -p eusbsp-train -- ARGS`); training needs burn, which eusbsp is built without \
+             (docs/design.md#build)",
+            exe.with_file_name("").display()
+        );
     }
-    if let Some(s) = seed {
-        training.seed = s;
-    }
-    let bar = indicatif::ProgressBar::new(training.max_epochs as u64);
-    bar.set_style(indicatif::ProgressStyle::with_template(
-        "{bar:40} epoch {pos}/{len}  {msg}  [{elapsed}]",
-    )?);
-    let model = eusbsp::models::learned::train_to_folder(&data, &training, &out, &bar)
-        .with_context(|| format!("training on {}", data.display()))?;
-    let metrics = &model.manifest().metrics;
-    say!(
-        "wrote {} ({} epochs, best {}, {:.1} s)",
-        out.display(),
-        metrics.epochs,
-        metrics.best_epoch,
-        metrics.seconds
-    );
-    say!("train      {:?}", metrics.train);
-    if let Some(v) = &metrics.validation {
-        say!("validation {v:?}");
-    }
-    Ok(())
+    let status = std::process::Command::new(&exe)
+        .args(args)
+        .status()
+        .with_context(|| format!("running {}", exe.display()))?;
+    // Its own error line is printed already: pass its exit status on.
+    std::process::exit(status.code().unwrap_or(1))
 }
 
 /// `eusbsp evaluate-model`.

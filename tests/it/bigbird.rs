@@ -76,7 +76,18 @@ fn classes() -> BigbirdClasses {
     }
 }
 
-fn fixture(root: &Path) -> TestResult {
+/// The HDF5 C library keeps process-wide state (its open-file table, which
+/// knows files by device and inode, and its error stack); the crate serialises
+/// each call, not a test's sequence of them. The tests that write and read
+/// HDF5 files hold this lock from their fixture to their end, so that one
+/// test's files and errors never meet another's. (A full run once failed
+/// here, not reproduced in 18 runs since.)
+static HDF5_FILES: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Writes the fixture objects under `root`; the guard returned holds
+/// [`HDF5_FILES`] for the rest of the test.
+fn fixture(root: &Path) -> Result<std::sync::MutexGuard<'static, ()>, Box<dyn std::error::Error>> {
+    let guard = HDF5_FILES.lock().unwrap_or_else(|e| e.into_inner());
     let cams: Vec<Matrix4<f64>> = positions().into_iter().map(camera_pose).collect();
     for (object, calibrated) in [
         ("calibrated", true),
@@ -125,13 +136,13 @@ fn fixture(root: &Path) -> TestResult {
             }
         }
     }
-    Ok(())
+    Ok(guard)
 }
 
 #[test]
 fn calibrated_viewpoints_are_recovered_exactly() -> TestResult {
     let dir = tempfile::tempdir()?;
-    fixture(dir.path())?;
+    let _hdf5 = fixture(dir.path())?;
     let found = viewpoints(dir.path(), &classes(), 0.05)?;
     assert_eq!(found.unmapped_objects, vec!["not-mapped".to_string()]);
     assert_eq!(found.approximate_objects, vec!["uncalibrated".to_string()]);
@@ -175,7 +186,7 @@ fn calibrated_viewpoints_are_recovered_exactly() -> TestResult {
 #[test]
 fn a_broken_pose_file_is_named() -> TestResult {
     let dir = tempfile::tempdir()?;
-    fixture(dir.path())?;
+    let _hdf5 = fixture(dir.path())?;
     let bad = dir.path().join("calibrated/poses/NP5_3_pose.h5");
     std::fs::write(&bad, b"not hdf5")?;
     let msg = viewpoints(dir.path(), &classes(), 0.0)
@@ -255,7 +266,7 @@ fn classified_views_make_a_training_set() -> TestResult {
     use eusbsp::prep::classifier::{ClassifierConfig, MonteCarloClassifier};
     common::require_onnxruntime();
     let dir = tempfile::tempdir()?;
-    fixture(dir.path())?;
+    let _hdf5 = fixture(dir.path())?;
     let found = viewpoints(dir.path(), &classes(), 0.05)?;
     let mut config = ClassifierConfig::read(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/classifier/split.toml"),
@@ -311,7 +322,7 @@ fn classified_views_make_a_training_set() -> TestResult {
 fn mutated_pose_files_are_refused_cleanly() -> TestResult {
     use rand::SeedableRng;
     let dir = tempfile::tempdir()?;
-    fixture(dir.path())?;
+    let _hdf5 = fixture(dir.path())?;
     let pose = dir.path().join("calibrated/poses/NP5_3_pose.h5");
     let seed = std::fs::read(&pose)?;
     let cases = std::env::var("EUSBSP_FUZZ_CASES")
@@ -323,8 +334,15 @@ fn mutated_pose_files_are_refused_cleanly() -> TestResult {
     for case in 0..cases {
         let (bytes, what) = common::mutate::mutate(&seed, &mut rng);
         std::fs::write(&pose, &bytes)?;
-        let result = std::panic::catch_unwind(|| viewpoints(dir.path(), &classes(), 0.0))
-            .map_err(|_| format!("case {case} ({what}): panicked"))?;
+        let result =
+            std::panic::catch_unwind(|| viewpoints(dir.path(), &classes(), 0.0)).map_err(|p| {
+                let why = p
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| p.downcast_ref::<String>().cloned())
+                    .unwrap_or_default();
+                format!("case {case} ({what}): panicked: {why}")
+            })?;
         match result {
             Ok(_) => accepted += 1,
             Err(e) => {

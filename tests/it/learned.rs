@@ -7,9 +7,10 @@ use common::TestResult;
 
 use eusbsp::math::geometry::Viewpoint;
 use eusbsp::models::learned::evaluate::evaluate;
-use eusbsp::models::learned::{train_to_folder, LearnedModel, TrainingConfig};
+use eusbsp::models::learned::{LearnedModel, TrainingConfig};
 use eusbsp::models::training_set::{simulate, ViewpointLayout};
 use eusbsp::models::{ClassifierModelSpec, ClassifierUncertaintyModel};
+use eusbsp_train::train_to_folder;
 use rand::{RngExt, SeedableRng};
 use std::error::Error;
 use std::path::{Path, PathBuf};
@@ -68,10 +69,6 @@ fn reference(name: &str) -> Result<Box<dyn ClassifierUncertaintyModel>, Box<dyn 
 }
 
 #[test]
-#[cfg_attr(
-    not(feature = "train"),
-    ignore = "needs the `train` feature (burn); scripts/test builds it"
-)]
 fn training_recovers_the_analytic_model() -> TestResult {
     let dir = tempfile::tempdir()?;
     // The defaults of `eusbsp train` on 1000 viewpoints × 2 classes.
@@ -100,10 +97,6 @@ fn training_recovers_the_analytic_model() -> TestResult {
 }
 
 #[test]
-#[cfg_attr(
-    not(feature = "train"),
-    ignore = "needs the `train` feature (burn); scripts/test builds it"
-)]
 fn a_larger_kappa_closes_the_lemma_gap() -> TestResult {
     // sim-unequal-cov violates Lemma 6.3.1 on purpose: κ = 0 fits the two
     // covariances apart, κ = 0.5 pulls them together.
@@ -139,10 +132,6 @@ fn a_larger_kappa_closes_the_lemma_gap() -> TestResult {
 }
 
 #[test]
-#[cfg_attr(
-    not(feature = "train"),
-    ignore = "needs the `train` feature (burn); scripts/test builds it"
-)]
 fn a_saved_model_reloads_bit_identically_and_training_reproduces() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-equal-cov", 60, 3)?;
@@ -179,10 +168,6 @@ fn a_saved_model_reloads_bit_identically_and_training_reproduces() -> TestResult
 /// in several threads (same seed, and other seeds interleaving their draws)
 /// are bit-identical to one trained alone.
 #[test]
-#[cfg_attr(
-    not(feature = "train"),
-    ignore = "needs the `train` feature (burn); scripts/test builds it"
-)]
 fn trainings_in_parallel_threads_reproduce_bit_for_bit() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-unequal-cov", 60, 7)?;
@@ -238,10 +223,6 @@ fn trainings_in_parallel_threads_reproduce_bit_for_bit() -> TestResult {
 }
 
 #[test]
-#[cfg_attr(
-    not(feature = "train"),
-    ignore = "needs the `train` feature (burn); scripts/test builds it"
-)]
 fn the_grid_agrees_with_the_networks() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-unequal-cov", 100, 5)?;
@@ -283,10 +264,6 @@ fn expect_error(dir: &Path, needle: &str) -> TestResult {
 }
 
 #[test]
-#[cfg_attr(
-    not(feature = "train"),
-    ignore = "needs the `train` feature (burn); scripts/test builds it"
-)]
 fn bad_model_folders_are_rejected_with_the_file_named() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-equal-cov", 30, 7)?;
@@ -368,10 +345,6 @@ fn bad_model_folders_are_rejected_with_the_file_named() -> TestResult {
 }
 
 #[test]
-#[cfg_attr(
-    not(feature = "train"),
-    ignore = "needs the `train` feature (burn); scripts/test builds it"
-)]
 fn a_learned_model_drives_simulation_and_inference() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-equal-cov", 200, 8)?;
@@ -406,10 +379,6 @@ fn a_learned_model_drives_simulation_and_inference() -> TestResult {
 /// of other files or a plain file at `--out` is refused before training,
 /// and left as it was.
 #[test]
-#[cfg_attr(
-    not(feature = "train"),
-    ignore = "needs the `train` feature (burn); scripts/test builds it"
-)]
 fn training_never_replaces_what_is_not_a_model_folder() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-equal-cov", 20, 3)?;
@@ -436,29 +405,32 @@ fn training_never_replaces_what_is_not_a_model_folder() -> TestResult {
     Ok(())
 }
 
-/// Training is in this build (the `train` feature), or it says how to get
-/// it: the same call, with a training set that does not exist, fails on the
-/// missing file with the feature and on the missing feature without it.
+/// `eusbsp train` runs the binary `eusbsp-train` beside it (built by
+/// `scripts/test`, which builds the workspace): the training's own error for a
+/// training set that does not exist; without that binary, one line that says
+/// how to build it. Nothing is written either way.
 #[test]
-fn training_is_built_or_says_how_to_build_it() -> TestResult {
+fn eusbsp_train_runs_the_training_binary_or_says_how_to_build_it() -> TestResult {
     let dir = tempfile::tempdir()?;
-    let data = dir.path().join("absent.csv");
-    let err = train_to_folder(
-        &data,
-        &quick_config(0.005, 2),
-        &dir.path().join("m"),
-        &hidden_bar(),
-    )
-    .err()
-    .ok_or("trained on a file that does not exist")?
-    .to_string();
-    if cfg!(feature = "train") {
-        assert!(err.contains("absent.csv"), "{err}");
+    let exe = std::path::PathBuf::from(env!("CARGO_BIN_EXE_eusbsp"));
+    let out = std::process::Command::new(&exe)
+        .arg("train")
+        .arg("--data")
+        .arg(dir.path().join("absent.csv"))
+        .arg("--out")
+        .arg(dir.path().join("m"))
+        .output()?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    if exe.with_file_name("eusbsp-train").is_file() {
+        assert!(stderr.starts_with("error: training on "), "{stderr}");
+        assert!(stderr.contains("absent.csv"), "{stderr}");
     } else {
-        assert_eq!(
-            err,
-            "training (`eusbsp train`) is not in this build: build with `--features train` \
-             (e.g. `cargo build --release --features train`; docs/design.md#build)"
+        assert!(
+            stderr.contains("`eusbsp train` runs the binary eusbsp-train, which is not built")
+                && stderr.contains("cargo build --release -p eusbsp-train"),
+            "{stderr}"
         );
     }
     assert!(!dir.path().join("m").exists());

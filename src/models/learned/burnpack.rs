@@ -1,6 +1,6 @@
-//! Reading burn's burnpack files (`weights.bpk`) without burn, so that a
-//! build without the `train` feature loads the models that training wrote
-//! (docs/design.md#model-folder, #build).
+//! Reading burn's burnpack files (`weights.bpk`) without burn, so that
+//! eusbsp loads the models that training (`crates/eusbsp-train`) wrote
+//! without building burn (docs/design.md#model-folder, #build).
 //!
 //! The format (burnpack version 1, as burn 0.22 writes it; all integers
 //! little-endian): a 10-byte header — magic `0x4255524E` ("BURN") as u32,
@@ -9,8 +9,8 @@
 //! [start, end], param_id?}}, metadata?, scalars?}`, then the data section,
 //! which starts at the next multiple of 256 bytes after the metadata; each
 //! tensor's bytes lie at `data_offsets` relative to it. Only f32 tensors
-//! are read (what `eusbsp train` writes). The loader built on burn reads the
-//! same files to the same bits: `dense.rs`'s tests with the `train` feature.
+//! are read (what `eusbsp train` writes). burn's own loader reads the same
+//! files to the same bits: the tests of `crates/eusbsp-train/src/save.rs`.
 
 use serde::Deserialize;
 use std::collections::BTreeMap;

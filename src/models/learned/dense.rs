@@ -4,12 +4,8 @@
 
 use super::architecture::{encode, tril_index, Activation, Architecture};
 use super::burnpack::PackedTensor;
-#[cfg(feature = "train")]
-use super::network::UncertaintyNetworks;
 use crate::math::geometry::Viewpoint;
 use crate::Error;
-#[cfg(feature = "train")]
-use crate::Result;
 use nalgebra::{DMatrix, DVector};
 use std::collections::BTreeMap;
 
@@ -166,34 +162,6 @@ impl DenseNetworks {
             mean,
             cov,
         })
-    }
-
-    /// The weights of burn modules in memory, under the names burn's
-    /// writer gives them.
-    #[cfg(feature = "train")]
-    pub fn from_networks(arch: &Architecture, nets: &UncertaintyNetworks) -> Result<Self> {
-        fn packed<const D: usize>(
-            p: &burn::module::Param<burn::tensor::Tensor<D>>,
-        ) -> Result<PackedTensor> {
-            let shape = p.val().dims().to_vec();
-            let values = p.val().into_data().try_to_vec::<f32>().map_err(|e| {
-                Error::invalid("networks", format!("cannot read the weights: {e:?}"))
-            })?;
-            Ok(PackedTensor { shape, values })
-        }
-        let mut tensors = BTreeMap::new();
-        for (kind, mlps) in [("mean", &nets.mean), ("cov", &nets.cov)] {
-            for (c, mlp) in mlps.iter().enumerate() {
-                for (k, layer) in mlp.layers.iter().enumerate() {
-                    let name = format!("{kind}.{c}.layers.{k}");
-                    tensors.insert(format!("{name}.weight"), packed(&layer.weight)?);
-                    if let Some(bias) = &layer.bias {
-                        tensors.insert(format!("{name}.bias"), packed(bias)?);
-                    }
-                }
-            }
-        }
-        Self::from_weights(arch, tensors).map_err(|e| e.into_error("networks"))
     }
 
     pub fn architecture(&self) -> &Architecture {

@@ -12,14 +12,10 @@
 use super::architecture::{tril_index, Architecture, INPUT_ENCODING};
 use super::burnpack;
 use super::dense::{DenseNetworks, WeightsError};
-#[cfg(feature = "train")]
-use super::train::TrainedNetworks;
 use super::training_config::{TrainingConfig, TrainingMetrics};
 use crate::math::geometry::Viewpoint;
 use crate::models::{ClassifierModelSpec, ClassifierUncertaintyModel, LogitLikelihood};
 use crate::{Error, Result};
-#[cfg(feature = "train")]
-use burn::module::Module;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -31,10 +27,10 @@ pub const MANIFEST_FORMAT: &str = "eusbsp-classifier-model";
 pub const MANIFEST_VERSION: u32 = 1;
 /// How the Σ networks' output is read.
 pub const COV_OUTPUT: &str = "cholesky-lower-rowmajor-exp-diagonal";
-const MANIFEST: &str = "manifest.json";
-/// The weights file a training writes.
-#[cfg(feature = "train")]
-const WEIGHTS: &str = "weights.bpk";
+/// The manifest's file name in a model folder.
+pub const MANIFEST: &str = "manifest.json";
+/// The weights file a training writes (the manifest names it).
+pub const WEIGHTS: &str = "weights.bpk";
 
 /// Where the training data came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -77,8 +73,6 @@ pub fn data_hash(bytes: &[u8]) -> String {
     format!("fnv1a64:{h:016x}")
 }
 
-/// Writes a trained model to `dir` (created or replaced whole: the files
-/// go to a temporary sibling folder that is renamed into place).
 /// Whether `dir` may receive a model: absent, or a model folder (with a
 /// manifest) that a new model replaces whole. Anything else there — a file,
 /// a folder of other things — is refused, never deleted.
@@ -95,75 +89,6 @@ pub fn check_replaceable(dir: &Path) -> Result<()> {
             ),
         }),
     }
-}
-
-#[cfg(feature = "train")]
-pub fn save(
-    dir: &Path,
-    trained: TrainedNetworks,
-    classes: Vec<String>,
-    training: TrainingConfig,
-    data: DataProvenance,
-) -> Result<Manifest> {
-    check_replaceable(dir)?;
-    let mut manifest = Manifest {
-        format: MANIFEST_FORMAT.into(),
-        version: MANIFEST_VERSION,
-        classes,
-        input_encoding: INPUT_ENCODING.into(),
-        cov_output: COV_OUTPUT.into(),
-        architecture: trained.arch.clone(),
-        kappa: training.kappa,
-        weights: WEIGHTS.into(),
-        weights_hash: None,
-        training,
-        metrics: trained.metrics.clone(),
-        data,
-    };
-    let parent = match dir.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&parent).map_err(|e| Error::io(&parent, e))?;
-    let name = dir
-        .file_name()
-        .ok_or_else(|| {
-            Error::invalid("model folder", format!("{} names no folder", dir.display()))
-        })?
-        .to_string_lossy()
-        .into_owned();
-    let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-    let result = (|| {
-        trained
-            .networks
-            .save_file(tmp.join(WEIGHTS))
-            .map_err(|e| Error::File {
-                path: tmp.join(WEIGHTS),
-                message: format!("cannot write the weights: {e:?}"),
-            })?;
-        let weights = tmp.join(WEIGHTS);
-        let bytes = std::fs::read(&weights).map_err(|e| Error::io(&weights, e))?;
-        manifest.weights_hash = Some(data_hash(&bytes));
-        let json = serde_json::to_string_pretty(&manifest)
-            .map_err(|e| Error::invalid("manifest", e.to_string()))?;
-        std::fs::write(tmp.join(MANIFEST), json).map_err(|e| Error::io(tmp.join(MANIFEST), e))?;
-        let old = parent.join(format!(".{name}.old-{}", std::process::id()));
-        let had_old = dir.exists();
-        if had_old {
-            std::fs::rename(dir, &old).map_err(|e| Error::io(dir, e))?;
-        }
-        std::fs::rename(&tmp, dir).map_err(|e| Error::io(dir, e))?;
-        if had_old {
-            std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
-        }
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_dir_all(&tmp);
-    }
-    result.map(|()| manifest)
 }
 
 /// Reads and checks a model folder's manifest.
@@ -470,50 +395,4 @@ fn covariance_packed(cholesky: &[f64], d: usize) -> DMatrix<f64> {
         }
     }
     sigma
-}
-
-// burn's own loader is the reference, so these need the `train` feature; the
-// reader's own tests are `burnpack.rs`'s and `dense.rs`'s.
-#[cfg(all(test, feature = "train"))]
-mod tests {
-    use super::super::architecture::Activation;
-    use super::super::network::UncertaintyNetworks;
-    use super::*;
-
-    /// The weights read without burn are the bits burn's own loader gives,
-    /// for the checked-in model and for networks just initialised and
-    /// written by burn's writer.
-    #[test]
-    fn the_reader_without_burn_gives_what_burn_loads() -> crate::TestResult {
-        use burn::module::Module;
-        let device = burn::tensor::Device::flex();
-        let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/home005-scene");
-        let manifest = read_manifest(std::path::Path::new(model))?;
-        let file = std::path::Path::new(model).join("weights.bpk");
-        let by_burn = UncertaintyNetworks::new(&manifest.architecture, &device)
-            .try_load_file(&file)
-            .map_err(|e| format!("{e:?}"))?;
-        let by_burn = DenseNetworks::from_networks(&manifest.architecture, &by_burn)?;
-        let read = burnpack::parse(&std::fs::read(&file)?)?;
-        let without = DenseNetworks::from_weights(&manifest.architecture, read)
-            .map_err(|e| e.into_error("weights"))?;
-        assert_eq!(without, by_burn);
-
-        let dir = tempfile::tempdir()?;
-        let arch = Architecture {
-            classes: 4,
-            hidden: vec![6, 5],
-            activation: Activation::Relu,
-        };
-        let nets = UncertaintyNetworks::seeded(&arch, &device, 9);
-        let file = dir.path().join("w.bpk");
-        nets.clone()
-            .save_file(&file)
-            .map_err(|e| format!("{e:?}"))?;
-        let read = burnpack::parse(&std::fs::read(&file)?)?;
-        let without =
-            DenseNetworks::from_weights(&arch, read).map_err(|e| e.into_error("weights"))?;
-        assert_eq!(without, DenseNetworks::from_networks(&arch, &nets)?);
-        Ok(())
-    }
 }

@@ -1,5 +1,5 @@
 //! What a training is asked to do and what it measured, apart from the
-//! training itself (burn, `train`, behind the `train` feature): the
+//! training itself (burn, the crate `eusbsp-train`): the
 //! hyper-parameters of `eusbsp train --config`, the loss values and metrics
 //! stored in a model's manifest, and the validation split by viewpoint, which
 //! `evaluate-model` repeats.

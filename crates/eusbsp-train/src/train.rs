@@ -8,17 +8,19 @@
 //! Adam, mini-batches, a validation split by viewpoint, early stopping on
 //! the validation loss; every draw from the configured seed.
 
-use super::architecture::{encode, Architecture, INPUT_WIDTH};
-use super::network::{
+use crate::network::{
     covariance_from_cholesky, information_from_cholesky, tensor2, UncertaintyNetworks,
 };
-use super::training_config::{split_by_viewpoint, LossValues, TrainingConfig, TrainingMetrics};
-use crate::math::geometry::Viewpoint;
-use crate::models::training_set::{TrainingSample, TrainingSet};
-use crate::{Error, Result};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor};
+use eusbsp::math::geometry::Viewpoint;
+use eusbsp::models::learned::architecture::{encode, Architecture, INPUT_WIDTH};
+use eusbsp::models::learned::training_config::{
+    split_by_viewpoint, LossValues, TrainingConfig, TrainingMetrics,
+};
+use eusbsp::models::training_set::{TrainingSample, TrainingSet};
+use eusbsp::{Error, Result};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use std::time::Instant;
@@ -144,7 +146,7 @@ pub fn train(
     config.validate()?;
     set.validate()?;
     // One training at a time in this process (see `TRAINING`).
-    let _training = super::network::TRAINING
+    let _training = crate::network::TRAINING
         .lock()
         .unwrap_or_else(|e| e.into_inner());
     let m = set.classes.len();
@@ -263,10 +265,11 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::models::learned::architecture::Activation;
-    use crate::models::learned::dense::DenseNetworks;
-    use crate::models::training_set::{simulate, ViewpointLayout};
-    use crate::models::SimMClass;
+    use crate::network::packed_tensors;
+    use eusbsp::models::learned::architecture::Activation;
+    use eusbsp::models::learned::dense::DenseNetworks;
+    use eusbsp::models::training_set::{simulate, ViewpointLayout};
+    use eusbsp::models::SimMClass;
 
     use crate::TestResult;
 
@@ -299,7 +302,8 @@ mod tests {
             loss(&nets, &arch, &Batch::new(&rows, 3, &device), true),
             0.1,
         )?;
-        let dense = DenseNetworks::from_networks(&arch, &nets)?;
+        let dense = DenseNetworks::from_weights(&arch, packed_tensors(&nets)?)
+            .map_err(|e| e.into_error("networks"))?;
         let d = 2.0;
         let (mut lh, mut ls, mut lf) = (0.0, 0.0, 0.0);
         for s in &rows {

@@ -8,12 +8,16 @@
 //! is written entry by entry on [B, 1] columns so it runs batched under
 //! autodiff for any m.
 
-use super::architecture::{encode, tril_index, Activation, Architecture, INPUT_WIDTH};
-use crate::math::geometry::Viewpoint;
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation;
 use burn::tensor::{Device, Tensor, TensorData};
+use eusbsp::math::geometry::Viewpoint;
+use eusbsp::models::learned::architecture::{
+    encode, tril_index, Activation, Architecture, INPUT_WIDTH,
+};
+use eusbsp::models::learned::burnpack::PackedTensor;
+use std::collections::BTreeMap;
 
 /// A fully connected network.
 #[derive(Module, Debug)]
@@ -121,6 +125,35 @@ impl UncertaintyNetworks {
             })
             .collect()
     }
+}
+
+/// The weights of `nets` under the names burn's writer gives them
+/// (`mean.{c}.layers.{k}.weight`, `[inputs, outputs]`, and `.bias`), read
+/// from the modules themselves: with `DenseNetworks::from_weights`, the
+/// networks in f64 without a file.
+pub fn packed_tensors(
+    nets: &UncertaintyNetworks,
+) -> eusbsp::Result<BTreeMap<String, PackedTensor>> {
+    fn packed<const D: usize>(p: &burn::module::Param<Tensor<D>>) -> eusbsp::Result<PackedTensor> {
+        let shape = p.val().dims().to_vec();
+        let values = p.val().into_data().try_to_vec::<f32>().map_err(|e| {
+            eusbsp::Error::invalid("networks", format!("cannot read the weights: {e:?}"))
+        })?;
+        Ok(PackedTensor { shape, values })
+    }
+    let mut tensors = BTreeMap::new();
+    for (kind, mlps) in [("mean", &nets.mean), ("cov", &nets.cov)] {
+        for (c, mlp) in mlps.iter().enumerate() {
+            for (k, layer) in mlp.layers.iter().enumerate() {
+                let name = format!("{kind}.{c}.layers.{k}");
+                tensors.insert(format!("{name}.weight"), packed(&layer.weight)?);
+                if let Some(bias) = &layer.bias {
+                    tensors.insert(format!("{name}.bias"), packed(bias)?);
+                }
+            }
+        }
+    }
+    Ok(tensors)
 }
 
 /// Σ = L Lᵀ, entry by entry: Σ_ab = Σ_{k ≤ min(a,b)} L_ak L_bk.
