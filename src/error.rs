@@ -108,6 +108,23 @@ impl Error {
 /// Result alias of the library.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
+/// How the binaries end on an error: one line `error: …` ([`chain`]) and
+/// exit status 1; a reader that stopped reading (`eusbsp inspect … | head`,
+/// a broken pipe anywhere in the chain) is not an error, and exits 0.
+pub fn exit_with(e: &(dyn std::error::Error + 'static)) -> ! {
+    let mut cause = Some(e);
+    while let Some(c) = cause {
+        if c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+        {
+            std::process::exit(0);
+        }
+        cause = c.source();
+    }
+    eprintln!("error: {}", chain(e));
+    std::process::exit(1);
+}
+
 /// How the binaries print an error: the error and its sources, each source left out when the message above
 /// it already says it (the library's errors repeat their source's message).
 pub fn chain(e: &(dyn std::error::Error + 'static)) -> String {

@@ -45,14 +45,7 @@ fn main() {
         }
     }));
     if let Err(e) = run(Cli::parse()) {
-        // A reader that stopped reading (`| head`) is not an error.
-        if e.downcast_ref::<std::io::Error>()
-            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
-        {
-            return;
-        }
-        eprintln!("error: {}", eusbsp::error::chain(e.as_ref()));
-        std::process::exit(1);
+        eusbsp::error::exit_with(e.as_ref());
     }
 }
 

@@ -39,13 +39,7 @@ struct TrainArgs {
 
 fn main() {
     if let Err(e) = run(TrainArgs::parse()) {
-        if e.downcast_ref::<std::io::Error>()
-            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
-        {
-            return;
-        }
-        eprintln!("error: {}", eusbsp::error::chain(e.as_ref()));
-        std::process::exit(1);
+        eusbsp::error::exit_with(e.as_ref());
     }
 }
 
