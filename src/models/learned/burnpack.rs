@@ -125,7 +125,7 @@ pub(crate) mod testing {
     use ciborium::Value;
 
     /// The bytes of a burnpack file holding `tensors` (f32, row-major).
-    pub fn pack(tensors: &[(&str, Vec<usize>, Vec<f32>)]) -> Vec<u8> {
+    pub fn pack(tensors: &[(&str, Vec<usize>, Vec<f32>)]) -> Result<Vec<u8>, String> {
         let mut data = Vec::new();
         let mut entries = Vec::new();
         for (name, shape, values) in tensors {
@@ -149,14 +149,14 @@ pub(crate) mod testing {
         }
         let metadata = Value::Map(vec![(Value::Text("tensors".into()), Value::Map(entries))]);
         let mut cbor = Vec::new();
-        ciborium::into_writer(&metadata, &mut cbor).expect("CBOR into a Vec");
+        ciborium::into_writer(&metadata, &mut cbor).map_err(|e| e.to_string())?;
         let mut bytes = MAGIC.to_le_bytes().to_vec();
         bytes.extend(VERSION.to_le_bytes());
         bytes.extend((cbor.len() as u32).to_le_bytes());
         bytes.extend(cbor);
         bytes.resize(bytes.len().div_ceil(ALIGNMENT) * ALIGNMENT, 0);
         bytes.extend(data);
-        bytes
+        Ok(bytes)
     }
 }
 
@@ -165,7 +165,7 @@ mod tests {
     use super::testing::pack;
     use super::*;
 
-    fn two() -> Vec<u8> {
+    fn two() -> Result<Vec<u8>, String> {
         pack(&[
             (
                 "a.weight",
@@ -178,7 +178,7 @@ mod tests {
 
     #[test]
     fn tensors_are_read_back_exactly() -> Result<(), String> {
-        let tensors = parse(&two())?;
+        let tensors = parse(&two()?)?;
         assert_eq!(tensors.len(), 2);
         assert_eq!(tensors["a.weight"].shape, vec![2, 3]);
         assert_eq!(
@@ -207,8 +207,8 @@ mod tests {
     }
 
     #[test]
-    fn damaged_files_are_refused_with_what_is_wrong() {
-        let good = two();
+    fn damaged_files_are_refused_with_what_is_wrong() -> Result<(), String> {
+        let good = two()?;
         let err = |bytes: &[u8]| parse(bytes).err().unwrap_or_default();
         assert!(err(&good[..7]).contains("shorter than a burnpack header"));
         let mut bad = good.clone();
@@ -229,12 +229,13 @@ mod tests {
             "{}",
             err(&good[..good.len() - 2])
         );
-        let wrong_shape = pack(&[("w", vec![2, 2], vec![1.0; 3])]);
+        let wrong_shape = pack(&[("w", vec![2, 2], vec![1.0; 3])])?;
         assert_eq!(
             err(&wrong_shape),
             "tensor \"w\": 12 bytes of data for shape [2, 2] (4 bytes per f32 value)"
         );
-        let overflow = pack(&[("w", vec![usize::MAX, 4], vec![])]);
+        let overflow = pack(&[("w", vec![usize::MAX, 4], vec![])])?;
         assert!(err(&overflow).contains("overflows"));
+        Ok(())
     }
 }
