@@ -6,7 +6,7 @@
 //! renamed into place inside the timed part.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use eusbsp::experiment::config::MethodEntry;
+use eusbsp::experiment::closed_loop::config::MethodEntry;
 use eusbsp::experiment::{closed_loop, ExperimentConfig, MethodSpec};
 use eusbsp::planning::Planner;
 use eusbsp::viz::record::{Recorder, RecordingTarget};

@@ -1,28 +1,21 @@
 //! # eusbsp
 //!
-//! Epistemic-uncertainty-aware semantic belief space planning (Tchuiev, 2021).
-//! The library holds every stage of the pipeline; the `eusbsp` binary only
-//! drives it. Equation numbers such as (6.49) refer to the thesis; see
-//! `docs/design.md` for conventions and errata.
+//! Autonomous object classification under uncertainty (Tchuiev, 2021):
+//! robots keep a joint belief over their poses, the objects' poses and each
+//! object's class probability vector λ with its epistemic uncertainty, and
+//! plan where to look next. Four systems, one per chapter: DA-aware semantic
+//! SLAM (Ch. 3), its distributed multi-robot form (Ch. 4), sequential
+//! classification inferring the distribution of λ (Ch. 5), and JLP / WEU /
+//! MH inference with JLP-BSP planning (Ch. 6). The library holds every stage;
+//! the `eusbsp` binary only drives it. Equation numbers such as (6.49) refer
+//! to the thesis; `docs/design.md` holds the layout (`#layout`), the
+//! conventions and the corrections to the thesis.
 //!
 //! Layers, in pipeline order (imports run one way; `scripts/check-layers`
-//! checks it):
-//! - [`math`]: SE(2) geometry, the camera, probability vectors on the simplex;
-//! - [`graph`]: the factor-graph engine (values, factors, solver) and the
-//!   covariance-form Gaussian belief;
-//! - [`models`]: classifier uncertainty models (6.15) — analytic, learned —
-//!   and their training sets;
-//! - [`beliefs`]: JLP (6.49)–(6.51) and the hybrid belief of WEU and MH, and
-//!   inference over a measurement log;
-//! - [`planning`]: rewards (6.108)/(6.109), belief prediction, myopic and MCTS
-//!   search;
-//! - [`worlds`]: the simulated world and the replayed AVD scene;
-//! - [`experiment`]: experiment files and studies — runs × methods, the
-//!   closed loop of a planning method, results.
-//!
-//! Beside them: [`io`] (log and scene formats), [`viz`] (plots and Rerun
-//! recordings), [`prep`] (AVD and BigBIRD data preparation, the ONNX
-//! classifier).
+//! checks it): [`math`], [`graph`], [`models`], [`io`], [`beliefs`],
+//! [`planning`], [`worlds`], [`experiment`]; beside them [`viz`],
+//! [`transport`] and [`prep`]. What each holds is in `docs/design.md#layout`,
+//! written once there.
 
 pub mod beliefs;
 pub mod error;

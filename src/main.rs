@@ -12,8 +12,9 @@ use cli::{
     PrepCommand, ReportArgs, RobotArgs, RunArgs, SimulateArgs, SimulateTrainingSetArgs, Transport,
 };
 use eusbsp::experiment::paths::{check_output_path, check_outputs_spare_inputs};
-use eusbsp::experiment::sequential::{run_sequential_study, sequential_table};
-use eusbsp::experiment::{ExperimentConfig, LogPaths, RunPaths, Study};
+use eusbsp::experiment::{
+    ExperimentConfig, LogPaths, RunPaths, Study, StudyOverrides, TransportKind,
+};
 use eusbsp::models::ClassifierUncertaintyModel as _;
 use eusbsp::prep::classifier::ClassifierChoice;
 use eusbsp::worlds::sim::simulate;
@@ -93,82 +94,40 @@ fn run_study(args: RunArgs) -> anyhow::Result<()> {
         transport,
         figures,
     } = args;
-    let started = std::time::SystemTime::now();
-    let (experiment, study_text) = match &study {
-        Some(path) => (
-            eusbsp::experiment::load(path)?,
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?,
-        ),
-        None => (
-            Study::ClosedLoop(Box::new(ExperimentConfig::embedded_study()?)),
-            eusbsp::experiment::config::DEFAULT_STUDY.to_string(),
-        ),
+    let study = match &study {
+        Some(path) => eusbsp::experiment::load(path)?,
+        None => Study::embedded_default()?,
     };
-    let overrides = eusbsp::experiment::StudyOverrides {
+    if transport == Transport::Zenoh && !study.uses_transport() {
+        eprintln!("warning: --transport applies to multi-robot studies only; ignored");
+    }
+    let overrides = StudyOverrides {
         runs,
         seed,
         out,
         progress: true,
         recording: recording.target(),
         figures,
+        transport: match transport {
+            Transport::InProcess => TransportKind::InProcess,
+            Transport::Zenoh => TransportKind::Zenoh,
+        },
     };
-    let context = || format!("running the study {}", experiment.name());
-    let (out, files, warnings, table) = match &experiment {
-        Study::ClosedLoop(source) => {
-            let report =
-                eusbsp::experiment::run_study(source.as_ref(), &overrides).with_context(context)?;
-            let table = eusbsp::experiment::final_table(&report);
-            (report.out, report.files, report.warnings, table)
-        }
-        Study::Sequential(sequential) => {
-            let report = run_sequential_study(sequential, &overrides).with_context(context)?;
-            let table = sequential_table(&report);
-            (report.out, report.files, report.warnings, table)
-        }
-        Study::DaSlam(da) => {
-            let report =
-                eusbsp::experiment::da_slam::run_da_study(da, &overrides).with_context(context)?;
-            let table = eusbsp::experiment::da_slam::da_table(&report);
-            (report.out, report.files, report.warnings, table)
-        }
-        Study::MultiRobot(multi) => {
-            use eusbsp::experiment::multirobot::{
-                multirobot_table, run_multirobot_study, TransportKind,
-            };
-            let transport = match transport {
-                Transport::InProcess => TransportKind::InProcess,
-                Transport::Zenoh => TransportKind::Zenoh,
-            };
-            let report =
-                run_multirobot_study(multi, &overrides, transport).with_context(context)?;
-            let table = multirobot_table(&report);
-            (report.out, report.files, report.warnings, table)
-        }
-    };
-    if transport == Transport::Zenoh && !matches!(experiment, Study::MultiRobot(_)) {
-        eprintln!("warning: --transport applies to multi-robot studies only; ignored");
-    }
-    let provenance = eusbsp::experiment::report::Provenance::of_run(
-        &experiment,
-        &overrides,
-        study.as_deref(),
-        std::env::args().collect(),
-        started,
-        &files,
-        &out,
-    );
-    let kept = eusbsp::experiment::report::record_run(&out, &provenance, &table, &study_text)?;
+    let outcome = study.run(&overrides, std::env::args().collect())?;
     say!(
         "{}: wrote {} files to {}; the report: {}",
-        experiment.name(),
-        files.len() + kept.len(),
-        out.display(),
-        out.join(eusbsp::experiment::report::REPORT).display()
+        study.name(),
+        outcome.written.files.len(),
+        outcome.out.display(),
+        outcome
+            .out
+            .join(eusbsp::experiment::report::REPORT)
+            .display()
     );
-    for w in &warnings {
+    for w in &outcome.written.warnings {
         eprintln!("warning: {w}");
     }
-    say_raw!("{table}");
+    say_raw!("{}", outcome.table);
     Ok(())
 }
 
@@ -241,7 +200,7 @@ fn infer(args: InferArgs) -> anyhow::Result<()> {
         recording,
     } = args;
     use eusbsp::beliefs::infer::HybridMethod;
-    use eusbsp::experiment::config::{InferenceSpec, MethodSpec};
+    use eusbsp::experiment::closed_loop::config::{InferenceSpec, MethodSpec};
     let spec = MethodSpec::inference_only(match method {
         Method::Jlp => InferenceSpec::Jlp { form },
         Method::Weu => InferenceSpec::Hybrid(HybridMethod::Weu),

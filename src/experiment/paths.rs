@@ -60,6 +60,11 @@ pub fn check_output_path(what: &str, path: &Path, folder: bool) -> Result<()> {
     Ok(())
 }
 
+/// Every study kind's summary file.
+pub const SUMMARY_CSV: &str = "summary.csv";
+/// Every study kind's paired comparisons.
+pub const PAIRED_CSV: &str = "paired.csv";
+
 /// A study's hold on its output folder ([`RunPaths::lock`]).
 #[derive(Debug)]
 pub struct OutputLock {
@@ -161,16 +166,23 @@ impl RunPaths {
         self.out.join(format!("{method}.csv"))
     }
 
+    /// Every study kind's summary: per method (and step, α or metric).
     pub fn summary_csv(&self) -> PathBuf {
-        self.out.join("summary.csv")
+        self.out.join(SUMMARY_CSV)
+    }
+
+    /// The per-step rows of the DA, multi-robot and sequential studies.
+    pub fn steps_csv(&self) -> PathBuf {
+        self.out.join("steps.csv")
     }
 
     pub fn objects_csv(&self) -> PathBuf {
         self.out.join("objects.csv")
     }
 
+    /// Every study kind's paired comparisons ([`crate::experiment::study::PairedRow`]).
     pub fn paired_csv(&self) -> PathBuf {
-        self.out.join("paired.csv")
+        self.out.join(PAIRED_CSV)
     }
 
     pub fn summary_plot(&self) -> PathBuf {

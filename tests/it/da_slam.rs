@@ -5,19 +5,12 @@
 use crate::common;
 
 use common::{
-    csv_without_timing, edited_toml, prepared_scene, repo, set, shared_data, CsvTable, TestResult,
+    csv_without_timing, edited_toml, overrides, prepared_scene, repo, set, shared_data, CsvTable,
+    TestResult,
 };
-use eusbsp::experiment::da_slam::{run_da_study, DaSlamExperiment};
-use eusbsp::experiment::StudyOverrides;
+use eusbsp::experiment::da_slam::DaSlamExperiment;
+use eusbsp::experiment::study;
 use std::path::Path;
-
-fn overrides(out: &Path, runs: usize) -> StudyOverrides {
-    StudyOverrides {
-        runs: Some(runs),
-        out: Some(out.to_path_buf()),
-        ..StudyOverrides::default()
-    }
-}
 
 /// A field the edit must name in its error, and the edit.
 type BadEdit = (&'static str, Box<dyn Fn(&mut toml::Table)>);
@@ -31,12 +24,12 @@ fn steps_without_timing(dir: &Path) -> Result<CsvTable, Box<dyn std::error::Erro
 fn aliased_study_writes_every_output_and_reproduces() -> TestResult {
     let dir = tempfile::tempdir()?;
     let experiment = DaSlamExperiment::load(&repo("experiments/da-slam-aliased.toml"))?;
-    let a = run_da_study(&experiment, &overrides(&dir.path().join("a"), 2))?;
-    let b = run_da_study(&experiment, &overrides(&dir.path().join("b"), 2))?;
+    let a = study::run(&experiment, &overrides(&dir.path().join("a"), 2))?;
+    let b = study::run(&experiment, &overrides(&dir.path().join("b"), 2))?;
     for file in ["steps.csv", "summary.csv", "paired.csv", "run-1.rrd"] {
         assert!(a.out.join(file).is_file(), "{file} missing");
     }
-    if a.warnings.iter().all(|w| !w.contains("font")) {
+    if a.written.warnings.iter().all(|w| !w.contains("font")) {
         for file in [
             "metrics-alpha-0.25-run-1.png",
             "da-bars-alpha-0.25-run-1.png",
@@ -63,8 +56,9 @@ fn aliased_study_writes_every_output_and_reproduces() -> TestResult {
     let (header, rows) = steps_without_timing(&a.out)?;
     assert_eq!(rows.len(), 120);
     assert_eq!(steps_without_timing(&a.out)?, steps_without_timing(&b.out)?);
-    assert_eq!(a.summary.len(), 2);
+    assert_eq!(a.report.summary.len(), 2);
     assert!(a
+        .report
         .paired
         .iter()
         .all(|p| p.method == "semantic" && p.baseline == "geometric"));
@@ -114,7 +108,7 @@ fn the_alpha_sweep_pairs_the_baseline_across_alpha() -> TestResult {
         },
     )?;
     let experiment = DaSlamExperiment::load(&config)?;
-    let report = run_da_study(&experiment, &overrides(&dir.path().join("out"), 2))?;
+    let report = study::run(&experiment, &overrides(&dir.path().join("out"), 2))?;
     let (header, rows) = steps_without_timing(&report.out)?;
     let col = |name: &str| header.iter().position(|h| h == name).unwrap_or(0);
     let (alpha, method) = (col("alpha"), col("method"));
@@ -133,7 +127,7 @@ fn the_alpha_sweep_pairs_the_baseline_across_alpha() -> TestResult {
     assert_eq!(of("0", "geometric").len(), 20);
     assert_eq!(of("0", "geometric"), of("0.5", "geometric"));
     assert_ne!(of("0", "semantic"), of("0.5", "semantic"));
-    assert!(report.out.join("alpha-sweep.png").is_file() || !report.warnings.is_empty());
+    assert!(report.out.join("alpha-sweep.png").is_file() || !report.written.warnings.is_empty());
     Ok(())
 }
 
@@ -221,7 +215,7 @@ fn real_scene_with_hidden_da_is_scored_against_the_instance_ids() -> TestResult 
         },
     )?;
     let experiment = DaSlamExperiment::load(&config)?;
-    let report = run_da_study(&experiment, &overrides(&dir.path().join("out"), 1))?;
+    let report = study::run(&experiment, &overrides(&dir.path().join("out"), 1))?;
     let (header, rows) = steps_without_timing(&report.out)?;
     assert_eq!(rows.len(), 10, "2 methods × 5 steps");
     let detections = header
@@ -234,11 +228,12 @@ fn real_scene_with_hidden_da_is_scored_against_the_instance_ids() -> TestResult 
     );
     assert!(
         report
+            .report
             .summary
             .iter()
             .all(|s| (0.0..=1.0).contains(&s.da_correct_share)),
         "{:?}",
-        report.summary
+        report.report.summary
     );
     Ok(())
 }

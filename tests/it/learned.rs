@@ -361,7 +361,7 @@ fn a_learned_model_drives_simulation_and_inference() -> TestResult {
             path: model_dir.clone()
         }
     );
-    use eusbsp::experiment::config::{InferenceSpec, MethodSpec};
+    use eusbsp::experiment::closed_loop::config::{InferenceSpec, MethodSpec};
     let posterior = MethodSpec::inference_only(InferenceSpec::Jlp {
         form: eusbsp::beliefs::infer::BeliefForm::Latest,
     })

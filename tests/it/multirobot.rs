@@ -5,20 +5,14 @@
 
 use crate::common;
 
-use common::{csv_without_timing, edited_toml, prepared_scene, repo, set, shared_data, TestResult};
-use eusbsp::experiment::multirobot::{run_multirobot_study, MultiRobotExperiment, TransportKind};
-use eusbsp::experiment::StudyOverrides;
+use common::{
+    csv_without_timing, edited_toml, overrides, prepared_scene, repo, set, shared_data, TestResult,
+};
+use eusbsp::experiment::multirobot::MultiRobotExperiment;
+use eusbsp::experiment::study;
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-
-fn overrides(out: &Path, runs: usize) -> StudyOverrides {
-    StudyOverrides {
-        runs: Some(runs),
-        out: Some(out.to_path_buf()),
-        ..StudyOverrides::default()
-    }
-}
 
 /// A port base no other test of this process uses (each test its own
 /// offset) and unlikely to be taken by another process.
@@ -50,20 +44,12 @@ fn sim_study_writes_every_output_and_reproduces() -> TestResult {
     let dir = tempfile::tempdir()?;
     let study = sim_study(dir.path(), 20, port_base(0), 10.0)?;
     let experiment = MultiRobotExperiment::load(&study)?;
-    let a = run_multirobot_study(
-        &experiment,
-        &overrides(&dir.path().join("a"), 1),
-        TransportKind::InProcess,
-    )?;
-    let b = run_multirobot_study(
-        &experiment,
-        &overrides(&dir.path().join("b"), 1),
-        TransportKind::InProcess,
-    )?;
+    let a = study::run(&experiment, &overrides(&dir.path().join("a"), 1))?;
+    let b = study::run(&experiment, &overrides(&dir.path().join("b"), 1))?;
     for file in ["steps.csv", "summary.csv", "paired.csv", "run-1.rrd"] {
         assert!(a.out.join(file).is_file(), "{file} missing");
     }
-    if a.warnings.iter().all(|w| !w.contains("font")) {
+    if a.written.warnings.iter().all(|w| !w.contains("font")) {
         for file in [
             "metrics.png",
             "msde-per-robot.png",
@@ -114,11 +100,7 @@ fn zenoh_processes_equal_the_in_process_run() -> TestResult {
     let dir = tempfile::tempdir()?;
     let study = sim_study(dir.path(), 16, port_base(10), 20.0)?;
     let experiment = MultiRobotExperiment::load(&study)?;
-    let local = run_multirobot_study(
-        &experiment,
-        &overrides(&dir.path().join("in-process"), 1),
-        TransportKind::InProcess,
-    )?;
+    let local = study::run(&experiment, &overrides(&dir.path().join("in-process"), 1))?;
     let out = dir.path().join("zenoh");
     let status = Command::new(env!("CARGO_BIN_EXE_eusbsp"))
         .args([
@@ -237,11 +219,7 @@ fn real_scene_three_robots_run_all_three_beliefs() -> TestResult {
         },
     )?;
     let experiment = MultiRobotExperiment::load(&config)?;
-    let report = run_multirobot_study(
-        &experiment,
-        &overrides(&dir.path().join("out"), 1),
-        TransportKind::InProcess,
-    )?;
+    let report = study::run(&experiment, &overrides(&dir.path().join("out"), 1))?;
     let (header, rows) = csv_without_timing(&report.out.join("steps.csv"))?;
     assert_eq!(rows.len(), 3 * 3 * 5, "3 robots × 3 methods × 5 steps");
     let known = header
@@ -253,6 +231,7 @@ fn real_scene_three_robots_run_all_three_beliefs() -> TestResult {
         "the robots see objects"
     );
     assert!(report
+        .report
         .summary
         .iter()
         .filter(|s| s.metric == "msde_all")

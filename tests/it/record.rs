@@ -4,7 +4,9 @@
 use crate::common;
 use common::TestResult;
 
-use eusbsp::experiment::{run_study, StudyOverrides, StudyReport};
+use eusbsp::experiment::closed_loop::ClosedLoopReport;
+use eusbsp::experiment::study::Finished;
+use eusbsp::experiment::StudyOverrides;
 use eusbsp::experiment::{ExperimentConfig, StudyConfig};
 use eusbsp::viz::record::RecordingTarget;
 use std::error::Error;
@@ -42,8 +44,8 @@ fn study_into(
     config: &ExperimentConfig,
     out: &Path,
     recording: Option<RecordingTarget>,
-) -> eusbsp::Result<StudyReport> {
-    run_study(
+) -> eusbsp::Result<Finished<ClosedLoopReport>> {
+    crate::common::run_closed_loop(
         config,
         &StudyOverrides {
             out: Some(out.to_path_buf()),
@@ -91,7 +93,7 @@ fn a_study_recording_reads_back_with_inspect() -> TestResult {
     let report = study_into(&config, dir.path(), None)?;
     let rrd = dir.path().join("run-3.rrd");
     assert!(
-        report.files.contains(&rrd),
+        report.written.files.contains(&rrd),
         "the report lists the recording"
     );
     let summary = inspect_json(&rrd)?;

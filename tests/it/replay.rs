@@ -7,7 +7,7 @@ use crate::common;
 use common::{prepared_scene, repo, TestResult};
 
 use eusbsp::experiment::ReplayExperiment;
-use eusbsp::experiment::{run_study, StudyOverrides};
+use eusbsp::experiment::StudyOverrides;
 use eusbsp::worlds::ClosedLoopWorld;
 use std::error::Error;
 use std::path::{Path, PathBuf};
@@ -70,8 +70,8 @@ fn real_the_replay_is_deterministic_and_recorded() -> TestResult {
     let study = ReplayExperiment::load(&config)?;
     assert_eq!(study.scene.objects.len(), 11);
     assert_eq!(study.scene.unmapped, vec![10]);
-    let a = run_study(&study, &overrides(dir.path().join("a")))?;
-    let b = run_study(&study, &overrides(dir.path().join("b")))?;
+    let a = crate::common::run_closed_loop(&study, &overrides(dir.path().join("a")))?;
+    let b = crate::common::run_closed_loop(&study, &overrides(dir.path().join("b")))?;
     for file in [
         "run-3.jlp-bsp-r1.measurements.jsonl",
         "run-3.weu-r2.measurements.jsonl",
@@ -102,7 +102,7 @@ fn real_the_replay_is_deterministic_and_recorded() -> TestResult {
         .as_object()
         .is_some_and(|e| e.keys().any(|k| k == "world/floor_plan")));
     // Another seed draws other noise.
-    let c = run_study(
+    let c = crate::common::run_closed_loop(
         &study,
         &StudyOverrides {
             seed: Some(4),
@@ -227,7 +227,7 @@ fn real_a_model_with_other_classes_is_rejected_up_front() -> TestResult {
         r#"{ kind = "jlp" }"#,
     )?;
     let study = ReplayExperiment::load(&config)?;
-    let err = run_study(&study, &overrides(dir.path().join("x")))
+    let err = crate::common::run_closed_loop(&study, &overrides(dir.path().join("x")))
         .err()
         .ok_or("ran jlp")?
         .to_string();

@@ -2,19 +2,11 @@
 
 use crate::common;
 
-use common::{edited_toml, repo, set, shared_data, TestResult};
-use eusbsp::experiment::sequential::{run_sequential_study, SequentialExperiment};
-use eusbsp::experiment::StudyOverrides;
+use common::{edited_toml, overrides, repo, set, shared_data, TestResult};
+use eusbsp::experiment::sequential::SequentialExperiment;
+use eusbsp::experiment::study;
 use eusbsp::models::DirichletClassifierModel;
 use std::path::Path;
-
-fn overrides(out: &Path, runs: usize) -> StudyOverrides {
-    StudyOverrides {
-        runs: Some(runs),
-        out: Some(out.to_path_buf()),
-        ..StudyOverrides::default()
-    }
-}
 
 /// The CSV files of a study folder with the timing columns cut.
 fn results_without_timing(dir: &Path) -> Result<Vec<(String, String)>, Box<dyn std::error::Error>> {
@@ -23,7 +15,8 @@ fn results_without_timing(dir: &Path) -> Result<Vec<(String, String)>, Box<dyn s
         "steps.csv",
         "classes.csv",
         "outcomes.csv",
-        "methods.csv",
+        "summary.csv",
+        "paired.csv",
         "models.csv",
         "clouds.csv",
         "subsampling.csv",
@@ -43,8 +36,8 @@ fn results_without_timing(dir: &Path) -> Result<Vec<(String, String)>, Box<dyn s
 fn simulated_study_writes_every_output_and_reproduces() -> TestResult {
     let dir = tempfile::tempdir()?;
     let experiment = SequentialExperiment::load(&repo("experiments/seqclass-sim.toml"))?;
-    let a = run_sequential_study(&experiment, &overrides(&dir.path().join("a"), 3))?;
-    let b = run_sequential_study(&experiment, &overrides(&dir.path().join("b"), 3))?;
+    let a = study::run(&experiment, &overrides(&dir.path().join("a"), 3))?;
+    let b = study::run(&experiment, &overrides(&dir.path().join("b"), 3))?;
     for file in [
         "expected-object-1-run-1.png",
         "simplex-seq-ap-object-1-run-1.png",
@@ -58,8 +51,8 @@ fn simulated_study_writes_every_output_and_reproduces() -> TestResult {
         results_without_timing(&b.out)?
     );
     // Four methods over 3 runs of one object; AP holds 100·10⁴ points after image 5.
-    assert_eq!(a.methods.len(), 4);
-    assert!(a.methods.iter().all(|m| m.sequences == 3));
+    assert_eq!(a.report.methods.len(), 4);
+    assert!(a.report.methods.iter().all(|m| m.sequences == 3));
     let steps = std::fs::read_to_string(a.out.join("steps.csv"))?;
     assert!(
         steps
@@ -75,6 +68,7 @@ fn simulated_study_writes_every_output_and_reproduces() -> TestResult {
     );
     // SS agrees with AP within a stated bound: mean max |ΔE(λ)| below 0.1.
     let ss = a
+        .report
         .methods
         .iter()
         .find(|m| m.method == "seq-ss-100")
@@ -129,7 +123,7 @@ fn all_pairs_over_its_limit_is_refused_before_anything_is_written() -> TestResul
     })?;
     let experiment = SequentialExperiment::load(&config)?;
     let out = dir.path().join("out");
-    let err = run_sequential_study(&experiment, &overrides(&out, 1)).unwrap_err();
+    let err = study::run(&experiment, &overrides(&out, 1)).unwrap_err();
     let message = format!("{err:#}");
     assert!(
         message.contains("after image 4") && message.contains("max_points = 50000"),
@@ -190,12 +184,12 @@ fn real_avd_sequential_study_runs_on_the_shared_summaries() -> TestResult {
         },
     )?;
     let experiment = SequentialExperiment::load(&config)?;
-    let report = run_sequential_study(&experiment, &overrides(&dir.path().join("out"), 1))?;
+    let report = study::run(&experiment, &overrides(&dir.path().join("out"), 1))?;
     // 11 instances have a true class (instance 10 has none).
     assert!(
-        report.methods.iter().all(|m| m.sequences == 11),
+        report.report.methods.iter().all(|m| m.sequences == 11),
         "{:?}",
-        report.methods
+        report.report.methods
     );
     let models = std::fs::read_to_string(report.out.join("models.csv"))?;
     // Instance 23 is Home_005's only soap dispenser: left out, its class has no data.

@@ -1,9 +1,9 @@
 //! Studies: files, formats, aggregation and reproducibility of `eusbsp run`.
 
 use eusbsp::beliefs::infer::{BeliefForm, HybridMethod};
-use eusbsp::experiment::config::{InferenceSpec, MethodSpec};
+use eusbsp::experiment::closed_loop::config::{InferenceSpec, MethodSpec};
 use eusbsp::experiment::ExperimentConfig;
-use eusbsp::experiment::{run_study, StudyOverrides};
+use eusbsp::experiment::StudyOverrides;
 use std::path::Path;
 
 /// The five-object study, shortened, with three methods and two runs.
@@ -46,8 +46,8 @@ fn a_study_writes_its_results_and_reproduces_them() {
         out: Some(out.to_path_buf()),
         ..StudyOverrides::default()
     };
-    let a = run_study(&config, &overrides(&dir.path().join("a"))).unwrap();
-    let b = run_study(&config, &overrides(&dir.path().join("b"))).unwrap();
+    let a = crate::common::run_closed_loop(&config, &overrides(&dir.path().join("a"))).unwrap();
+    let b = crate::common::run_closed_loop(&config, &overrides(&dir.path().join("b"))).unwrap();
     for name in ["jlp-latest.csv", "weu.csv", "mh-3.csv"] {
         let text = read(&a.out.join(name));
         let mut lines = text.lines();
@@ -88,6 +88,7 @@ fn a_study_writes_its_results_and_reproduces_them() {
     };
     let (x, y) = (msde_at("4", "10"), msde_at("5", "10"));
     let row = a
+        .report
         .summary
         .iter()
         .find(|r| r.method == "weu" && r.step == 10)
@@ -110,34 +111,34 @@ fn a_study_writes_its_results_and_reproduces_them() {
     let mut lines = paired.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "metric,method,baseline,runs,mean,low,high"
+        "scope,metric,method,baseline,samples,mean,low,high,lower"
     );
     let row: Vec<&str> = lines
-        .find(|l| l.starts_with("msde,jlp-latest,weu,"))
+        .find(|l| l.starts_with("final,msde,jlp-latest,weu,"))
         .unwrap()
         .split(',')
         .collect();
-    assert_eq!(row[3], "2");
+    assert_eq!(row[4], "2");
     let expected = ((final_msde(&jlp, "4") - msde_at("4", "10"))
         + (final_msde(&jlp, "5") - msde_at("5", "10")))
         / 2.0;
     let (mean, low, high): (f64, f64, f64) = (
-        row[4].parse().unwrap(),
         row[5].parse().unwrap(),
         row[6].parse().unwrap(),
+        row[7].parse().unwrap(),
     );
     assert!((mean - expected).abs() < 1e-12, "{mean} vs {expected}");
     assert!(low <= mean && mean <= high);
     assert_eq!(paired.lines().count(), 1 + 3 * 2, "3 pairs × 2 metrics");
-    assert!(a.warnings.is_empty(), "{:?}", a.warnings);
-    let table = eusbsp::experiment::final_table(&a);
+    assert!(a.written.warnings.is_empty(), "{:?}", a.written.warnings);
+    let table = eusbsp::experiment::final_table(&a.report.summary);
     assert!(
         table.contains("mh-3") && table.contains("jlp-latest"),
         "{table}"
     );
 
     // --runs and --seed override the study's own.
-    let c = run_study(
+    let c = crate::common::run_closed_loop(
         &config,
         &StudyOverrides {
             runs: Some(1),
@@ -152,7 +153,7 @@ fn a_study_writes_its_results_and_reproduces_them() {
 
 #[test]
 fn bad_study_settings_are_refused_with_the_field() {
-    let base = eusbsp::experiment::config::DEFAULT_EXPERIMENT.to_string();
+    let base = eusbsp::experiment::closed_loop::config::DEFAULT_EXPERIMENT.to_string();
     let start = base.find("[study]").unwrap();
     for (study, needle) in [
         ("[study]\nmethods = [{ kind = \"magic\" }]\n", "magic"),
@@ -179,7 +180,7 @@ fn bad_study_settings_are_refused_with_the_field() {
         &base[..start]
     );
     let config = ExperimentConfig::from_toml(&text, Path::new("twice.toml")).unwrap();
-    let err = run_study(&config, &StudyOverrides::default()).unwrap_err();
+    let err = crate::common::run_closed_loop(&config, &StudyOverrides::default()).unwrap_err();
     assert!(err.to_string().contains("study.methods[1]"), "{err}");
     for (study, field) in [
         ("runs = 0", "study.runs"),
@@ -221,7 +222,7 @@ fn bad_study_settings_are_refused_with_the_field() {
         out: Some(dir.path().to_path_buf()),
         ..StudyOverrides::default()
     };
-    let err = run_study(&config, &overrides).unwrap_err();
+    let err = crate::common::run_closed_loop(&config, &overrides).unwrap_err();
     assert!(err.to_string().contains("world.cloud_size"), "{err}");
 }
 
@@ -300,7 +301,7 @@ fn planning_methods_drive_their_own_runs() {
     config.study.validate().unwrap();
     let dir = tempfile::tempdir().unwrap();
     let run = |out: &str| {
-        run_study(
+        crate::common::run_closed_loop(
             &config,
             &StudyOverrides {
                 out: Some(dir.path().join(out)),
@@ -355,7 +356,7 @@ fn planning_methods_drive_their_own_runs() {
 fn the_cli_names_a_bad_field_once() {
     let dir = tempfile::tempdir().unwrap();
     let study = dir.path().join("bad.toml");
-    let base = eusbsp::experiment::config::DEFAULT_EXPERIMENT.to_string();
+    let base = eusbsp::experiment::closed_loop::config::DEFAULT_EXPERIMENT.to_string();
     let start = base.find("[study]").unwrap();
     std::fs::write(&study, format!("{}[study]\nruns = 0\n", &base[..start])).unwrap();
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
@@ -412,13 +413,17 @@ fn an_output_never_overwrites_an_input() {
         );
     }
     let config = dir.path().join("s.toml");
-    std::fs::write(&config, eusbsp::experiment::config::DEFAULT_EXPERIMENT).unwrap();
+    std::fs::write(
+        &config,
+        eusbsp::experiment::closed_loop::config::DEFAULT_EXPERIMENT,
+    )
+    .unwrap();
     let config_s = config.to_str().unwrap();
     let o = eusbsp(&["simulate", "--config", config_s, "--out", config_s]);
     assert!(!o.status.success());
     assert_eq!(
         std::fs::read_to_string(&config).unwrap(),
-        eusbsp::experiment::config::DEFAULT_EXPERIMENT
+        eusbsp::experiment::closed_loop::config::DEFAULT_EXPERIMENT
     );
 }
 
@@ -551,7 +556,7 @@ fn unwritable_outputs_are_refused_before_anything_is_written() {
     assert!(!out.exists(), "the study wrote {out:?}");
     // MH with more beliefs than cloud members is refused before the study's first file.
     let config = dir.path().join("mh.toml");
-    let text = eusbsp::experiment::config::DEFAULT_EXPERIMENT.replacen(
+    let text = eusbsp::experiment::closed_loop::config::DEFAULT_EXPERIMENT.replacen(
         "{ kind = \"mh\", beliefs = 5 }",
         "{ kind = \"mh\", beliefs = 1000 }",
         1,

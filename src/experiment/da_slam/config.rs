@@ -41,9 +41,7 @@ pub struct DaStudyConfig {
 
 impl DaStudyConfig {
     fn validate(&self) -> Result<()> {
-        if self.runs == 0 || self.runs > 100_000 {
-            return Err(Error::invalid("da_slam.runs", "expected 1 to 100000 runs"));
-        }
+        crate::experiment::study::file::check_runs("da_slam.runs", self.runs, self.seed)?;
         if self.methods.is_empty() {
             return Err(Error::invalid(
                 "da_slam.methods",
@@ -119,7 +117,7 @@ impl DaSlamExperiment {
     /// Reads and checks a study file; paths in it are relative to its folder.
     pub fn load(path: &Path) -> Result<Self> {
         let file: DaFile = crate::fs::read_toml(path)?;
-        crate::experiment::config::check_name(&file.name, path)?;
+        crate::experiment::study::file::check_name(&file.name, path)?;
         let in_file = |e: Error| e.in_file(path);
         file.da_slam.validate().map_err(in_file)?;
         let world = match (file.world, file.scene, file.paths) {
@@ -160,8 +158,8 @@ impl DaSlamExperiment {
         }
     }
 
-    /// Every run: (α or path) × `runs` seeds.
-    pub fn runs(&self, runs: usize, seed: u64) -> Vec<RunSpec> {
+    /// Every run: (α or path) × the seeds.
+    pub fn runs(&self, seeds: &[u64]) -> Vec<RunSpec> {
         let paths = match &self.world {
             DaWorld::Simulated(_) => 1,
             DaWorld::Real(w) => w.paths.start_images.len(),
@@ -169,12 +167,8 @@ impl DaSlamExperiment {
         let mut out = Vec::new();
         for alpha in self.alphas() {
             for path in 0..paths {
-                for r in 0..runs as u64 {
-                    out.push(RunSpec {
-                        alpha,
-                        path,
-                        seed: seed + r,
-                    });
+                for &seed in seeds {
+                    out.push(RunSpec { alpha, path, seed });
                 }
             }
         }

@@ -9,4 +9,4 @@ mod run;
 
 pub use config::{DaMethod, DaSlamExperiment, DaStudyConfig, DaWorld};
 pub use results::Snapshot;
-pub use run::{da_table, run_da_study, DaReport};
+pub use run::{da_table, DaReport, DaRun, MethodRun};

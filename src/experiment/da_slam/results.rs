@@ -2,7 +2,9 @@
 //! metrics of Sec. 3.3 and their aggregates, with paired comparisons
 //! against the baseline.
 
-use crate::experiment::results::{mean_std, number, paired_interval, plain};
+use crate::experiment::study::rows::{number, plain};
+use crate::experiment::study::stats::mean_std;
+use crate::experiment::study::PairedRow;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -15,7 +17,7 @@ pub const RESOLVED_WEIGHT: f64 = 0.95;
 pub struct StepRow {
     /// The run's world: its seed, or its start image on real data.
     pub world: String,
-    #[serde(serialize_with = "crate::experiment::results::optional_number")]
+    #[serde(serialize_with = "crate::experiment::study::rows::optional_number")]
     pub alpha: Option<f64>,
     pub method: String,
     pub run: u64,
@@ -59,7 +61,7 @@ pub struct StepRow {
 /// over its runs.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct SummaryRow {
-    #[serde(serialize_with = "crate::experiment::results::optional_number")]
+    #[serde(serialize_with = "crate::experiment::study::rows::optional_number")]
     pub alpha: Option<f64>,
     pub method: String,
     pub runs: usize,
@@ -100,31 +102,11 @@ pub struct SummaryRow {
     pub step_seconds_median: f64,
 }
 
-/// One row of `paired.csv`: a method minus the baseline, per run, on one
-/// metric, with a 95 % bootstrap interval of the mean difference.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct PairedRow {
-    #[serde(serialize_with = "crate::experiment::results::optional_number")]
-    pub alpha: Option<f64>,
-    pub method: String,
-    pub baseline: String,
-    pub metric: String,
-    pub runs: usize,
-    #[serde(serialize_with = "number")]
-    pub mean_difference: f64,
-    #[serde(serialize_with = "number")]
-    pub ci_low: f64,
-    #[serde(serialize_with = "number")]
-    pub ci_high: f64,
-    /// Runs in which the method is lower (better) than the baseline.
-    pub lower_runs: usize,
-}
-
 /// One row of `objects.csv`: how often one method associated the
 /// detections of one object right, over every run (and path).
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct ObjectRow {
-    #[serde(serialize_with = "crate::experiment::results::optional_number")]
+    #[serde(serialize_with = "crate::experiment::study::rows::optional_number")]
     pub alpha: Option<f64>,
     pub method: String,
     pub object: u32,
@@ -274,8 +256,13 @@ pub fn summarise(
         resolved_from_step: mean_std(&resolved).0,
         resolved_true_runs: runs.iter().filter(|r| r.resolved_true).count(),
         capped_runs: runs.iter().filter(|r| r.capped).count(),
-        step_seconds_median: crate::experiment::results::median(seconds),
+        step_seconds_median: crate::experiment::study::stats::median(seconds),
     }
+}
+
+/// The scope of a DA study's paired row: `alpha=<α>`, empty on the real scene.
+pub fn alpha_scope(alpha: Option<f64>) -> String {
+    alpha.map_or_else(String::new, |a| format!("alpha={a}"))
 }
 
 /// The paired rows of `method` against `baseline` (runs in the same order).
@@ -299,18 +286,14 @@ pub fn paired_rows(
             .zip(theirs)
             .map(|(a, b)| value(a, name) - value(b, name))
             .collect();
-        let (mean, lo, hi) = paired_interval(&d, seed);
-        rows.push(PairedRow {
-            alpha,
-            method: method.to_string(),
-            baseline: baseline.to_string(),
-            metric: name.to_string(),
-            runs: d.iter().filter(|v| v.is_finite()).count(),
-            mean_difference: mean,
-            ci_low: lo,
-            ci_high: hi,
-            lower_runs: d.iter().filter(|v| **v < 0.0).count(),
-        });
+        rows.push(PairedRow::of(
+            alpha_scope(alpha),
+            *name,
+            method,
+            baseline,
+            &d,
+            seed,
+        ));
     }
     rows
 }
@@ -318,22 +301,6 @@ pub fn paired_rows(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn bootstrap_interval_covers_the_mean_and_shrinks() {
-        let d: Vec<f64> = (0..50).map(|i| (i as f64 * 0.37).sin()).collect();
-        let (mean, lo, hi) = paired_interval(&d, 1);
-        assert!(lo < mean && mean < hi, "{lo} {mean} {hi}");
-        let sd = mean_std(&d).1 / (50f64).sqrt();
-        // The percentile interval is about ±1.96 standard errors.
-        assert!(
-            ((hi - lo) / (2.0 * 1.96 * sd) - 1.0).abs() < 0.2,
-            "{} vs {}",
-            hi - lo,
-            2.0 * 1.96 * sd
-        );
-        assert!(paired_interval(&[], 1).0.is_nan());
-    }
 
     #[test]
     fn resolution_step_is_the_first_of_the_final_run_above_the_threshold() {

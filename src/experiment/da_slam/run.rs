@@ -4,33 +4,29 @@
 use super::config::{DaMethod, DaSlamExperiment, DaWorld, RunSpec};
 use super::plots::{alpha_sweep_plot, bars_plot, components_plot, metrics_plot};
 use super::results::{
-    paired_rows, run_metrics, summarise, ObjectRow, PairedRow, RunMetrics, Snapshot, StepRow,
-    SummaryRow,
+    paired_rows, run_metrics, summarise, ObjectRow, RunMetrics, Snapshot, StepRow, SummaryRow,
 };
 use crate::beliefs::da::{DaBelief, DaOptions};
-use crate::experiment::config::StudyOverrides;
-use crate::experiment::results::{plot_or_warn, write_rows};
-use crate::experiment::run::{progress_bar, study_outputs};
+use crate::experiment::study::{
+    PairedRow, Progress, StudyContext, StudyKind, StudyOverrides, Written,
+};
 use crate::math::geometry::Pose2;
 use crate::math::random::stream_seed;
 use crate::models::{ProbabilityGaussian, SemanticModel};
-use crate::viz::record::{DaFrame, DaRecorder, RecordingTarget};
+use crate::viz::record::{DaFrame, DaRecorder};
 use crate::worlds::da::DaScenario;
-use crate::{Error, Result};
-use std::path::PathBuf;
+use crate::Result;
 use std::sync::Arc;
 
-/// What a DA study wrote and found.
+/// What a DA study found.
+#[derive(Debug, Clone)]
 pub struct DaReport {
-    pub out: PathBuf,
-    pub files: Vec<PathBuf>,
-    pub warnings: Vec<String>,
     pub summary: Vec<SummaryRow>,
     pub paired: Vec<PairedRow>,
 }
 
 /// The rows of one method on one run, and its snapshots when kept.
-struct MethodRun {
+pub struct MethodRun {
     rows: Vec<StepRow>,
     snapshots: Vec<Snapshot>,
     /// (true object, associated right) per detection.
@@ -154,7 +150,7 @@ fn run_method(
             } else {
                 correct as f64 / detections.len() as f64
             },
-            class_true_mean: crate::experiment::results::mean_std(&class_true).0,
+            class_true_mean: crate::experiment::study::stats::mean_std(&class_true).0,
             det_sigma: cov[(0, 0)] * cov[(1, 1)] - cov[(0, 1)] * cov[(1, 0)],
             error_wmax: error(best),
             error_wavg: mixture.iter().map(|(w, p, _)| w * error(p)).sum(),
@@ -182,46 +178,96 @@ fn run_method(
     })
 }
 
-/// Runs the study and writes its files (docs/design.md#da-aware-slam).
-pub fn run_da_study(experiment: &DaSlamExperiment, overrides: &StudyOverrides) -> Result<DaReport> {
-    use rayon::prelude::*;
-    let study = &experiment.study;
-    let (runs, seed, layout) = study_outputs(&experiment.name, study.runs, study.seed, overrides)?;
-    let specs = experiment.runs(runs, seed);
-    // The first scenario is made before anything is written: a bad world
-    // fails here.
-    experiment.scenario(&specs[0])?;
-    let _lock = layout.lock()?;
-    let bar = progress_bar(overrides.progress, specs.len(), "runs")?;
-    let results: Vec<(usize, Vec<MethodRun>, DaScenario)> = specs
-        .par_iter()
-        .enumerate()
-        .map(|(i, spec)| -> Result<_> {
-            let scenario = experiment.scenario(spec)?;
-            let model = semantic_model(experiment, spec.alpha)?;
-            // Snapshots of the first run of each α or path.
-            let keep = spec.seed == seed;
-            let methods = study
-                .methods
-                .iter()
-                .enumerate()
-                .map(|(j, method)| {
-                    run_method(
-                        &scenario,
-                        model.clone(),
-                        study.belief,
-                        method,
-                        spec,
-                        j,
-                        keep,
-                    )
-                })
-                .collect::<Result<Vec<_>>>()?;
-            bar.inc(1);
-            Ok((i, methods, scenario))
+/// One run of a DA study: every method's run, and the scenario.
+pub type DaRun = (Vec<MethodRun>, DaScenario);
+
+/// The DA-aware SLAM study (docs/design.md#da-aware-slam): its units are the
+/// runs at each α (simulation) or along each path (the real scene).
+impl StudyKind for DaSlamExperiment {
+    type Unit = RunSpec;
+    type Run = DaRun;
+    type Report = DaReport;
+    const KIND: &'static str = "DA-aware semantic SLAM (Ch. 3)";
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn runs_and_seed(&self) -> (usize, u64) {
+        (self.study.runs, self.study.seed)
+    }
+
+    fn units(&self, seeds: &[u64]) -> Vec<RunSpec> {
+        self.runs(seeds)
+    }
+
+    fn prepare(&self, first: &RunSpec) -> Result<Progress> {
+        self.scenario(first)?;
+        Ok(Progress {
+            per_unit: 1,
+            label: "runs",
         })
-        .collect::<Result<_>>()?;
-    bar.finish_and_clear();
+    }
+
+    fn parallel(&self, _: &StudyOverrides) -> bool {
+        true
+    }
+
+    fn run_unit(&self, spec: &RunSpec, context: &StudyContext) -> Result<DaRun> {
+        let scenario = self.scenario(spec)?;
+        let model = semantic_model(self, spec.alpha)?;
+        // Snapshots of the first run of each α or path.
+        let keep = spec.seed == context.seed;
+        let methods = self
+            .study
+            .methods
+            .iter()
+            .enumerate()
+            .map(|(j, method)| {
+                run_method(
+                    &scenario,
+                    model.clone(),
+                    self.study.belief,
+                    method,
+                    spec,
+                    j,
+                    keep,
+                )
+            })
+            .collect::<Result<Vec<_>>>()?;
+        context.tick();
+        Ok((methods, scenario))
+    }
+
+    fn finish(
+        &self,
+        runs: Vec<(RunSpec, DaRun)>,
+        context: &StudyContext,
+        written: &mut Written,
+    ) -> Result<DaReport> {
+        write_outputs(self, runs, context, written)
+    }
+
+    fn table(&self, report: &DaReport) -> String {
+        da_table(report)
+    }
+}
+
+/// The rows, summaries, paired comparisons, figures and the recording.
+fn write_outputs(
+    experiment: &DaSlamExperiment,
+    runs: Vec<(RunSpec, DaRun)>,
+    context: &StudyContext,
+    written: &mut Written,
+) -> Result<DaReport> {
+    let study = &experiment.study;
+    let seed = context.seed;
+    let (specs, results): (Vec<RunSpec>, Vec<DaRun>) = runs.into_iter().unzip();
+    let results: Vec<(usize, Vec<MethodRun>, DaScenario)> = results
+        .into_iter()
+        .enumerate()
+        .map(|(i, (m, s))| (i, m, s))
+        .collect();
     let mut rows: Vec<StepRow> = Vec::new();
     for (_, methods, _) in &results {
         for m in methods {
@@ -283,53 +329,36 @@ pub fn run_da_study(experiment: &DaSlamExperiment, overrides: &StudyOverrides) -
         }
     }
     let objects = object_rows(experiment, &specs, &results);
-    let out = &layout.out;
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let mut files = Vec::new();
-    let mut warnings = Vec::new();
-    for (file, write) in [
-        (
-            "steps.csv",
-            &(|p: &std::path::Path| write_rows(p, &rows))
-                as &dyn Fn(&std::path::Path) -> Result<()>,
-        ),
-        ("summary.csv", &|p| write_rows(p, &summary)),
-        ("paired.csv", &|p| write_rows(p, &paired)),
-        ("objects.csv", &|p| write_rows(p, &objects)),
-    ] {
-        let path = out.join(file);
-        write(&path)?;
-        files.push(path);
-    }
+    let out = &context.layout.out;
+    let figures = context.figures();
+    written.csv(context.layout.steps_csv(), &rows)?;
+    written.csv(context.layout.summary_csv(), &summary)?;
+    written.csv(context.layout.paired_csv(), &paired)?;
+    written.csv(context.layout.objects_csv(), &objects)?;
     let failed: usize = rows.iter().map(|r| r.failed_branches).sum();
     if failed > 0 {
-        warnings.push(format!(
+        written.warn(format!(
             "{failed} data-association hypotheses had a numerically singular update and were given weight 0 \
              (the `failed_branches` column of steps.csv)"
         ));
     }
     let capped = summary.iter().filter(|s| s.capped_runs > 0).count();
     if capped > 0 {
-        warnings.push(format!(
+        written.warn(format!(
             "the component cap ({}) was hit: see the `capped` column of steps.csv",
             study.belief.max_components
         ));
     }
     if experiment.alphas().len() > 1 {
         let path = out.join("alpha-sweep.png");
-        plot_or_warn(
+        written.figure(
             &path,
             &alpha_sweep_plot(&experiment.name, &summary),
-            overrides.figures,
-            &mut files,
-            &mut warnings,
+            figures,
         );
     }
     let names: Vec<String> = study.methods.iter().map(|m| m.name.clone()).collect();
-    let target = match &overrides.recording {
-        Some(t) => t.clone(),
-        None => RecordingTarget::File(layout.recording_template()),
-    };
+    let target = context.recording();
     let mut recorded = false;
     for (i, methods, scenario) in &results {
         let spec = &specs[*i];
@@ -342,12 +371,10 @@ pub fn run_da_study(experiment: &DaSlamExperiment, overrides: &StudyOverrides) -
         };
         let method_rows: Vec<&[StepRow]> = methods.iter().map(|m| m.rows.as_slice()).collect();
         let path = out.join(format!("metrics-{tag}-run-{seed}.png"));
-        plot_or_warn(
+        written.figure(
             &path,
             &metrics_plot(&scenario.label, &names, &method_rows),
-            overrides.figures,
-            &mut files,
-            &mut warnings,
+            figures,
         );
         let snapshots: Vec<&[Snapshot]> = methods.iter().map(|m| m.snapshots.as_slice()).collect();
         let steps: Vec<usize> = if study.snapshots.is_empty() {
@@ -362,20 +389,12 @@ pub fn run_da_study(experiment: &DaSlamExperiment, overrides: &StudyOverrides) -
         };
         if !steps.is_empty() {
             let path = out.join(format!("da-bars-{tag}-run-{seed}.png"));
-            plot_or_warn(
-                &path,
-                &bars_plot(&names, &snapshots, &steps),
-                overrides.figures,
-                &mut files,
-                &mut warnings,
-            );
+            written.figure(&path, &bars_plot(&names, &snapshots, &steps), figures);
             let path = out.join(format!("components-{tag}-run-{seed}.png"));
-            plot_or_warn(
+            written.figure(
                 &path,
                 &components_plot(scenario, &names, &snapshots, &steps),
-                overrides.figures,
-                &mut files,
-                &mut warnings,
+                figures,
             );
         }
         // One recording: the first run of the first α or path.
@@ -399,17 +418,13 @@ pub fn run_da_study(experiment: &DaSlamExperiment, overrides: &StudyOverrides) -
                         )?;
                     }
                 }
-                files.extend(recorder.finish()?);
+                if let Some(path) = recorder.finish()? {
+                    written.file(path);
+                }
             }
         }
     }
-    Ok(DaReport {
-        out: out.clone(),
-        files,
-        warnings,
-        summary,
-        paired,
-    })
+    Ok(DaReport { summary, paired })
 }
 
 /// `objects.csv`: per α, method and true object, the share of its
@@ -482,15 +497,15 @@ pub fn da_table(report: &DaReport) -> String {
         for p in &report.paired {
             s.push_str(&format!(
                 "{:<6} {:<12} − {:<10} {:<24} {:>+10.4} [{:+.4}, {:+.4}]  lower in {}/{}\n",
-                p.alpha.map_or("-".into(), |a| a.to_string()),
+                p.scope.strip_prefix("alpha=").unwrap_or("-"),
                 p.method,
                 p.baseline,
                 p.metric,
-                p.mean_difference,
-                p.ci_low,
-                p.ci_high,
-                p.lower_runs,
-                p.runs
+                p.mean,
+                p.low,
+                p.high,
+                p.lower,
+                p.samples
             ));
         }
     }

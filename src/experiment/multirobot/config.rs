@@ -30,12 +30,7 @@ pub struct MultiRobotStudyConfig {
 
 impl MultiRobotStudyConfig {
     fn validate(&self, robots: &[u32]) -> Result<()> {
-        if self.runs == 0 || self.runs > 100_000 {
-            return Err(Error::invalid(
-                "multirobot.runs",
-                "expected 1 to 100000 runs",
-            ));
-        }
+        crate::experiment::study::file::check_runs("multirobot.runs", self.runs, self.seed)?;
         if self.methods.is_empty() {
             return Err(Error::invalid(
                 "multirobot.methods",
@@ -87,7 +82,7 @@ impl MultiRobotExperiment {
     /// Reads and checks a study file; paths in it are relative to its folder.
     pub fn load(path: &Path) -> Result<Self> {
         let file: MultiRobotFile = crate::fs::read_toml(path)?;
-        crate::experiment::config::check_name(&file.name, path)?;
+        crate::experiment::study::file::check_name(&file.name, path)?;
         let in_file = |e: Error| e.in_file(path);
         let world = match (file.world, file.scene, file.robots) {
             (Some(w), None, None) => {

@@ -6,7 +6,9 @@
 //! differences.
 
 use crate::beliefs::distributed::{Fusion, MultiRobotBelief, RealizationEstimate, StepReport};
-use crate::experiment::results::{mean_std, median, number, paired_interval, plain};
+use crate::experiment::study::rows::{number, plain};
+use crate::experiment::study::stats::{mean_std, median};
+use crate::experiment::study::PairedRow;
 use crate::graph::Key;
 use crate::math::geometry::Pose2;
 use crate::worlds::multirobot::MultiRobotScenario;
@@ -169,26 +171,6 @@ pub struct SummaryRow {
     pub mean_from_step_10: f64,
 }
 
-/// One row of `paired.csv`: `method` − `baseline` per (run, robot) with its
-/// 95 % bootstrap interval.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct PairedRow {
-    pub method: String,
-    pub baseline: String,
-    pub metric: String,
-    /// "final" (last step) or "from-step-10" (mean over steps ≥ 10).
-    pub over: String,
-    pub samples: usize,
-    #[serde(serialize_with = "number")]
-    pub mean_difference: f64,
-    #[serde(serialize_with = "number")]
-    pub ci_low: f64,
-    #[serde(serialize_with = "number")]
-    pub ci_high: f64,
-    /// Samples where the method is lower.
-    pub lower: usize,
-}
-
 /// A metric: its name and how to read it from a row.
 pub type Metric = (&'static str, fn(&StepRow) -> f64);
 
@@ -271,20 +253,15 @@ pub fn paired(rows: &[StepRow], methods: &[Fusion], seed: u64) -> Vec<PairedRow>
                         let b = theirs.get(k)?;
                         Some(if pick == 0 { a.0 - b.0 } else { a.1 - b.1 })
                     })
-                    .filter(|v| v.is_finite())
                     .collect();
-                let (mean, lo, hi) = paired_interval(&d, seed);
-                out.push(PairedRow {
-                    method: Fusion::Distributed.name().into(),
-                    baseline: baseline.name().into(),
-                    metric: name.into(),
-                    over: over.into(),
-                    samples: d.len(),
-                    mean_difference: mean,
-                    ci_low: lo,
-                    ci_high: hi,
-                    lower: d.iter().filter(|v| **v < 0.0).count(),
-                });
+                out.push(PairedRow::of(
+                    over,
+                    name,
+                    Fusion::Distributed.name(),
+                    baseline.name(),
+                    &d,
+                    seed,
+                ));
             }
         }
     }

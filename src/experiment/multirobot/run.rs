@@ -5,28 +5,20 @@
 
 use super::config::MultiRobotExperiment;
 use super::plots::{metrics_plot, per_robot_plot, tracks_plot};
-use super::results::{paired, step_row, summarise, PairedRow, StepRow, SummaryRow};
+use super::results::{paired, step_row, summarise, StepRow, SummaryRow};
 use crate::beliefs::distributed::{Fusion, RealizationEstimate, RobotBeliefs};
-use crate::experiment::config::StudyOverrides;
-use crate::experiment::results::{plot_or_warn, write_rows};
-use crate::experiment::run::{progress_bar, study_outputs};
+use crate::experiment::study::rows::write_rows;
+use crate::experiment::study::PairedRow;
+use crate::experiment::study::{
+    Progress, StudyContext, StudyKind, StudyOverrides, TransportKind, Written,
+};
 use crate::graph::Key;
 use crate::transport::{ZenohLink, ZenohOptions};
-use crate::viz::record::{MultiRobotFrame, MultiRobotRecorder, RecordingTarget};
+use crate::viz::record::{MultiRobotFrame, MultiRobotRecorder};
 use crate::worlds::multirobot::MultiRobotScenario;
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-
-/// How the robots of a run talk.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum TransportKind {
-    /// All robots in this process, stacks handed over directly.
-    #[default]
-    InProcess,
-    /// One `eusbsp robot` process per robot, over Zenoh on 127.0.0.1.
-    Zenoh,
-}
 
 /// What one robot produced over a run.
 #[derive(Debug, Clone, Default)]
@@ -248,9 +240,6 @@ pub fn run_robot_over_zenoh(
 
 /// What a multi-robot study wrote and found.
 pub struct MultiRobotReport {
-    pub out: PathBuf,
-    pub files: Vec<PathBuf>,
-    pub warnings: Vec<String>,
     pub summary: Vec<SummaryRow>,
     pub paired: Vec<PairedRow>,
     /// Median seconds of a belief step, per method.
@@ -350,49 +339,105 @@ pub fn write_robot_output(out: &RobotOutput, rows: &Path, frames: Option<&Path>)
     Ok(())
 }
 
-/// Runs the study and writes its files (docs/design.md#multi-robot).
-pub fn run_multirobot_study(
-    experiment: &MultiRobotExperiment,
-    overrides: &StudyOverrides,
-    transport: TransportKind,
-) -> Result<MultiRobotReport> {
-    use rayon::prelude::*;
-    let study = &experiment.study;
-    let (runs, seed, layout) = study_outputs(&experiment.name, study.runs, study.seed, overrides)?;
-    // A bad world fails before anything is written.
-    let first = experiment.scenario(seed)?;
-    let _lock = layout.lock()?;
-    let out = &layout.out;
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let bar = progress_bar(overrides.progress, runs, "runs")?;
-    let mut warnings = Vec::new();
-    let seeds: Vec<u64> = (0..runs as u64).map(|r| seed + r).collect();
-    let results: Vec<(u64, Vec<RobotOutput>)> = match transport {
-        TransportKind::InProcess => seeds
-            .par_iter()
-            .map(|s| -> Result<_> {
-                let scenario = experiment.scenario(*s)?;
-                let outputs = run_in_process(experiment, &scenario, *s, *s == seed)?;
-                bar.inc(1);
-                Ok((*s, outputs))
-            })
-            .collect::<Result<_>>()?,
-        TransportKind::Zenoh => {
-            let dir = out.join(".robots");
-            std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-            let mut all = Vec::new();
-            for s in &seeds {
-                all.push((
-                    *s,
-                    run_over_zenoh(experiment, *s, *s == seed, &dir, &mut warnings)?,
-                ));
-                bar.inc(1);
+/// One run of a multi-robot study: every robot's output, and the warnings
+/// of robots that failed.
+pub struct MultiRobotRun {
+    outputs: Vec<RobotOutput>,
+    written: Written,
+}
+
+/// The multi-robot study (docs/design.md#multi-robot): per run, every
+/// robot with every fusion method, in this process or over Zenoh.
+impl StudyKind for MultiRobotExperiment {
+    type Unit = u64;
+    type Run = MultiRobotRun;
+    type Report = MultiRobotReport;
+    const KIND: &'static str = "multi-robot classification (Ch. 4)";
+    const USES_TRANSPORT: bool = true;
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn runs_and_seed(&self) -> (usize, u64) {
+        (self.study.runs, self.study.seed)
+    }
+
+    fn units(&self, seeds: &[u64]) -> Vec<u64> {
+        seeds.to_vec()
+    }
+
+    fn prepare(&self, first: &u64) -> Result<Progress> {
+        self.scenario(*first)?;
+        Ok(Progress {
+            per_unit: 1,
+            label: "runs",
+        })
+    }
+
+    fn parallel(&self, overrides: &StudyOverrides) -> bool {
+        // Over Zenoh, a run's robots are processes on fixed ports: one run at a time.
+        overrides.transport == TransportKind::InProcess
+    }
+
+    fn run_unit(&self, seed: &u64, context: &StudyContext) -> Result<MultiRobotRun> {
+        let keep = *seed == context.seed;
+        let mut written = Written::default();
+        let outputs = match context.overrides.transport {
+            TransportKind::InProcess => {
+                let scenario = self.scenario(*seed)?;
+                run_in_process(self, &scenario, *seed, keep)?
             }
+            TransportKind::Zenoh => {
+                let dir = robots_dir(context);
+                std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+                run_over_zenoh(self, *seed, keep, &dir, &mut written.warnings)?
+            }
+        };
+        context.tick();
+        Ok(MultiRobotRun { outputs, written })
+    }
+
+    fn finish(
+        &self,
+        runs: Vec<(u64, MultiRobotRun)>,
+        context: &StudyContext,
+        written: &mut Written,
+    ) -> Result<MultiRobotReport> {
+        let dir = robots_dir(context);
+        if dir.exists() {
             std::fs::remove_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-            all
         }
-    };
-    bar.finish_and_clear();
+        let results: Vec<(u64, Vec<RobotOutput>)> = runs
+            .into_iter()
+            .map(|(seed, run)| {
+                written.append(run.written);
+                (seed, run.outputs)
+            })
+            .collect();
+        write_outputs(self, &results, context, written)
+    }
+
+    fn table(&self, report: &MultiRobotReport) -> String {
+        multirobot_table(report)
+    }
+}
+
+/// Where the robot processes of a run over Zenoh write for their parent.
+fn robots_dir(context: &StudyContext) -> PathBuf {
+    context.layout.out.join(".robots")
+}
+
+/// The rows, summaries, paired differences, figures and the recording.
+fn write_outputs(
+    experiment: &MultiRobotExperiment,
+    results: &[(u64, Vec<RobotOutput>)],
+    context: &StudyContext,
+    written: &mut Written,
+) -> Result<MultiRobotReport> {
+    let study = &experiment.study;
+    let (out, seed, figures) = (&context.layout.out, context.seed, context.figures());
+    let first = experiment.scenario(seed)?;
     let mut rows: Vec<StepRow> = results
         .iter()
         .flat_map(|(_, outs)| outs.iter().flat_map(|o| o.rows.iter().cloned()))
@@ -404,21 +449,11 @@ pub fn run_multirobot_study(
     });
     let (summary, step_seconds) = summarise(&rows, &study.methods);
     let paired_rows = paired(&rows, &study.methods, seed);
-    let mut files = Vec::new();
-    for (file, write) in [
-        (
-            "steps.csv",
-            &(|p: &Path| write_rows(p, &rows)) as &dyn Fn(&Path) -> Result<()>,
-        ),
-        ("summary.csv", &|p| write_rows(p, &summary)),
-        ("paired.csv", &|p| write_rows(p, &paired_rows)),
-    ] {
-        let path = out.join(file);
-        write(&path)?;
-        files.push(path);
-    }
+    written.csv(context.layout.steps_csv(), &rows)?;
+    written.csv(context.layout.summary_csv(), &summary)?;
+    written.csv(context.layout.paired_csv(), &paired_rows)?;
     if rows.iter().any(|r| r.capped) {
-        warnings.push(format!(
+        written.warn(format!(
             "the realization cap ({}) was hit: see the `capped` column of steps.csv",
             study.belief.max_components
         ));
@@ -437,18 +472,9 @@ pub fn run_multirobot_study(
         ("tracks.png", tracks_plot(&first)),
     ];
     for (file, panels) in plots {
-        plot_or_warn(
-            &out.join(file),
-            &panels,
-            overrides.figures,
-            &mut files,
-            &mut warnings,
-        );
+        written.figure(&out.join(file), &panels, figures);
     }
-    let target = match &overrides.recording {
-        Some(t) => t.clone(),
-        None => RecordingTarget::File(layout.recording_template()),
-    };
+    let target = context.recording();
     if let Some((_, outputs)) = results.iter().find(|(s, _)| *s == seed) {
         if let Some(mut recorder) =
             MultiRobotRecorder::open(&target, &experiment.name, seed, &names)?
@@ -478,13 +504,12 @@ pub fn run_multirobot_study(
                     recorder.log_frame(f)?;
                 }
             }
-            files.extend(recorder.finish()?);
+            if let Some(path) = recorder.finish()? {
+                written.file(path);
+            }
         }
     }
     Ok(MultiRobotReport {
-        out: out.clone(),
-        files,
-        warnings,
         summary,
         paired: paired_rows,
         step_seconds,
@@ -534,14 +559,7 @@ pub fn multirobot_table(report: &MultiRobotReport) -> String {
         for p in &report.paired {
             s.push_str(&format!(
                 "  − {:<16} {:<14} {:<13} {:>+9.4} [{:+.4}, {:+.4}]  {}/{}\n",
-                p.baseline,
-                p.metric,
-                p.over,
-                p.mean_difference,
-                p.ci_low,
-                p.ci_high,
-                p.lower,
-                p.samples
+                p.baseline, p.metric, p.scope, p.mean, p.low, p.high, p.lower, p.samples
             ));
         }
     }

@@ -6,6 +6,7 @@
 //! inline, no script, no network.
 
 use super::provenance::Provenance;
+use crate::experiment::paths::{PAIRED_CSV, SUMMARY_CSV};
 use crate::fs::write_atomic;
 use crate::viz::style::Palette;
 use crate::{Error, Result};
@@ -219,7 +220,7 @@ fn summary_table(path: &Path, palette: &mut Palette) -> Result<String> {
         let row = &table.rows[last];
         let line = last + 2;
         let get = |c: &str| table.number(row, c, path, line);
-        let time = crate::experiment::results::median(&mut times);
+        let time = crate::experiment::study::stats::median(&mut times);
         let runs = get("runs")?;
         // One run has no spread to show.
         let spread = |v: f64, digits: usize| {
@@ -254,37 +255,22 @@ fn swatch(palette: &mut Palette, method: &str) -> String {
     )
 }
 
-/// One row of the paired table: the pair (with its α or scope), its
-/// count of runs, and per metric its cell.
-type PairedRow = (String, String, Vec<(String, String)>);
+/// One row of the paired table: the pair (with its scope), its count of
+/// samples, and per metric its cell.
+type PairCells = (String, String, Vec<(String, String)>);
 
-/// The first of `names` that `table` has as a column.
-fn first_column<'a>(table: &Table, names: &[&'a str]) -> Option<&'a str> {
-    names.iter().copied().find(|n| table.column(n).is_some())
-}
-
-/// `paired.csv`: per-run differences of the final metrics with their 95 %
-/// bootstrap intervals, one row per pair of methods (and α or scope, where
-/// the study has them); intervals that exclude 0 in bold. The studies'
-/// column names differ (closed loop: `mean,low,high,runs`; DA and
-/// multi-robot: `mean_difference,ci_low,ci_high` with `runs` or
-/// `samples`); a file with neither is linked, not tabled.
+/// `paired.csv` ([`crate::experiment::study::PairedRow`], every study
+/// kind): the differences with their 95 % bootstrap intervals, one row per
+/// pair of methods and scope; intervals that exclude 0 in bold. A file
+/// without those columns (an older release's) is linked, not tabled.
 fn paired_table(path: &Path) -> Result<String> {
     let table = Table::read(path)?;
-    let (Some(mean_c), Some(low_c), Some(high_c)) = (
-        first_column(&table, &["mean", "mean_difference"]),
-        first_column(&table, &["low", "ci_low"]),
-        first_column(&table, &["high", "ci_high"]),
-    ) else {
-        return Ok(String::new());
-    };
-    if ["metric", "method", "baseline"]
-        .iter()
-        .any(|c| table.column(c).is_none())
-    {
+    let columns = [
+        "scope", "metric", "method", "baseline", "samples", "mean", "low", "high",
+    ];
+    if columns.iter().any(|c| table.column(c).is_none()) {
         return Ok(String::new());
     }
-    let count_c = first_column(&table, &["runs", "samples"]);
     let text = |row: &[String], c: &str| {
         table
             .column(c)
@@ -294,15 +280,15 @@ fn paired_table(path: &Path) -> Result<String> {
     };
     // The pair (with its α or scope) → runs and, per metric, the cell.
     let mut metrics: Vec<String> = Vec::new();
-    let mut pairs: Vec<PairedRow> = Vec::new();
+    let mut pairs: Vec<PairCells> = Vec::new();
     for (i, row) in table.rows.iter().enumerate() {
         let line = i + 2;
         let (mean, low, high) = (
-            table.number(row, mean_c, path, line)?,
-            table.number(row, low_c, path, line)?,
-            table.number(row, high_c, path, line)?,
+            table.number(row, "mean", path, line)?,
+            table.number(row, "low", path, line)?,
+            table.number(row, "high", path, line)?,
         );
-        let count = count_c.map(|c| text(row, c)).unwrap_or_default();
+        let count = text(row, "samples");
         // A single pair of runs has no interval (the bootstrap's collapses).
         let cell = if count.parse::<usize>().is_ok_and(|n| n < 2) {
             format!("{} (one run: no interval)", number(mean, 4))
@@ -330,11 +316,9 @@ fn paired_table(path: &Path) -> Result<String> {
             escape(&text(row, "method")),
             escape(&text(row, "baseline"))
         );
-        for (c, shown) in [("alpha", "α = "), ("over", "")] {
-            let v = text(row, c);
-            if !v.is_empty() {
-                let _ = write!(key, " ({shown}{})", escape(&v));
-            }
+        let scope = text(row, "scope");
+        if !scope.is_empty() {
+            let _ = write!(key, " ({})", escape(&scope.replace("alpha=", "α = ")));
         }
         match pairs.iter_mut().find(|(k, _, _)| *k == key) {
             Some((_, _, cells)) => cells.push((metric, cell)),
@@ -349,10 +333,7 @@ fn paired_table(path: &Path) -> Result<String> {
         "entropy_sum" => "Δ final ΣH(λ)".to_string(),
         other => format!("Δ {}", escape(other)),
     };
-    let mut s = format!(
-        "<table><thead><tr><th>method − baseline</th><th>{}</th>",
-        count_c.unwrap_or("n")
-    );
+    let mut s = String::from("<table><thead><tr><th>method − baseline</th><th>samples</th>");
     for m in &metrics {
         let _ = write!(s, "<th>{} (mean [95 %])</th>", title(m));
     }
@@ -420,9 +401,9 @@ pub fn write_report(dir: &Path, shown_dir: &str) -> Result<PathBuf> {
     // The methods' colours, in the study's order: the summary's order.
     let mut palette = Palette::default();
     page.push_str("<h2 id=\"results\">Final metrics</h2>\n");
-    let summary = dir.join("summary.csv");
+    let summary = dir.join(SUMMARY_CSV);
     let mut tabled = false;
-    if names.iter().any(|n| n == "summary.csv") {
+    if names.iter().any(|n| n == SUMMARY_CSV) {
         let table = summary_table(&summary, &mut palette)?;
         tabled = !table.is_empty();
         page.push_str(&table);
@@ -435,8 +416,8 @@ pub fn write_report(dir: &Path, shown_dir: &str) -> Result<PathBuf> {
     if !tabled {
         page.push_str("<p>No summary table in this folder.</p>\n");
     }
-    if names.iter().any(|n| n == "paired.csv") {
-        let table = paired_table(&dir.join("paired.csv"))?;
+    if names.iter().any(|n| n == PAIRED_CSV) {
+        let table = paired_table(&dir.join(PAIRED_CSV))?;
         if !table.is_empty() {
             page.push_str(
                 "<h2 id=\"paired\">Paired differences</h2>\n<p>Per run (same seed: same \

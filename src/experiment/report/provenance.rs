@@ -2,7 +2,6 @@
 //! crate and commit that made them, the command, the seeds, when and how
 //! long. Written by `eusbsp run`, read back by `eusbsp report`.
 
-use crate::experiment::{Study, StudyOverrides};
 use crate::fs::write_atomic;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -37,12 +36,15 @@ pub struct Provenance {
 }
 
 impl Provenance {
-    /// The provenance of `study` run with `overrides` from `config_file`
-    /// (`None`: the embedded default) by `command`, started at `started`
-    /// and ending now, having written `files` (those in `out` are kept).
+    /// The provenance of the study `name` of `kind` run over `seeds` from
+    /// `config_file` (`None`: the embedded default) by `command`, started
+    /// at `started` and ending now, having written `files` (those in `out`
+    /// are kept).
+    #[allow(clippy::too_many_arguments)]
     pub fn of_run(
-        study: &Study,
-        overrides: &StudyOverrides,
+        name: &str,
+        kind: &str,
+        seeds: Vec<u64>,
         config_file: Option<&Path>,
         command: Vec<String>,
         started: SystemTime,
@@ -50,13 +52,13 @@ impl Provenance {
         out: &Path,
     ) -> Self {
         Provenance {
-            study: study.name().to_string(),
-            kind: study.kind().to_string(),
+            study: name.to_string(),
+            kind: kind.to_string(),
             crate_version: env!("CARGO_PKG_VERSION").to_string(),
             git_commit: git_commit(),
             command,
             config_file: config_file.map(|p| p.display().to_string()),
-            seeds: study.seeds(overrides),
+            seeds,
             started_utc: utc_timestamp(
                 started
                     .duration_since(SystemTime::UNIX_EPOCH)

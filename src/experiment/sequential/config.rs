@@ -132,9 +132,7 @@ pub struct SequentialStudyConfig {
 impl SequentialStudyConfig {
     /// Checks the methods and sizes, naming the field.
     pub fn validate(&self) -> Result<()> {
-        if self.runs == 0 {
-            return Err(Error::invalid("study.runs", "at least one run is needed"));
-        }
+        crate::experiment::study::file::check_runs("study.runs", self.runs, self.seed)?;
         if self.methods.is_empty() {
             return Err(Error::invalid("study.methods", "name at least one method"));
         }
@@ -244,7 +242,7 @@ impl SequentialExperiment {
     /// Reads and checks a study file; paths in it are relative to its folder.
     pub fn load(path: &Path) -> Result<Self> {
         let file: SequentialFile = crate::fs::read_toml(path)?;
-        crate::experiment::config::check_name(&file.name, path)?;
+        crate::experiment::study::file::check_name(&file.name, path)?;
         let base = path.parent().unwrap_or(Path::new("."));
         let in_file = |e: Error| e.in_file(path);
         let source = match (file.sequence, file.detections) {

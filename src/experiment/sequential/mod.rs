@@ -17,5 +17,5 @@ pub use config::{
 };
 pub use model::object_model;
 pub use results::{MethodSummaryRow, OutcomeRow, StepRow, SubsamplingRow};
-pub use run::{run_sequential_study, sequential_table, SequentialReport};
+pub use run::{sequential_table, SequentialReport};
 pub use trace::SHOWN_POINTS;

@@ -1,7 +1,9 @@
 //! The rows of a sequential study's CSV files
 //! (docs/design.md#sequential-classification) and their aggregates.
 
-use crate::experiment::results::{mean_std, median, number, optional_number, plain};
+use crate::experiment::study::rows::{number, optional_number, plain};
+use crate::experiment::study::stats::{mean_std, median};
+use crate::experiment::study::PairedRow;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -72,7 +74,7 @@ pub struct OutcomeRow {
     pub mean_max_diff_to_ap: Option<f64>,
 }
 
-/// One row of `methods.csv`: a method over every run and object.
+/// One row of `summary.csv`: a method over every run and object.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct MethodSummaryRow {
     pub method: String,
@@ -175,6 +177,49 @@ pub fn kept_from(first: &[bool]) -> Option<usize> {
     }
     let misses = first.iter().rposition(|f| !f);
     Some(misses.map_or(1, |t| t + 2))
+}
+
+/// An outcome metric: its name and how to read it from a row.
+type OutcomeMetric = (&'static str, fn(&OutcomeRow) -> f64);
+
+/// The outcomes compared in `paired.csv` (lower is better).
+const OUTCOME_METRICS: [OutcomeMetric; 2] = [
+    ("final_msde", |o| o.final_msde),
+    ("sigma_true_final", |o| o.sigma_true_final),
+];
+
+/// `paired.csv`: every method against each listed after it, per (run,
+/// object), on the final MSDE and the final σ of the true class.
+pub fn paired_outcomes(methods: &[String], outcomes: &[OutcomeRow], seed: u64) -> Vec<PairedRow> {
+    let finals = |method: &str| -> BTreeMap<(u64, u32), &OutcomeRow> {
+        outcomes
+            .iter()
+            .filter(|o| o.method == method)
+            .map(|o| ((o.run, o.object), o))
+            .collect()
+    };
+    let mut rows = Vec::new();
+    for (i, method) in methods.iter().enumerate() {
+        let mine = finals(method);
+        for baseline in &methods[i + 1..] {
+            let theirs = finals(baseline);
+            for (metric, value) in OUTCOME_METRICS {
+                let differences: Vec<f64> = mine
+                    .iter()
+                    .filter_map(|(key, a)| Some(value(a) - value(theirs.get(key)?)))
+                    .collect();
+                rows.push(PairedRow::of(
+                    "final",
+                    metric,
+                    method,
+                    baseline,
+                    &differences,
+                    seed,
+                ));
+            }
+        }
+    }
+    rows
 }
 
 #[cfg(test)]

@@ -5,31 +5,26 @@ use super::config::{MethodEntry, SequentialExperiment};
 use super::model::object_model;
 use super::plots::{expected_plot, simplex_plot, subsampling_plot};
 use super::results::{
-    kept_from, summarise_methods, ClassRow, MethodSummaryRow, OutcomeRow, StepRow, SubsamplingRow,
+    kept_from, paired_outcomes, summarise_methods, ClassRow, MethodSummaryRow, OutcomeRow, StepRow,
+    SubsamplingRow,
 };
 use super::trace::{trace, TraceStep};
 use crate::beliefs::sequential::SequentialMethod;
-use crate::experiment::config::StudyOverrides;
-use crate::experiment::paths::RunPaths;
-use crate::experiment::results::{mean_std, median, plot_or_warn, write_rows};
-use crate::experiment::run::{progress_bar, study_outputs};
+use crate::experiment::study::stats::{mean_std, median};
+use crate::experiment::study::{Progress, StudyContext, StudyKind, StudyOverrides, Written};
 use crate::math::simplex::msde;
 use crate::models::{ClassFit, DirichletClassifierModel};
-use crate::viz::record::{RecordingTarget, SequenceRecorder};
+use crate::viz::record::SequenceRecorder;
 use crate::worlds::sequences::{stream_seed, ObjectSequence, SequenceSet};
 use crate::{Error, Result};
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 
-/// What a sequential study wrote.
+/// What a sequential study tells its caller.
 #[derive(Debug, Clone)]
 pub struct SequentialReport {
-    pub out: PathBuf,
-    /// `methods.csv`: each method over every run and object.
+    /// `summary.csv`: each method over every run and object.
     pub methods: Vec<MethodSummaryRow>,
-    pub files: Vec<PathBuf>,
-    pub warnings: Vec<String>,
 }
 
 /// The printed summary: per method, how often the true class ranks first
@@ -96,9 +91,9 @@ fn check_sizes(methods: &[MethodEntry], set: &SequenceSet) -> Result<()> {
     Ok(())
 }
 
-/// Everything a study gathers over its runs.
+/// Everything a study gathers over its runs (one run's, or all of them).
 #[derive(Default)]
-struct Gathered {
+pub struct Gathered {
     steps: Vec<StepRow>,
     classes: Vec<ClassRow>,
     outcomes: Vec<OutcomeRow>,
@@ -131,62 +126,94 @@ struct ModelRow {
     uniform: Option<bool>,
 }
 
-/// Runs the study and writes its files (docs/design.md#sequential-classification).
-pub fn run_sequential_study(
-    experiment: &SequentialExperiment,
-    overrides: &StudyOverrides,
-) -> Result<SequentialReport> {
-    let study = &experiment.study;
-    let (runs, seed, layout) = study_outputs(&experiment.name, study.runs, study.seed, overrides)?;
-    let first_set = experiment.source.generate(seed)?;
-    check_sizes(&study.methods, &first_set)?;
-    let _lock = layout.lock()?;
-    let names: Vec<String> = study.methods.iter().map(MethodEntry::name).collect();
-    let bar = progress_bar(
-        overrides.progress,
-        runs.saturating_mul(first_set.objects.len()),
-        "runs×objects",
-    )?;
-    let mut gathered = Gathered::default();
-    for r in 0..runs as u64 {
-        let run_seed = seed + r;
-        let set = if r == 0 {
-            first_set.clone()
-        } else {
-            experiment.source.generate(run_seed)?
-        };
+/// The sequential study (docs/design.md#sequential-classification): per
+/// run, every method on every object's sequence, and the subsampling
+/// comparison; then the files.
+impl StudyKind for SequentialExperiment {
+    type Unit = u64;
+    type Run = Gathered;
+    type Report = SequentialReport;
+    const KIND: &'static str = "sequential classification (Ch. 5)";
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn runs_and_seed(&self) -> (usize, u64) {
+        (self.study.runs, self.study.seed)
+    }
+
+    fn units(&self, seeds: &[u64]) -> Vec<u64> {
+        seeds.to_vec()
+    }
+
+    fn prepare(&self, first: &u64) -> Result<Progress> {
+        let set = self.source.generate(*first)?;
+        check_sizes(&self.study.methods, &set)?;
+        Ok(Progress {
+            per_unit: set.objects.len(),
+            label: "runs×objects",
+        })
+    }
+
+    fn parallel(&self, _: &StudyOverrides) -> bool {
+        // The step times are part of the results: one run at a time.
+        false
+    }
+
+    fn run_unit(&self, run_seed: &u64, context: &StudyContext) -> Result<Gathered> {
+        let run_seed = *run_seed;
+        let set = self.source.generate(run_seed)?;
+        let mut gathered = Gathered::default();
         for (o, object) in set.objects.iter().enumerate() {
-            bar.set_message(format!("run {}, object {}", r + 1, object.id));
-            let (model, fits) = object_model(&experiment.model, &set, o)?;
+            context.show(format!(
+                "run {}, object {}",
+                run_seed - context.seed + 1,
+                object.id
+            ));
+            let (model, fits) = object_model(&self.model, &set, o)?;
             gathered
                 .models
                 .extend(model_rows(run_seed, object.id, &set.classes, &model, &fits));
             run_object(
-                experiment,
+                self,
                 &set.classes,
                 object,
                 &model,
                 run_seed,
-                r == 0,
+                run_seed == context.seed,
                 &mut gathered,
             )?;
-            bar.inc(1);
+            context.tick();
         }
+        Ok(gathered)
     }
-    bar.finish_and_clear();
-    let target = match &overrides.recording {
-        Some(t) => t.clone(),
-        None => RecordingTarget::File(layout.recording_template()),
-    };
-    write_outputs(
-        experiment,
-        &layout,
-        seed,
-        &names,
-        &target,
-        overrides.figures,
-        gathered,
-    )
+
+    fn finish(
+        &self,
+        runs: Vec<(u64, Gathered)>,
+        context: &StudyContext,
+        written: &mut Written,
+    ) -> Result<SequentialReport> {
+        let mut all = Gathered::default();
+        for (_, run) in runs {
+            all.steps.extend(run.steps);
+            all.classes.extend(run.classes);
+            all.outcomes.extend(run.outcomes);
+            all.models.extend(run.models);
+            for (key, cell) in run.subsampling {
+                let into = all.subsampling.entry(key).or_default();
+                into.seconds.extend(cell.seconds);
+                into.mse.extend(cell.mse);
+            }
+            all.first.extend(run.first);
+        }
+        write_outputs(self, context, all, written)
+    }
+
+    fn table(&self, report: &SequentialReport) -> String {
+        sequential_table(report)
+    }
 }
 
 fn model_rows(
@@ -355,12 +382,9 @@ fn run_object(
 /// The CSV files, the plots and the recording.
 fn write_outputs(
     experiment: &SequentialExperiment,
-    layout: &RunPaths,
-    seed: u64,
-    names: &[String],
-    target: &RecordingTarget,
-    figures: crate::viz::style::FigureFormats,
+    context: &StudyContext,
     gathered: Gathered,
+    written: &mut Written,
 ) -> Result<SequentialReport> {
     let Gathered {
         steps,
@@ -370,22 +394,24 @@ fn write_outputs(
         subsampling,
         first,
     } = gathered;
-    let out = &layout.out;
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let mut files = Vec::new();
-    let mut warnings = Vec::new();
+    let (out, seed, figures) = (&context.layout.out, context.seed, context.figures());
+    let names: &[String] = &experiment
+        .study
+        .methods
+        .iter()
+        .map(MethodEntry::name)
+        .collect::<Vec<_>>();
     let methods = summarise_methods(names, &outcomes, &steps);
-    let mut csv = |file: &str, write: &dyn Fn(&std::path::Path) -> Result<()>| -> Result<()> {
-        let path = out.join(file);
-        write(&path)?;
-        files.push(path);
-        Ok(())
-    };
-    csv("steps.csv", &|p| write_rows(p, &steps))?;
-    csv("classes.csv", &|p| write_rows(p, &classes))?;
-    csv("outcomes.csv", &|p| write_rows(p, &outcomes))?;
-    csv("methods.csv", &|p| write_rows(p, &methods))?;
-    csv("models.csv", &|p| write_rows(p, &models))?;
+    let layout = context.layout;
+    written.csv(layout.steps_csv(), &steps)?;
+    written.csv(out.join("classes.csv"), &classes)?;
+    written.csv(out.join("outcomes.csv"), &outcomes)?;
+    written.csv(layout.summary_csv(), &methods)?;
+    written.csv(
+        layout.paired_csv(),
+        &paired_outcomes(names, &outcomes, seed),
+    )?;
+    written.csv(out.join("models.csv"), &models)?;
     let sub_rows: Vec<SubsamplingRow> = subsampling
         .into_iter()
         .map(|((samples, step), SubsamplingCell { mut seconds, mse })| {
@@ -404,17 +430,17 @@ fn write_outputs(
         })
         .collect();
     if experiment.study.subsampling.is_some() {
-        csv("subsampling.csv", &|p| write_rows(p, &sub_rows))?;
+        written.csv(out.join("subsampling.csv"), &sub_rows)?;
     }
     let classes_names = experiment.source.classes().to_vec();
-    csv("clouds.csv", &|p| {
-        write_clouds(p, seed, names, &classes_names, &first)
-    })?;
+    let clouds = out.join("clouds.csv");
+    write_clouds(&clouds, seed, names, &classes_names, &first)?;
+    written.file(clouds);
     let palette = crate::viz::style::Palette::new(names);
     for (object, traces) in &first {
         let path = out.join(format!("expected-object-{}-run-{seed}.png", object.id));
         let panels = expected_plot(&experiment.name, &classes_names, object, names, traces);
-        plot_or_warn(&path, &panels, figures, &mut files, &mut warnings);
+        written.figure(&path, &panels, figures);
         for (name, (entry, steps)) in names
             .iter()
             .zip(experiment.study.methods.iter().zip(traces))
@@ -427,23 +453,25 @@ fn write_outputs(
                     "simplex-{name}-object-{}-run-{seed}.png",
                     object.id
                 ));
-                plot_or_warn(&path, &panels, figures, &mut files, &mut warnings);
+                written.figure(&path, &panels, figures);
             }
         }
     }
     if !sub_rows.is_empty() {
         let path = out.join("subsampling.png");
-        plot_or_warn(
+        written.figure(
             &path,
             &subsampling_plot(&experiment.name, &sub_rows, &palette),
             figures,
-            &mut files,
-            &mut warnings,
         );
     }
-    if let Some(mut recorder) =
-        SequenceRecorder::open(target, &experiment.name, seed, &classes_names, names)?
-    {
+    if let Some(mut recorder) = SequenceRecorder::open(
+        &context.recording(),
+        &experiment.name,
+        seed,
+        &classes_names,
+        names,
+    )? {
         for (object, traces) in &first {
             for (name, steps) in names.iter().zip(traces) {
                 for (t, s) in steps.iter().enumerate() {
@@ -458,14 +486,11 @@ fn write_outputs(
                 }
             }
         }
-        files.extend(recorder.finish()?);
+        if let Some(path) = recorder.finish()? {
+            written.file(path);
+        }
     }
-    Ok(SequentialReport {
-        out: out.clone(),
-        methods,
-        files,
-        warnings,
-    })
+    Ok(SequentialReport { methods })
 }
 
 /// `clouds.csv`: the first run's clouds, up to `SHOWN_POINTS` (200) per step,

@@ -113,3 +113,23 @@ pub fn csv_without_timing(path: &Path) -> Result<CsvTable, Box<dyn std::error::E
     }
     Ok((keep.iter().map(|&i| header[i].to_string()).collect(), rows))
 }
+
+/// Overrides that write a study into `out`, with `runs` runs (`None`: the
+/// file's own).
+pub fn overrides(out: &Path, runs: impl Into<Option<usize>>) -> eusbsp::experiment::StudyOverrides {
+    eusbsp::experiment::StudyOverrides {
+        runs: runs.into(),
+        out: Some(out.to_path_buf()),
+        ..Default::default()
+    }
+}
+
+/// Runs a closed-loop study (Ch. 6) through the driver.
+pub fn run_closed_loop<S: eusbsp::experiment::StudySource>(
+    source: S,
+    overrides: &eusbsp::experiment::StudyOverrides,
+) -> eusbsp::Result<
+    eusbsp::experiment::study::Finished<eusbsp::experiment::closed_loop::ClosedLoopReport>,
+> {
+    eusbsp::experiment::study::run(&eusbsp::experiment::ClosedLoopStudy(source), overrides)
+}

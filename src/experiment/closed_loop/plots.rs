@@ -1,7 +1,7 @@
 //! A study's figures and its final table.
 
-use crate::experiment::config::StudySource;
-use crate::experiment::results::{median, StudyReport, SummaryRow};
+use crate::experiment::closed_loop::config::StudySource;
+use crate::experiment::closed_loop::results::SummaryRow;
 use crate::io::measurement_log::MeasurementLog;
 use crate::io::posterior_log::PosePosterior;
 use crate::io::posterior_log::PosteriorStep;
@@ -263,43 +263,4 @@ pub(super) fn final_probabilities(
         )
     }
     .with_x_axis(XAxis::Categories(names))
-}
-
-/// The final step of every method: MSDE mean ± σ over runs, ΣH(λ), and the
-/// median step time over all steps.
-pub fn final_table(report: &StudyReport) -> String {
-    use std::fmt::Write as _;
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "{:<14} {:>6} {:>20} {:>14} {:>14}",
-        "method", "runs", "final MSDE (±σ)", "final ΣH(λ)", "step (ms)"
-    );
-    let mut methods: Vec<&str> = Vec::new();
-    for r in &report.summary {
-        if !methods.contains(&r.method.as_str()) {
-            methods.push(&r.method);
-        }
-    }
-    for m in methods {
-        let rows: Vec<&SummaryRow> = report.summary.iter().filter(|r| r.method == m).collect();
-        let Some(last) = rows.last() else { continue };
-        let time = median(
-            &mut rows
-                .iter()
-                .map(|r| r.step_seconds_median)
-                .collect::<Vec<_>>(),
-        );
-        let _ = writeln!(
-            s,
-            "{:<14} {:>6} {:>11.4} ± {:<6.4} {:>14.3} {:>14.3}",
-            m,
-            last.runs,
-            last.msde_mean,
-            last.msde_std,
-            last.entropy_sum_mean,
-            time * 1e3
-        );
-    }
-    s
 }

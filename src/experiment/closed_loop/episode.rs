@@ -2,8 +2,7 @@
 //! It lives here, above `worlds`, because it drives a world.
 
 use crate::beliefs::infer::{BeliefForm, HybridMethod, JlpInference, JlpOptions};
-use crate::experiment::config::InferenceSpec;
-use crate::experiment::config::{MethodSpec, StudyConfig};
+use crate::experiment::closed_loop::config::{InferenceSpec, MethodSpec, StudyConfig};
 use crate::io::measurement_log::MeasurementLog;
 use crate::io::posterior_log::PosteriorStep;
 use crate::math::geometry::Pose2;

@@ -4,44 +4,25 @@
 
 use crate::beliefs::hybrid::HybridOptions;
 use crate::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpOptions};
+use crate::experiment::study::file::{check_name, check_runs};
 use crate::io::measurement_log::MeasurementLog;
 use crate::io::posterior_log::PosteriorStep;
 use crate::planning::{Planner, RewardSpec};
-use crate::viz::record::RecordingTarget;
 use crate::worlds::avd_replay::{AvdScene, SceneWorldConfig};
 use crate::worlds::sim::{simulate, Simulation, WorldConfig};
 use crate::worlds::ClosedLoopWorld;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The five-object inference study, embedded so that `eusbsp simulate` runs
 /// without any file.
 pub const DEFAULT_EXPERIMENT: &str =
-    include_str!("../../experiments/sim-inference-five-objects.toml");
+    include_str!("../../../experiments/sim-inference-five-objects.toml");
 
 /// The embedded default study of `eusbsp run`: planning among nine objects
 /// with three overlapping low-uncertainty zones (JLP-BSP against WEU).
-pub const DEFAULT_STUDY: &str = include_str!("../../experiments/sim-planning-multi-object.toml");
-
-/// An experiment's name names the folder `results/<name>/`: letters, digits,
-/// '.', '_' or '-', not starting with '.'. `origin` names the file in errors.
-pub(super) fn check_name(name: &str, origin: &Path) -> Result<()> {
-    let ok = !name.starts_with('.')
-        && !name.is_empty()
-        && name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c));
-    if ok {
-        return Ok(());
-    }
-    Err(Error::File {
-        path: origin.to_path_buf(),
-        message: format!(
-            "name {name:?}: expected letters, digits, '.', '_' or '-' (it names the folder results/<name>/)"
-        ),
-    })
-}
+pub const DEFAULT_STUDY: &str = include_str!("../../../experiments/sim-planning-multi-object.toml");
 
 /// A simulated experiment file: its name, `[world]` and `[study]`; any other
 /// key (a typo such as `[studdy]`) is refused, naming the valid ones.
@@ -144,9 +125,7 @@ impl StudyConfig {
     /// Checks every number a user sets, naming the field.
     pub fn validate(&self) -> Result<()> {
         let bad = |field: String, what: &str| Err(Error::invalid(field, what.to_string()));
-        if self.runs == 0 {
-            return bad("study.runs".into(), "at least one run is needed");
-        }
+        check_runs("study.runs", self.runs, self.seed)?;
         if self.steps == 0 && self.methods.iter().any(MethodSpec::plans) {
             return bad(
                 "study.steps".into(),
@@ -426,21 +405,6 @@ impl MethodSpec {
     }
 }
 
-/// Overrides of a study's own settings.
-#[derive(Debug, Clone, Default)]
-pub struct StudyOverrides {
-    pub runs: Option<usize>,
-    pub seed: Option<u64>,
-    /// Default `results/<study>/`.
-    pub out: Option<PathBuf>,
-    /// Show a progress bar on stderr.
-    pub progress: bool,
-    /// Where each run's recording goes; default `<out>/run-<seed>.rrd`.
-    pub recording: Option<RecordingTarget>,
-    /// The figures' files: PNG and SVG beside it unless asked otherwise.
-    pub figures: crate::viz::style::FigureFormats,
-}
-
 /// A replay experiment file: name, `[scene]`, `[study]` (as in simulation).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -500,7 +464,7 @@ impl StudySource for ReplayExperiment {
 
 /// Where a study's runs come from: the simulated world of an experiment
 /// file, or a replayed AVD scene ([`ReplayExperiment`]).
-pub trait StudySource {
+pub trait StudySource: Sync {
     /// The study's name; results go to `results/<name>/`.
     fn name(&self) -> &str;
     fn study(&self) -> &StudyConfig;
@@ -514,6 +478,28 @@ pub trait StudySource {
     /// Points drawn under the trajectories (a scene's capture positions).
     fn floor_plan(&self) -> Vec<(f64, f64)> {
         Vec::new()
+    }
+}
+
+/// A borrowed source is a source: a caller keeps its study while running it.
+impl<S: StudySource + ?Sized> StudySource for &S {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+    fn study(&self) -> &StudyConfig {
+        (**self).study()
+    }
+    fn world(&self, seed: u64) -> Result<Box<dyn ClosedLoopWorld>> {
+        (**self).world(seed)
+    }
+    fn shared_log(&self, seed: u64) -> Result<Option<MeasurementLog>> {
+        (**self).shared_log(seed)
+    }
+    fn has_shared_log(&self) -> bool {
+        (**self).has_shared_log()
+    }
+    fn floor_plan(&self) -> Vec<(f64, f64)> {
+        (**self).floor_plan()
     }
 }
 

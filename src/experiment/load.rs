@@ -1,0 +1,155 @@
+//! A study file of any kind, told apart by its tables, and running it
+//! with its report.
+
+use crate::experiment::closed_loop::{
+    ClosedLoopStudy, ExperimentConfig, ReplayExperiment, DEFAULT_STUDY,
+};
+use crate::experiment::da_slam::DaSlamExperiment;
+use crate::experiment::multirobot::MultiRobotExperiment;
+use crate::experiment::report::{record_run, Provenance};
+use crate::experiment::sequential::SequentialExperiment;
+use crate::experiment::study::{self, file::seeds, StudyKind, StudyOverrides, Written};
+use crate::Result;
+use std::path::{Path, PathBuf};
+
+/// A study file of any kind: a closed loop in a world (Ch. 6), sequences
+/// of images of single objects (Ch. 5), DA-aware SLAM (Ch. 3), or several
+/// robots (Ch. 4); with the file it came from and its text, for the report.
+pub struct Study {
+    kind: Box<dyn AnyStudy>,
+    /// `None`: the embedded default study.
+    file: Option<PathBuf>,
+    text: String,
+}
+
+/// What `eusbsp run` wrote: the folder, every file (the report's last), the
+/// warnings, and the printed table.
+#[derive(Debug, Clone)]
+pub struct StudyOutcome {
+    pub out: PathBuf,
+    pub written: Written,
+    pub table: String,
+}
+
+/// Loads a study file: a multi-robot study when it has `[multirobot]`, a
+/// DA-aware SLAM study when it has `[da_slam]`, a sequential study when it
+/// has `[sequence]` or `[detections]`, a replayed scene when it has
+/// `[scene]` ([`ReplayExperiment`]), else a simulated world.
+pub fn load(path: &Path) -> Result<Study> {
+    let text = crate::fs::read_text(path)?;
+    let table: toml::Table = crate::fs::parse_toml(&text, path, "invalid experiment config: ")?;
+    let kind: Box<dyn AnyStudy> = if table.contains_key("multirobot") {
+        Box::new(MultiRobotExperiment::load(path)?)
+    } else if table.contains_key("da_slam") {
+        Box::new(DaSlamExperiment::load(path)?)
+    } else if table.contains_key("sequence") || table.contains_key("detections") {
+        Box::new(SequentialExperiment::load(path)?)
+    } else if table.contains_key("scene") {
+        Box::new(ClosedLoopStudy(ReplayExperiment::load(path)?))
+    } else {
+        Box::new(ClosedLoopStudy(ExperimentConfig::from_toml(&text, path)?))
+    };
+    Ok(Study {
+        kind,
+        file: Some(path.to_path_buf()),
+        text,
+    })
+}
+
+impl Study {
+    /// The embedded default study of `eusbsp run` ([`DEFAULT_STUDY`]).
+    pub fn embedded_default() -> Result<Study> {
+        Ok(Study {
+            kind: Box::new(ClosedLoopStudy(ExperimentConfig::embedded_study()?)),
+            file: None,
+            text: DEFAULT_STUDY.to_string(),
+        })
+    }
+
+    /// The study's kind, in words.
+    pub fn kind(&self) -> &'static str {
+        self.kind.kind()
+    }
+
+    /// The study's name (its results folder).
+    pub fn name(&self) -> &str {
+        self.kind.name()
+    }
+
+    /// Whether `--transport` applies (a multi-robot study).
+    pub fn uses_transport(&self) -> bool {
+        self.kind.uses_transport()
+    }
+
+    /// The seeds a run with `overrides` uses: S, S + 1, … for its runs.
+    pub fn seeds(&self, overrides: &StudyOverrides) -> Vec<u64> {
+        let (runs, seed) = self.kind.runs_and_seed();
+        seeds(
+            overrides.runs.unwrap_or(runs),
+            overrides.seed.unwrap_or(seed),
+        )
+    }
+
+    /// Runs the study through the driver ([`study::run`]), then keeps
+    /// its provenance (`command`: the command line), the table and the
+    /// study file beside the results, and writes `report.html`.
+    pub fn run(&self, overrides: &StudyOverrides, command: Vec<String>) -> Result<StudyOutcome> {
+        let started = std::time::SystemTime::now();
+        let finished = self
+            .kind
+            .run(overrides)
+            .map_err(|e| e.context(format!("running the study {}", self.name())))?;
+        let mut written = finished.written;
+        let provenance = Provenance::of_run(
+            self.name(),
+            self.kind(),
+            finished.seeds,
+            self.file.as_deref(),
+            command,
+            started,
+            &written.files,
+            &finished.out,
+        );
+        let kept = record_run(&finished.out, &provenance, &finished.table, &self.text)?;
+        written.files.extend(kept);
+        Ok(StudyOutcome {
+            out: finished.out,
+            written,
+            table: finished.table,
+        })
+    }
+}
+
+/// A [`StudyKind`] behind one type: what [`Study`] needs of any kind.
+trait AnyStudy {
+    fn kind(&self) -> &'static str;
+    fn name(&self) -> &str;
+    fn uses_transport(&self) -> bool;
+    fn runs_and_seed(&self) -> (usize, u64);
+    fn run(&self, overrides: &StudyOverrides) -> Result<study::Finished<()>>;
+}
+
+impl<K: StudyKind> AnyStudy for K {
+    fn kind(&self) -> &'static str {
+        K::KIND
+    }
+    fn name(&self) -> &str {
+        StudyKind::name(self)
+    }
+    fn uses_transport(&self) -> bool {
+        K::USES_TRANSPORT
+    }
+    fn runs_and_seed(&self) -> (usize, u64) {
+        StudyKind::runs_and_seed(self)
+    }
+    fn run(&self, overrides: &StudyOverrides) -> Result<study::Finished<()>> {
+        let f = study::run(self, overrides)?;
+        Ok(study::Finished {
+            out: f.out,
+            seeds: f.seeds,
+            written: f.written,
+            table: f.table,
+            report: (),
+        })
+    }
+}
