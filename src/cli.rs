@@ -352,3 +352,122 @@ fn at_least_one(s: &str) -> Result<usize, String> {
         Err(e) => Err(e.to_string()),
     }
 }
+
+impl From<PrepAvdArgs> for eusbsp::prep::avd::PrepAvdRequest {
+    fn from(args: PrepAvdArgs) -> Self {
+        eusbsp::prep::avd::PrepAvdRequest {
+            scene: args.scene,
+            config: args.config,
+            classifications: args.classifications,
+            classifier: args.classifier,
+            positions: args.positions,
+            cameras: args.cameras,
+            fusion_floor: args.fusion_floor,
+            out: args.out,
+            training_set: args.training_set,
+            training: eusbsp::prep::avd::SceneTrainingOptions {
+                cloud_size: args.cloud_size,
+                planar: args.planar_viewpoints,
+                hold_out_every: args.hold_out_every,
+                stand_ins: args.stand_in,
+            },
+        }
+    }
+}
+
+#[cfg(feature = "bigbird")]
+impl From<PrepBigbirdArgs> for eusbsp::prep::bigbird::PrepBigbirdRequest {
+    fn from(args: PrepBigbirdArgs) -> Self {
+        eusbsp::prep::bigbird::PrepBigbirdRequest {
+            objects: args.objects,
+            classes: args.classes,
+            classifier: args.classifier,
+            object_height: args.object_height,
+            out: args.out,
+        }
+    }
+}
+
+impl From<EvaluateModelArgs> for eusbsp::experiment::evaluate_model::EvaluateModelRequest {
+    fn from(args: EvaluateModelArgs) -> Self {
+        eusbsp::experiment::evaluate_model::EvaluateModelRequest {
+            model: args.model,
+            data: args.data,
+            reference: args.reference,
+            plot: args.plot,
+        }
+    }
+}
+
+impl From<RobotArgs> for eusbsp::experiment::multirobot::RobotRequest {
+    fn from(args: RobotArgs) -> Self {
+        eusbsp::experiment::multirobot::RobotRequest {
+            config: args.config,
+            id: args.id,
+            seed: args.seed,
+            out: args.out,
+            frames: args.frames,
+            port_base: args.port_base,
+            timeout_s: args.timeout_s,
+        }
+    }
+}
+
+impl SimulateTrainingSetArgs {
+    /// Where the simulated viewpoints lie.
+    pub fn layout(&self) -> eusbsp::models::training_set::ViewpointLayout {
+        use eusbsp::models::training_set::ViewpointLayout;
+        if self.grid {
+            ViewpointLayout::Grid {
+                count: self.viewpoints,
+            }
+        } else {
+            ViewpointLayout::Random {
+                count: self.viewpoints,
+                theta_max: self.theta_max,
+            }
+        }
+    }
+}
+
+impl RunArgs {
+    /// What the flags change of the study file's own settings.
+    pub fn overrides(&self) -> eusbsp::experiment::StudyOverrides {
+        use eusbsp::experiment::TransportKind;
+        eusbsp::experiment::StudyOverrides {
+            runs: self.runs,
+            seed: self.seed,
+            out: self.out.clone(),
+            progress: true,
+            recording: self.recording.target(),
+            figures: self.figures,
+            transport: match self.transport {
+                Transport::InProcess => TransportKind::InProcess,
+                Transport::Zenoh => TransportKind::Zenoh,
+            },
+        }
+    }
+}
+
+impl From<InferArgs> for eusbsp::experiment::infer::InferRequest {
+    fn from(args: InferArgs) -> Self {
+        use eusbsp::beliefs::infer::HybridMethod;
+        use eusbsp::experiment::closed_loop::config::{InferenceSpec, MethodSpec};
+        let inference = match args.method {
+            Method::Jlp => InferenceSpec::Jlp { form: args.form },
+            Method::Weu => InferenceSpec::Hybrid(HybridMethod::Weu),
+            Method::WeuSingle => InferenceSpec::Hybrid(HybridMethod::WeuSingle { member: 0 }),
+            Method::Mh => InferenceSpec::Hybrid(HybridMethod::Mh {
+                beliefs: args.beliefs,
+            }),
+        };
+        eusbsp::experiment::infer::InferRequest {
+            method: MethodSpec::inference_only(inference),
+            log: args.log,
+            out: args.out,
+            plot: args.plot,
+            recording: args.recording.target(),
+            summary: args.summary,
+        }
+    }
+}

@@ -2,10 +2,13 @@
 
 use std::path::PathBuf;
 
-/// Errors returned by the eusbsp library. Bad input names what it refers to
-/// (a file and line, a file, or a field); a numerical failure names what
-/// failed and why; [`Error::Context`] and [`Error::InFile`] add where, keeping
-/// the error as their source. Each prints as one line.
+/// Errors returned by the eusbsp library, by what failed: bad input names
+/// what it refers to (a file and line, a file, or a field); a numerical
+/// failure names what failed and why, and keeps its data for a caller
+/// ([`Error::detail`]); I/O names the file. [`Error::Context`] and
+/// [`Error::InFile`] add where. Each prints as one line that says it all:
+/// a wrapper prints its part and what it wraps, and is not also a `source()`
+/// (so a printer of the chain repeats nothing, with no matching of text).
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// Reading or writing a file failed. (The I/O error is part of the
@@ -31,27 +34,21 @@ pub enum Error {
     #[error("{field}: {message}")]
     Invalid { field: String, message: String },
     /// A numerical failure on valid input: `what` failed, `why` says how
-    /// (a covariance that lost positive definiteness, a singular system).
+    /// (a covariance that lost positive definiteness, a singular system);
+    /// `detail`, where there is one, is the failure as data (the graph's
+    /// `SingularSystem` names the variable no factor constrains).
     #[error("{what}: {why}")]
-    Numerical { what: String, why: String },
-    /// An error with where it happened (`step 3: object 2`), the error kept
-    /// as the source (its message repeated, as for [`Error::InFile`]).
-    #[error("{context}: {source}")]
-    Context {
-        context: String,
-        #[source]
-        source: Box<Error>,
+    Numerical {
+        what: String,
+        why: String,
+        detail: Option<Box<dyn std::error::Error + Send + Sync>>,
     },
-    /// An error found while checking a file: the file named, the error kept
-    /// as the source. (The message repeats the source's, so a printer that
-    /// walks the chain skips a source its parent already says, as the
-    /// binary does.)
-    #[error("{}: {source}", path.display())]
-    InFile {
-        path: PathBuf,
-        #[source]
-        source: Box<Error>,
-    },
+    /// An error with where it happened (`step 3: object 2`).
+    #[error("{context}: {inner}")]
+    Context { context: String, inner: Box<Error> },
+    /// An error found while checking a file: the file named.
+    #[error("{}: {inner}", path.display())]
+    InFile { path: PathBuf, inner: Box<Error> },
 }
 
 impl Error {
@@ -63,11 +60,43 @@ impl Error {
         }
     }
 
-    /// Shorthand for [`Error::Numerical`].
+    /// Shorthand for [`Error::Numerical`] without data.
     pub fn numerical(what: impl Into<String>, why: impl Into<String>) -> Self {
         Error::Numerical {
             what: what.into(),
             why: why.into(),
+            detail: None,
+        }
+    }
+
+    /// A numerical failure of `what` whose data is `detail` (its message is `why`).
+    pub fn numerical_with(
+        what: impl Into<String>,
+        detail: impl std::error::Error + Send + Sync + 'static,
+    ) -> Self {
+        Error::Numerical {
+            what: what.into(),
+            why: detail.to_string(),
+            detail: Some(Box::new(detail)),
+        }
+    }
+
+    /// The error this one wraps at its core (itself when it wraps none).
+    pub fn root(&self) -> &Error {
+        match self {
+            Error::InFile { inner, .. } | Error::Context { inner, .. } => inner.root(),
+            other => other,
+        }
+    }
+
+    /// A numerical failure's data of type `T`, through any wrapping (e.g.
+    /// the graph's `SingularSystem`, to learn which variable is unconstrained).
+    pub fn detail<T: std::error::Error + 'static>(&self) -> Option<&T> {
+        match self.root() {
+            Error::Numerical {
+                detail: Some(d), ..
+            } => d.downcast_ref::<T>(),
+            _ => None,
         }
     }
 
@@ -75,7 +104,7 @@ impl Error {
     pub fn in_file(self, path: impl Into<PathBuf>) -> Self {
         Error::InFile {
             path: path.into(),
-            source: Box::new(self),
+            inner: Box::new(self),
         }
     }
 
@@ -83,17 +112,13 @@ impl Error {
     pub fn context(self, context: impl Into<String>) -> Self {
         Error::Context {
             context: context.into(),
-            source: Box::new(self),
+            inner: Box::new(self),
         }
     }
 
     /// Whether this is a numerical failure rather than bad input.
     pub fn is_numerical(&self) -> bool {
-        match self {
-            Error::Numerical { .. } => true,
-            Error::InFile { source, .. } | Error::Context { source, .. } => source.is_numerical(),
-            _ => false,
-        }
+        matches!(self.root(), Error::Numerical { .. })
     }
 
     /// Shorthand for [`Error::Io`].
@@ -125,18 +150,15 @@ pub fn exit_with(e: &(dyn std::error::Error + 'static)) -> ! {
     std::process::exit(1);
 }
 
-/// How the binaries print an error: the error and its sources, each source left out when the message above
-/// it already says it (the library's errors repeat their source's message).
+/// How the binaries print an error: the error and each of its sources,
+/// joined by ": " (the library's errors say all in their own message and
+/// have no source; the binary's context, anyhow's, has the library's as its source).
 pub fn chain(e: &(dyn std::error::Error + 'static)) -> String {
     let mut out = e.to_string();
     let mut source = e.source();
     while let Some(s) = source {
-        let text = s.to_string();
-        // The library's errors end with their source's message.
-        if !out.ends_with(&text) {
-            out.push_str(": ");
-            out.push_str(&text);
-        }
+        out.push_str(": ");
+        out.push_str(&s.to_string());
         source = s.source();
     }
     // One line, whatever the message quotes (a key with a newline in it).
@@ -159,24 +181,29 @@ mod tests {
     use super::*;
     use std::error::Error as _;
 
+    /// A failure's data, for a caller that branches on it.
+    #[derive(Debug, PartialEq)]
+    struct Unconstrained(u32);
+    impl std::fmt::Display for Unconstrained {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            write!(f, "x{} is not constrained", self.0)
+        }
+    }
+    impl std::error::Error for Unconstrained {}
+
     #[test]
-    fn kinds_survive_wrapping_and_sources_chain() -> std::result::Result<(), &'static str> {
-        let numerical = Error::numerical("JLP factor", "singular whitening");
+    fn kinds_and_data_survive_wrapping_and_print_once() -> std::result::Result<(), &'static str> {
+        let numerical = Error::numerical_with("factor graph", Unconstrained(3));
         assert!(numerical.is_numerical());
         let wrapped = numerical.context("step 3: object 2").in_file("run.jsonl");
         assert!(wrapped.is_numerical());
-        assert_eq!(
-            wrapped.to_string(),
-            "run.jsonl: step 3: object 2: JLP factor: singular whitening"
-        );
-        // The chain keeps every level as a source.
-        let context = wrapped.source().ok_or("no source")?;
-        assert_eq!(
-            context.to_string(),
-            "step 3: object 2: JLP factor: singular whitening"
-        );
-        let inner = context.source().ok_or("no inner source")?;
-        assert_eq!(inner.to_string(), "JLP factor: singular whitening");
+        assert_eq!(wrapped.detail::<Unconstrained>(), Some(&Unconstrained(3)));
+        assert_eq!(wrapped.detail::<std::io::Error>().map(|_| ()), None);
+        let text = "run.jsonl: step 3: object 2: factor graph: x3 is not constrained";
+        assert_eq!(wrapped.to_string(), text);
+        // No source repeats what the message says: the chain prints it once.
+        assert!(wrapped.source().is_none());
+        assert_eq!(chain(&wrapped), text);
         assert!(!Error::invalid("study.runs", "expected at least 1").is_numerical());
         Ok(())
     }

@@ -7,6 +7,8 @@
 
 pub mod closed_loop;
 pub mod da_slam;
+pub mod evaluate_model;
+pub mod infer;
 mod load;
 pub mod multirobot;
 pub mod paths;

@@ -1,64 +1,10 @@
 //! Every file name a study or an inference writes, in one place
 //! (docs/design.md#results).
 
+pub use crate::fs::{check_output_path, check_outputs_spare_inputs};
 use crate::viz::record::RecordingTarget;
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
-
-/// Refuses an output that is one of the inputs (also under another name):
-/// writing it would destroy the input. `outputs` pairs what names each
-/// output in the error (e.g. its flag) with its path.
-pub fn check_outputs_spare_inputs(inputs: &[&Path], outputs: &[(&str, &Path)]) -> Result<()> {
-    let canonical = |p: &Path| std::fs::canonicalize(p).ok();
-    for &(what, out) in outputs {
-        // An output that does not exist yet cannot be an input.
-        let Some(out_path) = canonical(out) else {
-            continue;
-        };
-        if let Some(input) = inputs
-            .iter()
-            .find(|i| canonical(i).as_ref() == Some(&out_path))
-        {
-            return Err(Error::invalid(
-                what,
-                format!(
-                    "{} is also an input ({}): writing it would destroy it; choose another path",
-                    out.display(),
-                    input.display()
-                ),
-            ));
-        }
-    }
-    Ok(())
-}
-
-/// Refuses, before anything is written, an output that cannot be written
-/// where it is named: `path` an existing folder (when a file is wanted) or
-/// a file (when `folder`), or a path under a file. `what` names it (its flag).
-pub fn check_output_path(what: &str, path: &Path, folder: bool) -> Result<()> {
-    let refuse = |why: String| Err(Error::invalid(what, why));
-    if path.is_dir() && !folder {
-        return refuse(format!("{} is a folder: name a file", path.display()));
-    }
-    if path.exists() && !path.is_dir() && folder {
-        return refuse(format!("{} is a file: name a folder", path.display()));
-    }
-    let mut ancestor = path.parent();
-    while let Some(a) = ancestor.filter(|a| !a.as_os_str().is_empty()) {
-        if a.exists() {
-            if !a.is_dir() {
-                return refuse(format!(
-                    "{} is under {}, which is a file",
-                    path.display(),
-                    a.display()
-                ));
-            }
-            break;
-        }
-        ancestor = a.parent();
-    }
-    Ok(())
-}
 
 /// Every study kind's summary file.
 pub const SUMMARY_CSV: &str = "summary.csv";

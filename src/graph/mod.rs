@@ -19,5 +19,5 @@ mod values;
 
 pub use factor::{Factor, Hessian, Linearized};
 pub use factor_graph::FactorGraph;
-pub use solver::{SolveReport, Solver, SolverOptions};
+pub use solver::{SingularSystem, SolveReport, Solver, SolverOptions};
 pub use values::{Key, Value, Values};

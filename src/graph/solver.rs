@@ -556,21 +556,41 @@ fn pattern_equal(
     a.nrows() == b.nrows() && a.col_ptr() == b.col_ptr() && a.row_idx() == b.row_idx()
 }
 
+/// A numerically singular system, as data: the variable that no factor
+/// constrains, where one is found (what GTSAM's `nearbyVariable()` gives).
+/// A caller gets it back with `error.detail::<SingularSystem>()`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SingularSystem {
+    pub unconstrained: Option<Key>,
+}
+
+impl std::fmt::Display for SingularSystem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.unconstrained {
+            Some(key) => write!(
+                f,
+                "the system is numerically singular: {key} is not constrained by any factor"
+            ),
+            None => write!(
+                f,
+                "the system is numerically singular (not positive definite)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for SingularSystem {}
+
 /// The error for a singular system, naming a variable with no information.
 fn singular(normal: &Normal, ordering: &Ordering) -> Error {
-    let weak = ordering.keys.iter().find(|(_, offset, dim)| {
-        (0..*dim).any(|i| normal.h.diagonal(offset + i, ordering) <= 1e-12)
-    });
-    match weak {
-        Some((key, _, _)) => Error::numerical(
-            "factor graph",
-            format!("the system is numerically singular: {key} is not constrained by any factor"),
-        ),
-        None => Error::numerical(
-            "factor graph",
-            "the system is numerically singular (not positive definite)",
-        ),
-    }
+    let unconstrained = ordering
+        .keys
+        .iter()
+        .find(|(_, offset, dim)| {
+            (0..*dim).any(|i| normal.h.diagonal(offset + i, ordering) <= 1e-12)
+        })
+        .map(|(key, _, _)| *key);
+    Error::numerical_with("factor graph", SingularSystem { unconstrained })
 }
 
 #[cfg(test)]
@@ -701,14 +721,17 @@ mod tests {
                 dense_limit: limit,
                 ..SolverOptions::default()
             });
-            let err = solver
-                .optimize(&graph, &mut values.clone())
-                .unwrap_err()
-                .to_string();
-            assert!(
-                err.contains("pose of object 7") && err.contains("singular"),
+            let err = solver.optimize(&graph, &mut values.clone()).unwrap_err();
+            // The key comes back as data, and the message names it.
+            assert_eq!(
+                err.detail::<SingularSystem>(),
+                Some(&SingularSystem {
+                    unconstrained: Some(Key::Object(7))
+                }),
                 "{err}"
             );
+            assert!(err.is_numerical());
+            assert!(err.to_string().contains("pose of object 7"), "{err}");
         }
     }
 }

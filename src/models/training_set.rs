@@ -375,6 +375,23 @@ pub enum ViewpointLayout {
     Random { count: usize, theta_max: f64 },
 }
 
+/// [`simulate`] from a model spec, with classes named `class-0`, `class-1`,
+/// … and draws from a generator seeded by `seed`.
+pub fn simulate_from_spec(
+    spec: &crate::models::ClassifierModelSpec,
+    layout: ViewpointLayout,
+    cloud_size: usize,
+    seed: u64,
+) -> Result<TrainingSet> {
+    use rand::SeedableRng;
+    let model = spec.build()?;
+    let classes = (0..model.num_classes())
+        .map(|c| format!("class-{c}"))
+        .collect();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    simulate(model.as_ref(), classes, layout, cloud_size, &mut rng)
+}
+
 /// The most probability vectors [`simulate`] draws.
 pub const MAX_SIMULATED_MEMBERS: usize = 100_000_000;
 

@@ -441,3 +441,91 @@ pub fn classify_views(
         empty,
     ))
 }
+
+/// What `eusbsp prep bigbird` is asked.
+#[derive(Debug, Clone)]
+pub struct PrepBigbirdRequest {
+    pub objects: PathBuf,
+    pub classes: PathBuf,
+    /// With a classifier spec: a training set of clouds; with none: the viewpoints.
+    pub classifier: crate::prep::classifier::ClassifierChoice,
+    pub object_height: f64,
+    pub out: PathBuf,
+}
+
+/// What `eusbsp prep bigbird` wrote and noticed.
+#[derive(Debug, Clone)]
+pub struct PreparedBigbird {
+    pub out: PathBuf,
+    /// What was written, in words (rows, |W|, images skipped).
+    pub description: String,
+    /// What the user should know: approximate viewpoints (no calibration),
+    /// folders skipped (not in the classes file).
+    pub warnings: Vec<String>,
+}
+
+/// Runs the request: checks the output, finds every image's viewpoint and,
+/// with a classifier, classifies the crops (progress on `bar`).
+pub fn prepare_bigbird(
+    request: &PrepBigbirdRequest,
+    bar: &indicatif::ProgressBar,
+) -> Result<PreparedBigbird> {
+    use crate::prep::classifier::{ClassifierChoice, ClassifierConfig, MonteCarloClassifier};
+    let PrepBigbirdRequest {
+        objects,
+        classes,
+        classifier,
+        object_height,
+        out,
+    } = request;
+    let mut inputs = vec![classes.as_path()];
+    if let ClassifierChoice::Spec(p) = classifier {
+        inputs.push(p);
+    }
+    crate::fs::check_outputs_spare_inputs(&inputs, &[("--out", out)])?;
+    let map = BigbirdClasses::read(classes)?;
+    let found = viewpoints(objects, &map, *object_height)?;
+    let description = if let ClassifierChoice::Spec(spec) = classifier {
+        let config = ClassifierConfig::read(spec)?;
+        let mut model = MonteCarloClassifier::load(&config)?;
+        let (set, empty) = classify_views(
+            objects,
+            &found.rows,
+            &map,
+            &mut model,
+            config.preprocess.margin,
+            bar,
+        )?;
+        bar.finish_and_clear();
+        set.write_csv(out)?;
+        format!(
+            "{} rows, |W| = {}; {empty} images with an empty mask skipped",
+            set.samples.len(),
+            model.realizations()
+        )
+    } else {
+        write_viewpoints(out, &found.rows)?;
+        format!("{} images", found.rows.len())
+    };
+    let mut warnings = Vec::new();
+    if !found.approximate_objects.is_empty() {
+        warnings.push(format!(
+            "APPROXIMATE viewpoints (no calibration.h5: ψ from the turntable angle, θ from \
+             nominal camera elevations) for {}",
+            found.approximate_objects.join(", ")
+        ));
+    }
+    if !found.unmapped_objects.is_empty() {
+        warnings.push(format!(
+            "skipped {} folders not in {}: {}",
+            found.unmapped_objects.len(),
+            classes.display(),
+            found.unmapped_objects.join(", ")
+        ));
+    }
+    Ok(PreparedBigbird {
+        out: out.clone(),
+        description,
+        warnings,
+    })
+}

@@ -4,6 +4,7 @@
 
 pub mod model_plots;
 pub mod plot;
+pub mod progress;
 pub mod record;
 pub mod shapes;
 pub mod style;

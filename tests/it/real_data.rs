@@ -76,7 +76,10 @@ fn real_classifier_clouds_as_logistic_gaussians() {
             worst_mean_gap = worst_mean_gap.max(gap);
         }
     }
-    assert_eq!(detections, 1861, "the README counts 1 861 detections");
+    assert_eq!(
+        detections, 1861,
+        "docs/guides/data-preparation.md counts 1 861 detections"
+    );
     eprintln!("largest |E_LG(λ) − CPV| over all detections: {worst_mean_gap:.4}");
     assert!(
         worst_mean_gap < 0.1,

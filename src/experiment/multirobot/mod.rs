@@ -11,6 +11,7 @@ mod run;
 pub use config::{MultiRobotExperiment, MultiRobotStudyConfig, MultiRobotWorld};
 pub use results::StepRow;
 pub use run::{
-    multirobot_table, read_rows, robot_files, run_in_process, run_key, run_robot_over_zenoh, team,
-    team_step, write_robot_output, MultiRobotReport, MultiRobotRun, RobotOutput,
+    multirobot_table, read_rows, robot_files, run_in_process, run_key, run_robot,
+    run_robot_over_zenoh, team, team_step, write_robot_output, MultiRobotReport, MultiRobotRun,
+    RobotOutput, RobotRequest,
 };

@@ -34,6 +34,30 @@ pub struct RobotOutput {
     pub message_bytes: Vec<usize>,
 }
 
+impl RobotOutput {
+    /// What robot `id`'s user should know: robots it stopped hearing, messages refused.
+    pub fn warnings(&self, id: u32) -> Vec<String> {
+        let silenced = self.silenced.iter().map(|(r, k)| {
+            format!("robot {id}: robot {r} silent after step {k}; out of range from then on")
+        });
+        let refused = self.rejected.iter().map(|m| format!("robot {id}: {m}"));
+        silenced.chain(refused).collect()
+    }
+
+    /// One line on what robot `id` did, its rows written to `rows`.
+    pub fn summary(&self, id: u32, rows: &Path) -> String {
+        let bytes: usize = self.message_bytes.iter().sum();
+        format!(
+            "robot {id}: {} rows to {}; sent {} messages, {bytes} bytes; silent: {:?}; refused: {}",
+            self.rows.len(),
+            rows.display(),
+            self.message_bytes.len(),
+            self.silenced.iter().map(|(r, _)| *r).collect::<Vec<_>>(),
+            self.rejected.len()
+        )
+    }
+}
+
 /// The beliefs of robot index `i` of a scenario.
 fn robot_beliefs(
     experiment: &MultiRobotExperiment,
@@ -326,6 +350,54 @@ pub fn read_rows(path: &Path) -> Result<Vec<StepRow>> {
             })
         })
         .collect()
+}
+
+/// What `eusbsp robot` is asked: one robot of a multi-robot study, over Zenoh.
+#[derive(Debug, Clone)]
+pub struct RobotRequest {
+    pub config: PathBuf,
+    pub id: u32,
+    /// Default: the study's seed.
+    pub seed: Option<u64>,
+    /// Its rows (CSV).
+    pub out: PathBuf,
+    /// Its recording frames (JSON), for the first run.
+    pub frames: Option<PathBuf>,
+    pub port_base: Option<u16>,
+    pub timeout_s: Option<f64>,
+}
+
+/// Runs one robot process: loads the study, checks the outputs, runs the
+/// robot over Zenoh (`progress` after each step) and writes its rows and
+/// frames. Returns what it did (what it heard, refused and sent).
+pub fn run_robot(request: &RobotRequest, progress: &dyn Fn(usize)) -> Result<RobotOutput> {
+    let RobotRequest {
+        config,
+        id,
+        seed,
+        out,
+        frames,
+        port_base,
+        timeout_s,
+    } = request;
+    let experiment = MultiRobotExperiment::load(config)?;
+    let mut options = experiment.study.zenoh;
+    if let Some(p) = port_base {
+        options.port_base = *p;
+    }
+    if let Some(t) = timeout_s {
+        options.timeout_s = *t;
+    }
+    let seed = seed.unwrap_or(experiment.study.seed);
+    let mut outputs = vec![("--out", out.as_path())];
+    if let Some(f) = frames {
+        outputs.push(("--frames", f.as_path()));
+    }
+    crate::fs::check_outputs_spare_inputs(&[config], &outputs)?;
+    let output = run_robot_over_zenoh(&experiment, *id, seed, options, frames.is_some(), progress)
+        .map_err(|e| e.context(format!("robot {id} of {}, run {seed}", experiment.name)))?;
+    write_robot_output(&output, out, frames.as_deref())?;
+    Ok(output)
 }
 
 /// Writes a robot process's rows and frames (the `robot` command).

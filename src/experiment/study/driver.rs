@@ -48,7 +48,7 @@ pub fn run<K: StudyKind>(kind: &K, overrides: &StudyOverrides) -> Result<Finishe
         layout: &layout,
         seed,
         overrides,
-        bar: progress_bar(
+        bar: crate::viz::progress::counted(
             overrides.progress,
             units.len().saturating_mul(progress.per_unit),
             progress.label,
@@ -80,20 +80,4 @@ pub fn run<K: StudyKind>(kind: &K, overrides: &StudyOverrides) -> Result<Finishe
         table,
         report,
     })
-}
-
-/// A bar over `total` `unit`s on stderr (hidden unless `shown`).
-fn progress_bar(shown: bool, total: usize, unit: &str) -> Result<indicatif::ProgressBar> {
-    let bar = if shown {
-        indicatif::ProgressBar::new(total as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(&format!(
-            "{{bar:40}} {{pos}}/{{len}} {unit}  {{msg}}  [{{elapsed}}<{{eta}}]"
-        ))
-        .map_err(|e| Error::invalid("progress bar", e.to_string()))?,
-    );
-    Ok(bar)
 }

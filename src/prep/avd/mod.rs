@@ -7,6 +7,7 @@
 //! `image_structs.mat` (and `jpg_rgb/`, `high_res_depth/`, which this
 //! stage reads only to classify crops or measure depth).
 
+mod command;
 mod files;
 mod floor;
 mod positions;
@@ -15,6 +16,7 @@ mod training;
 
 pub use crate::io::classifications::{read_classifications, ClassifiedDetection};
 pub use crate::io::scene_config::{InstanceConfig, SceneConfig};
+pub use command::{prepare_avd, PrepAvdRequest, PreparedAvd};
 pub use files::{
     depth_path, read_annotations, read_cameras, Annotation, BoundingBox, CameraPose, ImageName,
     ImageStructs, Intrinsics,

@@ -1,0 +1,121 @@
+//! `eusbsp infer`: one inference-only method over a measurement log, with
+//! its posterior log, recording, figure and summary. Every output is
+//! checked before the log is read.
+
+use crate::beliefs::infer::summary_table;
+use crate::experiment::closed_loop::{observe_log, MethodSpec};
+use crate::experiment::paths::LogPaths;
+use crate::fs::{check_output_path, check_outputs_spare_inputs};
+use crate::io::measurement_log::MeasurementLog;
+use crate::viz::record::{Recorder, RecordingTarget};
+use crate::Result;
+use std::path::PathBuf;
+
+/// What `eusbsp infer` is asked.
+#[derive(Debug, Clone)]
+pub struct InferRequest {
+    pub method: MethodSpec,
+    pub log: PathBuf,
+    /// The posterior log; default beside the log ([`LogPaths::posterior`]).
+    pub out: Option<PathBuf>,
+    /// A PNG of the classification curves.
+    pub plot: Option<PathBuf>,
+    /// The recording; `None`: the default file beside the log.
+    pub recording: Option<RecordingTarget>,
+    /// Make the summary table.
+    pub summary: bool,
+}
+
+/// What `eusbsp infer` wrote and found.
+#[derive(Debug, Clone)]
+pub struct Inferred {
+    pub posterior: PathBuf,
+    pub steps: usize,
+    pub recording: Option<PathBuf>,
+    pub plot: Option<PathBuf>,
+    pub warnings: Vec<String>,
+    pub summary: Option<String>,
+}
+
+/// Runs the request: checks every output, infers, writes.
+pub fn infer_log(request: &InferRequest) -> Result<Inferred> {
+    let InferRequest {
+        method,
+        log,
+        out,
+        plot,
+        recording,
+        summary,
+    } = request;
+    let paths = LogPaths::of(log);
+    let out = out.clone().unwrap_or_else(|| paths.posterior());
+    let target = recording
+        .clone()
+        .unwrap_or_else(|| RecordingTarget::File(paths.recording(&method.name())));
+    let rrd = match &target {
+        RecordingTarget::File(p) => Some(p.clone()),
+        _ => None,
+    };
+    check_outputs_spare_inputs(
+        &[log],
+        &[
+            ("--out", &out),
+            ("--plot", plot.as_deref().unwrap_or(&out)),
+            ("--rrd", rrd.as_deref().unwrap_or(&out)),
+        ],
+    )?;
+    for (flag, path) in [
+        ("--out", Some(&out)),
+        ("--plot", plot.as_ref()),
+        ("--rrd", rrd.as_ref()),
+    ] {
+        if let Some(path) = path {
+            check_output_path(flag, path, false)?;
+        }
+    }
+    if plot.is_some() {
+        crate::viz::plot::check_font()?;
+    }
+    let measurements = MeasurementLog::read(log)?;
+    let posterior = method
+        .infer(&measurements, &Default::default())
+        .map_err(|e| e.context(format!("{} inference on {}", method.name(), log.display())))?;
+    crate::io::posterior_log::write(&out, &posterior)?;
+    let mut warnings = Vec::new();
+    let unconverged: Vec<String> = posterior
+        .iter()
+        .filter(|s| s.solver_unconverged == Some(true))
+        .map(|s| s.step.to_string())
+        .collect();
+    if !unconverged.is_empty() {
+        warnings.push(format!(
+            "the least-squares solve stopped before its minimum at step(s) {} \
+             (solver_unconverged in the posterior log)",
+            unconverged.join(", ")
+        ));
+    }
+    let methods = [method.name()];
+    let mut recorded = None;
+    if let Some(mut recorder) = Recorder::open(
+        &target,
+        &paths.study(),
+        paths.seed(),
+        &measurements.header,
+        &methods,
+    )? {
+        observe_log(&mut recorder, &methods[0], &measurements, &posterior)?;
+        recorded = recorder.finish()?;
+    }
+    if let Some(png) = plot {
+        let panels = crate::viz::plot::classification_curves(&posterior)?;
+        crate::viz::plot::write_png(png, &panels)?;
+    }
+    Ok(Inferred {
+        posterior: out,
+        steps: posterior.len(),
+        recording: recorded,
+        plot: plot.clone(),
+        warnings,
+        summary: summary.then(|| summary_table(&measurements, &posterior)),
+    })
+}
