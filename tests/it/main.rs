@@ -24,4 +24,5 @@ mod replay;
 mod report;
 mod seqclass;
 mod simulate;
+mod studies;
 mod study;

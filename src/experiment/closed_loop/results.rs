@@ -1,8 +1,8 @@
 //! The result rows of a closed-loop study (docs/design.md#results).
 
+use crate::experiment::study::paired::{each_against_later, PairedRow, SampleValues};
 use crate::experiment::study::rows::{number, optional_number, plain};
 use crate::experiment::study::stats::{mean_std, median};
-use crate::experiment::study::PairedRow;
 use crate::io::posterior_log::PosteriorStep;
 use crate::{Error, Result};
 use serde::Serialize;
@@ -145,9 +145,9 @@ pub(super) fn summarise(method: &str, rows: &[MethodRow]) -> Result<Vec<SummaryR
 }
 
 /// Paired final differences of every method against each method after it
-/// in the study's list, for the final MSDE and ΣH(λ).
+/// in the study's list, for the final MSDE and ΣH(λ), per run.
 pub(super) fn paired_finals(methods: &[(String, &[MethodRow])], seed: u64) -> Vec<PairedRow> {
-    let finals = |rows: &[MethodRow]| -> BTreeMap<u64, (f64, f64)> {
+    let finals = |rows: &[MethodRow]| -> BTreeMap<u64, Vec<f64>> {
         let mut last: BTreeMap<u64, &MethodRow> = BTreeMap::new();
         for r in rows {
             if last.get(&r.run).is_none_or(|l| r.step >= l.step) {
@@ -155,35 +155,14 @@ pub(super) fn paired_finals(methods: &[(String, &[MethodRow])], seed: u64) -> Ve
             }
         }
         last.into_iter()
-            .map(|(run, r)| (run, (r.msde, r.entropy_sum)))
+            .map(|(run, r)| (run, vec![r.msde, r.entropy_sum]))
             .collect()
     };
-    let mut out = Vec::new();
-    for (i, (method, rows)) in methods.iter().enumerate() {
-        let mine = finals(rows);
-        for (baseline, other) in &methods[i + 1..] {
-            let theirs = finals(other);
-            for (metric, pick) in [("msde", 0usize), ("entropy_sum", 1)] {
-                let differences: Vec<f64> = mine
-                    .iter()
-                    .filter_map(|(run, a)| {
-                        let b = theirs.get(run)?;
-                        let (x, y) = if pick == 0 { (a.0, b.0) } else { (a.1, b.1) };
-                        Some(x - y)
-                    })
-                    .collect();
-                out.push(PairedRow::of(
-                    "final",
-                    metric,
-                    method,
-                    baseline,
-                    &differences,
-                    seed,
-                ));
-            }
-        }
-    }
-    out
+    let methods: Vec<SampleValues<u64>> = methods
+        .iter()
+        .map(|(name, rows)| (name.clone(), finals(rows)))
+        .collect();
+    each_against_later("final", &["msde", "entropy_sum"], &methods, seed)
 }
 
 #[cfg(test)]

@@ -203,10 +203,7 @@ impl StudyKind for DaSlamExperiment {
 
     fn prepare(&self, first: &RunSpec) -> Result<Progress> {
         self.scenario(first)?;
-        Ok(Progress {
-            per_unit: 1,
-            label: "runs",
-        })
+        Ok(Progress::RUNS)
     }
 
     fn parallel(&self, _: &StudyOverrides) -> bool {

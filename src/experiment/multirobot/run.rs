@@ -441,10 +441,7 @@ impl StudyKind for MultiRobotExperiment {
 
     fn prepare(&self, first: &u64) -> Result<Progress> {
         self.scenario(*first)?;
-        Ok(Progress {
-            per_unit: 1,
-            label: "runs",
-        })
+        Ok(Progress::RUNS)
     }
 
     fn parallel(&self, overrides: &StudyOverrides) -> bool {

@@ -60,7 +60,7 @@ pub enum TrainingVectors {
 /// One method of the `[study]`, and the images it sees.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum MethodEntry {
+pub enum SequentialMethodEntry {
     SeqNaive {
         images: Option<usize>,
     },
@@ -82,7 +82,7 @@ fn default_max_points() -> usize {
     DEFAULT_MAX_POINTS
 }
 
-impl MethodEntry {
+impl SequentialMethodEntry {
     /// The belief's method.
     pub fn method(&self) -> SequentialMethod {
         match *self {
@@ -125,7 +125,7 @@ pub struct SequentialStudyConfig {
     /// Run r draws its clouds with seed `seed + r`.
     pub runs: usize,
     pub seed: u64,
-    pub methods: Vec<MethodEntry>,
+    pub methods: Vec<SequentialMethodEntry>,
     pub subsampling: Option<SubsamplingConfig>,
 }
 
@@ -152,13 +152,15 @@ impl SequentialStudyConfig {
                 ));
             }
             match *m {
-                MethodEntry::SeqSs { samples, .. } if !(1..=MAX_SUBSAMPLES).contains(&samples) => {
+                SequentialMethodEntry::SeqSs { samples, .. }
+                    if !(1..=MAX_SUBSAMPLES).contains(&samples) =>
+                {
                     return Err(Error::invalid(
                         format!("{field}.samples"),
                         format!("expected 1 to {MAX_SUBSAMPLES}"),
                     ))
                 }
-                MethodEntry::SeqAp { max_points: 0, .. } => {
+                SequentialMethodEntry::SeqAp { max_points: 0, .. } => {
                     return Err(Error::invalid(
                         format!("{field}.max_points"),
                         "expected at least 1",
@@ -195,11 +197,11 @@ impl SequentialStudyConfig {
     }
 
     /// The study's AP method, if any.
-    pub fn all_pairs(&self) -> Option<MethodEntry> {
+    pub fn all_pairs(&self) -> Option<SequentialMethodEntry> {
         self.methods
             .iter()
             .copied()
-            .find(|m| matches!(m, MethodEntry::SeqAp { .. }))
+            .find(|m| matches!(m, SequentialMethodEntry::SeqAp { .. }))
     }
 }
 

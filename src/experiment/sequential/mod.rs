@@ -12,8 +12,8 @@ mod run;
 mod trace;
 
 pub use config::{
-    MethodEntry, ModelConfig, SequenceSource, SequentialExperiment, SequentialStudyConfig,
-    SubsamplingConfig, TrainingVectors, DEFAULT_MAX_POINTS,
+    ModelConfig, SequenceSource, SequentialExperiment, SequentialMethodEntry,
+    SequentialStudyConfig, SubsamplingConfig, TrainingVectors, DEFAULT_MAX_POINTS,
 };
 pub use model::object_model;
 pub use results::{MethodSummaryRow, OutcomeRow, StepRow, SubsamplingRow};

@@ -1,9 +1,9 @@
 //! The rows of a sequential study's CSV files
 //! (docs/design.md#sequential-classification) and their aggregates.
 
+use crate::experiment::study::paired::{each_against_later, PairedRow, SampleValues};
 use crate::experiment::study::rows::{number, optional_number, plain};
 use crate::experiment::study::stats::{mean_std, median};
-use crate::experiment::study::PairedRow;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -179,47 +179,20 @@ pub fn kept_from(first: &[bool]) -> Option<usize> {
     Some(misses.map_or(1, |t| t + 2))
 }
 
-/// An outcome metric: its name and how to read it from a row.
-type OutcomeMetric = (&'static str, fn(&OutcomeRow) -> f64);
-
-/// The outcomes compared in `paired.csv` (lower is better).
-const OUTCOME_METRICS: [OutcomeMetric; 2] = [
-    ("final_msde", |o| o.final_msde),
-    ("sigma_true_final", |o| o.sigma_true_final),
-];
-
 /// `paired.csv`: every method against each listed after it, per (run,
-/// object), on the final MSDE and the final σ of the true class.
+/// object), on the final MSDE and the final σ of the true class (lower is
+/// better for both).
 pub fn paired_outcomes(methods: &[String], outcomes: &[OutcomeRow], seed: u64) -> Vec<PairedRow> {
-    let finals = |method: &str| -> BTreeMap<(u64, u32), &OutcomeRow> {
+    let finals = |method: &str| -> BTreeMap<(u64, u32), Vec<f64>> {
         outcomes
             .iter()
             .filter(|o| o.method == method)
-            .map(|o| ((o.run, o.object), o))
+            .map(|o| ((o.run, o.object), vec![o.final_msde, o.sigma_true_final]))
             .collect()
     };
-    let mut rows = Vec::new();
-    for (i, method) in methods.iter().enumerate() {
-        let mine = finals(method);
-        for baseline in &methods[i + 1..] {
-            let theirs = finals(baseline);
-            for (metric, value) in OUTCOME_METRICS {
-                let differences: Vec<f64> = mine
-                    .iter()
-                    .filter_map(|(key, a)| Some(value(a) - value(theirs.get(key)?)))
-                    .collect();
-                rows.push(PairedRow::of(
-                    "final",
-                    metric,
-                    method,
-                    baseline,
-                    &differences,
-                    seed,
-                ));
-            }
-        }
-    }
-    rows
+    let methods: Vec<SampleValues<(u64, u32)>> =
+        methods.iter().map(|m| (m.clone(), finals(m))).collect();
+    each_against_later("final", &["final_msde", "sigma_true_final"], &methods, seed)
 }
 
 #[cfg(test)]

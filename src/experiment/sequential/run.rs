@@ -1,7 +1,7 @@
 //! Running a sequential study: every run's sequences, every method on every
 //! object, the subsampling comparison, then the files.
 
-use super::config::{MethodEntry, SequentialExperiment};
+use super::config::{SequentialExperiment, SequentialMethodEntry};
 use super::model::object_model;
 use super::plots::{expected_plot, simplex_plot, subsampling_plot};
 use super::results::{
@@ -74,7 +74,7 @@ fn argmax(v: &[f64]) -> usize {
 
 /// Refuses, before anything is written, a method that cannot run the
 /// sequences (AP whose cloud would pass its limit).
-fn check_sizes(methods: &[MethodEntry], set: &SequenceSet) -> Result<()> {
+fn check_sizes(methods: &[SequentialMethodEntry], set: &SequenceSet) -> Result<()> {
     for (i, entry) in methods.iter().enumerate() {
         for object in &set.objects {
             let n = entry
@@ -269,7 +269,7 @@ fn run_object(
     let ap = study
         .methods
         .iter()
-        .position(|m| matches!(m, MethodEntry::SeqAp { .. }));
+        .position(|m| matches!(m, SequentialMethodEntry::SeqAp { .. }));
     for (entry, steps) in study.methods.iter().zip(&traces) {
         let name = entry.name();
         let truth = object.true_class;
@@ -399,7 +399,7 @@ fn write_outputs(
         .study
         .methods
         .iter()
-        .map(MethodEntry::name)
+        .map(SequentialMethodEntry::name)
         .collect::<Vec<_>>();
     let methods = summarise_methods(names, &outcomes, &steps);
     let layout = context.layout;

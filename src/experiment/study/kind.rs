@@ -57,6 +57,14 @@ pub struct Progress {
     pub label: &'static str,
 }
 
+impl Progress {
+    /// One step per unit: the bar counts runs.
+    pub const RUNS: Progress = Progress {
+        per_unit: 1,
+        label: "runs",
+    };
+}
+
 /// What a study's units and its summary share: where to write, the seeds,
 /// the overrides, and the progress bar.
 pub struct StudyContext<'a> {

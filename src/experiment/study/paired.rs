@@ -4,6 +4,7 @@
 use crate::experiment::study::rows::number;
 use crate::experiment::study::stats::paired_interval;
 use serde::Serialize;
+use std::collections::BTreeMap;
 
 /// One row of `paired.csv`: on one metric, `method − baseline` per paired
 /// sample (a run: same seed, same world, noise and clouds; or a run and a
@@ -60,6 +61,41 @@ impl PairedRow {
     }
 }
 
+/// A method's values per paired sample (keyed by `K`: a run, a run and an
+/// object), one value per metric.
+pub type SampleValues<K> = (String, BTreeMap<K, Vec<f64>>);
+
+/// Every method against each listed after it, on each of `metrics`,
+/// paired by sample: `methods` gives per method (in the study's order) its
+/// values per sample key, one value per metric in `metrics`' order.
+pub fn each_against_later<K: Ord>(
+    scope: &str,
+    metrics: &[&str],
+    methods: &[SampleValues<K>],
+    seed: u64,
+) -> Vec<PairedRow> {
+    let mut rows = Vec::new();
+    for (i, (method, mine)) in methods.iter().enumerate() {
+        for (baseline, theirs) in &methods[i + 1..] {
+            for (m, metric) in metrics.iter().enumerate() {
+                let differences: Vec<f64> = mine
+                    .iter()
+                    .filter_map(|(key, a)| Some(a[m] - theirs.get(key)?[m]))
+                    .collect();
+                rows.push(PairedRow::of(
+                    scope,
+                    *metric,
+                    method,
+                    baseline,
+                    &differences,
+                    seed,
+                ));
+            }
+        }
+    }
+    rows
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -73,5 +109,44 @@ mod tests {
         let none = PairedRow::of("", "msde", "a", "b", &[f64::NAN], 1);
         assert_eq!(none.samples, 0);
         assert!(none.mean.is_nan() && none.low.is_nan());
+    }
+
+    #[test]
+    fn each_method_meets_each_later_one_on_the_samples_both_have() {
+        let values = |pairs: &[(u32, f64)]| -> BTreeMap<u32, Vec<f64>> {
+            pairs.iter().map(|&(k, v)| (k, vec![v, 2.0 * v])).collect()
+        };
+        let methods = [
+            ("a".to_string(), values(&[(1, 1.0), (2, 5.0)])),
+            ("b".to_string(), values(&[(1, 3.0), (3, 9.0)])),
+            ("c".to_string(), values(&[(2, 1.0)])),
+        ];
+        let rows = each_against_later("final", &["x", "twice"], &methods, 1);
+        let pairs: Vec<(&str, &str, &str, usize)> = rows
+            .iter()
+            .map(|r| {
+                (
+                    r.method.as_str(),
+                    r.baseline.as_str(),
+                    r.metric.as_str(),
+                    r.samples,
+                )
+            })
+            .collect();
+        assert_eq!(
+            pairs,
+            [
+                ("a", "b", "x", 1),
+                ("a", "b", "twice", 1),
+                ("a", "c", "x", 1),
+                ("a", "c", "twice", 1),
+                ("b", "c", "x", 0),
+                ("b", "c", "twice", 0),
+            ]
+        );
+        assert_eq!(
+            (rows[0].mean, rows[1].mean, rows[2].mean),
+            (-2.0, -4.0, 4.0)
+        );
     }
 }
