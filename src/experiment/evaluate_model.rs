@@ -4,6 +4,7 @@
 
 use crate::fs::check_outputs_spare_inputs;
 use crate::models::learned::evaluate::{evaluate, Evaluation};
+use crate::models::learned::store::{MANIFEST, WEIGHTS};
 use crate::models::learned::LearnedModel;
 use crate::models::training_set::TrainingSet;
 use crate::models::{ClassifierModelSpec, ClassifierUncertaintyModel};
@@ -40,7 +41,10 @@ pub fn evaluate_model(request: &EvaluateModelRequest) -> Result<EvaluatedModel> 
     let png = plot
         .clone()
         .unwrap_or_else(|| model.join("model-over-psi.png"));
-    check_outputs_spare_inputs(&[data, &model.join("manifest.json")], &[("--plot", &png)])?;
+    check_outputs_spare_inputs(
+        &[data, &model.join(MANIFEST), &model.join(WEIGHTS)],
+        &[("--plot", &png)],
+    )?;
     let learned = LearnedModel::load(model)?;
     let bytes = std::fs::read(data).map_err(|e| Error::io(data, e))?;
     let set = TrainingSet::read_csv(data)?;

@@ -56,22 +56,12 @@ pub fn infer_log(request: &InferRequest) -> Result<Inferred> {
         RecordingTarget::File(p) => Some(p.clone()),
         _ => None,
     };
-    check_outputs_spare_inputs(
-        &[log],
-        &[
-            ("--out", &out),
-            ("--plot", plot.as_deref().unwrap_or(&out)),
-            ("--rrd", rrd.as_deref().unwrap_or(&out)),
-        ],
-    )?;
-    for (flag, path) in [
-        ("--out", Some(&out)),
-        ("--plot", plot.as_ref()),
-        ("--rrd", rrd.as_ref()),
-    ] {
-        if let Some(path) = path {
-            check_output_path(flag, path, false)?;
-        }
+    let mut outputs = vec![("--out", out.as_path())];
+    outputs.extend(plot.as_deref().map(|p| ("--plot", p)));
+    outputs.extend(rrd.as_deref().map(|p| ("--rrd", p)));
+    check_outputs_spare_inputs(&[log], &outputs)?;
+    for &(flag, path) in &outputs {
+        check_output_path(flag, path, false)?;
     }
     if plot.is_some() {
         crate::viz::plot::check_font()?;

@@ -11,15 +11,23 @@ pub const SUMMARY_CSV: &str = "summary.csv";
 /// Every study kind's paired comparisons.
 pub const PAIRED_CSV: &str = "paired.csv";
 
-/// A study's hold on its output folder ([`RunPaths::lock`]).
+/// A study's hold on its output folder ([`RunPaths::lock`]): an advisory
+/// lock (`flock`) on `.eusbsp-run.lock`, which the operating system
+/// releases when the process ends however it ends (a crash, a kill, a
+/// scheduler's preemption), so a dead run never blocks the next one.
 #[derive(Debug)]
 pub struct OutputLock {
     path: PathBuf,
+    /// Held open: the lock lives as long as this handle.
+    file: std::fs::File,
 }
 
 impl Drop for OutputLock {
     fn drop(&mut self) {
+        // Removed while still locked: a run that opened the old file and
+        // locks it after us finds it unlinked and retries ([`RunPaths::lock`]).
         let _ = std::fs::remove_file(&self.path);
+        let _ = self.file.unlock();
     }
 }
 
@@ -46,38 +54,59 @@ impl RunPaths {
         Ok(())
     }
 
-    /// Takes the folder for one run of a study: creates it and a lock file
-    /// (`.eusbsp-run.lock`, holding the process id) that another run finds
-    /// and is refused by, so two runs never mix their files. The lock goes
-    /// when the returned guard is dropped.
+    /// Takes the folder for one run of a study: creates it and locks
+    /// `.eusbsp-run.lock` (holding the process id, for the message another
+    /// run gets), so two runs never mix their files. The lock goes when the
+    /// guard is dropped or the process ends (a killed run's lock file, left
+    /// behind, is taken over: docs/design.md#results).
     pub fn lock(&self) -> Result<OutputLock> {
         std::fs::create_dir_all(&self.out).map_err(|e| Error::io(&self.out, e))?;
         let path = self.out.join(".eusbsp-run.lock");
-        match std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&path)
-        {
-            Ok(mut file) => {
-                use std::io::Write;
-                writeln!(file, "{}", std::process::id()).map_err(|e| Error::io(&path, e))?;
-                Ok(OutputLock { path })
+        // A few tries: a holder that ends between our open and our lock
+        // unlinks the file we opened; the next try opens the new one.
+        for _ in 0..8 {
+            let file = std::fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(&path)
+                .map_err(|e| Error::io(&path, e))?;
+            match file.try_lock() {
+                Ok(()) => {}
+                Err(std::fs::TryLockError::WouldBlock) => {
+                    let holder = std::fs::read_to_string(&path).unwrap_or_default();
+                    return Err(Error::invalid(
+                        "--out",
+                        format!(
+                            "{} is being written by another run (process {}, lock file {}): \
+                             wait for it or choose another --out",
+                            self.out.display(),
+                            holder.trim(),
+                            path.display()
+                        ),
+                    ));
+                }
+                Err(std::fs::TryLockError::Error(e)) => return Err(Error::io(&path, e)),
             }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                let holder = std::fs::read_to_string(&path).unwrap_or_default();
-                Err(Error::invalid(
-                    "--out",
-                    format!(
-                        "{} is being written by another run (process {}, lock file {}): wait for \
-                         it or choose another --out; delete the lock file if no run is going",
-                        self.out.display(),
-                        holder.trim(),
-                        path.display()
-                    ),
-                ))
+            if !same_file(&file, &path) {
+                continue;
             }
-            Err(e) => Err(Error::io(&path, e)),
+            use std::io::Write;
+            let mut handle = &file;
+            file.set_len(0)
+                .and_then(|()| writeln!(handle, "{}", std::process::id()))
+                .map_err(|e| Error::io(&path, e))?;
+            return Ok(OutputLock { path, file });
         }
+        Err(Error::invalid(
+            "--out",
+            format!(
+                "{}: the lock file {} kept changing; is another run starting and stopping there?",
+                self.out.display(),
+                path.display()
+            ),
+        ))
     }
 
     /// `results/<study>/`, where a study writes unless told otherwise.
@@ -148,6 +177,16 @@ impl RunPaths {
     /// `final-probabilities-run-<seed>.png`.
     pub fn final_probabilities_plot(&self, seed: u64) -> PathBuf {
         self.out.join(format!("final-probabilities-run-{seed}.png"))
+    }
+}
+
+/// Whether the open `file` is what `path` names now (not a file unlinked
+/// after it was opened).
+fn same_file(file: &std::fs::File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (file.metadata(), std::fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
     }
 }
 

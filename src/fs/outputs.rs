@@ -1,13 +1,51 @@
 //! Checks of a command's outputs before anything is written: an output is
-//! never one of the inputs, and can be written where it is named.
+//! never one of the inputs nor another output, and can be written where it
+//! is named.
 
 use crate::{Error, Result};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Where `path` leads: its canonical path, or (not there yet) its folder's
+/// canonical path and its name, so that `a/../x` and `x` compare equal.
+fn resolved(path: &Path) -> PathBuf {
+    if let Ok(p) = std::fs::canonicalize(path) {
+        return p;
+    }
+    match (path.parent(), path.file_name()) {
+        (Some(parent), Some(name)) => {
+            let parent = if parent.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                parent
+            };
+            resolved(parent).join(name)
+        }
+        _ => path.to_path_buf(),
+    }
+}
 
 /// Refuses an output that is one of the inputs (also under another name):
-/// writing it would destroy the input. `outputs` pairs what names each
-/// output in the error (e.g. its flag) with its path.
+/// writing it would destroy the input; and two outputs onto one path (the
+/// second would replace the first). `outputs` pairs what names each output
+/// in the error (e.g. its flag) with its path; pass only the outputs given.
 pub fn check_outputs_spare_inputs(inputs: &[&Path], outputs: &[(&str, &Path)]) -> Result<()> {
+    for (i, &(what, out)) in outputs.iter().enumerate() {
+        let here = resolved(out);
+        if let Some(&(other, other_path)) = outputs[..i]
+            .iter()
+            .find(|(_, earlier)| resolved(earlier) == here)
+        {
+            return Err(Error::invalid(
+                what,
+                format!(
+                    "{} is also the output of {other} ({}): one would replace the other; \
+                     choose another path",
+                    out.display(),
+                    other_path.display()
+                ),
+            ));
+        }
+    }
     let canonical = |p: &Path| std::fs::canonicalize(p).ok();
     for &(what, out) in outputs {
         // An output that does not exist yet cannot be an input.

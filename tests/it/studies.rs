@@ -120,3 +120,55 @@ fn every_kind_refuses_an_unwritable_output_before_writing() -> TestResult {
     }
     Ok(())
 }
+
+/// A run killed by a signal (a timeout, a scheduler's preemption) leaves
+/// its lock file behind; the operating system released its lock with the
+/// process, so the next run takes the folder over. A live run still keeps
+/// it.
+#[test]
+fn a_killed_runs_lock_is_taken_over_and_a_live_one_is_not() -> TestResult {
+    use eusbsp::experiment::RunPaths;
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("default");
+    // The embedded default study runs for minutes: long enough to be killed mid-run.
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+        .args(["run", "--no-rrd", "--out"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()?;
+    let lock = out.join(".eusbsp-run.lock");
+    let started = std::time::Instant::now();
+    let live = loop {
+        // The holder writes its process id once it holds the lock.
+        let pid = std::fs::read_to_string(&lock).unwrap_or_default();
+        if pid.trim() == child.id().to_string() {
+            break RunPaths::new(&out).lock();
+        }
+        if started.elapsed() > std::time::Duration::from_secs(60) {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err("the run took no lock within 60 s".into());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    child.kill()?;
+    child.wait()?;
+    let err = live
+        .err()
+        .ok_or("a live run's folder was taken")?
+        .to_string();
+    assert!(err.contains("is being written by another run"), "{err}");
+    assert!(
+        lock.exists(),
+        "the killed run's lock file is expected to be left"
+    );
+    let taken = RunPaths::new(&out).lock()?;
+    assert_eq!(
+        std::fs::read_to_string(&lock)?.trim(),
+        std::process::id().to_string()
+    );
+    drop(taken);
+    assert!(!lock.exists());
+    Ok(())
+}

@@ -427,6 +427,54 @@ fn an_output_never_overwrites_an_input() {
     );
 }
 
+/// Two outputs onto one path (also under another spelling) are refused
+/// before anything is written: neither replaces the other, and a file
+/// already there keeps its bytes.
+#[test]
+fn two_outputs_never_share_a_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = simulated_log(dir.path());
+    let log_s = log.to_str().unwrap();
+    let target = dir.path().join("same.out");
+    std::fs::write(&target, "keep").unwrap();
+    let same = target.to_str().unwrap();
+    let respelt = dir.path().join("sub/../same.out");
+    std::fs::create_dir(dir.path().join("sub")).unwrap();
+    for (flag, second) in [("--rrd", same), ("--plot", respelt.to_str().unwrap())] {
+        let o = eusbsp(&["infer", "--log", log_s, "--out", same, flag, second]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{flag}: {err}");
+        assert!(
+            err.contains(flag) && err.contains("is also the output of --out"),
+            "{err}"
+        );
+        assert_eq!(std::fs::read_to_string(&target).unwrap(), "keep", "{flag}");
+    }
+    // A model's weights are an input of evaluate-model: --plot cannot replace them.
+    let model = dir.path().join("model");
+    let committed = crate::common::repo("models/home005-scene");
+    std::fs::create_dir(&model).unwrap();
+    for f in ["manifest.json", "weights.bpk"] {
+        std::fs::copy(committed.join(f), model.join(f)).unwrap();
+    }
+    let weights = model.join("weights.bpk");
+    let before = std::fs::read(&weights).unwrap();
+    let o = eusbsp(&[
+        "evaluate-model",
+        model.to_str().unwrap(),
+        "--data",
+        log_s,
+        "--plot",
+        weights.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("is also an input"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&weights).unwrap(), before);
+}
+
 /// Absurd sizes and seeds are refused with a message, never an aborted
 /// allocation or a wrapped seed.
 #[test]
