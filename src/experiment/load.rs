@@ -8,7 +8,7 @@ use crate::experiment::da_slam::DaSlamExperiment;
 use crate::experiment::multirobot::MultiRobotExperiment;
 use crate::experiment::report::{record_run, Provenance};
 use crate::experiment::sequential::SequentialExperiment;
-use crate::experiment::study::{self, file::seeds, StudyKind, StudyOverrides, Written};
+use crate::experiment::study::{self, StudyKind, StudyOverrides, Written};
 use crate::Result;
 use std::path::{Path, PathBuf};
 
@@ -81,15 +81,6 @@ impl Study {
         self.kind.uses_transport()
     }
 
-    /// The seeds a run with `overrides` uses: S, S + 1, … for its runs.
-    pub fn seeds(&self, overrides: &StudyOverrides) -> Vec<u64> {
-        let (runs, seed) = self.kind.runs_and_seed();
-        seeds(
-            overrides.runs.unwrap_or(runs),
-            overrides.seed.unwrap_or(seed),
-        )
-    }
-
     /// Runs the study through the driver ([`study::run`]), then keeps
     /// its provenance (`command`: the command line), the table and the
     /// study file beside the results, and writes `report.html`.
@@ -125,7 +116,6 @@ trait AnyStudy {
     fn kind(&self) -> &'static str;
     fn name(&self) -> &str;
     fn uses_transport(&self) -> bool;
-    fn runs_and_seed(&self) -> (usize, u64);
     fn run(&self, overrides: &StudyOverrides) -> Result<study::Finished<()>>;
 }
 
@@ -138,9 +128,6 @@ impl<K: StudyKind> AnyStudy for K {
     }
     fn uses_transport(&self) -> bool {
         K::USES_TRANSPORT
-    }
-    fn runs_and_seed(&self) -> (usize, u64) {
-        StudyKind::runs_and_seed(self)
     }
     fn run(&self, overrides: &StudyOverrides) -> Result<study::Finished<()>> {
         let f = study::run(self, overrides)?;

@@ -74,6 +74,49 @@ fn simulated_study_writes_every_output_and_reproduces() -> TestResult {
         .find(|m| m.method == "seq-ss-100")
         .ok_or("no SS")?;
     assert!(ss.mean_max_diff_to_ap < 0.1, "{}", ss.mean_max_diff_to_ap);
+    // paired.csv against outcomes.csv, recomputed here: every pair of methods
+    // (each against those after it) on the per-(run, object) final MSDE.
+    let read = |name: &str| -> Result<Vec<Vec<String>>, Box<dyn std::error::Error>> {
+        let text = std::fs::read_to_string(a.out.join(name))?;
+        Ok(text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect())
+    };
+    let outcomes = read("outcomes.csv")?;
+    let final_msde = |method: &str| -> Vec<f64> {
+        outcomes
+            .iter()
+            .filter(|r| r[3] == method)
+            .map(|r| r[8].parse().unwrap_or(f64::NAN))
+            .collect()
+    };
+    let methods = ["seq-naive", "seq-model", "seq-ap", "seq-ss-100"];
+    let paired = read("paired.csv")?;
+    assert_eq!(paired.len(), 6 * 2, "6 pairs × 2 metrics");
+    for (i, method) in methods.iter().enumerate() {
+        for baseline in &methods[i + 1..] {
+            let d: Vec<f64> = final_msde(method)
+                .iter()
+                .zip(final_msde(baseline))
+                .map(|(x, y)| x - y)
+                .collect();
+            let mean = d.iter().sum::<f64>() / d.len() as f64;
+            let row = paired
+                .iter()
+                .find(|r| r[1] == "final_msde" && r[2] == *method && r[3] == *baseline)
+                .ok_or_else(|| format!("no row {method} − {baseline}"))?;
+            assert_eq!(row[4], d.len().to_string());
+            let got: f64 = row[5].parse()?;
+            assert!(
+                (got - mean).abs() < 1e-12,
+                "{method} − {baseline}: {got} vs {mean}"
+            );
+            let lower = d.iter().filter(|v| **v < 0.0).count();
+            assert_eq!(row[8], lower.to_string(), "{method} − {baseline}");
+        }
+    }
     Ok(())
 }
 
