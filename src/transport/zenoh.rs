@@ -158,6 +158,10 @@ impl ZenohLink {
             .map_err(zenoh_error("liveliness token"))?;
         let publisher = session
             .declare_publisher(format!("eusbsp/{run}/stack/{id}"))
+            // Zenoh's default drops a message when the queue is full: a stack
+            // (about 1 MB late in a run) lost that way made a live robot look
+            // silent. Blocking waits for room instead.
+            .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .map_err(zenoh_error("publisher"))?;
         let mut link = Self {
