@@ -179,6 +179,14 @@ pub struct RobotArgs {
     /// (default: the study's).
     #[arg(long)]
     pub timeout_s: Option<f64>,
+    /// Fail (exit 1, no rows written) as soon as a robot in range is not
+    /// heard: the rows could differ from the in-process run. `eusbsp run
+    /// --transport zenoh` starts its robots with it.
+    #[arg(long)]
+    pub strict: bool,
+    /// Exit when this process (the run's parent) is gone.
+    #[arg(long, hide = true)]
+    pub parent: Option<u32>,
 }
 
 #[derive(clap::Args)]
@@ -409,6 +417,8 @@ impl From<RobotArgs> for eusbsp::experiment::multirobot::RobotRequest {
             frames: args.frames,
             port_base: args.port_base,
             timeout_s: args.timeout_s,
+            strict: args.strict,
+            parent: args.parent,
         }
     }
 }

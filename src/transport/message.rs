@@ -1,17 +1,20 @@
 //! The message robots exchange: one robot's stack after a step, in an
 //! envelope with the format version, the run it belongs to, the sender and
 //! the step. Encoded as JSON (serde_json with exact f64 round trips): a
-//! received stack is bit for bit the one sent. Decoding refuses, with one
-//! error saying why, a message over the size limit, one that is not valid
-//! JSON of this shape (corrupt or truncated), one of another version and
-//! one whose information factors do not check out.
+//! received stack is bit for bit the one sent. On the wire the JSON follows
+//! its tag under the run's key ([`super::auth`]). Decoding refuses, with one
+//! error saying why, a message over the size limit, one whose tag does not
+//! check out (forged, altered, of another run), one that is not valid JSON
+//! of this shape, one of another version and one whose information factors
+//! do not check out.
 
+use super::auth::MessageKey;
 use crate::beliefs::distributed::Stack;
 use crate::error::one_line;
 use crate::{Error, Result};
 
-/// The envelope format; bump it when the shape changes.
-pub const MESSAGE_VERSION: u32 = 1;
+/// The envelope format; bump it when the shape changes (2: signed).
+pub const MESSAGE_VERSION: u32 = 2;
 
 /// One message.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -26,19 +29,24 @@ pub struct Envelope {
     pub stack: Stack,
 }
 
-/// The bytes of an envelope.
-pub fn encode(envelope: &Envelope) -> Result<Vec<u8>> {
-    serde_json::to_vec(envelope).map_err(|e| Error::invalid("message", e.to_string()))
+/// The bytes of an envelope, signed with `key`.
+pub fn encode(envelope: &Envelope, key: &MessageKey) -> Result<Vec<u8>> {
+    let body =
+        serde_json::to_vec(envelope).map_err(|e| Error::invalid("message", e.to_string()))?;
+    Ok(key.sign(&body))
 }
 
-/// An envelope from bytes, checked: size, shape, version, run.
-pub fn decode(bytes: &[u8], max_bytes: usize, run: &str) -> Result<Envelope> {
+/// An envelope from bytes, checked: size, tag, shape, version, run.
+pub fn decode(bytes: &[u8], max_bytes: usize, run: &str, key: &MessageKey) -> Result<Envelope> {
     if bytes.len() > max_bytes {
         return Err(Error::invalid(
             "message",
             format!("{} bytes, more than the limit of {max_bytes}", bytes.len()),
         ));
     }
+    let bytes = key
+        .verify(bytes)
+        .map_err(|why| Error::invalid("message", why))?;
     // The version first, so that a message of another format says so.
     #[derive(serde::Deserialize)]
     struct Version {
@@ -73,7 +81,12 @@ mod tests {
     use crate::beliefs::distributed::{PoseInformation, Slot, SlotRealization};
     use crate::graph::Key;
     use crate::math::geometry::Pose2;
+    use crate::transport::auth::TAG_BYTES;
     use crate::TestResult;
+
+    fn key() -> MessageKey {
+        MessageKey::derived(b"study", 1)
+    }
 
     fn envelope() -> Result<Envelope> {
         let mut xi = PoseInformation::new();
@@ -107,7 +120,7 @@ mod tests {
     #[test]
     fn envelopes_round_trip_exactly() -> TestResult {
         let e = envelope()?;
-        let back = decode(&encode(&e)?, 1 << 20, "study-1")?;
+        let back = decode(&encode(&e, &key())?, 1 << 20, "study-1", &key())?;
         assert_eq!(back, e);
         Ok(())
     }
@@ -115,45 +128,69 @@ mod tests {
     /// Every bad message is one error naming what is wrong.
     #[test]
     fn bad_messages_are_refused_with_a_reason() -> TestResult {
-        let bytes = encode(&envelope()?)?;
-        let text = String::from_utf8(bytes.clone())?;
+        let key = key();
+        let signed = encode(&envelope()?, &key)?;
+        let text = String::from_utf8(signed[TAG_BYTES..].to_vec())?;
+        // Well signed but wrong inside (what only a holder of the key could send).
+        let sign = |text: String| key.sign(text.as_bytes());
+        let mut flipped = signed.clone();
+        let last = flipped.len() - 2;
+        flipped[last] ^= 1;
         let cases: Vec<(Vec<u8>, usize, &str, &str)> = vec![
-            (bytes.clone(), 10, "study-1", "more than the limit"),
+            (signed.clone(), 10, "study-1", "more than the limit"),
+            (flipped, 1 << 20, "study-1", "does not check out"),
             (
-                bytes[..bytes.len() / 2].to_vec(),
+                MessageKey::derived(b"other study", 1).sign(text.as_bytes()),
+                1 << 20,
+                "study-1",
+                "does not check out",
+            ),
+            (
+                text.clone().into_bytes(),
+                1 << 20,
+                "study-1",
+                "does not check out",
+            ),
+            (
+                b"short".to_vec(),
+                1 << 20,
+                "study-1",
+                "shorter than its tag",
+            ),
+            (
+                sign(text[..text.len() / 2].to_string()),
                 1 << 20,
                 "study-1",
                 "not a message envelope",
             ),
             (
-                b"\xff\x00garbage".to_vec(),
+                key.sign(b"\xff\x00garbage"),
                 1 << 20,
                 "study-1",
                 "not a message envelope",
             ),
             (
-                text.replace("\"version\":1", "\"version\":2").into_bytes(),
+                sign(text.replace("\"version\":2", "\"version\":3")),
                 1 << 20,
                 "study-1",
-                "format version 2",
+                "format version 3",
             ),
-            (bytes.clone(), 1 << 20, "study-2", "from run"),
+            (signed.clone(), 1 << 20, "study-2", "from run"),
             (
-                text.replace("\"stamp\":5", "\"stamp\":-5").into_bytes(),
+                sign(text.replace("\"stamp\":5", "\"stamp\":-5")),
                 1 << 20,
                 "study-1",
                 "not a valid message",
             ),
             (
-                text.replacen("\"info_upper\":[", "\"info_upper\":[1.0,", 1)
-                    .into_bytes(),
+                sign(text.replacen("\"info_upper\":[", "\"info_upper\":[1.0,", 1)),
                 1 << 20,
                 "study-1",
                 "upper-triangle",
             ),
         ];
         for (bytes, max, run, expected) in cases {
-            let err = decode(&bytes, max, run)
+            let err = decode(&bytes, max, run, &key)
                 .err()
                 .ok_or("accepted")?
                 .to_string();

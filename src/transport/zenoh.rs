@@ -5,19 +5,25 @@
 //! and `eusbsp/<run>/alive/<id>` (liveliness tokens, the start barrier).
 //!
 //! Lock step: after step k a robot publishes its stack and then waits for
-//! the step-k stacks of the robots in range; a robot that has not sent its
-//! stack within the timeout (dead or silent) is out of range from then on.
-//! A message that fails its checks ([`super::decode`]) is dropped and
-//! counted, never a crash.
+//! the step-k stacks of the robots in range. Delivery is reliable (TCP,
+//! reliable QoS, blocking congestion control: a full queue waits, it never
+//! drops). Liveliness tells a robot that left (its session closed: dead or
+//! done) from one that is slow: one that left is out of range at once; a
+//! live one that sends nothing within the timeout is out of range too, and
+//! either is reported ([`Silence`]) so that a run can fail on it. A message
+//! that fails its checks ([`super::decode`]: size, tag, shape, run) or is a
+//! replay (a step at or before the sender's last) is dropped and counted,
+//! never a crash.
 
+use super::auth::MessageKey;
 use super::message::{decode, encode, Envelope, MESSAGE_VERSION};
 use crate::beliefs::distributed::Stack;
 use crate::{Error, Result};
 use std::collections::{BTreeMap, BTreeSet};
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::time::{Duration, Instant};
-use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
-use zenoh::sample::Sample;
+use zenoh::sample::{Sample, SampleKind};
 use zenoh::{Config, Session, Wait};
 
 /// The `[multirobot.zenoh]` table (and `eusbsp robot`'s flags).
@@ -82,25 +88,67 @@ impl ZenohOptions {
     }
 }
 
+/// Why a robot is out of range.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Silence {
+    /// Not up within the start timeout.
+    NeverCame,
+    /// Its session closed (the process ended) before its stack came.
+    Left,
+    /// Alive, but no stack within the timeout.
+    Quiet,
+}
+
+impl Silence {
+    /// What happened, for a warning or an error.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Silence::NeverCame => "never came up",
+            Silence::Left => "left (its session closed) before sending its stack",
+            Silence::Quiet => "is alive but sent no stack within the timeout",
+        }
+    }
+}
+
 /// What a wait for stacks gave.
 #[derive(Debug, Default)]
 pub struct Collected {
     /// (sender, stack) of every robot waited for that sent in time.
     pub stacks: Vec<(u32, Stack)>,
-    /// Robots that timed out now.
-    pub silenced: Vec<u32>,
+    /// Robots that fell silent now, and why.
+    pub silenced: Vec<(u32, Silence)>,
 }
+
+/// What the link's subscribers hand the robot, in arrival order.
+enum Event {
+    Stack(Sample),
+    Up(u32),
+    Gone(u32),
+}
+
+/// How long a robot whose session closed may still deliver what it sent
+/// before (its last stack and the close travel the same link, so this is
+/// only a margin).
+const GRACE: Duration = Duration::from_millis(250);
 
 /// One robot's Zenoh session, lock-stepped.
 pub struct ZenohLink {
     id: u32,
     run: String,
+    key: MessageKey,
     options: ZenohOptions,
     session: Session,
     publisher: Publisher<'static>,
-    subscriber: Subscriber<FifoChannelHandler<Sample>>,
+    _stacks: Subscriber<()>,
+    _liveliness: Subscriber<()>,
+    events: Receiver<Event>,
     _token: zenoh::liveliness::LivelinessToken,
     inbox: BTreeMap<(u32, u32), Stack>,
+    /// The last step heard from each robot: a message at or before it is a replay.
+    heard: BTreeMap<u32, u32>,
+    up: BTreeSet<u32>,
+    /// Robots whose session closed, and when this robot saw it.
+    gone: BTreeMap<u32, Instant>,
     silent: BTreeSet<u32>,
     /// Why each dropped message was refused.
     pub rejected: Vec<String>,
@@ -110,11 +158,23 @@ fn zenoh_error(what: &str) -> impl Fn(zenoh::Error) -> Error + '_ {
     move |e| Error::invalid("zenoh", format!("{what}: {e}"))
 }
 
+/// The robot id at the end of a key (`…/<id>`).
+fn key_robot(key: &str) -> Option<u32> {
+    key.rsplit('/').next().and_then(|s| s.parse::<u32>().ok())
+}
+
 impl ZenohLink {
     /// Opens robot `id`'s session among `robots` for run `run` (a key
-    /// chunk: letters, digits, '-', '_') and waits, up to the timeout, for
-    /// the others to be up; those that are not are silent from the start.
-    pub fn open(run: &str, id: u32, robots: &[u32], options: ZenohOptions) -> Result<Self> {
+    /// chunk: letters, digits, '-', '_'), its messages signed and checked
+    /// with `key`, and waits, up to the start timeout, for the others to be
+    /// up; those that are not are silent from the start.
+    pub fn open(
+        run: &str,
+        id: u32,
+        robots: &[u32],
+        options: ZenohOptions,
+        key: MessageKey,
+    ) -> Result<Self> {
         options.validate("zenoh", robots)?;
         if run.is_empty()
             || !run
@@ -147,10 +207,30 @@ impl ZenohLink {
                 .map_err(|e| Error::invalid("zenoh config", format!("{key}: {e}")))?;
         }
         let session = zenoh::open(config).wait().map_err(zenoh_error("open"))?;
-        let subscriber = session
+        let (sender, events) = std::sync::mpsc::channel();
+        let to_inbox = sender.clone();
+        let stacks = session
             .declare_subscriber(format!("eusbsp/{run}/stack/*"))
+            .callback(move |sample| {
+                // The receiver gone means the link is closing: nothing to do.
+                let _ = to_inbox.send(Event::Stack(sample));
+            })
             .wait()
             .map_err(zenoh_error("subscribe"))?;
+        let liveliness = session
+            .liveliness()
+            .declare_subscriber(format!("eusbsp/{run}/alive/*"))
+            .history(true)
+            .callback(move |sample| {
+                if let Some(r) = key_robot(sample.key_expr().as_str()) {
+                    let _ = sender.send(match sample.kind() {
+                        SampleKind::Put => Event::Up(r),
+                        SampleKind::Delete => Event::Gone(r),
+                    });
+                }
+            })
+            .wait()
+            .map_err(zenoh_error("liveliness subscriber"))?;
         let token = session
             .liveliness()
             .declare_token(format!("eusbsp/{run}/alive/{id}"))
@@ -167,12 +247,18 @@ impl ZenohLink {
         let mut link = Self {
             id,
             run: run.to_string(),
+            key,
             options,
             session,
             publisher,
-            subscriber,
+            _stacks: stacks,
+            _liveliness: liveliness,
+            events,
             _token: token,
             inbox: BTreeMap::new(),
+            heard: BTreeMap::new(),
+            up: BTreeSet::new(),
+            gone: BTreeMap::new(),
             silent: BTreeSet::new(),
             rejected: Vec::new(),
         };
@@ -183,28 +269,34 @@ impl ZenohLink {
     /// Waits until every other robot's liveliness token is seen.
     fn barrier(&mut self, robots: &[u32]) -> Result<()> {
         let deadline = Instant::now() + Duration::from_secs_f64(self.options.start_timeout_s);
-        let mut missing: BTreeSet<u32> = robots.iter().copied().filter(|r| *r != self.id).collect();
-        while !missing.is_empty() && Instant::now() < deadline {
-            let replies = self
-                .session
-                .liveliness()
-                .get(format!("eusbsp/{}/alive/*", self.run))
-                .wait()
-                .map_err(zenoh_error("liveliness query"))?;
-            while let Ok(reply) = replies.recv() {
-                if let Ok(sample) = reply.result() {
-                    let key = sample.key_expr().as_str();
-                    if let Some(r) = key.rsplit('/').next().and_then(|s| s.parse::<u32>().ok()) {
-                        missing.remove(&r);
-                    }
-                }
-            }
-            if !missing.is_empty() {
-                std::thread::sleep(Duration::from_millis(50));
+        let others: Vec<u32> = robots.iter().copied().filter(|r| *r != self.id).collect();
+        while !others.iter().all(|r| self.up.contains(r)) {
+            let now = Instant::now();
+            if now >= deadline || !self.next_event(deadline - now)? {
+                break;
             }
         }
-        self.silent.extend(missing);
+        self.silent
+            .extend(others.into_iter().filter(|r| !self.up.contains(r)));
         Ok(())
+    }
+
+    /// Handles the next event, waiting up to `wait`; false when none came.
+    fn next_event(&mut self, wait: Duration) -> Result<bool> {
+        match self.events.recv_timeout(wait) {
+            Ok(Event::Stack(sample)) => self.accept(&sample),
+            Ok(Event::Up(r)) => {
+                self.up.insert(r);
+            }
+            Ok(Event::Gone(r)) => {
+                self.gone.entry(r).or_insert_with(Instant::now);
+            }
+            Err(RecvTimeoutError::Timeout) => return Ok(false),
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(Error::invalid("zenoh", "the session's subscribers closed"));
+            }
+        }
+        Ok(true)
     }
 
     /// Robots treated as out of range for good.
@@ -214,13 +306,16 @@ impl ZenohLink {
 
     /// Sends this robot's stack after `step`; returns the message's size.
     pub fn publish(&mut self, step: u32, stack: &Stack) -> Result<usize> {
-        let bytes = encode(&Envelope {
-            version: MESSAGE_VERSION,
-            run: self.run.clone(),
-            sender: self.id,
-            step,
-            stack: stack.clone(),
-        })?;
+        let bytes = encode(
+            &Envelope {
+                version: MESSAGE_VERSION,
+                run: self.run.clone(),
+                sender: self.id,
+                step,
+                stack: stack.clone(),
+            },
+            &self.key,
+        )?;
         let size = bytes.len();
         self.publisher
             .put(bytes)
@@ -237,8 +332,9 @@ impl ZenohLink {
             .map_err(zenoh_error("publish"))
     }
 
-    /// Waits for the step-`step` stacks of `from` (those not silent), up to
-    /// the timeout; the ones that do not come are silent from then on.
+    /// Waits for the step-`step` stacks of `from` (those not silent): until
+    /// each came, or its robot left, or the timeout; those that did not
+    /// come are silent from then on.
     pub fn collect(&mut self, step: u32, from: &[u32]) -> Result<Collected> {
         let deadline = Instant::now() + Duration::from_secs_f64(self.options.timeout_s);
         let wanted: Vec<u32> = from
@@ -247,20 +343,22 @@ impl ZenohLink {
             .filter(|r| *r != self.id && !self.silent.contains(r))
             .collect();
         loop {
-            if wanted.iter().all(|r| self.inbox.contains_key(&(step, *r))) {
-                break;
-            }
             let now = Instant::now();
-            if now >= deadline {
+            let waiting: Vec<u32> = wanted
+                .iter()
+                .copied()
+                .filter(|r| !self.inbox.contains_key(&(step, *r)))
+                .filter(|r| self.gone.get(r).is_none_or(|t| now < *t + GRACE))
+                .collect();
+            if waiting.is_empty() || now >= deadline {
                 break;
             }
-            match self.subscriber.recv_timeout(deadline - now) {
-                Ok(Some(sample)) => self.accept(&sample),
-                Ok(None) => break,
-                Err(e) => {
-                    return Err(Error::invalid("zenoh", format!("receive: {e}")));
-                }
-            }
+            // Wake when the grace of a robot that left ends, at the latest.
+            let until = waiting
+                .iter()
+                .filter_map(|r| self.gone.get(r).map(|t| *t + GRACE))
+                .fold(deadline, Instant::min);
+            self.next_event(until.saturating_duration_since(now))?;
         }
         let mut out = Collected::default();
         for r in wanted {
@@ -268,7 +366,12 @@ impl ZenohLink {
                 Some(stack) => out.stacks.push((r, stack)),
                 None => {
                     self.silent.insert(r);
-                    out.silenced.push(r);
+                    let why = if self.gone.contains_key(&r) {
+                        Silence::Left
+                    } else {
+                        Silence::Quiet
+                    };
+                    out.silenced.push((r, why));
                 }
             }
         }
@@ -280,8 +383,8 @@ impl ZenohLink {
     fn accept(&mut self, sample: &Sample) {
         let bytes = sample.payload().to_bytes();
         let key = sample.key_expr().as_str();
-        let key_sender = key.rsplit('/').next().and_then(|s| s.parse::<u32>().ok());
-        match decode(&bytes, self.options.max_message_bytes, &self.run) {
+        let key_sender = key_robot(key);
+        match decode(&bytes, self.options.max_message_bytes, &self.run, &self.key) {
             Ok(e) if key_sender != Some(e.sender) => self.rejected.push(format!(
                 "a message on {key} claims to be from robot {}",
                 e.sender
@@ -289,6 +392,16 @@ impl ZenohLink {
             // A robot's own messages come back to its own subscriber.
             Ok(e) if e.sender == self.id => {}
             Ok(e) => {
+                // A robot sends each step once, in order, over one link: a
+                // step at or before the last one heard is a replay.
+                if let Some(last) = self.heard.get(&e.sender).filter(|l| e.step <= **l) {
+                    self.rejected.push(format!(
+                        "a message on {key} for step {} after step {last}: a replay",
+                        e.step
+                    ));
+                    return;
+                }
+                self.heard.insert(e.sender, e.step);
                 self.inbox.insert((e.step, e.sender), e.stack);
             }
             Err(e) => self.rejected.push(format!("message on {key} refused: {e}")),

@@ -105,8 +105,12 @@ fn formats() -> Vec<Format> {
             |p| {
                 let bytes = std::fs::read(p).map_err(|e| eusbsp::Error::io(p, e))?;
                 let bytes = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(&bytes);
-                // A message is no file: the reader names the file it came from.
-                eusbsp::transport::decode(bytes, 1 << 20, "multirobot-sim-1")
+                // Signed with the run's key, so that the mutations reach the
+                // parser (what a robot holding the key could send); the tag
+                // itself is tested in transport::auth. A message is no file:
+                // the reader names the file it came from.
+                let key = eusbsp::transport::MessageKey::derived(b"fuzz", 1);
+                eusbsp::transport::decode(&key.sign(bytes), 1 << 20, "multirobot-sim-1", &key)
                     .map(drop)
                     .map_err(|e| e.in_file(p))
             },
@@ -556,5 +560,124 @@ fn regression_cases_are_refused() -> common::TestResult {
             "{format}: {want:?} not in {err:?}"
         );
     }
+    Ok(())
+}
+
+/// The Zenoh message path end to end: robots 1 and 2 run as processes
+/// (strict, as a run starts them); the test plays robot 3 with its true
+/// stacks (from the in-process run) and, before each, mutations of that
+/// signed message (what anyone on the machine could send). Every mutation
+/// is refused, none crashes or stalls a robot, and the robots' rows equal
+/// the in-process run's.
+#[test]
+fn mutated_messages_to_running_robots_are_refused_and_change_nothing() -> common::TestResult {
+    use eusbsp::experiment::multirobot::{
+        run_key, team, team_step, MultiRobotExperiment, RobotOutput,
+    };
+    use eusbsp::transport::{
+        encode, Envelope, MessageKey, ZenohLink, ZenohOptions, MESSAGE_VERSION,
+    };
+    use std::process::{Command, Stdio};
+    let dir = tempfile::tempdir()?;
+    let (steps, port) = (16, common::test_port_base(70));
+    let study = common::multirobot_sim_study(dir.path(), steps, port, 20.0)?;
+    let experiment = MultiRobotExperiment::load(&study)?;
+    let scenario = experiment.scenario(1)?;
+    let mut robots = team(&experiment, &scenario)?;
+    let mut outputs = vec![RobotOutput::default(); robots.len()];
+    let mut sent = Vec::new();
+    for k in 1..=steps as usize {
+        sent.push(team_step(
+            &experiment,
+            &scenario,
+            &mut robots,
+            k,
+            1,
+            false,
+            &mut outputs,
+        )?);
+    }
+    let local = eusbsp::experiment::study::run(
+        &experiment,
+        &common::overrides(&dir.path().join("in-process"), 1),
+    )?;
+    let local = common::csv_without_timing(&local.out.join("steps.csv"))?;
+    let key = MessageKey::random()?;
+    let spawn = |id: u32| {
+        Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+            .args([
+                "robot",
+                "--strict",
+                "--config",
+                &study.display().to_string(),
+            ])
+            .args(["--id", &id.to_string(), "--out"])
+            .arg(dir.path().join(format!("robot-{id}.csv")))
+            .env(eusbsp::transport::KEY_VARIABLE, key.to_hex())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+    };
+    let children = [spawn(1)?, spawn(2)?];
+    let options = ZenohOptions {
+        port_base: u16::try_from(port)?,
+        ..ZenohOptions::default()
+    };
+    let run = run_key(&experiment, 1);
+    let mut robot3 = ZenohLink::open(&run, 3, &[1, 2, 3], options, key.clone())?;
+    let mut rng = StdRng::seed_from_u64(32);
+    let per_step = cases().div_ceil(steps as usize - 1);
+    let mut mutated = 0;
+    for (k, stacks) in sent.iter().enumerate().filter(|(_, s)| !s.is_empty()) {
+        let step = k as u32 + 1;
+        let envelope = Envelope {
+            version: MESSAGE_VERSION,
+            run: run.clone(),
+            sender: 3,
+            step,
+            stack: stacks[2].clone(),
+        };
+        let signed = encode(&envelope, &key)?;
+        for _ in 0..per_step {
+            let (bytes, _) = mutate(&signed, &mut rng);
+            if bytes != signed {
+                robot3.publish_raw(bytes)?;
+                mutated += 1;
+            }
+        }
+        robot3.publish(step, &stacks[2])?;
+    }
+    for (id, child) in [1, 2].into_iter().zip(children) {
+        let out = child.wait_with_output()?;
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "robot {id} failed:\n{stderr}");
+        // Robot 2 waits for robot 3 from step 6 on, so every message sent
+        // before robot 3's last stack reached it; robot 1 may end first.
+        if id == 2 {
+            assert!(
+                stdout.trim_end().ends_with(&format!("refused: {mutated}")),
+                "robot 2 refused other than the {mutated} mutations: {stdout}"
+            );
+        }
+        let (header, rows) =
+            common::csv_without_timing(&dir.path().join(format!("robot-{id}.csv")))?;
+        let robot = header
+            .iter()
+            .position(|h| h == "robot")
+            .ok_or("no robot column")?;
+        let expected: Vec<_> = local
+            .1
+            .iter()
+            .filter(|r| r[robot] == id.to_string())
+            .cloned()
+            .collect();
+        assert_eq!(
+            (header, rows),
+            (local.0.clone(), expected),
+            "robot {id}'s rows differ"
+        );
+    }
+    robot3.close()?;
     Ok(())
 }

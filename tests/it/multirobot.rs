@@ -1,7 +1,9 @@
 //! The multi-robot studies (thesis Ch. 4) end to end, at CI size: every
 //! output written and reproduced; robots as processes over Zenoh giving the
-//! same beliefs as the in-process run; corrupt messages and a killed robot
-//! survived; the real scene.
+//! same beliefs as the in-process run, 20 runs of them under load; corrupt,
+//! forged and replayed messages refused, a killed robot survived, a robot
+//! not heard failing the run; runs side by side on free ports; robots that
+//! die with their run; the real scene.
 
 use crate::common;
 
@@ -11,38 +13,13 @@ use common::{
 use eusbsp::experiment::multirobot::MultiRobotExperiment;
 use eusbsp::experiment::study;
 use std::io::BufRead;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
-
-/// A port base no other test of this process uses (each test its own
-/// offset) and unlikely to be taken by another process.
-fn port_base(offset: u16) -> i64 {
-    20000 + i64::from((std::process::id() % 400) as u16) * 100 + i64::from(offset)
-}
-
-/// The simulated study with `steps` steps and its Zenoh table set, written to `dir`.
-fn sim_study(
-    dir: &Path,
-    steps: i64,
-    port: i64,
-    timeout_s: f64,
-) -> Result<PathBuf, Box<dyn std::error::Error>> {
-    let path = dir.join("multirobot-sim.toml");
-    edited_toml(&repo("experiments/multirobot-sim.toml"), &path, |t| {
-        set(t["world"].as_table_mut().unwrap(), "steps", steps);
-        let m = t["multirobot"].as_table_mut().unwrap();
-        let mut zenoh = toml::Table::new();
-        zenoh.insert("port_base".into(), port.into());
-        zenoh.insert("timeout_s".into(), timeout_s.into());
-        m.insert("zenoh".into(), zenoh.into());
-    })?;
-    Ok(path)
-}
 
 #[test]
 fn sim_study_writes_every_output_and_reproduces() -> TestResult {
     let dir = tempfile::tempdir()?;
-    let study = sim_study(dir.path(), 20, port_base(0), 10.0)?;
+    let study = common::multirobot_sim_study(dir.path(), 20, common::test_port_base(0), 10.0)?;
     let experiment = MultiRobotExperiment::load(&study)?;
     let a = study::run(&experiment, &overrides(&dir.path().join("a"), 1))?;
     let b = study::run(&experiment, &overrides(&dir.path().join("b"), 1))?;
@@ -93,47 +70,85 @@ fn sim_study_writes_every_output_and_reproduces() -> TestResult {
     Ok(())
 }
 
-/// One robot process per robot over Zenoh gives exactly the rows of the
-/// in-process run (timing aside).
+/// Soak: 20 runs over Zenoh (one robot process per robot), the last 10
+/// beside a CPU hog (a busy thread per core), each giving exactly the rows
+/// of the in-process run (timing aside). A lost or late message would make
+/// a strict robot, and so the run, fail; a fused wrong one, rows differ.
 #[test]
-fn zenoh_processes_equal_the_in_process_run() -> TestResult {
+fn soak_twenty_zenoh_runs_equal_the_in_process_runs() -> TestResult {
+    use std::sync::atomic::{AtomicBool, Ordering};
     let dir = tempfile::tempdir()?;
-    let study = sim_study(dir.path(), 16, port_base(10), 20.0)?;
+    let study = common::multirobot_sim_study(dir.path(), 16, common::test_port_base(10), 20.0)?;
     let experiment = MultiRobotExperiment::load(&study)?;
-    let local = study::run(&experiment, &overrides(&dir.path().join("in-process"), 1))?;
-    let out = dir.path().join("zenoh");
-    let status = Command::new(env!("CARGO_BIN_EXE_eusbsp"))
-        .args([
-            "run",
-            &study.display().to_string(),
-            "--transport",
-            "zenoh",
-            "--runs",
-            "1",
-            "--out",
-        ])
-        .arg(&out)
-        .status()?;
-    assert!(status.success(), "eusbsp run --transport zenoh: {status}");
-    let a = csv_without_timing(&local.out.join("steps.csv"))?;
-    let b = csv_without_timing(&out.join("steps.csv"))?;
-    assert_eq!(a.1.len(), 3 * 3 * 16);
-    assert_eq!(a, b, "the Zenoh run differs from the in-process run");
+    let local = study::run(&experiment, &overrides(&dir.path().join("in-process"), 20))?;
+    let (header, rows) = csv_without_timing(&local.out.join("steps.csv"))?;
+    assert_eq!(rows.len(), 20 * 3 * 3 * 16);
+    let zenoh = |seed: u64, out: &Path| -> TestResult {
+        let status = Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+            .args(["run", &study.display().to_string(), "--transport", "zenoh"])
+            .args(["--runs", "10", "--seed", &seed.to_string(), "--out"])
+            .arg(out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()?;
+        assert!(
+            status.success(),
+            "eusbsp run --transport zenoh --seed {seed}: {status}"
+        );
+        Ok(())
+    };
+    let (quiet, loaded) = (dir.path().join("quiet"), dir.path().join("loaded"));
+    zenoh(1, &quiet)?;
+    let stop = AtomicBool::new(false);
+    std::thread::scope(|scope| -> TestResult {
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+        for _ in 0..cores {
+            scope.spawn(|| {
+                let mut x = 0u64;
+                while !stop.load(Ordering::Relaxed) {
+                    x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                }
+            });
+        }
+        let result = zenoh(11, &loaded);
+        stop.store(true, Ordering::Relaxed);
+        result
+    })?;
+    let mut zenoh_rows = csv_without_timing(&quiet.join("steps.csv"))?.1;
+    let (loaded_header, loaded_rows) = csv_without_timing(&loaded.join("steps.csv"))?;
+    assert_eq!(loaded_header, header);
+    zenoh_rows.extend(loaded_rows);
+    let run = header
+        .iter()
+        .position(|h| h == "run")
+        .ok_or("no run column")?;
+    for seed in 1..=20 {
+        let of = |rows: &[Vec<String>]| -> Vec<Vec<String>> {
+            rows.iter()
+                .filter(|r| r[run] == seed.to_string())
+                .cloned()
+                .collect()
+        };
+        assert_eq!(of(&zenoh_rows), of(&rows), "run {seed} over Zenoh differs");
+    }
     Ok(())
 }
 
-/// Robots 1 and 2 as processes, robot 3 played by the test: it joins the
-/// Zenoh mesh, sends corrupt, truncated, wrong-version and forged messages
-/// and never a valid stack. Robot 2 waits for robot 3 at step 6 (in range
-/// from then on) and is killed while it waits. Robot 1 refuses the messages,
-/// treats robots 2 and 3 as out of range after the timeout (step 13, when it
-/// comes in range) and finishes every step.
+/// Robots 1 and 2 as processes, robot 3 played by the test with the run's
+/// key: it joins the Zenoh mesh and sends corrupt, truncated, wrong-version,
+/// misattributed, forged (unsigned, another run's key) and replayed
+/// messages, and one valid stack, for step 5, that is then replayed. Robot 2
+/// waits for robot 3 at step 6 (in range from then on) and is killed while
+/// it waits. Robot 1 refuses the bad messages, sees robot 2 leave and robot
+/// 3 stay quiet when they come in range (step 13), and finishes every step.
 #[test]
-fn corrupt_messages_and_a_killed_robot_are_survived() -> TestResult {
-    use eusbsp::transport::{ZenohLink, ZenohOptions};
+fn corrupt_forged_replayed_messages_and_a_killed_robot_are_survived() -> TestResult {
+    use eusbsp::experiment::multirobot::run_key;
+    use eusbsp::transport::{Envelope, MessageKey, ZenohLink, ZenohOptions, MESSAGE_VERSION};
     let dir = tempfile::tempdir()?;
-    let port = port_base(20);
-    let study = sim_study(dir.path(), 20, port, 3.0)?;
+    let port = common::test_port_base(20);
+    let study = common::multirobot_sim_study(dir.path(), 20, port, 3.0)?;
+    let key = MessageKey::random()?;
     let spawn = |id: u32| {
         Command::new(env!("CARGO_BIN_EXE_eusbsp"))
             .args([
@@ -145,6 +160,7 @@ fn corrupt_messages_and_a_killed_robot_are_survived() -> TestResult {
                 "--out",
             ])
             .arg(dir.path().join(format!("robot-{id}.csv")))
+            .env(eusbsp::transport::KEY_VARIABLE, key.to_hex())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -156,21 +172,39 @@ fn corrupt_messages_and_a_killed_robot_are_survived() -> TestResult {
         timeout_s: 20.0,
         ..ZenohOptions::default()
     };
-    let mut robot3 = ZenohLink::open("multirobot-sim-1", 3, &[1, 2, 3], options)?;
-    let good =
-        br#"{"version":1,"run":"multirobot-sim-1","sender":3,"step":6,"stack":{"slots":{}}}"#;
-    for bad in [
-        b"\x00\xffnot json".to_vec(),
-        good[..good.len() / 2].to_vec(),
-        String::from_utf8_lossy(good)
-            .replace("\"version\":1", "\"version\":7")
-            .into_bytes(),
-        String::from_utf8_lossy(good)
-            .replace("\"sender\":3", "\"sender\":1")
-            .into_bytes(),
-    ] {
-        robot3.publish_raw(bad)?;
+    let run = run_key(&MultiRobotExperiment::load(&study)?, 1);
+    let mut robot3 = ZenohLink::open(&run, 3, &[1, 2, 3], options, key.clone())?;
+    let good = format!(
+        r#"{{"version":{MESSAGE_VERSION},"run":"{run}","sender":3,"step":6,"stack":{{"slots":{{}}}}}}"#
+    );
+    let valid_step_5 = eusbsp::transport::encode(
+        &Envelope {
+            version: MESSAGE_VERSION,
+            run: run.clone(),
+            sender: 3,
+            step: 5,
+            stack: eusbsp::beliefs::distributed::Stack::new(),
+        },
+        &key,
+    )?;
+    let bad = [
+        key.sign(b"\x00\xffnot json"),
+        key.sign(&good.as_bytes()[..good.len() / 2]),
+        key.sign(
+            good.replace(&format!("\"version\":{MESSAGE_VERSION}"), "\"version\":7")
+                .as_bytes(),
+        ),
+        key.sign(good.replace("\"sender\":3", "\"sender\":1").as_bytes()),
+        // Forged: a valid step-6 stack, unsigned and under another key.
+        good.clone().into_bytes(),
+        MessageKey::random()?.sign(good.as_bytes()),
+    ];
+    for bytes in bad.iter().cloned() {
+        robot3.publish_raw(bytes)?;
     }
+    robot3.publish_raw(valid_step_5.clone())?;
+    // Replayed: the same message again.
+    robot3.publish_raw(valid_step_5)?;
     // Robot 2 prints step 6, then waits (3 s) for robot 3's stack: kill it then.
     let stderr = robot2.stderr.take().ok_or("no stderr")?;
     let mut reached = false;
@@ -189,16 +223,160 @@ fn corrupt_messages_and_a_killed_robot_are_survived() -> TestResult {
     assert!(out.status.success(), "robot 1 failed:\n{stderr}");
     assert!(stdout.contains("robot 1: 60 rows"), "{stdout}");
     assert!(stdout.contains("silent: [2, 3]"), "{stdout}\n{stderr}");
+    for expected in [
+        "robot 2 left (its session closed) before sending its stack after step 13",
+        "robot 3 is alive but sent no stack within the timeout after step 13",
+        "claims to be from robot 1",
+        "format version 7",
+        "does not check out",
+        "for step 5 after step 5: a replay",
+    ] {
+        assert!(stderr.contains(expected), "{expected:?} not in\n{stderr}");
+    }
+    assert!(!stderr.contains(&key.to_hex()), "the key was printed");
     let refused: usize = stdout
         .rsplit("refused: ")
         .next()
         .and_then(|s| s.trim().parse().ok())
         .ok_or("no refusal count")?;
     assert_eq!(
-        refused, 4,
-        "robot 1 refused {refused} of the 4 bad messages:\n{stderr}"
+        refused,
+        bad.len() + 1,
+        "robot 1 refused {refused} of the {} bad messages:\n{stderr}",
+        bad.len() + 1
     );
     robot3.close()?;
+    Ok(())
+}
+
+/// A strict robot (as `eusbsp run --transport zenoh` starts them) stops
+/// with an error when a robot in range is not heard, and writes no rows;
+/// a run whose robots cannot all be heard fails, with no `steps.csv`.
+#[test]
+fn a_robot_not_heard_fails_a_strict_robot_and_the_run() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let study = common::multirobot_sim_study(dir.path(), 16, common::test_port_base(30), 0.5)?;
+    // Robot 2 alone: robots 1 and 3 never come.
+    let alone = dir.path().join("alone.toml");
+    edited_toml(&study, &alone, |t| {
+        let zenoh = t["multirobot"]["zenoh"].as_table_mut().unwrap();
+        zenoh.insert("start_timeout_s".into(), 1.0.into());
+    })?;
+    let rows = dir.path().join("robot-2.csv");
+    let out = Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+        .args([
+            "robot",
+            "--strict",
+            "--config",
+            &alone.display().to_string(),
+        ])
+        .args(["--id", "2", "--out"])
+        .arg(&rows)
+        .output()?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "a strict robot alone succeeded");
+    assert!(
+        stderr.contains("robot 1 never came up after step 0")
+            && stderr.contains("the rows could differ from the in-process run"),
+        "{stderr}"
+    );
+    assert!(!rows.exists(), "a failed robot wrote its rows");
+    // A whole run with a timeout no robot can meet.
+    let tight = dir.path().join("tight.toml");
+    edited_toml(&study, &tight, |t| {
+        let zenoh = t["multirobot"]["zenoh"].as_table_mut().unwrap();
+        set(zenoh, "timeout_s", 1e-6);
+    })?;
+    let out_dir = dir.path().join("run");
+    let out = Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+        .args(["run", &tight.display().to_string(), "--transport", "zenoh"])
+        .args(["--runs", "1", "--out"])
+        .arg(&out_dir)
+        .output()?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "the run succeeded:\n{stderr}");
+    assert!(stderr.contains("the run fails"), "{stderr}");
+    assert!(!out_dir.join("steps.csv").exists(), "steps.csv written");
+    Ok(())
+}
+
+/// Two runs over Zenoh at once, of one study on one machine (two shards),
+/// and a port of the study's block held by another process: each run finds
+/// free ports, and both equal the in-process run.
+#[test]
+fn concurrent_zenoh_runs_get_distinct_free_ports() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let port = common::test_port_base(40);
+    let study = common::multirobot_sim_study(dir.path(), 12, port, 20.0)?;
+    let _held = std::net::TcpListener::bind(("127.0.0.1", u16::try_from(port + 2)?))?;
+    let experiment = MultiRobotExperiment::load(&study)?;
+    let local = study::run(&experiment, &overrides(&dir.path().join("in-process"), 2))?;
+    let start = |seed: &str, out: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+            .args(["run", &study.display().to_string(), "--transport", "zenoh"])
+            .args(["--runs", "1", "--seed", seed, "--out"])
+            .arg(out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+    };
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let runs = [start("1", &a)?, start("2", &b)?];
+    for run in runs {
+        let out = run.wait_with_output()?;
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let (header, rows) = csv_without_timing(&local.out.join("steps.csv"))?;
+    let run_col = header.iter().position(|h| h == "run").ok_or("no run")?;
+    for (dir, seed) in [(&a, "1"), (&b, "2")] {
+        let (h, zenoh_rows) = csv_without_timing(&dir.join("steps.csv"))?;
+        let expected: Vec<_> = rows
+            .iter()
+            .filter(|r| r[run_col] == seed)
+            .cloned()
+            .collect();
+        assert_eq!((h, zenoh_rows), (header.clone(), expected), "run {seed}");
+    }
+    Ok(())
+}
+
+/// The parent of a run over Zenoh killed (SIGKILL: it cannot clean up)
+/// takes its robot processes with it: none is left holding its port.
+#[test]
+fn robots_die_with_their_run() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let study = common::multirobot_sim_study(dir.path(), 60, common::test_port_base(50), 20.0)?;
+    let mut parent = Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+        .args(["run", &study.display().to_string(), "--transport", "zenoh"])
+        .args(["--runs", "3", "--out"])
+        .arg(dir.path().join("out"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()?;
+    let children = || common::child_processes(parent.id());
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while children().len() < 3 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the robots never started"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let robots = children();
+    parent.kill()?;
+    parent.wait()?;
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while robots.iter().any(|pid| common::process_alive(*pid)) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "robots {robots:?} outlived their run by 10 s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
     Ok(())
 }
 

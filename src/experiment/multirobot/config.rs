@@ -64,6 +64,9 @@ pub struct MultiRobotExperiment {
     pub world: MultiRobotWorld,
     /// The study file (robot processes read it again).
     pub path: PathBuf,
+    /// SHA-256 of the study file's bytes: part of a run's Zenoh key, so
+    /// robots of two different files never exchange messages.
+    pub digest: [u8; 32],
 }
 
 #[derive(Deserialize)]
@@ -81,7 +84,8 @@ struct MultiRobotFile {
 impl MultiRobotExperiment {
     /// Reads and checks a study file; paths in it are relative to its folder.
     pub fn load(path: &Path) -> Result<Self> {
-        let file: MultiRobotFile = crate::fs::read_toml(path)?;
+        let text = crate::fs::read_text(path)?;
+        let file: MultiRobotFile = crate::fs::parse_toml(&text, path, "")?;
         crate::experiment::study::file::check_name(&file.name, path)?;
         let in_file = |e: Error| e.in_file(path);
         let world = match (file.world, file.scene, file.robots) {
@@ -107,6 +111,7 @@ impl MultiRobotExperiment {
             study: file.multirobot,
             world,
             path: path.to_path_buf(),
+            digest: crate::transport::auth::file_digest(text.as_bytes()),
         };
         experiment
             .study

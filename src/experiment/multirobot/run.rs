@@ -6,14 +6,14 @@
 use super::config::MultiRobotExperiment;
 use super::plots::{metrics_plot, per_robot_plot, tracks_plot};
 use super::results::{paired, step_row, summarise, StepRow, SummaryRow};
-use crate::beliefs::distributed::{Fusion, RealizationEstimate, RobotBeliefs};
+use crate::beliefs::distributed::{Fusion, RealizationEstimate, RobotBeliefs, Stack};
 use crate::experiment::study::rows::write_rows;
 use crate::experiment::study::PairedRow;
 use crate::experiment::study::{
     Progress, StudyContext, StudyKind, StudyOverrides, TransportKind, Written,
 };
 use crate::graph::Key;
-use crate::transport::{ZenohLink, ZenohOptions};
+use crate::transport::{MessageKey, Silence, ZenohLink, ZenohOptions, KEY_VARIABLE};
 use crate::viz::record::{MultiRobotFrame, MultiRobotRecorder};
 use crate::worlds::multirobot::MultiRobotScenario;
 use crate::{Error, Result};
@@ -26,8 +26,11 @@ pub struct RobotOutput {
     pub rows: Vec<StepRow>,
     /// Per step, per belief: what the recording draws (first run only).
     pub frames: Vec<MultiRobotFrame>,
-    /// Robots this one stopped hearing from (Zenoh), with the step.
-    pub silenced: Vec<(u32, usize)>,
+    /// Robots this one stopped hearing from (Zenoh), with the step and why.
+    pub silenced: Vec<(u32, usize, Silence)>,
+    /// The run's key was derived from the study file, not handed by a
+    /// parent: messages are checked for the same world, not authenticated.
+    pub derived_key: bool,
     /// Messages refused (Zenoh).
     pub rejected: Vec<String>,
     /// Bytes of each message sent (Zenoh).
@@ -37,11 +40,20 @@ pub struct RobotOutput {
 impl RobotOutput {
     /// What robot `id`'s user should know: robots it stopped hearing, messages refused.
     pub fn warnings(&self, id: u32) -> Vec<String> {
-        let silenced = self.silenced.iter().map(|(r, k)| {
-            format!("robot {id}: robot {r} silent after step {k}; out of range from then on")
+        let silenced = self.silenced.iter().map(|(r, k, why)| {
+            format!(
+                "robot {id}: robot {r} {} after step {k}; out of range from then on",
+                why.describe()
+            )
         });
         let refused = self.rejected.iter().map(|m| format!("robot {id}: {m}"));
-        silenced.chain(refused).collect()
+        let key = self.derived_key.then(|| {
+            format!(
+                "robot {id}: no {KEY_VARIABLE}: messages are checked against the study file and \
+                 seed, but not authenticated (`eusbsp run --transport zenoh` hands its robots a key)"
+            )
+        });
+        key.into_iter().chain(silenced).chain(refused).collect()
     }
 
     /// One line on what robot `id` did, its rows written to `rows`.
@@ -52,7 +64,7 @@ impl RobotOutput {
             self.rows.len(),
             rows.display(),
             self.message_bytes.len(),
-            self.silenced.iter().map(|(r, _)| *r).collect::<Vec<_>>(),
+            self.silenced.iter().map(|(r, _, _)| *r).collect::<Vec<_>>(),
             self.rejected.len()
         )
     }
@@ -162,7 +174,9 @@ pub fn team(
 }
 
 /// Step `k` of every robot in this process, then (but after the last step)
-/// each robot receives the stacks of those in range.
+/// each robot receives the stacks of those in range. Returns the stacks
+/// sent (robot index order; none after the last step): what a robot over
+/// Zenoh publishes after step `k`.
 #[allow(clippy::too_many_arguments)]
 pub fn team_step(
     experiment: &MultiRobotExperiment,
@@ -172,19 +186,20 @@ pub fn team_step(
     run: u64,
     keep: bool,
     outputs: &mut [RobotOutput],
-) -> Result<()> {
+) -> Result<Vec<Stack>> {
     for (i, (robot, out)) in robots.iter_mut().zip(outputs.iter_mut()).enumerate() {
         advance(experiment, scenario, i, robot, k, run, keep, out)?;
     }
-    if k < scenario.num_steps() {
-        let sent: Vec<_> = robots.iter().map(|r| r.stack().clone()).collect();
-        for (i, robot) in robots.iter_mut().enumerate() {
-            for j in contacts_of(scenario, i, k) {
-                robot.receive(&sent[j]);
-            }
+    if k == scenario.num_steps() {
+        return Ok(Vec::new());
+    }
+    let sent: Vec<Stack> = robots.iter().map(|r| r.stack().clone()).collect();
+    for (i, robot) in robots.iter_mut().enumerate() {
+        for j in contacts_of(scenario, i, k) {
+            robot.receive(&sent[j]);
         }
     }
-    Ok(())
+    Ok(sent)
 }
 
 /// Every robot of a run in this process.
@@ -210,31 +225,69 @@ pub fn run_in_process(
     Ok(outputs)
 }
 
-/// The Zenoh key chunk of a run.
-pub fn run_key(study: &str, seed: u64) -> String {
-    format!("{study}-{seed}")
+/// The Zenoh key chunk of a run: the study's name, the seed and the
+/// study file's digest (robots of another world under the same name are
+/// on other keys).
+pub fn run_key(experiment: &MultiRobotExperiment, seed: u64) -> String {
+    let digest: String = experiment.digest[..6]
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    format!("{}-{seed}-{digest}", experiment.name)
+}
+
+/// How one robot process joins its run over Zenoh.
+#[derive(Debug, Clone)]
+pub struct RobotLink {
+    pub id: u32,
+    pub seed: u64,
+    pub options: ZenohOptions,
+    /// Signs and checks the run's messages.
+    pub key: MessageKey,
+    /// A robot in range not heard is an error, not a warning (the rows
+    /// could differ from the in-process run).
+    pub strict: bool,
 }
 
 /// One robot of a run over Zenoh (the `eusbsp robot` command): the same
-/// steps as [`run_in_process`], its stacks sent and received over `link`.
+/// steps as [`run_in_process`], its stacks sent and received over Zenoh.
 pub fn run_robot_over_zenoh(
     experiment: &MultiRobotExperiment,
-    id: u32,
-    seed: u64,
-    options: ZenohOptions,
+    link: &RobotLink,
     keep: bool,
     progress: &dyn Fn(usize),
 ) -> Result<RobotOutput> {
+    let RobotLink {
+        id,
+        seed,
+        options,
+        ref key,
+        strict,
+    } = *link;
     let scenario = experiment.scenario(seed)?;
     let i = scenario
         .index_of(id)
         .ok_or_else(|| Error::invalid("--id", format!("the study has no robot {id}")))?;
     let ids: Vec<u32> = scenario.robots.iter().map(|r| r.id).collect();
-    let mut link = ZenohLink::open(&run_key(&experiment.name, seed), id, &ids, options)?;
+    let mut zenoh = ZenohLink::open(&run_key(experiment, seed), id, &ids, options, key.clone())?;
     let mut robot = robot_beliefs(experiment, &scenario, i)?;
     let mut out = RobotOutput::default();
-    for r in link.silent() {
-        out.silenced.push((*r, 0));
+    let silenced = |out: &mut RobotOutput, r: u32, k: usize, why: Silence| {
+        if strict {
+            return Err(Error::invalid(
+                "zenoh",
+                format!(
+                    "robot {r} {} after step {k}: the rows could differ from the in-process \
+                     run, so this robot stops",
+                    why.describe()
+                ),
+            ));
+        }
+        out.silenced.push((r, k, why));
+        Ok(())
+    };
+    for r in zenoh.silent().clone() {
+        silenced(&mut out, r, 0, Silence::NeverCame)?;
     }
     let steps = scenario.num_steps();
     for k in 1..=steps {
@@ -244,21 +297,22 @@ pub fn run_robot_over_zenoh(
         progress(k);
         if k < steps {
             out.message_bytes
-                .push(link.publish(k as u32, robot.stack())?);
+                .push(zenoh.publish(k as u32, robot.stack())?);
             let from: Vec<u32> = contacts_of(&scenario, i, k)
                 .iter()
                 .map(|j| ids[*j])
                 .collect();
-            let collected = link.collect(k as u32, &from)?;
+            let collected = zenoh.collect(k as u32, &from)?;
             for (_, stack) in &collected.stacks {
                 robot.receive(stack);
             }
-            out.silenced
-                .extend(collected.silenced.iter().map(|r| (*r, k)));
+            for (r, why) in collected.silenced {
+                silenced(&mut out, r, k, why)?;
+            }
         }
     }
-    out.rejected = std::mem::take(&mut link.rejected);
-    link.close()?;
+    out.rejected = std::mem::take(&mut zenoh.rejected);
+    zenoh.close()?;
     Ok(out)
 }
 
@@ -278,18 +332,94 @@ pub fn robot_files(dir: &Path, id: u32, seed: u64) -> (PathBuf, PathBuf) {
     )
 }
 
-/// One run over Zenoh: one `eusbsp robot` child per robot, waited for; a
-/// robot that fails is reported and the others' rows are kept.
+/// The robot processes of a run; those still running are killed (and
+/// reaped) when this is dropped: on a robot's failure, or the parent's error.
+struct Children(Vec<(u32, std::process::Child)>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, child) in &mut self.0 {
+            // Already ended is the one error here, and then nothing is left to do.
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// The ports a run's robots listen on, held for the run: one advisory
+/// lock file per port in the temporary folder (the operating system drops
+/// the locks with this process), so that two runs on one machine (two
+/// shards of a study) never take the same port.
+struct PortBlock {
+    base: u16,
+    _locks: Vec<std::fs::File>,
+}
+
+/// A block of ports, from the study's `port_base` up in steps of the
+/// robots' ids, that no other run holds and no process listens on now. A
+/// port taken by another program between this check and a robot's start
+/// makes that robot, and so the run, fail with the robot's error.
+fn free_ports(options: &ZenohOptions, ids: &[u32]) -> Result<PortBlock> {
+    const BLOCKS: u32 = 64;
+    let top = ids.iter().max().copied().unwrap_or(0);
+    'blocks: for block in 0..BLOCKS {
+        let base = u32::from(options.port_base) + block * (top + 1);
+        let Ok(base) = u16::try_from(base) else { break };
+        if u32::from(base) + top > 65535 {
+            break;
+        }
+        let mut locks = Vec::new();
+        for id in ids {
+            let port = u32::from(base) + id;
+            let path = std::env::temp_dir().join(format!("eusbsp-zenoh-port-{port}.lock"));
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .write(true)
+                .open(&path)
+                .map_err(|e| Error::io(&path, e))?;
+            match file.try_lock() {
+                Ok(()) => locks.push(file),
+                Err(std::fs::TryLockError::WouldBlock) => continue 'blocks,
+                Err(std::fs::TryLockError::Error(e)) => return Err(Error::io(&path, e)),
+            }
+        }
+        let listeners: std::io::Result<Vec<_>> = ids
+            .iter()
+            .map(|id| std::net::TcpListener::bind(("127.0.0.1", (u32::from(base) + id) as u16)))
+            .collect();
+        if listeners.is_ok() {
+            return Ok(PortBlock {
+                base,
+                _locks: locks,
+            });
+        }
+    }
+    Err(Error::invalid(
+        "multirobot.zenoh.port_base",
+        format!(
+            "no free ports on 127.0.0.1 for robots {ids:?} from port {} ({BLOCKS} blocks tried): \
+             other runs over Zenoh on this machine? set another port_base",
+            options.port_base
+        ),
+    ))
+}
+
+/// One run over Zenoh: one `eusbsp robot` child per robot, on free ports,
+/// with a fresh key, strict (a robot in range not heard fails it) and tied
+/// to this process. Any robot's failure fails the run and stops the others.
 fn run_over_zenoh(
     experiment: &MultiRobotExperiment,
     seed: u64,
     keep: bool,
     dir: &Path,
-    warnings: &mut Vec<String>,
 ) -> Result<Vec<RobotOutput>> {
     let exe = std::env::current_exe().map_err(|e| Error::io("the eusbsp executable", e))?;
-    let mut children = Vec::new();
-    for id in experiment.robot_ids() {
+    let ids = experiment.robot_ids();
+    let ports = free_ports(&experiment.study.zenoh, &ids)?;
+    let key = MessageKey::random()?;
+    let mut children = Children(Vec::new());
+    for &id in &ids {
         let (rows, frames) = robot_files(dir, id, seed);
         let mut cmd = std::process::Command::new(&exe);
         cmd.arg("robot")
@@ -299,42 +429,70 @@ fn run_over_zenoh(
             .arg(id.to_string())
             .arg("--seed")
             .arg(seed.to_string())
+            .arg("--port-base")
+            .arg(ports.base.to_string())
+            .arg("--strict")
+            .arg("--parent")
+            .arg(std::process::id().to_string())
             .arg("--out")
-            .arg(&rows);
+            .arg(&rows)
+            .env(KEY_VARIABLE, key.to_hex())
+            // Its summary line is for a user running it by hand; its
+            // progress, warnings and errors (stderr) are shown.
+            .stdout(std::process::Stdio::null());
         if keep {
             cmd.arg("--frames").arg(&frames);
         }
         let child = cmd
             .spawn()
             .map_err(|e| Error::io(&exe, e).context(format!("starting robot {id}")))?;
-        children.push((id, child));
+        children.0.push((id, child));
     }
-    let mut outputs = Vec::new();
-    for (id, mut child) in children {
-        let status = child
-            .wait()
-            .map_err(|e| Error::io(&exe, e).context(format!("waiting for robot {id}")))?;
-        let (rows, frames) = robot_files(dir, id, seed);
-        if !status.success() {
-            warnings.push(format!(
-                "run {seed}: robot {id} ended with {status}; the other robots' rows are kept"
-            ));
-            continue;
+    let mut running: Vec<usize> = (0..children.0.len()).collect();
+    while !running.is_empty() {
+        let mut still = Vec::new();
+        for i in running {
+            let (id, child) = &mut children.0[i];
+            let status = child
+                .try_wait()
+                .map_err(|e| Error::io(&exe, e).context(format!("waiting for robot {id}")))?;
+            match status {
+                None => still.push(i),
+                Some(status) if status.success() => {}
+                Some(status) => {
+                    return Err(Error::invalid(
+                        format!("run {seed} over Zenoh"),
+                        format!(
+                            "robot {id} ended with {status} (its error is above); the other \
+                             robots were stopped and the run fails, since its rows could differ \
+                             from the in-process run"
+                        ),
+                    ));
+                }
+            }
         }
-        let mut out = RobotOutput {
-            rows: read_rows(&rows)?,
-            ..RobotOutput::default()
-        };
-        if keep {
-            let text = crate::fs::read_text(&frames)?;
-            out.frames = serde_json::from_str(&text).map_err(|e| Error::File {
-                path: frames.clone(),
-                message: format!("robot frames: {e}"),
-            })?;
+        running = still;
+        if !running.is_empty() {
+            std::thread::sleep(std::time::Duration::from_millis(20));
         }
-        outputs.push(out);
     }
-    Ok(outputs)
+    ids.iter()
+        .map(|&id| {
+            let (rows, frames) = robot_files(dir, id, seed);
+            let mut out = RobotOutput {
+                rows: read_rows(&rows)?,
+                ..RobotOutput::default()
+            };
+            if keep {
+                let text = crate::fs::read_text(&frames)?;
+                out.frames = serde_json::from_str(&text).map_err(|e| Error::File {
+                    path: frames.clone(),
+                    message: format!("robot frames: {e}"),
+                })?;
+            }
+            Ok(out)
+        })
+        .collect()
 }
 
 /// Rows written by a robot process.
@@ -365,11 +523,16 @@ pub struct RobotRequest {
     pub frames: Option<PathBuf>,
     pub port_base: Option<u16>,
     pub timeout_s: Option<f64>,
+    /// A robot in range not heard fails this one.
+    pub strict: bool,
+    /// Exit when this process (the run's parent) is gone.
+    pub parent: Option<u32>,
 }
 
 /// Runs one robot process: loads the study, checks the outputs, runs the
 /// robot over Zenoh (`progress` after each step) and writes its rows and
-/// frames. Returns what it did (what it heard, refused and sent).
+/// frames. Returns what it did (what it heard, refused and sent). Its key
+/// is [`KEY_VARIABLE`]'s, or derived from the study file and seed.
 pub fn run_robot(request: &RobotRequest, progress: &dyn Fn(usize)) -> Result<RobotOutput> {
     let RobotRequest {
         config,
@@ -379,7 +542,12 @@ pub fn run_robot(request: &RobotRequest, progress: &dyn Fn(usize)) -> Result<Rob
         frames,
         port_base,
         timeout_s,
+        strict,
+        parent,
     } = request;
+    if let Some(pid) = parent {
+        exit_with_parent(*id, *pid);
+    }
     let experiment = MultiRobotExperiment::load(config)?;
     let mut options = experiment.study.zenoh;
     if let Some(p) = port_base {
@@ -394,10 +562,33 @@ pub fn run_robot(request: &RobotRequest, progress: &dyn Fn(usize)) -> Result<Rob
         outputs.push(("--frames", f.as_path()));
     }
     crate::fs::check_outputs_spare_inputs(&[config], &outputs)?;
-    let output = run_robot_over_zenoh(&experiment, *id, seed, options, frames.is_some(), progress)
+    let handed = MessageKey::from_environment()?;
+    let derived_key = handed.is_none();
+    let link = RobotLink {
+        id: *id,
+        seed,
+        options,
+        key: handed.unwrap_or_else(|| MessageKey::derived(&experiment.digest, seed)),
+        strict: *strict,
+    };
+    let mut output = run_robot_over_zenoh(&experiment, &link, frames.is_some(), progress)
         .map_err(|e| e.context(format!("robot {id} of {}, run {seed}", experiment.name)))?;
+    output.derived_key = derived_key;
     write_robot_output(&output, out, frames.as_deref())?;
     Ok(output)
+}
+
+/// Ends this process when process `parent` is no longer its parent (it
+/// died, even by SIGKILL): a robot never outlives its run, holding its port.
+fn exit_with_parent(id: u32, parent: u32) {
+    let watch = move || loop {
+        if std::os::unix::process::parent_id() != parent {
+            eprintln!("robot {id}: the run's process {parent} is gone; stopping");
+            std::process::exit(1);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
+    std::thread::spawn(watch);
 }
 
 /// Writes a robot process's rows and frames (the `robot` command).
@@ -411,11 +602,9 @@ pub fn write_robot_output(out: &RobotOutput, rows: &Path, frames: Option<&Path>)
     Ok(())
 }
 
-/// One run of a multi-robot study: every robot's output, and the warnings
-/// of robots that failed.
+/// One run of a multi-robot study: every robot's output.
 pub struct MultiRobotRun {
     outputs: Vec<RobotOutput>,
-    written: Written,
 }
 
 /// The multi-robot study (docs/design.md#multi-robot): per run, every
@@ -451,7 +640,6 @@ impl StudyKind for MultiRobotExperiment {
 
     fn run_unit(&self, seed: &u64, context: &StudyContext) -> Result<MultiRobotRun> {
         let keep = *seed == context.seed;
-        let mut written = Written::default();
         let outputs = match context.overrides.transport {
             TransportKind::InProcess => {
                 let scenario = self.scenario(*seed)?;
@@ -460,11 +648,11 @@ impl StudyKind for MultiRobotExperiment {
             TransportKind::Zenoh => {
                 let dir = robots_dir(context);
                 std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-                run_over_zenoh(self, *seed, keep, &dir, &mut written.warnings)?
+                run_over_zenoh(self, *seed, keep, &dir)?
             }
         };
         context.tick();
-        Ok(MultiRobotRun { outputs, written })
+        Ok(MultiRobotRun { outputs })
     }
 
     fn finish(
@@ -479,10 +667,7 @@ impl StudyKind for MultiRobotExperiment {
         }
         let results: Vec<(u64, Vec<RobotOutput>)> = runs
             .into_iter()
-            .map(|(seed, run)| {
-                written.append(run.written);
-                (seed, run.outputs)
-            })
+            .map(|(seed, run)| (seed, run.outputs))
             .collect();
         write_outputs(self, &results, context, written)
     }

@@ -133,3 +133,58 @@ pub fn run_closed_loop<S: eusbsp::experiment::StudySource>(
 > {
     eusbsp::experiment::study::run(&eusbsp::experiment::ClosedLoopStudy(source), overrides)
 }
+
+/// The processes whose parent is `parent` (Linux: from /proc).
+pub fn child_processes(parent: u32) -> Vec<u32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            // /proc/PID/stat: "pid (comm) state ppid …"; comm may hold spaces.
+            std::fs::read_to_string(format!("/proc/{pid}/stat"))
+                .ok()
+                .and_then(|s| {
+                    let after = s.rsplit_once(')')?.1;
+                    after.split_whitespace().nth(1)?.parse::<u32>().ok()
+                })
+                == Some(parent)
+        })
+        .collect()
+}
+
+/// Whether process `pid` is alive (a zombie, ended but not yet reaped by
+/// its parent, is not).
+pub fn process_alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| Some(s.rsplit_once(')')?.1.split_whitespace().next()? != "Z"))
+        .unwrap_or(false)
+}
+
+/// A Zenoh port base no other test of this process uses (each test its
+/// own offset) and unlikely to be taken by another process.
+pub fn test_port_base(offset: u16) -> i64 {
+    20000 + i64::from((std::process::id() % 400) as u16) * 100 + i64::from(offset)
+}
+
+/// The simulated multi-robot study with `steps` steps and its Zenoh table
+/// set, written to `dir`.
+pub fn multirobot_sim_study(
+    dir: &Path,
+    steps: i64,
+    port: i64,
+    timeout_s: f64,
+) -> Result<PathBuf, Box<dyn std::error::Error>> {
+    let path = dir.join("multirobot-sim.toml");
+    edited_toml(&repo("experiments/multirobot-sim.toml"), &path, |t| {
+        set(t["world"].as_table_mut().unwrap(), "steps", steps);
+        let m = t["multirobot"].as_table_mut().unwrap();
+        let mut zenoh = toml::Table::new();
+        zenoh.insert("port_base".into(), port.into());
+        zenoh.insert("timeout_s".into(), timeout_s.into());
+        m.insert("zenoh".into(), zenoh.into());
+    })?;
+    Ok(path)
+}
