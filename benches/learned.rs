@@ -37,7 +37,8 @@ fn query(c: &mut Criterion) {
         &dir.path().join("m"),
         &indicatif::ProgressBar::hidden(),
     )
-    .expect("train");
+    .expect("train")
+    .0;
     let viewpoints: Vec<Viewpoint> = (0..64)
         .map(|i| Viewpoint {
             psi: -3.1 + 0.097 * i as f64,

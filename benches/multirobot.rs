@@ -9,7 +9,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use eusbsp::experiment::multirobot::{
     team, team_step, MultiRobotExperiment, MultiRobotWorld, RobotOutput,
 };
-use eusbsp::transport::{decode, encode, Envelope, MESSAGE_VERSION};
+use eusbsp::transport::{decode, encode, Envelope, MessageKey, MESSAGE_VERSION};
 use std::hint::black_box;
 use std::path::Path;
 
@@ -65,6 +65,8 @@ fn messages(c: &mut Criterion) {
     let mut robots = team(&e, &scenario).expect("team");
     let mut outputs = vec![RobotOutput::default(); robots.len()];
     let mut sizes = Vec::new();
+    // Signed as every message is (the tag's cost is in the timings).
+    let key = MessageKey::derived(b"bench", 1);
     for k in 1..=scenario.num_steps() {
         team_step(&e, &scenario, &mut robots, k, 1, false, &mut outputs).expect("step");
         let envelope = Envelope {
@@ -76,7 +78,7 @@ fn messages(c: &mut Criterion) {
         };
         sizes.push((
             k,
-            encode(&envelope).expect("encode").len(),
+            encode(&envelope, &key).expect("encode").len(),
             envelope.stack.num_realizations(),
         ));
     }
@@ -94,14 +96,14 @@ fn messages(c: &mut Criterion) {
         step: 60,
         stack: robots[0].stack().clone(),
     };
-    let bytes = encode(&envelope).expect("encode");
+    let bytes = encode(&envelope, &key).expect("encode");
     let mut group = c.benchmark_group("multirobot_message");
     group.sample_size(20);
     group.bench_function("encode", |b| {
-        b.iter(|| black_box(encode(&envelope).expect("encode")))
+        b.iter(|| black_box(encode(&envelope, &key).expect("encode")))
     });
     group.bench_function("decode", |b| {
-        b.iter(|| black_box(decode(&bytes, 1 << 30, "bench").expect("decode")))
+        b.iter(|| black_box(decode(&bytes, 1 << 30, "bench", &key).expect("decode")))
     });
     group.finish();
 }

@@ -66,15 +66,20 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 /// `eusbsp simulate`.
 fn simulate_log(args: SimulateArgs) -> anyhow::Result<()> {
     let SimulateArgs { config, seed, out } = args;
-    let experiment = match &config {
-        Some(path) => ExperimentConfig::load(path)?,
-        None => ExperimentConfig::embedded_default()?,
-    };
+    // Everything read (the config, the model it names) is noted: the
+    // output is checked against all of it before it is written.
+    let (simulated, inputs) = eusbsp::experiment::paths::reads_during(|| -> anyhow::Result<_> {
+        let experiment = match &config {
+            Some(path) => ExperimentConfig::load(path)?,
+            None => ExperimentConfig::embedded_default()?,
+        };
+        let log = simulate(&experiment.world, seed)
+            .with_context(|| format!("simulating {}", experiment.name))?;
+        Ok((experiment, log))
+    });
+    let (experiment, log) = simulated?;
     let out = out.unwrap_or_else(|| RunPaths::of_study(&experiment.name).shared_log(seed));
-    let inputs: Vec<&std::path::Path> = config.as_deref().into_iter().collect();
     check_outputs_spare_inputs(&inputs, &[("--out", &out)])?;
-    let log = simulate(&experiment.world, seed)
-        .with_context(|| format!("simulating {}", experiment.name))?;
     log.write(&out)?;
     say!("wrote {}\n{}", out.display(), log.summary());
     Ok(())

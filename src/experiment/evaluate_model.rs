@@ -47,6 +47,7 @@ pub fn evaluate_model(request: &EvaluateModelRequest) -> Result<EvaluatedModel> 
     )?;
     let learned = LearnedModel::load(model)?;
     let bytes = std::fs::read(data).map_err(|e| Error::io(data, e))?;
+    crate::fs::note_read(data);
     let set = TrainingSet::read_csv(data)?;
     let reference = match reference {
         Some(name) => Some(

@@ -37,7 +37,8 @@ pub struct Inferred {
     pub summary: Option<String>,
 }
 
-/// Runs the request: checks every output, infers, writes.
+/// Runs the request: reads the log (and the model it names), checks every
+/// output against every file read, infers, writes.
 pub fn infer_log(request: &InferRequest) -> Result<Inferred> {
     let InferRequest {
         method,
@@ -52,21 +53,25 @@ pub fn infer_log(request: &InferRequest) -> Result<Inferred> {
     let target = recording
         .clone()
         .unwrap_or_else(|| RecordingTarget::File(paths.recording(&method.name())));
-    let rrd = match &target {
-        RecordingTarget::File(p) => Some(p.clone()),
-        _ => None,
-    };
+    let rrd = target.file_for(paths.seed());
     let mut outputs = vec![("--out", out.as_path())];
     outputs.extend(plot.as_deref().map(|p| ("--plot", p)));
     outputs.extend(rrd.as_deref().map(|p| ("--rrd", p)));
-    check_outputs_spare_inputs(&[log], &outputs)?;
     for &(flag, path) in &outputs {
         check_output_path(flag, path, false)?;
     }
     if plot.is_some() {
         crate::viz::plot::check_font()?;
     }
-    let measurements = MeasurementLog::read(log)?;
+    // The model the log names is loaded too, so that its manifest and
+    // weights are among the files read (and protected).
+    let (measurements, reads) = crate::fs::reads_during(|| -> Result<MeasurementLog> {
+        let measurements = MeasurementLog::read(log)?;
+        measurements.header.classifier_model.build()?;
+        Ok(measurements)
+    });
+    let measurements = measurements?;
+    check_outputs_spare_inputs(&reads, &outputs)?;
     let posterior = method
         .infer(&measurements, &Default::default())
         .map_err(|e| e.context(format!("{} inference on {}", method.name(), log.display())))?;

@@ -20,6 +20,9 @@ pub struct Study {
     /// `None`: the embedded default study.
     file: Option<PathBuf>,
     text: String,
+    /// Every file read loading it (the study file, scenes, models): no
+    /// output may be one of them.
+    inputs: Vec<PathBuf>,
 }
 
 /// What `eusbsp run` wrote: the folder, every file (the report's last), the
@@ -36,6 +39,18 @@ pub struct StudyOutcome {
 /// has `[sequence]` or `[detections]`, a replayed scene when it has
 /// `[scene]` ([`ReplayExperiment`]), else a simulated world.
 pub fn load(path: &Path) -> Result<Study> {
+    let (study, inputs) = crate::fs::reads_during(|| load_kind(path));
+    let (kind, text) = study?;
+    Ok(Study {
+        kind,
+        file: Some(path.to_path_buf()),
+        text,
+        inputs,
+    })
+}
+
+/// A study file's kind, loaded, and its text.
+fn load_kind(path: &Path) -> Result<(Box<dyn AnyStudy>, String)> {
     let text = crate::fs::read_text(path)?;
     let table: toml::Table = crate::fs::parse_toml(&text, path, "invalid experiment config: ")?;
     let kind: Box<dyn AnyStudy> = if table.contains_key("multirobot") {
@@ -49,11 +64,7 @@ pub fn load(path: &Path) -> Result<Study> {
     } else {
         Box::new(ClosedLoopStudy(ExperimentConfig::from_toml(&text, path)?))
     };
-    Ok(Study {
-        kind,
-        file: Some(path.to_path_buf()),
-        text,
-    })
+    Ok((kind, text))
 }
 
 impl Study {
@@ -63,6 +74,7 @@ impl Study {
             kind: Box::new(ClosedLoopStudy(ExperimentConfig::embedded_study()?)),
             file: None,
             text: DEFAULT_STUDY.to_string(),
+            inputs: Vec::new(),
         })
     }
 
@@ -88,7 +100,7 @@ impl Study {
         let started = std::time::SystemTime::now();
         let finished = self
             .kind
-            .run(overrides)
+            .run(overrides, &self.inputs)
             .map_err(|e| e.context(format!("running the study {}", self.name())))?;
         let mut written = finished.written;
         let provenance = Provenance::of_run(
@@ -116,7 +128,7 @@ trait AnyStudy {
     fn kind(&self) -> &'static str;
     fn name(&self) -> &str;
     fn uses_transport(&self) -> bool;
-    fn run(&self, overrides: &StudyOverrides) -> Result<study::Finished<()>>;
+    fn run(&self, overrides: &StudyOverrides, inputs: &[PathBuf]) -> Result<study::Finished<()>>;
 }
 
 impl<K: StudyKind> AnyStudy for K {
@@ -129,8 +141,8 @@ impl<K: StudyKind> AnyStudy for K {
     fn uses_transport(&self) -> bool {
         K::USES_TRANSPORT
     }
-    fn run(&self, overrides: &StudyOverrides) -> Result<study::Finished<()>> {
-        let f = study::run(self, overrides)?;
+    fn run(&self, overrides: &StudyOverrides, inputs: &[PathBuf]) -> Result<study::Finished<()>> {
+        let f = study::run_with_inputs(self, overrides, inputs)?;
         Ok(study::Finished {
             out: f.out,
             seeds: f.seeds,

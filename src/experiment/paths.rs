@@ -1,7 +1,9 @@
 //! Every file name a study or an inference writes, in one place
 //! (docs/design.md#results).
 
-pub use crate::fs::{check_output_path, check_outputs_spare_inputs};
+pub use crate::fs::{
+    check_folder_spares_inputs, check_output_path, check_outputs_spare_inputs, reads_during,
+};
 use crate::viz::record::RecordingTarget;
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
@@ -52,6 +54,26 @@ impl RunPaths {
             check_output_path("--rrd", &file, false)?;
         }
         Ok(())
+    }
+
+    /// The one output rule for a study (docs/design.md#outputs): its folder
+    /// holds none of `inputs`, and the recordings of the runs `recorded`
+    /// (the default `run-{seed}.rrd` when `recording` is `None`) are
+    /// distinct files, none of them an input.
+    pub fn check_outputs(
+        &self,
+        recording: Option<&RecordingTarget>,
+        recorded: &[u64],
+        inputs: &[PathBuf],
+    ) -> Result<()> {
+        check_folder_spares_inputs("--out", &self.out, inputs)?;
+        let default = RecordingTarget::File(self.recording_template());
+        let files: Vec<PathBuf> = recorded
+            .iter()
+            .filter_map(|seed| recording.unwrap_or(&default).file_for(*seed))
+            .collect();
+        let outputs: Vec<(&str, &Path)> = files.iter().map(|f| ("--rrd", f.as_path())).collect();
+        check_outputs_spare_inputs(inputs, &outputs)
     }
 
     /// Takes the folder for one run of a study: creates it and locks

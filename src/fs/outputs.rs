@@ -24,43 +24,86 @@ fn resolved(path: &Path) -> PathBuf {
     }
 }
 
-/// Refuses an output that is one of the inputs (also under another name):
+/// The one rule for every command's outputs (docs/design.md#outputs):
+/// refuses an output that is one of the inputs (also under another name):
 /// writing it would destroy the input; and two outputs onto one path (the
-/// second would replace the first). `outputs` pairs what names each output
-/// in the error (e.g. its flag) with its path; pass only the outputs given.
-pub fn check_outputs_spare_inputs(inputs: &[&Path], outputs: &[(&str, &Path)]) -> Result<()> {
+/// second would replace the first). `inputs` are every file the command
+/// reads (its [`super::reads_during`] reads, with those named on the command
+/// line); `outputs` pairs what names each output in the error (e.g. its
+/// flag) with its path, after any `{seed}` is substituted.
+pub fn check_outputs_spare_inputs<P: AsRef<Path>>(
+    inputs: &[P],
+    outputs: &[(&str, &Path)],
+) -> Result<()> {
     for (i, &(what, out)) in outputs.iter().enumerate() {
         let here = resolved(out);
         if let Some(&(other, other_path)) = outputs[..i]
             .iter()
             .find(|(_, earlier)| resolved(earlier) == here)
         {
-            return Err(Error::invalid(
-                what,
+            let message = if other == what {
+                format!(
+                    "{} is written more than once (another run's {other} is {}): one would \
+                     replace the other; put {{seed}} in the name",
+                    out.display(),
+                    other_path.display()
+                )
+            } else {
                 format!(
                     "{} is also the output of {other} ({}): one would replace the other; \
                      choose another path",
                     out.display(),
                     other_path.display()
-                ),
-            ));
+                )
+            };
+            return Err(Error::invalid(what, message));
         }
     }
     let canonical = |p: &Path| std::fs::canonicalize(p).ok();
+    let inputs: Vec<(&Path, Option<PathBuf>)> = inputs
+        .iter()
+        .map(|p| (p.as_ref(), canonical(p.as_ref())))
+        .collect();
     for &(what, out) in outputs {
         // An output that does not exist yet cannot be an input.
         let Some(out_path) = canonical(out) else {
             continue;
         };
-        if let Some(input) = inputs
-            .iter()
-            .find(|i| canonical(i).as_ref() == Some(&out_path))
-        {
+        if let Some((input, _)) = inputs.iter().find(|(_, c)| c.as_ref() == Some(&out_path)) {
             return Err(Error::invalid(
                 what,
                 format!(
                     "{} is also an input ({}): writing it would destroy it; choose another path",
                     out.display(),
+                    input.display()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Refuses an output folder that directly holds one of the inputs: the
+/// files a command writes there (fixed names, `study.toml` among them)
+/// could replace it. `what` names the folder (its flag).
+pub fn check_folder_spares_inputs<P: AsRef<Path>>(
+    what: &str,
+    folder: &Path,
+    inputs: &[P],
+) -> Result<()> {
+    let here = resolved(folder);
+    for input in inputs {
+        let input = input.as_ref();
+        let Ok(canonical) = std::fs::canonicalize(input) else {
+            continue;
+        };
+        if canonical.parent() == Some(here.as_path()) {
+            return Err(Error::invalid(
+                what,
+                format!(
+                    "{} holds {}, which this command reads: what it writes there could \
+                     replace it; choose another folder",
+                    folder.display(),
                     input.display()
                 ),
             ));

@@ -8,6 +8,7 @@ use std::path::Path;
 /// The UTF-8 text of `path` without a leading BOM.
 pub(crate) fn read_text(path: &Path) -> Result<String> {
     let mut text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    super::note_read(path);
     if text.starts_with('\u{feff}') {
         text.drain(..'\u{feff}'.len_utf8());
     }

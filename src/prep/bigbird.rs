@@ -240,6 +240,7 @@ pub struct Mask {
 impl Mask {
     pub fn read(path: &Path) -> Result<Self> {
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        crate::fs::note_read(path);
         Self::parse(&bytes).map_err(|message| Error::File {
             path: path.to_path_buf(),
             message,

@@ -17,6 +17,7 @@ impl MatFile {
     /// corrupt file is an error naming it, never a panic.
     pub fn read(path: &Path) -> Result<Self> {
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        crate::fs::note_read(path);
         let file_error = |message: String| Error::File {
             path: path.to_path_buf(),
             message,

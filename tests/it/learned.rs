@@ -78,7 +78,8 @@ fn training_recovers_the_analytic_model() -> TestResult {
         &TrainingConfig::default(),
         &dir.path().join("m"),
         &hidden_bar(),
-    )?;
+    )?
+    .0;
     let truth = reference("sim-equal-cov")?;
     let set = eusbsp::models::training_set::TrainingSet::read_csv(&data)?;
     let report = evaluate(&model, &set, &std::fs::read(&data)?, Some(truth.as_ref()))?;
@@ -112,7 +113,8 @@ fn a_larger_kappa_closes_the_lemma_gap() -> TestResult {
             &quick_config(kappa, 150),
             &dir.path().join(format!("m{k}")),
             &hidden_bar(),
-        )?;
+        )?
+        .0;
         let report = evaluate(&model, &set, &bytes, Some(truth.as_ref()))?;
         let r = report.reference.ok_or("no reference error")?;
         gaps.push((r.model_gap_mean, r.rms_cov, r.reference_gap_mean));
@@ -136,15 +138,16 @@ fn a_saved_model_reloads_bit_identically_and_training_reproduces() -> TestResult
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-equal-cov", 60, 3)?;
     let config = quick_config(0.005, 5);
-    let trained = train_to_folder(&data, &config, &dir.path().join("m"), &hidden_bar())?;
+    let trained = train_to_folder(&data, &config, &dir.path().join("m"), &hidden_bar())?.0;
     let loaded = LearnedModel::load(&dir.path().join("m"))?;
-    let again = train_to_folder(&data, &config, &dir.path().join("m2"), &hidden_bar())?;
+    let again = train_to_folder(&data, &config, &dir.path().join("m2"), &hidden_bar())?.0;
     let other = train_to_folder(
         &data,
         &TrainingConfig { seed: 9, ..config },
         &dir.path().join("m3"),
         &hidden_bar(),
-    )?;
+    )?
+    .0;
     let mut rng = rand::rngs::StdRng::seed_from_u64(4);
     let mut differs = false;
     for _ in 0..50 {
@@ -172,7 +175,7 @@ fn trainings_in_parallel_threads_reproduce_bit_for_bit() -> TestResult {
     let dir = tempfile::tempdir()?;
     let data = simulated_set(dir.path(), "d", "sim-unequal-cov", 60, 7)?;
     let config = quick_config(0.005, 30);
-    let alone = train_to_folder(&data, &config, &dir.path().join("alone"), &hidden_bar())?;
+    let alone = train_to_folder(&data, &config, &dir.path().join("alone"), &hidden_bar())?.0;
     let models = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..6u64)
             .map(|i| {
@@ -185,7 +188,7 @@ fn trainings_in_parallel_threads_reproduce_bit_for_bit() -> TestResult {
                         ..base.clone()
                     };
                     let out = dir.join(format!("t{i}"));
-                    train_to_folder(data, &config, &out, &hidden_bar()).map(|m| (seed, m))
+                    train_to_folder(data, &config, &out, &hidden_bar()).map(|(m, _)| (seed, m))
                 })
             })
             .collect();
@@ -231,7 +234,8 @@ fn the_grid_agrees_with_the_networks() -> TestResult {
         &quick_config(0.005, 40),
         &dir.path().join("m"),
         &hidden_bar(),
-    )?;
+    )?
+    .0;
     let mut rng = rand::rngs::StdRng::seed_from_u64(6);
     let mut worst: f64 = 0.0;
     for i in 0..2000 {
@@ -376,8 +380,10 @@ fn a_learned_model_drives_simulation_and_inference() -> TestResult {
 }
 
 /// `train --out` replaces a model folder but never anything else: a folder
-/// of other files or a plain file at `--out` is refused before training,
-/// and left as it was.
+/// of other files, a plain file, or a folder whose `manifest.json` is not a
+/// model's at `--out` is refused before training, and left as it was. A
+/// model folder gets the new manifest and weights; its other files (notes,
+/// plots) are kept and listed.
 #[test]
 fn training_never_replaces_what_is_not_a_model_folder() -> TestResult {
     let dir = tempfile::tempdir()?;
@@ -388,20 +394,135 @@ fn training_never_replaces_what_is_not_a_model_folder() -> TestResult {
     std::fs::write(notes.join("todo.txt"), "keep me")?;
     let file = dir.path().join("file.txt");
     std::fs::write(&file, "keep me too")?;
-    for out in [&notes, &file] {
+    let extension = dir.path().join("extension");
+    std::fs::create_dir(&extension)?;
+    let foreign = r#"{"manifest_version": 3, "name": "a browser extension"}"#;
+    std::fs::write(extension.join("manifest.json"), foreign)?;
+    std::fs::write(extension.join("background.js"), "keep")?;
+    for (out, expected) in [
+        (&notes, "is not a model folder"),
+        (&file, "is not a model folder"),
+        (&extension, "holds a manifest.json that is not a model's"),
+    ] {
         let err = train_to_folder(&data, &config, out, &hidden_bar())
             .err()
             .ok_or("replaced what is not a model folder")?
             .to_string();
-        assert!(err.contains("is not a model folder"), "{err}");
+        assert!(err.contains(expected), "{err}");
     }
     assert_eq!(std::fs::read_to_string(notes.join("todo.txt"))?, "keep me");
     assert_eq!(std::fs::read_to_string(&file)?, "keep me too");
-    // A model folder is replaced whole.
+    assert_eq!(
+        std::fs::read_to_string(extension.join("manifest.json"))?,
+        foreign
+    );
+    assert_eq!(
+        std::fs::read_to_string(extension.join("background.js"))?,
+        "keep"
+    );
+    // A model folder: new manifest and weights, the user's files kept.
     let model = dir.path().join("m");
-    train_to_folder(&data, &config, &model, &hidden_bar())?;
-    train_to_folder(&data, &config, &model, &hidden_bar())?;
-    assert!(LearnedModel::load(&model).is_ok());
+    let (_, kept) = train_to_folder(&data, &config, &model, &hidden_bar())?;
+    assert!(kept.is_empty());
+    std::fs::write(model.join("notes.txt"), "my notes")?;
+    let (_, kept) = train_to_folder(&data, &quick_config(0.5, 2), &model, &hidden_bar())?;
+    assert_eq!(kept, vec![model.join("notes.txt")]);
+    assert_eq!(
+        std::fs::read_to_string(model.join("notes.txt"))?,
+        "my notes"
+    );
+    assert_eq!(LearnedModel::load(&model)?.manifest().kappa, 0.5);
+    Ok(())
+}
+
+/// Every output is checked against every file a command reads — the model
+/// that a study, its world or a log names (manifest and weights) too, not
+/// only the files on the command line — and refused before anything is
+/// written, the model's bytes unchanged.
+#[test]
+fn no_output_lands_on_the_model_a_command_reads() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let data = simulated_set(dir.path(), "d", "sim-equal-cov", 20, 3)?;
+    let model = dir.path().join("m");
+    train_to_folder(&data, &quick_config(0.0, 2), &model, &hidden_bar())?;
+    let study = dir.path().join("s.toml");
+    common::edited_toml(
+        &common::repo("experiments/sim-inference-five-objects.toml"),
+        &study,
+        |t| {
+            let mut spec = toml::Table::new();
+            spec.insert("kind".into(), "file".into());
+            spec.insert("path".into(), model.display().to_string().into());
+            common::set(t["world"].as_table_mut().unwrap(), "classifier_model", spec);
+        },
+    )?;
+    let log = dir.path().join("run-1.measurements.jsonl");
+    let eusbsp = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+            .args(args)
+            .output()
+    };
+    let made = eusbsp(&[
+        "simulate",
+        "--config",
+        study.to_str().ok_or("path")?,
+        "--out",
+        log.to_str().ok_or("path")?,
+    ])?;
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let files = [model.join("weights.bpk"), model.join("manifest.json")];
+    let before: Vec<Vec<u8>> = files.iter().map(std::fs::read).collect::<Result<_, _>>()?;
+    let (s, l) = (study.display().to_string(), log.display().to_string());
+    let (weights, manifest) = (
+        files[0].display().to_string(),
+        files[1].display().to_string(),
+    );
+    let r = dir.path().join("r").display().to_string();
+    let m = model.display().to_string();
+    let cases: [(&[&str], &str); 6] = [
+        (
+            &["simulate", "--config", &s, "--out", &weights],
+            "is also an input",
+        ),
+        (
+            &["simulate", "--config", &s, "--out", &manifest],
+            "is also an input",
+        ),
+        (
+            &["infer", "--log", &l, "--rrd", &weights],
+            "is also an input",
+        ),
+        (
+            &["infer", "--log", &l, "--out", &manifest],
+            "is also an input",
+        ),
+        (
+            &["run", &s, "--runs", "1", "--out", &r, "--rrd", &weights],
+            "is also an input",
+        ),
+        (
+            &["run", &s, "--runs", "1", "--out", &m],
+            "which this command reads",
+        ),
+    ];
+    for (args, expected) in cases {
+        let out = eusbsp(args)?;
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+        for (file, bytes) in files.iter().zip(&before) {
+            assert_eq!(
+                &std::fs::read(file)?,
+                bytes,
+                "{args:?} changed {}",
+                file.display()
+            );
+        }
+    }
     Ok(())
 }
 

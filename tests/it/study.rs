@@ -427,6 +427,96 @@ fn an_output_never_overwrites_an_input() {
     );
 }
 
+/// The outputs of `run` and `infer` are checked after `{seed}` is put in,
+/// against the study file itself and against what the output folder holds;
+/// one recording file for every run of a study that records each is
+/// refused. Every refusal comes before anything is written, and the files
+/// keep their bytes.
+#[test]
+fn outputs_are_checked_after_templates_and_against_the_study_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = dir.path().join("r1.toml");
+    std::fs::copy(
+        crate::common::repo("experiments/sim-inference-five-objects.toml"),
+        &study,
+    )
+    .unwrap();
+    let log = dir.path().join("x0.jsonl");
+    assert!(eusbsp(&["simulate", "--out", log.to_str().unwrap()])
+        .status
+        .success());
+    let before = [std::fs::read(&study).unwrap(), std::fs::read(&log).unwrap()];
+    let (s, l) = (study.to_str().unwrap(), log.to_str().unwrap());
+    let out = dir.path().join("out");
+    let o = out.to_str().unwrap();
+    let template = dir.path().join("r{seed}.toml");
+    let x_template = dir.path().join("x{seed}.jsonl");
+    let one = dir.path().join("one.rrd");
+    let folder = dir.path().to_str().unwrap();
+    let cases: [(Vec<&str>, &str); 5] = [
+        (
+            vec!["run", s, "--runs", "1", "--out", o, "--rrd", s],
+            "is also an input",
+        ),
+        (
+            vec![
+                "run",
+                s,
+                "--runs",
+                "1",
+                "--seed",
+                "1",
+                "--out",
+                o,
+                "--rrd",
+                template.to_str().unwrap(),
+            ],
+            "is also an input",
+        ),
+        (
+            vec!["infer", "--log", l, "--rrd", x_template.to_str().unwrap()],
+            "is also an input",
+        ),
+        (
+            vec![
+                "run",
+                s,
+                "--runs",
+                "2",
+                "--out",
+                o,
+                "--rrd",
+                one.to_str().unwrap(),
+            ],
+            "is written more than once",
+        ),
+        (
+            vec!["run", s, "--runs", "1", "--out", folder],
+            "which this command reads",
+        ),
+    ];
+    for (args, expected) in cases {
+        let o = eusbsp(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert!(
+            err.contains(expected) && err.lines().count() == 1,
+            "{args:?}: {err}"
+        );
+        assert_eq!(
+            std::fs::read(&study).unwrap(),
+            before[0],
+            "{args:?} changed the study"
+        );
+        assert_eq!(
+            std::fs::read(&log).unwrap(),
+            before[1],
+            "{args:?} changed the log"
+        );
+        assert!(!out.exists() && !one.exists(), "{args:?} wrote outputs");
+    }
+}
+
 /// Two outputs onto one path (also under another spelling) are refused
 /// before anything is written: neither replaces the other, and a file
 /// already there keeps its bytes.

@@ -21,14 +21,15 @@ use std::path::Path;
 pub(crate) type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
 /// `eusbsp train`: reads the training set at `data`, trains, and writes the
-/// model folder `out` (whole or not at all; an existing model folder is
-/// replaced, anything else at `out` refused). Returns the loaded model.
+/// model folder `out` (an existing model folder gets the new manifest and
+/// weights, its other files kept; anything else at `out` is refused).
+/// Returns the loaded model and the files kept.
 pub fn train_to_folder(
     data: &Path,
     config: &TrainingConfig,
     out: &Path,
     progress: &indicatif::ProgressBar,
-) -> Result<LearnedModel> {
+) -> Result<(LearnedModel, Vec<std::path::PathBuf>)> {
     // Before the training, so that a refusal costs nothing.
     check_replaceable(out)?;
     let bytes = std::fs::read(data).map_err(|e| Error::io(data, e))?;
@@ -44,7 +45,7 @@ pub fn train_to_folder(
         hash: data_hash(&bytes),
         theta_range,
     };
-    save::save(
+    let saved = save::save(
         out,
         trained,
         set.classes.clone(),
@@ -52,5 +53,5 @@ pub fn train_to_folder(
         provenance,
     )?;
     // Read back as every later run reads it.
-    LearnedModel::load(out)
+    Ok((LearnedModel::load(out)?, saved.kept))
 }

@@ -66,8 +66,14 @@ fn run(args: TrainArgs) -> anyhow::Result<()> {
     bar.set_style(indicatif::ProgressStyle::with_template(
         "{bar:40} epoch {pos}/{len}  {msg}  [{elapsed}]",
     )?);
-    let model = eusbsp_train::train_to_folder(&data, &training, &out, &bar)
+    let (model, kept) = eusbsp_train::train_to_folder(&data, &training, &out, &bar)
         .with_context(|| format!("training on {}", data.display()))?;
+    for file in &kept {
+        eprintln!(
+            "note: kept {} (not written by train; it may describe the model before)",
+            file.display()
+        );
+    }
     let metrics = &model.manifest().metrics;
     say!(
         "wrote {} ({} epochs, best {}, {:.1} s)",

@@ -12,16 +12,27 @@ use eusbsp::models::learned::TrainingConfig;
 use eusbsp::{Error, Result};
 use std::path::{Path, PathBuf};
 
-/// Writes a trained model to `dir` (created or replaced whole: the files
-/// go to a temporary sibling folder that is renamed into place; anything at
-/// `dir` that is not a model folder is refused).
+/// What [`save`] wrote, and the files it found in a replaced model folder
+/// and left there (the user's notes, plots of the old model).
+pub struct Saved {
+    pub manifest: Manifest,
+    pub kept: Vec<PathBuf>,
+}
+
+/// Writes a trained model to `dir`. The files go to a temporary sibling
+/// folder first; a new `dir` is that folder renamed into place, and a
+/// model folder already there gets the new weights and then the new
+/// manifest renamed over its own (a crash between the two leaves weights
+/// that fail the old manifest's hash: refused on load, never used). Its
+/// other files are kept and listed. Anything at `dir` that is not a model
+/// folder is refused.
 pub fn save(
     dir: &Path,
     trained: TrainedNetworks,
     classes: Vec<String>,
     training: TrainingConfig,
     data: DataProvenance,
-) -> Result<Manifest> {
+) -> Result<Saved> {
     check_replaceable(dir)?;
     let mut manifest = Manifest {
         format: MANIFEST_FORMAT.into(),
@@ -66,21 +77,27 @@ pub fn save(
         let json = serde_json::to_string_pretty(&manifest)
             .map_err(|e| Error::invalid("manifest", e.to_string()))?;
         std::fs::write(tmp.join(MANIFEST), json).map_err(|e| Error::io(tmp.join(MANIFEST), e))?;
-        let old = parent.join(format!(".{name}.old-{}", std::process::id()));
-        let had_old = dir.exists();
-        if had_old {
-            std::fs::rename(dir, &old).map_err(|e| Error::io(dir, e))?;
+        if !dir.exists() {
+            std::fs::rename(&tmp, dir).map_err(|e| Error::io(dir, e))?;
+            return Ok(Vec::new());
         }
-        std::fs::rename(&tmp, dir).map_err(|e| Error::io(dir, e))?;
-        if had_old {
-            std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+        let mut kept: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(|e| Error::io(dir, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.file_name().is_some_and(|n| n != WEIGHTS && n != MANIFEST))
+            .collect();
+        kept.sort();
+        for file in [WEIGHTS, MANIFEST] {
+            std::fs::rename(tmp.join(file), dir.join(file))
+                .map_err(|e| Error::io(dir.join(file), e))?;
         }
-        Ok(())
+        std::fs::remove_dir(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        Ok(kept)
     })();
     if result.is_err() {
         let _ = std::fs::remove_dir_all(&tmp);
     }
-    result.map(|()| manifest)
+    result.map(|kept| Saved { manifest, kept })
 }
 
 #[cfg(test)]

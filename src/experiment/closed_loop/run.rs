@@ -57,6 +57,7 @@ impl<S: StudySource> StudyKind for ClosedLoopStudy<S> {
     type Run = ClosedLoopRun;
     type Report = ClosedLoopReport;
     const KIND: &'static str = "closed-loop classification (Ch. 6)";
+    const RECORDS_EVERY_RUN: bool = true;
 
     fn name(&self) -> &str {
         self.0.name()

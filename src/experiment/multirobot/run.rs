@@ -548,7 +548,8 @@ pub fn run_robot(request: &RobotRequest, progress: &dyn Fn(usize)) -> Result<Rob
     if let Some(pid) = parent {
         exit_with_parent(*id, *pid);
     }
-    let experiment = MultiRobotExperiment::load(config)?;
+    let (experiment, inputs) = crate::fs::reads_during(|| MultiRobotExperiment::load(config));
+    let experiment = experiment?;
     let mut options = experiment.study.zenoh;
     if let Some(p) = port_base {
         options.port_base = *p;
@@ -561,7 +562,7 @@ pub fn run_robot(request: &RobotRequest, progress: &dyn Fn(usize)) -> Result<Rob
     if let Some(f) = frames {
         outputs.push(("--frames", f.as_path()));
     }
-    crate::fs::check_outputs_spare_inputs(&[config], &outputs)?;
+    crate::fs::check_outputs_spare_inputs(&inputs, &outputs)?;
     let handed = MessageKey::from_environment()?;
     let derived_key = handed.is_none();
     let link = RobotLink {

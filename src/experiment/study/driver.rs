@@ -22,9 +22,22 @@ pub struct Finished<R> {
 }
 
 /// Runs the study `kind` with `overrides` and writes its files
-/// (docs/design.md#studies). Nothing is written before the seeds, the
-/// outputs and the first unit are checked.
+/// (docs/design.md#studies), its outputs checked against the files its
+/// first unit reads; [`run_with_inputs`] adds those read when it was loaded.
 pub fn run<K: StudyKind>(kind: &K, overrides: &StudyOverrides) -> Result<Finished<K::Report>> {
+    run_with_inputs(kind, overrides, &[])
+}
+
+/// Runs the study `kind` with `overrides` and writes its files
+/// (docs/design.md#studies). Nothing is written before the seeds, the
+/// first unit and the outputs are checked: the outputs against `inputs`
+/// (the files read when the study was loaded) and every file the first
+/// unit's preparation reads (docs/design.md#outputs).
+pub fn run_with_inputs<K: StudyKind>(
+    kind: &K,
+    overrides: &StudyOverrides,
+    inputs: &[PathBuf],
+) -> Result<Finished<K::Report>> {
     use rayon::prelude::*;
     let (runs, seed) = kind.runs_and_seed();
     let (runs, seed) = (
@@ -42,7 +55,15 @@ pub fn run<K: StudyKind>(kind: &K, overrides: &StudyOverrides) -> Result<Finishe
     let first = units
         .first()
         .ok_or_else(|| Error::invalid("runs", "the study has no runs"))?;
-    let progress = kind.prepare(first)?;
+    let (progress, prepared_reads) = crate::fs::reads_during(|| kind.prepare(first));
+    let progress = progress?;
+    let recorded = if K::RECORDS_EVERY_RUN {
+        &seeds[..]
+    } else {
+        &seeds[..1]
+    };
+    let reads: Vec<PathBuf> = inputs.iter().cloned().chain(prepared_reads).collect();
+    layout.check_outputs(overrides.recording.as_ref(), recorded, &reads)?;
     let _lock = layout.lock()?;
     let context = StudyContext {
         layout: &layout,

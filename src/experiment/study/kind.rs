@@ -24,6 +24,9 @@ pub trait StudyKind: Sync {
     const KIND: &'static str;
     /// Whether the study's robots talk over a transport (`--transport`).
     const USES_TRANSPORT: bool = false;
+    /// Whether every run writes a recording (else only the first run's):
+    /// then `--rrd` must name one file per run (`{seed}`).
+    const RECORDS_EVERY_RUN: bool = false;
 
     /// The study's name: its results folder.
     fn name(&self) -> &str;

@@ -12,7 +12,7 @@ pub mod rows;
 pub mod stats;
 mod written;
 
-pub use driver::{run, Finished};
+pub use driver::{run, run_with_inputs, Finished};
 pub use kind::{Progress, StudyContext, StudyKind};
 pub use overrides::{StudyOverrides, TransportKind};
 pub use paired::PairedRow;

@@ -60,6 +60,7 @@ impl MeasurementLog {
     /// only at the end of the file.
     pub fn read(path: &Path) -> Result<MeasurementLog> {
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
+        crate::fs::note_read(path);
         read_lines(BufReader::new(file), path)
     }
 

@@ -73,14 +73,25 @@ pub fn data_hash(bytes: &[u8]) -> String {
     format!("fnv1a64:{h:016x}")
 }
 
-/// Whether `dir` may receive a model: absent, or a model folder (with a
-/// manifest) that a new model replaces whole. Anything else there — a file,
-/// a folder of other things — is refused, never deleted.
+/// Whether `dir` may receive a model: absent, or a model folder — one whose
+/// manifest reads as an eusbsp model's — whose manifest and weights a new
+/// model replaces (its other files are kept). Anything else there — a file,
+/// a folder of other things, a `manifest.json` of something else — is
+/// refused, never deleted.
 pub fn check_replaceable(dir: &Path) -> Result<()> {
     match std::fs::symlink_metadata(dir) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
         Err(e) => Err(Error::io(dir, e)),
-        Ok(meta) if meta.is_dir() && dir.join(MANIFEST).is_file() => Ok(()),
+        Ok(meta) if meta.is_dir() && dir.join(MANIFEST).is_file() => match read_manifest(dir) {
+            Ok(_) => Ok(()),
+            Err(e) => Err(Error::File {
+                path: dir.to_path_buf(),
+                message: format!(
+                    "holds a {MANIFEST} that is not a model's ({e}): it would be replaced; \
+                     choose another output folder or move it away"
+                ),
+            }),
+        },
         Ok(_) => Err(Error::File {
             path: dir.to_path_buf(),
             message: format!(
@@ -104,6 +115,7 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest> {
         },
         _ => Error::io(&path, e),
     })?;
+    crate::fs::note_read(&path);
     // A BOM is dropped, as by every reader (crate::fs::read_text).
     let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
     let file_error = |message: String| Error::File {
@@ -277,6 +289,7 @@ impl LearnedModel {
             });
         }
         let bytes = std::fs::read(&weights).map_err(|e| Error::io(&weights, e))?;
+        crate::fs::note_read(&weights);
         if let Some(want) = &manifest.weights_hash {
             let got = data_hash(&bytes);
             if got != *want {

@@ -74,9 +74,13 @@ pub fn prepare_avd(request: &PrepAvdRequest, bar: &indicatif::ProgressBar) -> Re
         },
         fusion_floor: request.fusion_floor,
     };
-    let prepared = prepare_with_progress(&options, bar)
-        .map_err(|e| e.context(format!("preparing {}", request.scene.display())))?;
+    let (prepared, read) = crate::fs::reads_during(|| prepare_with_progress(&options, bar));
+    let prepared =
+        prepared.map_err(|e| e.context(format!("preparing {}", request.scene.display())))?;
     bar.finish_and_clear();
+    // Again, now against the dataset's own files too (image_structs.mat,
+    // annotations.json), read while preparing.
+    check_outputs_spare_inputs(&read, &outputs)?;
     let set = match &request.training_set {
         None => None,
         Some(_) => Some(training_set(&prepared, &request.training)?),

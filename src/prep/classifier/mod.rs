@@ -78,6 +78,7 @@ impl Model {
                 .map_err(|e| err(e.into()))?;
         }
         let session = builder.commit_from_file(path).map_err(err)?;
+        crate::fs::note_read(path);
         if session.outputs().is_empty() || session.inputs().is_empty() {
             return Err(Error::File {
                 path: path.to_path_buf(),
