@@ -6,16 +6,30 @@ use crate::{Error, Result};
 use std::io::BufRead;
 use std::path::Path;
 
+/// The most of a file read to find its header.
+const HEADER_LIMIT: u64 = 16 << 20;
+
 /// Reads `path`, recognises its format from its header and returns a
 /// human-readable summary, or the reader's error for an invalid file.
 pub fn inspect(path: &Path) -> Result<String> {
+    // A device (/dev/zero) never ends: every read below is bounded by a
+    // regular file's size.
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if !meta.is_file() {
+        return Err(Error::File {
+            path: path.to_path_buf(),
+            message: "not a regular file".into(),
+        });
+    }
     if is_recording(path)? {
         let summary = crate::io::rrd::inspect_rrd(path)?;
         return Ok(format!("{}: Rerun recording\n{summary}", path.display()));
     }
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut first = Vec::new();
-    std::io::BufReader::new(file)
+    // The header line, at most HEADER_LIMIT bytes (a file of zeros has no
+    // line end: it would be read whole).
+    std::io::BufReader::new(std::io::Read::take(file, HEADER_LIMIT))
         .read_until(b'\n', &mut first)
         .map_err(|e| Error::io(path, e))?;
     let first = first.strip_prefix("\u{feff}".as_bytes()).unwrap_or(&first);
@@ -48,6 +62,14 @@ pub fn inspect(path: &Path) -> Result<String> {
         }),
         // Not a JSON header at all: the measurement-log reader says why
         // (column of the syntax error, empty file, invalid UTF-8).
+        (None, None) if first.len() as u64 >= HEADER_LIMIT => Err(Error::Line {
+            path: path.to_path_buf(),
+            line: 1,
+            message: format!(
+                "not an eusbsp file: no line end in the first {} MiB",
+                HEADER_LIMIT >> 20
+            ),
+        }),
         (None, None) => Err(MeasurementLog::read(path)
             .err()
             .unwrap_or_else(|| not_eusbsp(path))),

@@ -4,6 +4,7 @@
 
 use crate::{Error, Result};
 use std::collections::{BTreeMap, BTreeSet};
+use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
 /// The recordings' application id.
@@ -49,50 +50,117 @@ pub fn decoding_recording() -> bool {
     DECODING.with(std::cell::Cell::get)
 }
 
-/// Checks the framing of an `.rrd` file before the decoder sees it: a
+/// The framing of an `.rrd` file, walked before the decoder sees it and
+/// reading only the frames' headers (never more than the file holds): a
 /// stream header (`RRF2`, 12 bytes), then messages of a 16-byte header
 /// (kind, length, little-endian u64) and `length` bytes, up to an end
-/// message (kind 0) and its footer. A corrupt length would make the decoder
-/// allocate it (exabytes: the process aborts); here it is an error.
-fn check_framing(bytes: &[u8]) -> std::result::Result<(), String> {
-    let mut pos = 0usize;
-    let u64_at = |at: usize| -> Option<u64> {
-        bytes
-            .get(at..at + 8)
-            .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
+/// message (kind 0) and the stream footer. A corrupt length or footer
+/// would make the decoder allocate what it claims (102 GB for one flipped
+/// byte of the footer: the process aborts); here it is an error. Returns
+/// whether the end message was reached.
+fn framing(file: &mut (impl Read + Seek), len: u64) -> std::result::Result<bool, String> {
+    let mut read_at = |at: u64, n: usize| -> std::result::Result<Option<Vec<u8>>, String> {
+        if at.saturating_add(n as u64) > len {
+            return Ok(None);
+        }
+        let mut buf = vec![0; n];
+        file.seek(SeekFrom::Start(at))
+            .and_then(|_| file.read_exact(&mut buf))
+            .map_err(|e| e.to_string())?;
+        Ok(Some(buf))
     };
-    while pos < bytes.len() {
-        if bytes.get(pos..pos + 4) == Some(b"RRF2".as_slice()) {
+    let u64_of =
+        |b: &[u8], at: usize| u64::from_le_bytes(b[at..at + 8].try_into().unwrap_or([0; 8]));
+    let mut pos = 0u64;
+    while pos < len {
+        if read_at(pos, 12)?.is_some_and(|h| &h[..4] == b"RRF2") {
             pos += 12;
             continue;
         }
-        let (Some(kind), Some(length)) = (u64_at(pos), u64_at(pos + 8)) else {
+        let Some(head) = read_at(pos, 16)? else {
             return Err(format!("a message header at byte {pos} is cut off"));
         };
+        let (kind, length) = (u64_of(&head, 0), u64_of(&head, 8));
         pos += 16;
-        let left = (bytes.len() - pos.min(bytes.len())) as u64;
+        let left = len - pos;
         if length > left {
             return Err(format!(
                 "the message at byte {} claims {length} bytes, {left} are left",
                 pos - 16
             ));
         }
-        pos += length as usize;
+        let start = pos;
+        pos += length;
         if kind == 0 {
-            // The end message; a footer (the recording's index) follows.
-            return Ok(());
+            // The end message (the recording's index) and the stream footer
+            // pointing at it: one entry (start, length, checksum), then
+            // "RRF2", "FOOT" and the entry count, which the decoder
+            // allocates: it must be 1, and the entry the end message.
+            if pos == len {
+                return Ok(true);
+            }
+            let footer = read_at(pos, 32)?.filter(|_| len - pos == 32);
+            let whole = footer.is_some_and(|f| {
+                &f[20..28] == b"RRF2FOOT"
+                    && f[28..32] == 1u32.to_le_bytes()
+                    && (u64_of(&f, 0), u64_of(&f, 8)) == (start, length)
+            });
+            return if whole {
+                Ok(true)
+            } else {
+                Err(format!(
+                    "the stream footer after byte {pos} is not the one entry pointing at the \
+                     end message"
+                ))
+            };
         }
     }
-    Ok(())
+    Ok(false)
+}
+
+/// A regular file opened for reading, and its length (a device such as
+/// /dev/zero never ends: refused).
+fn open_regular(path: &Path) -> Result<(std::fs::File, u64)> {
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let meta = file.metadata().map_err(|e| Error::io(path, e))?;
+    if !meta.is_file() {
+        return Err(Error::File {
+            path: path.to_path_buf(),
+            message: "not a regular file".into(),
+        });
+    }
+    Ok((file, meta.len()))
+}
+
+/// Checks that a recording just written is whole: framed right up to its
+/// end message (a file cut short by a full disk lacks it).
+pub fn check_complete(path: &Path) -> Result<()> {
+    let (mut file, len) = open_regular(path)?;
+    let mut magic = [0u8; 4];
+    let why = if len < 4 || file.read_exact(&mut magic).is_err() || &magic != b"RRF2" {
+        Err("no stream header".to_string())
+    } else {
+        match framing(&mut file, len) {
+            Ok(true) => Ok(()),
+            Ok(false) => Err(format!("it ends after {len} bytes without its end message")),
+            Err(e) => Err(e),
+        }
+    };
+    why.map_err(|message| Error::File {
+        path: path.to_path_buf(),
+        message,
+    })
 }
 
 /// Reads a recording and summarises it; errors name the file. A corrupt
 /// file is an error, never a crash: the framing is checked first, and a
 /// panic of the decoder (which trusts its input) becomes an error.
 pub fn inspect_rrd(path: &Path) -> Result<RecordingSummary> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    if bytes.get(..4) == Some(b"RRF2".as_slice()) {
-        check_framing(&bytes).map_err(|message| Error::File {
+    let (mut file, len) = open_regular(path)?;
+    crate::fs::note_read(path);
+    let mut magic = [0u8; 4];
+    if file.read_exact(&mut magic).is_ok() && &magic == b"RRF2" {
+        framing(&mut file, len).map_err(|message| Error::File {
             path: path.to_path_buf(),
             message: format!("not a readable Rerun recording: {message}"),
         })?;

@@ -536,6 +536,37 @@ fn regression_cases_are_refused() -> common::TestResult {
         err.contains("exabytes.rrd") && err.contains("claims"),
         "{err}"
     );
+    // The stream footer's last byte flipped (its entry count: the decoder
+    // allocated 102 GB and aborted), a device that never ends, and a sparse
+    // 3 GB file of zeros, as a recording and as a log: each one error line,
+    // every read bounded by the file's size.
+    let mut flipped = std::fs::read(repo("target/fuzz-seeds/sequence.rrd"))?;
+    if let Some(last) = flipped.last_mut() {
+        *last ^= 0xff;
+    }
+    let flipped_path = dir.path().join("flipped.rrd");
+    std::fs::write(&flipped_path, &flipped)?;
+    let zeros = |name: &str| -> Result<PathBuf, std::io::Error> {
+        let path = dir.path().join(name);
+        std::fs::File::create(&path)?.set_len(3 << 30)?;
+        Ok(path)
+    };
+    for (path, want) in [
+        (flipped_path, "stream footer"),
+        (PathBuf::from("/dev/zero"), "not a regular file"),
+        (zeros("zeros.rrd")?, "zeros.rrd"),
+        (zeros("zeros.jsonl")?, "not an eusbsp file"),
+    ] {
+        let err = eusbsp::io::inspect::inspect(&path)
+            .err()
+            .ok_or_else(|| format!("{} was accepted", path.display()))?
+            .to_string();
+        assert!(
+            err.contains(want) && !err.contains('\n'),
+            "{}: {err}",
+            path.display()
+        );
+    }
     // A BOM (as some editors write) is accepted alike by every text format.
     for format in formats()
         .into_iter()

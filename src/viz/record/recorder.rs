@@ -381,8 +381,22 @@ pub(super) struct PartialFile {
 }
 
 impl PartialFile {
-    /// Renames the temporary file into place.
+    /// Renames the temporary file into place once it is whole and on
+    /// disk. Rerun's file sink reports no write error (a full disk left a
+    /// truncated file behind "wrote p.rrd"): the file is read back and its
+    /// framing checked to its end message.
     pub(super) fn commit(self) -> Result<PathBuf> {
+        crate::io::rrd::check_complete(&self.tmp).map_err(|e| Error::File {
+            path: self.path.clone(),
+            message: format!(
+                "the recording was not written whole ({}): is the disk full? the file was \
+                 left as it was",
+                e.root()
+            ),
+        })?;
+        std::fs::File::open(&self.tmp)
+            .and_then(|f| f.sync_all())
+            .map_err(|e| Error::io(&self.tmp, e))?;
         std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
         Ok(self.path.clone())
     }
@@ -696,6 +710,45 @@ mod tests {
             message.starts_with("--connect: nothing listens at 127.0.0.1:"),
             "{message}"
         );
+        Ok(())
+    }
+
+    /// A recording cut short (as by a full disk, where Rerun's file sink
+    /// reports nothing) is refused at commit and the file already at the
+    /// target keeps its bytes; a whole one is renamed into place.
+    #[test]
+    fn a_truncated_recording_is_never_committed() -> crate::TestResult {
+        let dir = tempfile::tempdir()?;
+        let path = dir.path().join("p.rrd");
+        let target = RecordingTarget::File(path.clone());
+        let (stream, file) = open_stream(&target, study_builder("s", 1), 1)?.ok_or("no stream")?;
+        stream.log("x", &rerun::Points2D::new([[1.0, 2.0]]))?;
+        finish_stream(stream, file)?;
+        let whole = std::fs::read(&path)?;
+        std::fs::write(&path, b"the user's old recording")?;
+        for cut in [whole.len() / 2, whole.len() - 40, 12] {
+            let tmp = dir.path().join(format!(".p.rrd.cut-{cut}.tmp"));
+            std::fs::write(&tmp, &whole[..cut])?;
+            let err = PartialFile {
+                tmp: tmp.clone(),
+                path: path.clone(),
+            }
+            .commit()
+            .err()
+            .ok_or("a truncated recording was committed")?
+            .to_string();
+            assert!(err.contains("not written whole"), "{err}");
+            assert_eq!(std::fs::read(&path)?, b"the user's old recording");
+            assert!(!tmp.exists(), "the partial file was left behind");
+        }
+        let tmp = dir.path().join(".p.rrd.whole.tmp");
+        std::fs::write(&tmp, &whole)?;
+        PartialFile {
+            tmp,
+            path: path.clone(),
+        }
+        .commit()?;
+        assert_eq!(std::fs::read(&path)?, whole);
         Ok(())
     }
 
