@@ -176,6 +176,33 @@ pub(crate) fn one_line(message: &str) -> String {
     }
 }
 
+thread_local! {
+    static CATCHING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs a third-party parser that may panic on malformed data (a MAT-file,
+/// a recording's decoder) and turns its panic into `Err(why)`. While it
+/// runs, [`panics_are_caught`] is true on this thread, so that a panic hook
+/// prints nothing (the binary's does not): a bad file gives one error line,
+/// never a backtrace.
+pub fn caught<T>(f: impl FnOnce() -> T) -> std::result::Result<T, String> {
+    let before = CATCHING.with(|c| c.replace(true));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    CATCHING.with(|c| c.set(before));
+    result.map_err(|panic| {
+        panic
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| panic.downcast_ref::<String>().cloned())
+            .unwrap_or_default()
+    })
+}
+
+/// Whether this thread is inside [`caught`], whose panics become errors.
+pub fn panics_are_caught() -> bool {
+    CATCHING.with(std::cell::Cell::get)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -33,11 +33,12 @@ macro_rules! say_raw {
 }
 
 fn main() {
-    // A corrupt recording's decoder panic is caught and reported as an
-    // error (eusbsp::io::rrd): print nothing for it here.
+    // A parser's panic on a malformed file (a recording's decoder, the
+    // MAT-file reader) is caught and reported as one error line
+    // (eusbsp::error::caught): print nothing for it here.
     let default_hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
-        if !eusbsp::io::rrd::decoding_recording() {
+        if !eusbsp::error::panics_are_caught() {
             default_hook(info);
         }
     }));

@@ -39,17 +39,6 @@ pub struct EntitySummary {
     pub colours: BTreeSet<String>,
 }
 
-thread_local! {
-    static DECODING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-/// Whether this thread is in [`inspect_rrd`]'s decoder, whose panics are
-/// caught and become errors: a panic hook may stay quiet then (the binary's
-/// does, so that a corrupt file gives one error line).
-pub fn decoding_recording() -> bool {
-    DECODING.with(std::cell::Cell::get)
-}
-
 /// The framing of an `.rrd` file, walked before the decoder sees it and
 /// reading only the frames' headers (never more than the file holds): a
 /// stream header (`RRF2`, 12 bytes), then messages of a 16-byte header
@@ -165,18 +154,13 @@ pub fn inspect_rrd(path: &Path) -> Result<RecordingSummary> {
             message: format!("not a readable Rerun recording: {message}"),
         })?;
     }
-    DECODING.with(|d| d.set(true));
-    let decoded = std::panic::catch_unwind(|| decode_rrd(path));
-    DECODING.with(|d| d.set(false));
-    decoded.unwrap_or_else(|panic| {
-        let why = panic
-            .downcast_ref::<&str>()
-            .map(|s| s.to_string())
-            .or_else(|| panic.downcast_ref::<String>().cloned())
-            .unwrap_or_default();
+    crate::error::caught(|| decode_rrd(path)).unwrap_or_else(|why| {
         Err(Error::File {
             path: path.to_path_buf(),
-            message: format!("not a readable Rerun recording: the decoder failed ({why})"),
+            message: format!(
+                "not a readable Rerun recording: the decoder failed ({})",
+                crate::error::one_line(&why)
+            ),
         })
     })
 }

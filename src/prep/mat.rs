@@ -31,8 +31,13 @@ impl MatFile {
         check_framing(&bytes).map_err(file_error)?;
         // The parser reports malformed data as errors; a panic inside it on
         // data it does not expect is turned into one too.
-        let loaded = std::panic::catch_unwind(|| matrw::load_matfile_from_u8(&bytes))
-            .map_err(|_| file_error("the MAT-file reader failed on malformed data".into()))?;
+        let loaded =
+            crate::error::caught(|| matrw::load_matfile_from_u8(&bytes)).map_err(|why| {
+                file_error(format!(
+                    "the MAT-file reader failed on malformed data ({})",
+                    crate::error::one_line(&why)
+                ))
+            })?;
         let file = loaded.map_err(|e| {
             file_error(format!(
                 "cannot read the MAT-file (MAT v5 expected, not v7.3/HDF5): {e:?}"

@@ -370,6 +370,42 @@ fn real_truncated_image_structs_are_rejected() -> TestResult {
     Ok(())
 }
 
+/// One flipped byte in the compressed data panics the MAT reader inside
+/// (a corrupt deflate stream): `prep avd` prints one error line naming the
+/// file, and no panic message or backtrace, even with RUST_BACKTRACE set.
+#[test]
+#[ignore = "needs the shared data: EUSBSP_SHARED_DATA (scripts/test sets it where ../shared/data exists)"]
+fn real_corrupt_image_structs_give_one_error_line_and_no_backtrace() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let scene = dir.path().join("scene");
+    std::fs::create_dir(&scene)?;
+    std::fs::copy(
+        home005().join("annotations.json"),
+        scene.join("annotations.json"),
+    )?;
+    let mut bytes = std::fs::read(home005().join("image_structs.mat"))?;
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0x40;
+    write(&scene, "image_structs.mat", &bytes)?;
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+        .args(["prep", "avd"])
+        .arg(&scene)
+        .arg("--config")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("data-prep/avd-home005.toml"))
+        .arg("--out")
+        .arg(dir.path().join("s.scene.json"))
+        .env("RUST_BACKTRACE", "1")
+        .output()?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("image_structs.mat: the MAT-file reader failed on malformed data"),
+        "{stderr}"
+    );
+    Ok(())
+}
+
 #[test]
 fn edge_cases_of_the_mat_format() -> TestResult {
     // A MAT v5 file written in the real layout: one registered and one
