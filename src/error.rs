@@ -176,6 +176,19 @@ pub(crate) fn one_line(message: &str) -> String {
     }
 }
 
+/// Refuses a count outside 1 to `max`: every count a file or a flag sets
+/// (steps, samples, simulations, components, points) has one bound, so a
+/// typo (1e12) is refused at its field instead of filling the memory.
+pub fn check_count(field: impl Into<String>, value: usize, max: usize) -> Result<()> {
+    if (1..=max).contains(&value) {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        field,
+        format!("expected 1 to {max}, got {value}"),
+    ))
+}
+
 thread_local! {
     static CATCHING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }

@@ -4,6 +4,10 @@
 
 use crate::{Error, Result};
 
+/// The most components a mixture belief may be told to keep (its
+/// `max_components`): a bound on a typo, not a tuning.
+pub const MAX_COMPONENTS: usize = 100_000;
+
 /// A mixture component with a log weight.
 pub trait Weighted {
     fn ln_weight(&self) -> f64;

@@ -39,22 +39,21 @@ impl Planner {
     pub fn validate(&self, field: &str) -> Result<()> {
         let bad = |name: &str, what: &str| Err(Error::invalid(format!("{field}.{name}"), what));
         match *self {
-            Planner::Myopic { samples: 0 } => bad("samples", "expected at least 1"),
-            Planner::Myopic { .. } => Ok(()),
+            Planner::Myopic { samples } => {
+                crate::error::check_count(format!("{field}.samples"), samples, MAX_SAMPLES)
+            }
             Planner::Mcts {
                 horizon,
                 samples,
                 simulations,
                 exploration,
             } => {
-                for (name, v) in [
-                    ("horizon", horizon),
-                    ("samples", samples),
-                    ("simulations", simulations),
+                for (name, v, max) in [
+                    ("horizon", horizon, MAX_HORIZON),
+                    ("samples", samples, MAX_SAMPLES),
+                    ("simulations", simulations, MAX_SIMULATIONS),
                 ] {
-                    if v == 0 {
-                        return bad(name, "expected at least 1");
-                    }
+                    crate::error::check_count(format!("{field}.{name}"), v, max)?;
                 }
                 if !(exploration.is_finite() && exploration >= 0.0) {
                     return bad("exploration", "expected a finite number ≥ 0");
@@ -64,6 +63,13 @@ impl Planner {
         }
     }
 }
+
+/// The most predicted measurement sets per action.
+pub const MAX_SAMPLES: usize = 10_000;
+/// The deepest MCTS look-ahead, in steps.
+pub const MAX_HORIZON: usize = 1_000;
+/// The most MCTS simulations per decision.
+pub const MAX_SIMULATIONS: usize = 1_000_000;
 
 fn default_samples() -> usize {
     5

@@ -60,10 +60,11 @@ impl ZenohOptions {
             ("timeout_s", self.timeout_s),
             ("start_timeout_s", self.start_timeout_s),
         ] {
-            if !(t > 0.0 && t <= 3600.0) {
+            // Below a millisecond no stack can arrive: a typo (1e-300).
+            if !(0.001..=3600.0).contains(&t) {
                 return Err(Error::invalid(
                     format!("{field}.{name}"),
-                    "expected 0 to 3600 seconds",
+                    format!("expected 0.001 to 3600 seconds, got {t}"),
                 ));
             }
         }

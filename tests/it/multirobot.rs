@@ -281,18 +281,34 @@ fn a_robot_not_heard_fails_a_strict_robot_and_the_run() -> TestResult {
         "{stderr}"
     );
     assert!(!rows.exists(), "a failed robot wrote its rows");
-    // A whole run with a timeout no robot can meet.
-    let tight = dir.path().join("tight.toml");
-    edited_toml(&study, &tight, |t| {
-        let zenoh = t["multirobot"]["zenoh"].as_table_mut().unwrap();
-        set(zenoh, "timeout_s", 1e-6);
-    })?;
+    // A whole run, one of whose robots is killed: the run fails.
+    std::fs::create_dir(dir.path().join("long"))?;
+    let long = common::multirobot_sim_study(
+        &dir.path().join("long"),
+        60,
+        common::test_port_base(35),
+        20.0,
+    )?;
     let out_dir = dir.path().join("run");
-    let out = Command::new(env!("CARGO_BIN_EXE_eusbsp"))
-        .args(["run", &tight.display().to_string(), "--transport", "zenoh"])
+    let parent = Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+        .args(["run", &long.display().to_string(), "--transport", "zenoh"])
         .args(["--runs", "1", "--out"])
         .arg(&out_dir)
-        .output()?;
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()?;
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let victim = loop {
+        if let Some(pid) = common::child_processes(parent.id()).first() {
+            break *pid;
+        }
+        assert!(std::time::Instant::now() < deadline, "no robot started");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    Command::new("kill")
+        .args(["-9", &victim.to_string()])
+        .status()?;
+    let out = parent.wait_with_output()?;
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "the run succeeded:\n{stderr}");
     assert!(stderr.contains("the run fails"), "{stderr}");

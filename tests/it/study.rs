@@ -650,6 +650,100 @@ fn absurd_sizes_and_seeds_are_refused() {
     }
 }
 
+/// Every count a study file sets has one bound, refused at its field with
+/// the bound (a typo such as 1e12 used to run on to many gigabytes).
+#[test]
+fn every_count_of_a_study_file_is_bounded() {
+    use crate::common::{edited_toml, repo};
+    let dir = tempfile::tempdir().unwrap();
+    let huge = toml::Value::Integer(1_000_000_000_000);
+    type Edit = Box<dyn Fn(&mut toml::Table)>;
+    let at = |path: &'static [&'static str]| -> Edit {
+        let huge = huge.clone();
+        Box::new(move |t: &mut toml::Table| {
+            let mut table = t;
+            for key in &path[..path.len() - 1] {
+                table = table[*key].as_table_mut().unwrap();
+            }
+            table.insert(path[path.len() - 1].into(), huge.clone());
+        })
+    };
+    let seq_ap: Edit = Box::new(move |t: &mut toml::Table| {
+        let methods = t["study"]["methods"].as_array_mut().unwrap();
+        let ap = methods
+            .iter_mut()
+            .find(|m| m["kind"].as_str() == Some("seq-ap"))
+            .unwrap();
+        ap.as_table_mut()
+            .unwrap()
+            .insert("max_points".into(), toml::Value::Integer(1_000_000_000_000));
+    });
+    let cases: Vec<(&str, Edit, &str)> = vec![
+        (
+            "experiments/sim-planning-multi-object.toml",
+            at(&["study", "steps"]),
+            "study.steps",
+        ),
+        (
+            "experiments/sim-planning-multi-object.toml",
+            at(&["study", "planner", "simulations"]),
+            "study.planner.simulations",
+        ),
+        (
+            "experiments/sim-planning-multi-object.toml",
+            at(&["study", "planner", "samples"]),
+            "study.planner.samples",
+        ),
+        (
+            "experiments/sim-planning-multi-object.toml",
+            at(&["study", "planner", "horizon"]),
+            "study.planner.horizon",
+        ),
+        ("experiments/seqclass-sim.toml", seq_ap, "max_points"),
+        (
+            "experiments/da-slam-aliased.toml",
+            at(&["da_slam", "belief", "max_components"]),
+            "max_components",
+        ),
+        (
+            "experiments/da-slam-aliased.toml",
+            at(&["da_slam", "belief", "max_assignments"]),
+            "max_assignments",
+        ),
+        (
+            "experiments/multirobot-sim.toml",
+            at(&["multirobot", "belief", "max_components"]),
+            "multirobot.belief.max_components",
+        ),
+    ];
+    for (i, (file, edit, field)) in cases.into_iter().enumerate() {
+        let path = dir.path().join(format!("case-{i}.toml"));
+        edited_toml(&repo(file), &path, |t| edit(t)).unwrap();
+        let err = match eusbsp::experiment::load(&path) {
+            Ok(_) => panic!("{file}: {field} = 1e12 accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(
+            err.contains(field) && err.contains("expected 1 to") && err.contains("1000000000000"),
+            "{file}: {err}"
+        );
+    }
+    // From the command line too: --runs beyond the one bound of every study.
+    let o = eusbsp(&[
+        "run",
+        "--runs",
+        "1000000000000",
+        "--no-rrd",
+        "--out",
+        dir.path().join("o").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("expected 1 to 100000 runs"),
+        "{err}"
+    );
+}
+
 /// An output that cannot be written (a folder where a file is wanted, a
 /// path under a file) is refused before the first write: nothing is left
 /// behind (issue 21, item 7).

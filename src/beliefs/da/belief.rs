@@ -109,6 +109,8 @@ impl Default for DaOptions {
 
 /// The largest Monte Carlo sample count accepted.
 pub const MAX_SAMPLES: usize = 1_000_000;
+/// The most assignments per component and step (100 times the default).
+pub const MAX_ASSIGNMENTS: usize = 10_000_000;
 
 impl DaOptions {
     /// Checks the options; `field` names them in errors.
@@ -117,12 +119,16 @@ impl DaOptions {
         if !(0.0..=1.0).contains(&self.prune_ratio) {
             return bad("prune_ratio", "expected a number in [0, 1]");
         }
-        if self.max_components == 0 {
-            return bad("max_components", "expected at least 1");
-        }
-        if self.max_assignments == 0 {
-            return bad("max_assignments", "expected at least 1");
-        }
+        crate::error::check_count(
+            format!("{field}.max_components"),
+            self.max_components,
+            crate::beliefs::pruning::MAX_COMPONENTS,
+        )?;
+        crate::error::check_count(
+            format!("{field}.max_assignments"),
+            self.max_assignments,
+            MAX_ASSIGNMENTS,
+        )?;
         if let Some(g) = self.gate_sigmas {
             if !(g > 0.0 && g.is_finite()) {
                 return bad("gate_sigmas", "expected a positive number of σ");

@@ -110,9 +110,11 @@ impl DistributedOptions {
         if !(0.0..=1.0).contains(&self.prune_ratio) {
             return bad("prune_ratio", "expected a number in [0, 1]");
         }
-        if !(1..=100_000).contains(&self.max_components) {
-            return bad("max_components", "expected 1 to 100000");
-        }
+        crate::error::check_count(
+            format!("{field}.max_components"),
+            self.max_components,
+            crate::beliefs::pruning::MAX_COMPONENTS,
+        )?;
         if !(1..=crate::math::simplex::quadrature::MAX_ORDER).contains(&self.psi_nodes) {
             return bad("psi_nodes", "expected 1 to the largest Gauss–Hermite order");
         }

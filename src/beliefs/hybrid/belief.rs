@@ -73,9 +73,11 @@ impl HybridOptions {
         if !(0.0..=1.0).contains(&self.prune_ratio) {
             return bad("prune_ratio", "expected a number in [0, 1]".into());
         }
-        if self.max_components == 0 {
-            return bad("max_components", "expected at least 1".into());
-        }
+        crate::error::check_count(
+            format!("{field}.max_components"),
+            self.max_components,
+            crate::beliefs::pruning::MAX_COMPONENTS,
+        )?;
         if !(1..=crate::math::simplex::quadrature::MAX_ORDER).contains(&self.psi_nodes) {
             return bad(
                 "psi_nodes",

@@ -20,6 +20,9 @@ use std::path::Path;
 pub const DEFAULT_EXPERIMENT: &str =
     include_str!("../../../experiments/sim-inference-five-objects.toml");
 
+/// The most closed-loop steps of a planning run.
+pub const MAX_STEPS: usize = 100_000;
+
 /// The embedded default study of `eusbsp run`: planning among nine objects
 /// with three overlapping low-uncertainty zones (JLP-BSP against WEU).
 pub const DEFAULT_STUDY: &str = include_str!("../../../experiments/sim-planning-multi-object.toml");
@@ -131,6 +134,9 @@ impl StudyConfig {
                 "study.steps".into(),
                 "planning methods need at least one step",
             );
+        }
+        if self.steps > MAX_STEPS {
+            return crate::error::check_count("study.steps", self.steps, MAX_STEPS);
         }
         if !(self.r_max.is_finite() && self.r_max > 0.0) {
             return bad("study.r_max".into(), "expected a finite number > 0");

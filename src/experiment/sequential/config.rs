@@ -17,6 +17,8 @@ use std::path::Path;
 pub const DEFAULT_MAX_POINTS: usize = 10_000_000;
 /// The largest N_ss a study may ask for.
 pub const MAX_SUBSAMPLES: usize = 1_000_000;
+/// The most points AP may keep (10 times the default).
+pub const MAX_POINTS: usize = 100_000_000;
 
 /// The file as written.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -160,11 +162,12 @@ impl SequentialStudyConfig {
                         format!("expected 1 to {MAX_SUBSAMPLES}"),
                     ))
                 }
-                SequentialMethodEntry::SeqAp { max_points: 0, .. } => {
-                    return Err(Error::invalid(
+                SequentialMethodEntry::SeqAp { max_points, .. } => {
+                    crate::error::check_count(
                         format!("{field}.max_points"),
-                        "expected at least 1",
-                    ))
+                        max_points,
+                        MAX_POINTS,
+                    )?;
                 }
                 _ => {}
             }
