@@ -176,6 +176,16 @@ pub(crate) fn one_line(message: &str) -> String {
     }
 }
 
+/// A number as an error line shows it: plain when it reads well, else in
+/// exponent form (1e308 as `1e308`, not as its 309 digits).
+pub fn readable(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e6).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// Refuses a count outside 1 to `max`: every count a file or a flag sets
 /// (steps, samples, simulations, components, points) has one bound, so a
 /// typo (1e12) is refused at its field instead of filling the memory.

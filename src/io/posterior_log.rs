@@ -1,6 +1,7 @@
 //! The posterior-log interchange format (`*.posterior.jsonl`, docs/design.md#posterior-log):
 //! one line per step and method.
 
+use crate::math::covariance::check_covariance;
 use crate::math::simplex::lg::Accuracy;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -204,20 +205,10 @@ fn check_line(step: &PosteriorStep, previous: Option<usize>) -> std::result::Res
         return Err(format!("step_seconds {} is not a time", step.step_seconds));
     }
     let robot = &step.robot;
-    if robot.cov.len() != 3
-        || robot.cov.iter().any(|r| r.len() != 3)
-        || !robot
-            .mean
-            .iter()
-            .chain(robot.cov.iter().flatten())
-            .all(|v| v.is_finite())
-        || (0..3).any(|i| robot.cov[i][i] < 0.0)
-    {
-        return Err(
-            "robot: expected a finite mean and a 3×3 covariance with a non-negative diagonal"
-                .into(),
-        );
+    if !robot.mean.iter().all(|v| v.is_finite()) {
+        return Err("robot: expected a finite mean".into());
     }
+    check_covariance(&robot.cov, 3).map_err(|e| format!("robot: the covariance {e}"))?;
     let m = step.objects.first().map_or(2, |o| o.expected_lambda.len());
     let mut ids = std::collections::BTreeSet::new();
     for o in &step.objects {
@@ -237,7 +228,30 @@ fn check_line(step: &PosteriorStep, previous: Option<usize>) -> std::result::Res
             return Err(at(format!("entropy {} is not finite", o.entropy)));
         }
         if let Some(v) = o.msde.filter(|v| !(0.0..=1.0).contains(v)) {
-            return Err(at(format!("msde {v} is outside [0, 1]")));
+            return Err(at(format!(
+                "msde {} is outside [0, 1]",
+                crate::error::readable(v)
+            )));
+        }
+        for (name, value) in [
+            ("entropy_error", o.entropy_error),
+            ("jlp_gap", step.jlp_gap),
+        ] {
+            if let Some(v) = value.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+                return Err(at(format!(
+                    "{name} {} is not a finite number ≥ 0",
+                    crate::error::readable(v)
+                )));
+            }
+        }
+        if let Some(cov) = &o.cov_llambda {
+            check_covariance(cov, m - 1).map_err(|e| at(format!("cov_llambda {e}")))?;
+        }
+        if let Some(pose) = &o.pose {
+            if !pose.mean.iter().all(|v| v.is_finite()) {
+                return Err(at("pose.mean: expected finite numbers".into()));
+            }
+            check_covariance(&pose.cov, 3).map_err(|e| at(format!("pose.cov {e}")))?;
         }
     }
     Ok(())

@@ -15,6 +15,17 @@ use std::path::Path;
 pub const SCENE_FORMAT: &str = "eusbsp-scene";
 /// The scene-file version this build reads and writes.
 pub const SCENE_VERSION: u32 = 1;
+/// The keys of an image's `moves`: AVD's six moves.
+pub const SCENE_MOVES: [&str; 6] = [
+    "rotate_ccw",
+    "rotate_cw",
+    "forward",
+    "backward",
+    "left",
+    "right",
+];
+/// AVD's difficulty of a box: 1 (easiest) to 5.
+pub const DIFFICULTIES: std::ops::RangeInclusive<u8> = 1..=5;
 
 /// A prepared scene.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -166,6 +177,7 @@ impl SceneFile {
         }
         scene
             .check_evidence()
+            .and_then(|()| scene.check_values())
             .and_then(|()| scene.check_references())
             .map_err(|message| Error::File {
                 path: path.to_path_buf(),
@@ -214,6 +226,98 @@ impl SceneFile {
                     "image {}: a detection of instance {}, which is not among the objects",
                     img.name, det.instance
                 ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Every number is what it stands for: finite and of magnitude at most
+    /// 10⁶ (metres, radians, logits), boxes not inverted, difficulties
+    /// AVD's, probability vectors on the simplex, Σ(lγ) a covariance,
+    /// spreads and ranges ≥ 0, moves AVD's six.
+    fn check_values(&self) -> std::result::Result<(), String> {
+        use crate::error::readable;
+        let bounded = |values: &[f64], what: &dyn Fn() -> String| match values
+            .iter()
+            .find(|v| !(v.is_finite() && v.abs() <= 1e6))
+        {
+            Some(v) => Err(format!(
+                "{}: {} is not a finite number of magnitude at most 1e6",
+                what(),
+                readable(*v)
+            )),
+            None => Ok(()),
+        };
+        let f = &self.floor_frame;
+        bounded(&[f.up, f.x_axis, f.y_axis].concat(), &|| {
+            "floor_frame".into()
+        })?;
+        let frame_ok = f.metres_per_unit > 0.0
+            && f.metres_per_unit.is_finite()
+            && f.camera_height_range >= 0.0
+            && f.camera_height_range.is_finite();
+        if !frame_ok {
+            return Err(
+                "floor_frame: metres_per_unit must be > 0 and camera_height_range ≥ 0".into(),
+            );
+        }
+        for img in &self.images {
+            let image = || format!("image {}", img.name);
+            bounded(&[&img.pose[..], &[img.camera_height]].concat(), &image)?;
+            if let Some(key) = img
+                .moves
+                .keys()
+                .find(|k| !SCENE_MOVES.contains(&k.as_str()))
+            {
+                return Err(format!(
+                    "{}: unknown move {key:?}; expected one of {SCENE_MOVES:?}",
+                    image()
+                ));
+            }
+            for det in &img.detections {
+                let at = || format!("image {}, instance {}", img.name, det.instance);
+                let [x0, y0, x1, y1] = det.bbox;
+                if x0 > x1 || y0 > y1 || x0 < 0 || y0 < 0 {
+                    return Err(format!(
+                        "{}: box {:?} is inverted or off the image (expected 0 ≤ xmin ≤ xmax, 0 ≤ ymin ≤ ymax)",
+                        at(),
+                        det.bbox
+                    ));
+                }
+                if !DIFFICULTIES.contains(&det.difficulty) {
+                    return Err(format!(
+                        "{}: difficulty {}, expected {} to {}",
+                        at(),
+                        det.difficulty,
+                        DIFFICULTIES.start(),
+                        DIFFICULTIES.end()
+                    ));
+                }
+                let optional: Vec<f64> = [det.bearing, det.elevation, det.range]
+                    .into_iter()
+                    .flatten()
+                    .chain(det.viewpoint.into_iter().flatten())
+                    .chain(det.logit_gamma_mean.iter().flatten().copied())
+                    .collect();
+                bounded(&optional, &at)?;
+                if det.range.is_some_and(|r| r < 0.0) {
+                    return Err(format!("{}: a negative range", at()));
+                }
+                for p in det.cpv.iter().chain(det.gamma.iter().flatten()) {
+                    crate::math::simplex::validate_probability_vector(p, "cpv/gamma")
+                        .map_err(|e| format!("{}: {e}", at()))?;
+                }
+                if let Some(cov) = &det.logit_gamma_cov {
+                    crate::math::covariance::check_covariance(cov, cov.len())
+                        .map_err(|e| format!("{}: lgamma_cov {e}", at()))?;
+                }
+            }
+        }
+        for o in &self.objects {
+            let at = || format!("object {}", o.instance);
+            bounded(&[&o.position[..], &[o.yaw, o.spread]].concat(), &at)?;
+            if o.spread < 0.0 || o.range_ratio.is_some_and(|r| !(r.is_finite() && r >= 0.0)) {
+                return Err(format!("{}: spread and range_ratio must be ≥ 0", at()));
             }
         }
         Ok(())

@@ -450,6 +450,102 @@ fn regression_cases_are_refused() -> common::TestResult {
     ))?;
     let lines: Vec<&str> = posterior.lines().collect();
     let swapped = [lines[1], lines[0]].join("\n") + "\n";
+    let read_posterior: Reader = |p| eusbsp::io::posterior_log::read(p).map(drop);
+    let read_scene: Reader = |p| eusbsp::io::scene_file::SceneFile::read(p).map(drop);
+    // Values of the right type that stand for nothing (issue 32).
+    let nonsense: Vec<(String, &str, Reader, &str)> = vec![
+        (
+            posterior.replacen("\"jlp_gap\":0.0", "\"jlp_gap\":-1.0", 1),
+            "jlp_gap -1 is not",
+            read_posterior,
+            "case.posterior.jsonl",
+        ),
+        (
+            posterior.replacen("\"cov\":[[0.0025933298866746123,", "\"cov\":[[-0.5,", 1),
+            "robot: the covariance is not positive semi-definite",
+            read_posterior,
+            "case.posterior.jsonl",
+        ),
+        (
+            posterior.replacen("-2.8380391574896285e-8,0.0025", "0.7,0.0025", 1),
+            "robot: the covariance is not symmetric",
+            read_posterior,
+            "case.posterior.jsonl",
+        ),
+        (
+            scene.replacen("\"box\":[100,120,300,340]", "\"box\":[300,120,100,340]", 1),
+            "inverted",
+            read_scene,
+            "case.scene.json",
+        ),
+        (
+            scene.replacen("\"cpv\":[0.7,0.3]", "\"cpv\":[5.0,-4.0]", 1),
+            "non-negative probability",
+            read_scene,
+            "case.scene.json",
+        ),
+        (
+            scene.replacen("\"spread\":0.05", "\"spread\":-0.05", 1),
+            "spread",
+            read_scene,
+            "case.scene.json",
+        ),
+        (
+            scene.replacen("\"difficulty\":2", "\"difficulty\":0", 1),
+            "difficulty 0, expected 1 to 5",
+            read_scene,
+            "case.scene.json",
+        ),
+        (
+            scene.replacen("\"lgamma_cov\":[[0.4]]", "\"lgamma_cov\":[[-0.4]]", 1),
+            "lgamma_cov is not positive semi-definite",
+            read_scene,
+            "case.scene.json",
+        ),
+        (
+            scene.replacen("\"pose\":[0.0,0.0,0.0]", "\"pose\":[1e300,0.0,0.0]", 1),
+            "1e300 is not a finite",
+            read_scene,
+            "case.scene.json",
+        ),
+        (
+            scene.replacen("\"backward\":null", "\"jump\":null", 1),
+            "unknown move \"jump\"",
+            read_scene,
+            "case.scene.json",
+        ),
+    ];
+    let dir = tempfile::tempdir()?;
+    for (i, (text, want, read, file)) in nonsense.into_iter().enumerate() {
+        let path = dir.path().join(format!("{i}-{file}"));
+        std::fs::write(&path, &text)?;
+        let err = read(&path)
+            .err()
+            .ok_or_else(|| format!("case {i}: accepted, wants {want:?}"))?
+            .to_string();
+        assert!(
+            err.contains(want) && !err.contains('\n') && err.len() < 300,
+            "case {i}: {want:?} not in {err:?}"
+        );
+    }
+    // A model manifest without weights_hash: flipped weights would load unchecked.
+    let model = dir.path().join("model");
+    std::fs::create_dir(&model)?;
+    std::fs::copy(
+        repo("models/home005-scene/weights.bpk"),
+        model.join("weights.bpk"),
+    )?;
+    let manifest = std::fs::read_to_string(repo("models/home005-scene/manifest.json"))?;
+    let mut json: serde_json::Value = serde_json::from_str(&manifest)?;
+    json.as_object_mut()
+        .ok_or("not an object")?
+        .remove("weights_hash");
+    std::fs::write(model.join("manifest.json"), json.to_string())?;
+    let err = eusbsp::models::learned::LearnedModel::load(&model)
+        .err()
+        .ok_or("a manifest without weights_hash was loaded")?
+        .to_string();
+    assert!(err.contains("no weights_hash"), "{err}");
     let cases: [(&str, &str, String, &str, Reader); 9] = [
         (
             "posterior log",

@@ -225,7 +225,10 @@ pub(super) fn check_finite(values: &[f64], field: &str) -> Result<()> {
     {
         Some((i, v)) => Err(Error::invalid(
             format!("{field}[{i}]"),
-            format!("found {v}, expected a finite number of magnitude at most {MAX_MAGNITUDE:e}"),
+            format!(
+                "found {}, expected a finite number of magnitude at most {MAX_MAGNITUDE:e}",
+                crate::error::readable(*v)
+            ),
         )),
         None => Ok(()),
     }

@@ -43,7 +43,10 @@ pub fn validate_probability_vector(p: &[f64], field: &str) -> Result<()> {
     if let Some((i, v)) = p.iter().enumerate().find(|(_, v)| **v < 0.0) {
         return Err(Error::invalid(
             field,
-            format!("entry {i} is {v}, expected a non-negative probability"),
+            format!(
+                "entry {i} is {}, expected a non-negative probability",
+                crate::error::readable(*v)
+            ),
         ));
     }
     let sum: f64 = p.iter().sum();

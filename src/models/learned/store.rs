@@ -57,7 +57,8 @@ pub struct Manifest {
     pub kappa: f64,
     pub weights: String,
     /// `fnv1a64:<hex>` of the weights file, checked on load (a flipped byte
-    /// changes it). Models saved before it existed have none.
+    /// changes it). Required to load: a model saved before it existed is
+    /// refused (train it again); `None` only while `save` computes it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub weights_hash: Option<String>,
     pub training: TrainingConfig,
@@ -290,7 +291,16 @@ impl LearnedModel {
         }
         let bytes = std::fs::read(&weights).map_err(|e| Error::io(&weights, e))?;
         crate::fs::note_read(&weights);
-        if let Some(want) = &manifest.weights_hash {
+        // Without the hash a flipped byte of the weights would load silently.
+        let Some(want) = &manifest.weights_hash else {
+            return Err(Error::File {
+                path: dir.join(MANIFEST),
+                message: "no weights_hash: the weights cannot be checked; train the model \
+                          again with this build (it writes the hash)"
+                    .into(),
+            });
+        };
+        {
             let got = data_hash(&bytes);
             if got != *want {
                 return Err(Error::File {

@@ -16,6 +16,7 @@ mod training;
 
 pub use crate::io::classifications::{read_classifications, ClassifiedDetection};
 pub use crate::io::scene_config::{InstanceConfig, SceneConfig};
+use crate::io::scene_file::SCENE_MOVES;
 pub use command::{prepare_avd, PrepAvdRequest, PreparedAvd};
 pub use files::{
     depth_path, read_annotations, read_cameras, Annotation, BoundingBox, CameraPose, ImageName,
@@ -32,10 +33,10 @@ pub use training::{held_out, training_set, SceneTrainingOptions, StandIn};
 
 /// The six moves of the image graph, with their `image_structs.mat` fields.
 pub const MOVES: [(&str, &str); 6] = [
-    ("rotate_ccw", "rotate_ccw"),
-    ("rotate_cw", "rotate_cw"),
-    ("forward", "translate_forward"),
-    ("backward", "translate_backward"),
-    ("left", "translate_left"),
-    ("right", "translate_right"),
+    (SCENE_MOVES[0], "rotate_ccw"),
+    (SCENE_MOVES[1], "rotate_cw"),
+    (SCENE_MOVES[2], "translate_forward"),
+    (SCENE_MOVES[3], "translate_backward"),
+    (SCENE_MOVES[4], "translate_left"),
+    (SCENE_MOVES[5], "translate_right"),
 ];
