@@ -134,7 +134,17 @@ fn the_alpha_sweep_pairs_the_baseline_across_alpha() -> TestResult {
 #[test]
 fn bad_study_files_are_one_clear_error() -> TestResult {
     let dir = tempfile::tempdir()?;
-    let cases: [BadEdit; 4] = [
+    let cases: [BadEdit; 5] = [
+        (
+            "da_slam.alphas: expected at least one α",
+            Box::new(|t| {
+                set(
+                    t["da_slam"].as_table_mut().unwrap(),
+                    "alphas",
+                    toml::Value::Array(vec![]),
+                )
+            }),
+        ),
         (
             "da_slam.alphas[0]",
             Box::new(|t| {

@@ -438,3 +438,58 @@ fn the_report_renders_in_chromium_with_every_figure() -> TestResult {
     }
     Ok(())
 }
+
+/// `eusbsp report DIR` on a folder a user has touched: a hand-written
+/// `report.html` is refused and kept; a corrupt `provenance.json` is shown
+/// as such in a report still made; a huge stray file is not read; a binary
+/// file under the study copy's name is one error naming it.
+#[test]
+fn the_report_survives_a_folder_a_user_has_touched() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    for entry in std::fs::read_dir(study())? {
+        let entry = entry?;
+        if entry.file_type()?.is_file() {
+            std::fs::copy(entry.path(), dir.path().join(entry.file_name()))?;
+        }
+    }
+    let report = |d: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+            .arg("report")
+            .arg(d)
+            .output()
+    };
+    let page = dir.path().join("report.html");
+    std::fs::write(&page, "<html>my own notes</html>")?;
+    let out = report(dir.path())?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("not written by eusbsp"),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read_to_string(&page)?, "<html>my own notes</html>");
+    std::fs::remove_file(&page)?;
+    std::fs::write(dir.path().join("provenance.json"), "{ not json")?;
+    std::fs::File::create(dir.path().join("huge.bin"))?.set_len(1 << 30)?;
+    let out = report(dir.path())?;
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let html = std::fs::read_to_string(&page)?;
+    assert!(
+        html.contains("cannot be read"),
+        "the corrupt provenance is not shown"
+    );
+    // Made by eusbsp: the next report replaces it.
+    assert!(report(dir.path())?.status.success());
+    std::fs::write(dir.path().join("study.toml"), [0xff, 0xfe, 0x00, 0x01])?;
+    let out = report(dir.path())?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("study.toml"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    Ok(())
+}

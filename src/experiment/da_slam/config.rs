@@ -31,9 +31,10 @@ pub struct DaStudyConfig {
     /// The belief's options, the same for every method.
     #[serde(default)]
     pub belief: DaOptions,
-    /// α of the classifier model (3.19), simulation only (default 0.25).
+    /// α of the classifier model (3.19), simulation only (absent: 0.25;
+    /// an empty list is refused, not read as the default).
     #[serde(default)]
-    pub alphas: Vec<f64>,
+    pub alphas: Option<Vec<f64>>,
     /// Steps whose DA bars and component ellipses are plotted (first run).
     #[serde(default)]
     pub snapshots: Vec<usize>,
@@ -68,7 +69,13 @@ impl DaStudyConfig {
             }
         }
         self.belief.validate("da_slam.belief")?;
-        for (i, a) in self.alphas.iter().enumerate() {
+        if self.alphas.as_ref().is_some_and(Vec::is_empty) {
+            return Err(Error::invalid(
+                "da_slam.alphas",
+                "expected at least one α (leave the key out for the default 0.25)",
+            ));
+        }
+        for (i, a) in self.alphas.iter().flatten().enumerate() {
             if !(0.0..=1.0).contains(a) {
                 return Err(Error::invalid(
                     format!("da_slam.alphas[{i}]"),
@@ -126,7 +133,7 @@ impl DaSlamExperiment {
                 DaWorld::Simulated(w)
             }
             (None, Some(scene), Some(paths)) => {
-                if !file.da_slam.alphas.is_empty() {
+                if file.da_slam.alphas.is_some() {
                     return Err(in_file(Error::invalid(
                         "da_slam.alphas",
                         "α sets the simulated classifier (3.19); real data has its own",
@@ -152,8 +159,10 @@ impl DaSlamExperiment {
     /// The α values of a simulated study (the thesis' 0.25 by default).
     pub fn alphas(&self) -> Vec<Option<f64>> {
         match &self.world {
-            DaWorld::Simulated(_) if self.study.alphas.is_empty() => vec![Some(0.25)],
-            DaWorld::Simulated(_) => self.study.alphas.iter().map(|a| Some(*a)).collect(),
+            DaWorld::Simulated(_) => match &self.study.alphas {
+                None => vec![Some(0.25)],
+                Some(alphas) => alphas.iter().map(|a| Some(*a)).collect(),
+            },
             DaWorld::Real(_) => vec![None],
         }
     }

@@ -28,7 +28,7 @@ struct Table {
 
 impl Table {
     fn read(path: &Path) -> Result<Table> {
-        let text = crate::fs::read_text(path)?;
+        let text = shown_text(path)?;
         let mut reader = csv::ReaderBuilder::new().from_reader(text.as_bytes());
         let bad = |e: csv::Error| Error::File {
             path: path.to_path_buf(),
@@ -122,6 +122,33 @@ fn number(v: f64, digits: usize) -> String {
         "—".into()
     }
 }
+
+/// The most bytes of one file the report reads (a table, the study file):
+/// a stray huge file is named, not loaded.
+const MAX_SHOWN_BYTES: u64 = 16 << 20;
+
+/// The text of a file the report shows, or an error naming it when it is
+/// larger than [`MAX_SHOWN_BYTES`] or not UTF-8 text (a binary file put
+/// there under a table's name).
+fn shown_text(path: &Path) -> Result<String> {
+    let size = std::fs::metadata(path)
+        .map_err(|e| Error::io(path, e))?
+        .len();
+    if size > MAX_SHOWN_BYTES {
+        return Err(Error::File {
+            path: path.to_path_buf(),
+            message: format!(
+                "{size} bytes, more than the report reads ({} MiB): not one of the study's files?",
+                MAX_SHOWN_BYTES >> 20
+            ),
+        });
+    }
+    crate::fs::read_text(path)
+}
+
+/// Marks a page as eusbsp's report, which `report` may replace; any other
+/// `report.html` is the user's and is refused.
+const GENERATOR: &str = "<meta name=\"generator\" content=\"eusbsp\">";
 
 /// The files of `dir` (names), sorted.
 fn listing(dir: &Path) -> Result<Vec<String>> {
@@ -366,7 +393,26 @@ margin-right:6px;vertical-align:-2px;border-radius:2px}code{font-size:14px}";
 /// Writes `dir/report.html` from the files in `dir`; `shown_dir` is how the
 /// folder is named in the commands it prints. Returns the report's path.
 pub fn write_report(dir: &Path, shown_dir: &str) -> Result<PathBuf> {
-    let provenance = Provenance::read(dir)?;
+    let path = dir.join(REPORT);
+    if path.exists() {
+        let ours = shown_text(&path)
+            .map(|t| t.contains(GENERATOR) || t.contains(": eusbsp study report</title>"))
+            .unwrap_or(false);
+        if !ours {
+            return Err(Error::File {
+                path,
+                message: "exists and was not written by eusbsp: it would be replaced; move it \
+                          away first"
+                    .into(),
+            });
+        }
+    }
+    // A corrupt provenance.json is shown as such; the rest of the report is
+    // still made.
+    let (provenance, provenance_error) = match Provenance::read(dir) {
+        Ok(p) => (p, None),
+        Err(e) => (None, Some(e.to_string())),
+    };
     // The run's own files where it recorded them (an earlier run's may lie
     // beside them), else the folder's.
     let mut names = listing(dir)?;
@@ -385,7 +431,7 @@ pub fn write_report(dir: &Path, shown_dir: &str) -> Result<PathBuf> {
     let _ = write!(
         page,
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
-         <title>{0}: eusbsp study report</title><style>{STYLE}</style></head><body>\n\
+         <title>{0}: eusbsp study report</title>{GENERATOR}<style>{STYLE}</style></head><body>\n\
          <h1>{0}</h1>\n",
         escape(&study)
     );
@@ -409,7 +455,7 @@ pub fn write_report(dir: &Path, shown_dir: &str) -> Result<PathBuf> {
         page.push_str(&table);
     }
     if !tabled && names.iter().any(|n| n == FINAL_TABLE) {
-        let text = crate::fs::read_text(&dir.join(FINAL_TABLE))?;
+        let text = shown_text(&dir.join(FINAL_TABLE))?;
         let _ = writeln!(page, "<pre>{}</pre>", escape(&text));
         tabled = true;
     }
@@ -529,14 +575,23 @@ pub fn write_report(dir: &Path, shown_dir: &str) -> Result<PathBuf> {
             }
             page.push_str("</tbody></table>\n");
         }
-        None => page.push_str(
-            "<p>No <code>provenance.json</code> in this folder: these results were written \
-             by a release without it.</p>\n",
-        ),
+        None => match &provenance_error {
+            Some(e) => {
+                let _ = writeln!(
+                    page,
+                    "<p>The <code>provenance.json</code> of this folder cannot be read: {}</p>",
+                    escape(e)
+                );
+            }
+            None => page.push_str(
+                "<p>No <code>provenance.json</code> in this folder: these results were written \
+                 by a release without it.</p>\n",
+            ),
+        },
     }
     page.push_str("<h2 id=\"config\">Configuration</h2>\n");
     if names.iter().any(|n| n == STUDY_COPY) {
-        let text = crate::fs::read_text(&dir.join(STUDY_COPY))?;
+        let text = shown_text(&dir.join(STUDY_COPY))?;
         let _ = writeln!(
             page,
             "<p>The study file as run (<a href=\"{0}\">{0}</a>):</p><pre>{1}</pre>",
@@ -547,7 +602,6 @@ pub fn write_report(dir: &Path, shown_dir: &str) -> Result<PathBuf> {
         page.push_str("<p>No copy of the study file in this folder.</p>\n");
     }
     page.push_str("</body></html>\n");
-    let path = dir.join(REPORT);
     write_atomic(&path, |w| std::io::Write::write_all(w, page.as_bytes()))?;
     Ok(path)
 }

@@ -31,6 +31,23 @@ pub struct PathConfig {
     pub steps: usize,
 }
 
+/// Refuses a move that is not one of a scene's (a typo would make every
+/// path stop at once: 0 steps, NaN tables).
+pub fn check_move_names(moves: &[String], field: &str) -> Result<()> {
+    use crate::io::scene_file::SCENE_MOVES;
+    match moves
+        .iter()
+        .enumerate()
+        .find(|(_, m)| !SCENE_MOVES.contains(&m.as_str()))
+    {
+        Some((i, m)) => Err(Error::invalid(
+            format!("{field}[{i}]"),
+            format!("unknown move {m:?}; expected one of {SCENE_MOVES:?}"),
+        )),
+        None => Ok(()),
+    }
+}
+
 /// A loaded real-data DA world.
 pub struct DaAvdWorld {
     scene: AvdScene,
@@ -50,6 +67,7 @@ impl DaAvdWorld {
                 "expected at least one start image and one move",
             )));
         }
+        check_move_names(&paths.moves, "paths.moves").map_err(at)?;
         if !(1..=10_000).contains(&paths.steps) {
             return Err(at(Error::invalid(
                 "paths.steps",
@@ -174,4 +192,24 @@ fn mean_logit(cloud: &[Vec<f64>]) -> Result<DVector<f64>> {
         return Err(Error::invalid("detection", "an empty classifier cloud"));
     }
     Ok(crate::math::simplex::cloud::cloud_statistics(cloud).0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A move that no scene has is refused at its index (it made every path
+    /// stop at once: 0 steps and NaN tables).
+    #[test]
+    fn unknown_moves_are_refused_at_their_index() {
+        let moves = |m: &[&str]| m.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        assert!(check_move_names(&moves(&["forward", "rotate_cw"]), "paths.moves").is_ok());
+        let err = check_move_names(&moves(&["forward", "jump"]), "paths.moves")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("paths.moves[1]: unknown move \"jump\""),
+            "{err}"
+        );
+    }
 }

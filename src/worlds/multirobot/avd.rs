@@ -68,6 +68,7 @@ impl MultiAvdWorld {
                 "expected a finite mean and three positive variances",
             )));
         }
+        crate::worlds::da::avd::check_move_names(&robots.moves, "robots.moves").map_err(at)?;
         let paths = PathConfig {
             start_images: robots.start_images.clone(),
             moves: robots.moves.clone(),
