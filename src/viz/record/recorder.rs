@@ -282,12 +282,31 @@ pub(super) fn finish_stream(
     stream: rerun::RecordingStream,
     file: Option<PartialFile>,
 ) -> Result<Option<PathBuf>> {
+    if file.is_none() {
+        // A viewer that accepted the connection but never reads would block
+        // the flush (and the stream's drop) for ever: bounded, and on a
+        // timeout the stream is left to the process's exit.
+        if let Err(e) = stream.flush_with_timeout(VIEWER_FLUSH_TIMEOUT) {
+            std::mem::forget(stream);
+            return Err(rerun_error(
+                &format!(
+                    "the viewer did not take the whole recording within {} s (is it answering?)",
+                    VIEWER_FLUSH_TIMEOUT.as_secs()
+                ),
+                e,
+            ));
+        }
+        return Ok(None);
+    }
     stream
         .flush_blocking()
         .map_err(|e| rerun_error("flushing the recording", e))?;
     drop(stream);
     file.map(PartialFile::commit).transpose()
 }
+
+/// How long a viewer may take to receive a finished recording.
+const VIEWER_FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(20);
 
 /// The stream of `builder` to `target`: a file written under a temporary
 /// name (renamed by [`PartialFile::commit`]) or a running viewer; `None`
