@@ -107,7 +107,7 @@ impl TrainingSet {
                     format!("expected {d} logit dimensions for {m} classes"),
                 ));
             }
-            check_sample_values(s).map_err(|m| Error::invalid(field("lgamma"), m))?;
+            check_sample_values(s).map_err(|(name, m)| Error::invalid(field(name), m))?;
         }
         // The file names its classes through its rows: each needs one.
         let missing: Vec<&str> = (0..m)
@@ -292,7 +292,7 @@ impl TrainingSet {
                 logit_gamma_mean: mean,
                 logit_gamma_cov: cov,
             };
-            check_sample_values(&sample).map_err(line_error)?;
+            check_sample_values(&sample).map_err(|(_, m)| line_error(m))?;
             samples.push(sample);
         }
         let m = d + 1;
@@ -322,31 +322,40 @@ fn csv_io(e: csv::Error) -> std::io::Error {
 /// Finite values, a cloud of at least 2, and a symmetric positive
 /// semi-definite covariance (a cloud covariance can be singular but never
 /// indefinite).
-fn check_sample_values(s: &TrainingSample) -> std::result::Result<(), String> {
+/// Why a sample's values are not what they stand for, with the field at fault.
+fn check_sample_values(s: &TrainingSample) -> std::result::Result<(), (&'static str, String)> {
     let (psi, theta) = (s.viewpoint.psi, s.viewpoint.theta);
     // A little slack for angles wrapped in f32 or printed rounded.
     let slack = 1e-6;
     if !(psi.abs() <= PI + slack) {
-        return Err(format!(
-            "psi = {psi}: expected an angle in [−π, π] (radians)"
+        return Err((
+            "viewpoint.psi",
+            format!("psi = {psi}: expected an angle in [−π, π] (radians)"),
         ));
     }
     if !(theta.abs() <= FRAC_PI_2 + slack) {
-        return Err(format!(
-            "theta = {theta}: expected an elevation in [−π/2, π/2] (radians)"
+        return Err((
+            "viewpoint.theta",
+            format!("theta = {theta}: expected an elevation in [−π/2, π/2] (radians)"),
         ));
     }
     if s.cloud_size > crate::models::MAX_CLOUD_SIZE {
-        return Err(format!(
-            "cloud_size {}: more than {} members",
-            s.cloud_size,
-            crate::models::MAX_CLOUD_SIZE
+        return Err((
+            "cloud_size",
+            format!(
+                "cloud_size {}: more than {} members",
+                s.cloud_size,
+                crate::models::MAX_CLOUD_SIZE
+            ),
         ));
     }
     if s.cloud_size < 2 {
-        return Err(format!(
-            "cloud_size {}: a cloud covariance needs at least 2 members",
-            s.cloud_size
+        return Err((
+            "cloud_size",
+            format!(
+                "cloud_size {}: a cloud covariance needs at least 2 members",
+                s.cloud_size
+            ),
         ));
     }
     if s.logit_gamma_mean
@@ -354,13 +363,17 @@ fn check_sample_values(s: &TrainingSample) -> std::result::Result<(), String> {
         .chain(s.logit_gamma_cov.iter())
         .any(|v| !v.is_finite())
     {
-        return Err("mean and covariance entries must be finite".into());
+        return Err((
+            "lgamma",
+            "mean and covariance entries must be finite".into(),
+        ));
     }
     let sym = s.logit_gamma_cov.clone().symmetric_eigenvalues();
     let scale = sym.iter().fold(1e-300_f64, |a, v| a.max(v.abs()));
     if let Some(v) = sym.iter().find(|v| **v < -1e-9 * scale) {
-        return Err(format!(
-            "the covariance is not positive semi-definite (eigenvalue {v:e})"
+        return Err((
+            "lgamma",
+            format!("the covariance is not positive semi-definite (eigenvalue {v:e})"),
         ));
     }
     Ok(())
@@ -439,10 +452,15 @@ pub fn simulate(
         ));
     }
     if let ViewpointLayout::Random { theta_max, .. } = layout {
-        if !(theta_max.is_finite() && theta_max >= 0.0) {
+        // An elevation: the samples' θ must lie in [0, π/2] (else every
+        // sample is refused, and the error named the first sample's field).
+        if !(0.0..=FRAC_PI_2).contains(&theta_max) {
             return Err(Error::invalid(
                 "theta_max",
-                format!("{theta_max} rad: expected a finite angle ≥ 0"),
+                format!(
+                    "{} rad: expected an elevation from 0 to π/2",
+                    crate::error::readable(theta_max)
+                ),
             ));
         }
     }

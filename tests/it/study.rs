@@ -572,7 +572,19 @@ fn absurd_sizes_and_seeds_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("d.csv");
     let out = out.to_str().unwrap();
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 6] = [
+        (
+            &[
+                "simulate-training-set",
+                "--model",
+                "sim-equal-cov",
+                "--theta-max",
+                "7",
+                "--out",
+                out,
+            ],
+            "theta_max: 7 rad: expected an elevation from 0 to π/2",
+        ),
         (
             &[
                 "simulate-training-set",
