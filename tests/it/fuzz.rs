@@ -158,6 +158,24 @@ fn formats() -> Vec<Format> {
             |p| eusbsp::io::inspect::inspect(p).map(drop),
         ),
         f(
+            "study report: summary.csv",
+            "tests/fuzz/closed-loop.summary.csv",
+            "summary.csv",
+            report_of_case,
+        ),
+        f(
+            "study report: paired.csv",
+            "tests/fuzz/closed-loop.paired.csv",
+            "paired.csv",
+            report_of_case,
+        ),
+        f(
+            "study report: provenance.json",
+            "tests/fuzz/closed-loop.provenance.json",
+            "provenance.json",
+            report_of_case,
+        ),
+        f(
             "model manifest",
             "models/home005-scene/manifest.json",
             "manifest.json",
@@ -169,6 +187,16 @@ fn formats() -> Vec<Format> {
             },
         ),
     ]
+}
+
+/// `eusbsp report` on the case's folder (the case is one of a study
+/// folder's files; the report is written beside it).
+fn report_of_case(path: &Path) -> eusbsp::Result<()> {
+    let dir = path
+        .parent()
+        .ok_or_else(|| eusbsp::Error::invalid("case", "no folder"))?;
+    // An earlier case's report is ours: replaced.
+    eusbsp::experiment::report::write_report(dir, "case").map(drop)
 }
 
 /// What happened to one case.
