@@ -544,18 +544,6 @@ fn regression_cases_are_refused() -> common::TestResult {
         ),
     ];
     let dir = tempfile::tempdir()?;
-    for (i, (text, want, read, file)) in nonsense.into_iter().enumerate() {
-        let path = dir.path().join(format!("{i}-{file}"));
-        std::fs::write(&path, &text)?;
-        let err = read(&path)
-            .err()
-            .ok_or_else(|| format!("case {i}: accepted, wants {want:?}"))?
-            .to_string();
-        assert!(
-            err.contains(want) && !err.contains('\n') && err.len() < 300,
-            "case {i}: {want:?} not in {err:?}"
-        );
-    }
     // A model manifest without weights_hash: flipped weights would load unchecked.
     let model = dir.path().join("model");
     std::fs::create_dir(&model)?;
@@ -703,15 +691,19 @@ fn regression_cases_are_refused() -> common::TestResult {
         (format.read)(&path).map_err(|e| format!("{} with a BOM: {e}", format.name))?;
     }
     let dir = tempfile::tempdir()?;
-    for (format, file, text, want, read) in cases {
+    let values = nonsense
+        .into_iter()
+        .map(|(text, want, read, file)| ("a value", file, text, want, read));
+    for (format, file, text, want, read) in cases.into_iter().chain(values) {
         let path = dir.path().join(file);
         std::fs::write(&path, &text)?;
         let err = read(&path)
             .err()
             .ok_or_else(|| format!("{format}: accepted a case that wants {want:?}"))?
             .to_string();
+        // One readable line (no number printed as its 309 digits).
         assert!(
-            err.contains(want) && err.contains(file) && !err.contains('\n'),
+            err.contains(want) && err.contains(file) && !err.contains('\n') && err.len() < 300,
             "{format}: {want:?} not in {err:?}"
         );
     }
@@ -732,7 +724,6 @@ fn mutated_messages_to_running_robots_are_refused_and_change_nothing() -> common
     use eusbsp::transport::{
         encode, Envelope, MessageKey, ZenohLink, ZenohOptions, MESSAGE_VERSION,
     };
-    use std::process::{Command, Stdio};
     let dir = tempfile::tempdir()?;
     let (steps, port) = (16, common::test_port_base(70));
     let study = common::multirobot_sim_study(dir.path(), steps, port, 20.0)?;
@@ -758,21 +749,7 @@ fn mutated_messages_to_running_robots_are_refused_and_change_nothing() -> common
     )?;
     let local = common::csv_without_timing(&local.out.join("steps.csv"))?;
     let key = MessageKey::random()?;
-    let spawn = |id: u32| {
-        Command::new(env!("CARGO_BIN_EXE_eusbsp"))
-            .args([
-                "robot",
-                "--strict",
-                "--config",
-                &study.display().to_string(),
-            ])
-            .args(["--id", &id.to_string(), "--out"])
-            .arg(dir.path().join(format!("robot-{id}.csv")))
-            .env(eusbsp::transport::KEY_VARIABLE, key.to_hex())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-    };
+    let spawn = |id: u32| common::spawn_robot(&study, id, dir.path(), &key, true);
     let children = [spawn(1)?, spawn(2)?];
     let options = ZenohOptions {
         port_base: u16::try_from(port)?,

@@ -149,22 +149,7 @@ fn corrupt_forged_replayed_messages_and_a_killed_robot_are_survived() -> TestRes
     let port = common::test_port_base(20);
     let study = common::multirobot_sim_study(dir.path(), 20, port, 3.0)?;
     let key = MessageKey::random()?;
-    let spawn = |id: u32| {
-        Command::new(env!("CARGO_BIN_EXE_eusbsp"))
-            .args([
-                "robot",
-                "--config",
-                &study.display().to_string(),
-                "--id",
-                &id.to_string(),
-                "--out",
-            ])
-            .arg(dir.path().join(format!("robot-{id}.csv")))
-            .env(eusbsp::transport::KEY_VARIABLE, key.to_hex())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-    };
+    let spawn = |id: u32| common::spawn_robot(&study, id, dir.path(), &key, false);
     let robot1 = spawn(1)?;
     let mut robot2 = spawn(2)?;
     let options = ZenohOptions {

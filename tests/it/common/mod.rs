@@ -188,3 +188,26 @@ pub fn multirobot_sim_study(
     })?;
     Ok(path)
 }
+
+/// Starts `eusbsp robot` for robot `id` of `study`, its rows to
+/// `dir/robot-<id>.csv`, with the run's `key` (as a parent hands it) and
+/// `--strict` when asked; stdout and stderr piped.
+pub fn spawn_robot(
+    study: &Path,
+    id: u32,
+    dir: &Path,
+    key: &eusbsp::transport::MessageKey,
+    strict: bool,
+) -> std::io::Result<std::process::Child> {
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_eusbsp"));
+    cmd.arg("robot").arg("--config").arg(study);
+    if strict {
+        cmd.arg("--strict");
+    }
+    cmd.args(["--id", &id.to_string(), "--out"])
+        .arg(dir.join(format!("robot-{id}.csv")))
+        .env(eusbsp::transport::KEY_VARIABLE, key.to_hex())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+}
