@@ -231,6 +231,33 @@ mod tests {
     use super::*;
     use std::error::Error as _;
 
+    /// Numbers in error lines: plain in [10⁻⁴, 10⁶), exponent form outside;
+    /// every form parses back to the same f64.
+    #[test]
+    fn numbers_print_readably_and_exactly() {
+        for (v, shown) in [
+            (1e308, "1e308"),
+            (-1e300, "-1e300"),
+            (0.5, "0.5"),
+            (-7.0, "-7"),
+            (0.0, "0"),
+            (1e-300, "1e-300"),
+            (123456.0, "123456"),
+            (1e6, "1e6"),
+            (f64::NAN, "NaN"),
+        ] {
+            assert_eq!(readable(v), shown);
+            if v.is_finite() {
+                assert_eq!(shown.parse::<f64>().ok(), Some(v));
+            }
+        }
+        assert!(check_count("x", 1, 1).is_ok());
+        for bad in [0, 2] {
+            let err = check_count("x", bad, 1).unwrap_err().to_string();
+            assert_eq!(err, format!("x: expected 1 to 1, got {bad}"));
+        }
+    }
+
     /// A failure's data, for a caller that branches on it.
     #[derive(Debug, PartialEq)]
     struct Unconstrained(u32);

@@ -9,6 +9,7 @@
 //! the study file, and the robot says so.
 
 use crate::{Error, Result};
+use hmac::digest::KeyInit;
 use hmac::{Hmac, Mac};
 use sha2::{Digest, Sha256};
 
@@ -83,8 +84,7 @@ impl MessageKey {
     }
 
     fn mac(&self) -> Hmac<Sha256> {
-        // HMAC takes a key of any length: this cannot fail.
-        <Hmac<Sha256> as Mac>::new_from_slice(&self.0).expect("HMAC accepts any key length")
+        hmac_of_block(&self.0)
     }
 
     /// `body` with its tag in front.
@@ -111,6 +111,17 @@ impl MessageKey {
     }
 }
 
+/// HMAC-SHA-256 under `key` (at most SHA-256's 64-byte block; a run's key
+/// is 32 bytes). RFC 2104 zero-pads a shorter key to the block, so the
+/// padded block is the same HMAC key, and it takes the constructor that
+/// cannot fail.
+fn hmac_of_block(key: &[u8]) -> Hmac<Sha256> {
+    let mut block = [0u8; 64];
+    let n = key.len().min(64);
+    block[..n].copy_from_slice(&key[..n]);
+    <Hmac<Sha256> as KeyInit>::new(&block.into())
+}
+
 /// SHA-256 of a study file's bytes: part of a run's Zenoh key (robots of
 /// two different files never exchange messages) and of a derived key.
 pub fn file_digest(bytes: &[u8]) -> [u8; 32] {
@@ -123,11 +134,11 @@ mod tests {
     use crate::TestResult;
 
     /// RFC 4231, test case 2: HMAC-SHA-256 of "what do ya want for nothing?"
-    /// under the key "Jefe" (an independent value for the tag).
+    /// under the key "Jefe" (an independent value for the tag), through the
+    /// zero-padded key block the messages' tags use.
     #[test]
     fn the_tag_is_rfc_4231_hmac_sha256() {
-        let mac = <Hmac<Sha256> as Mac>::new_from_slice(b"Jefe").unwrap();
-        let tag = mac
+        let tag = hmac_of_block(b"Jefe")
             .chain_update(b"what do ya want for nothing?")
             .finalize()
             .into_bytes();
