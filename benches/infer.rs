@@ -13,11 +13,16 @@
 //! the number of objects at the density of the 5-object run (one object per
 //! 8.6 m, one step per metre), so each step sees a bounded number of them
 //! while the belief holds all of them. Throughput is in steps.
+//!
+//! `jlp_never_seen`: the 5-object log (m = 2, 40 steps) whose prior also
+//! lists 0 to 2 000 objects that are never seen (issue 32: the latest form
+//! was cubic in them, 3.8 s at 500 and over 60 s at 2 000).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use eusbsp::beliefs::hybrid::HybridOptions;
 use eusbsp::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpOptions};
 use eusbsp::experiment::ExperimentConfig;
+use eusbsp::io::measurement_log::ObjectPrior;
 use eusbsp::worlds::sim::simulate;
 use std::path::Path;
 
@@ -91,6 +96,31 @@ fn growth(c: &mut Criterion) {
     group.finish();
 }
 
+fn never_seen(c: &mut Criterion) {
+    let mut group = c.benchmark_group("jlp_never_seen");
+    group.sample_size(10);
+    let options = JlpOptions {
+        form: BeliefForm::Latest,
+        ..JlpOptions::default()
+    };
+    for unseen in [0u32, 100, 500, 2000] {
+        let mut log = simulate(&study(5, 2).world, 1).expect("simulate");
+        // Far from the corridor, so never in view.
+        log.header
+            .prior
+            .objects
+            .extend((0..unseen).map(|i| ObjectPrior {
+                id: 10_000 + i,
+                mean: [f64::from(i), 500.0, 0.0],
+                sigmas: [1.0, 1.0, 0.1],
+            }));
+        group.bench_with_input(BenchmarkId::new("latest-m2", unseen), &log, |b, log| {
+            b.iter(|| infer_jlp(log, &options).expect("inference"))
+        });
+    }
+    group.finish();
+}
+
 fn methods(c: &mut Criterion) {
     let mut group = c.benchmark_group("methods_40_steps");
     group.sample_size(10);
@@ -116,5 +146,5 @@ fn methods(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, inference, growth, methods);
+criterion_group!(benches, inference, growth, never_seen, methods);
 criterion_main!(benches);

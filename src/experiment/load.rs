@@ -6,7 +6,8 @@ use crate::experiment::closed_loop::{
 };
 use crate::experiment::da_slam::DaSlamExperiment;
 use crate::experiment::multirobot::MultiRobotExperiment;
-use crate::experiment::report::{record_run, Provenance};
+use crate::experiment::paths::RunPaths;
+use crate::experiment::report::{check_report_replaceable, record_run, Provenance};
 use crate::experiment::sequential::SequentialExperiment;
 use crate::experiment::study::{self, StudyKind, StudyOverrides, Written};
 use crate::Result;
@@ -98,6 +99,12 @@ impl Study {
     /// study file beside the results, and writes `report.html`.
     pub fn run(&self, overrides: &StudyOverrides, command: Vec<String>) -> Result<StudyOutcome> {
         let started = std::time::SystemTime::now();
+        // A foreign report.html is refused before the study runs, not after.
+        let out = match &overrides.out {
+            Some(out) => out.clone(),
+            None => RunPaths::of_study(self.name()).out,
+        };
+        check_report_replaceable(&out)?;
         let finished = self
             .kind
             .run(overrides, &self.inputs)

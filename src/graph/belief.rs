@@ -18,11 +18,23 @@
 //! O(n³): the step's solve is bounded by what it observes, and only the
 //! rank-|a| correction touches the whole belief. Variables marginalised out
 //! are simply dropped, as in covariance form marginals are sub-blocks.
+//!
+//! A variable added independent of all others stays *detached* (its own
+//! covariance, outside the joint matrix) until a factor first touches it:
+//! its cross-covariances are zero until then, and every update leaves them
+//! zero. So a prior over many objects never seen costs each update nothing,
+//! and adding it costs linear, not cubic, time (docs/design.md#never-seen-variables).
+//! The stacking order that orders an update's involved set is each
+//! variable's *rank* (the order of addition, a new variable taking the rank
+//! of the one it replaces), not its place in storage: rounding is the same
+//! whether a variable was detached or not.
 
 use crate::graph::factors::GaussianPrior;
 use crate::graph::{FactorGraph, Key, SolveReport, Solver, Value, Values};
 use crate::{Error, Result};
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
 use std::collections::HashMap;
 
 /// What an update did.
@@ -38,15 +50,33 @@ pub struct Update {
     pub ln_evidence: f64,
 }
 
-/// Mean and joint covariance of a set of variables, stacked in insertion
-/// order.
+/// Mean and joint covariance of a set of variables, stacked in the order
+/// of their ranks (see the module doc).
 #[derive(Debug, Clone, Default)]
 pub struct GaussianBelief {
     values: Values,
-    /// (key, offset, dim) in stacking order.
+    /// (key, offset, dim) of the variables held in `cov`, in storage order.
     layout: Vec<(Key, usize, usize)>,
     index: HashMap<Key, usize>,
     cov: DMatrix<f64>,
+    /// The covariance of each detached variable.
+    detached: HashMap<Key, DMatrix<f64>>,
+    /// Each variable's place in the stacking order.
+    rank: HashMap<Key, u64>,
+    next_rank: u64,
+}
+
+/// Where a row of a joint marginal comes from.
+#[derive(Clone, Copy)]
+enum Row<'a> {
+    /// A row of the joint matrix.
+    Joint(usize),
+    /// Row `row` of detached variable `key`'s own covariance (`of`).
+    Detached {
+        key: Key,
+        row: usize,
+        of: &'a DMatrix<f64>,
+    },
 }
 
 impl GaussianBelief {
@@ -61,14 +91,15 @@ impl GaussianBelief {
 
     /// Total tangent dimension.
     pub fn dim(&self) -> usize {
-        self.cov.nrows()
+        self.cov.nrows() + self.detached.values().map(DMatrix::nrows).sum::<usize>()
     }
 
     pub fn contains(&self, key: Key) -> bool {
-        self.index.contains_key(&key)
+        self.rank.contains_key(&key)
     }
 
-    /// Adds a variable independent of all others, N(value, cov).
+    /// Adds a variable independent of all others, N(value, cov): detached,
+    /// so in constant time besides the copy of `cov`.
     pub fn add_independent(&mut self, key: Key, value: Value, cov: &DMatrix<f64>) -> Result<()> {
         let dim = value.dim();
         if self.contains(key) {
@@ -80,26 +111,52 @@ impl GaussianBelief {
                 format!("{key}: covariance is not {dim}×{dim}"),
             ));
         }
-        let n = self.dim();
-        let mut grown = DMatrix::zeros(n + dim, n + dim);
-        grown.view_mut((0, 0), (n, n)).copy_from(&self.cov);
-        grown.view_mut((n, n), (dim, dim)).copy_from(cov);
-        self.cov = grown;
-        self.index.insert(key, self.layout.len());
-        self.layout.push((key, n, dim));
+        self.detached.insert(key, cov.clone());
+        self.rank.insert(key, self.next_rank);
+        self.next_rank += 1;
         self.values.insert(key, value);
         Ok(())
     }
 
-    fn rows_of(&self, keys: &[Key]) -> Result<Vec<usize>> {
+    /// Moves the detached variables among `keys` into the joint matrix,
+    /// with zero cross-covariances: the distribution is unchanged.
+    fn attach(&mut self, keys: &[Key]) {
+        let moving: Vec<(Key, DMatrix<f64>)> = keys
+            .iter()
+            .filter_map(|k| self.detached.remove(k).map(|c| (*k, c)))
+            .collect();
+        if moving.is_empty() {
+            return;
+        }
+        let n = self.cov.nrows();
+        let added: usize = moving.iter().map(|(_, c)| c.nrows()).sum();
+        let mut grown = DMatrix::zeros(n + added, n + added);
+        grown.view_mut((0, 0), (n, n)).copy_from(&self.cov);
+        let mut offset = n;
+        for (key, cov) in moving {
+            let dim = cov.nrows();
+            grown.view_mut((offset, offset), (dim, dim)).copy_from(&cov);
+            self.index.insert(key, self.layout.len());
+            self.layout.push((key, offset, dim));
+            offset += dim;
+        }
+        self.cov = grown;
+    }
+
+    fn rows_of(&self, keys: &[Key]) -> Result<Vec<Row<'_>>> {
         let mut rows = Vec::new();
-        for k in keys {
-            let &i = self
-                .index
-                .get(k)
-                .ok_or_else(|| Error::invalid("belief", format!("{k} is not in the belief")))?;
-            let (_, offset, dim) = self.layout[i];
-            rows.extend(offset..offset + dim);
+        for &key in keys {
+            if let Some(&i) = self.index.get(&key) {
+                let (_, offset, dim) = self.layout[i];
+                rows.extend((offset..offset + dim).map(Row::Joint));
+            } else if let Some(of) = self.detached.get(&key) {
+                rows.extend((0..of.nrows()).map(|row| Row::Detached { key, row, of }));
+            } else {
+                return Err(Error::invalid(
+                    "belief",
+                    format!("{key} is not in the belief"),
+                ));
+            }
         }
         Ok(rows)
     }
@@ -108,7 +165,15 @@ impl GaussianBelief {
     /// sub-block: no solve in covariance form).
     pub fn joint_marginal(&self, keys: &[Key]) -> Result<DMatrix<f64>> {
         let rows = self.rows_of(keys)?;
-        let block = sub_block(&self.cov, &rows);
+        let block = DMatrix::from_fn(rows.len(), rows.len(), |i, j| match (rows[i], rows[j]) {
+            (Row::Joint(a), Row::Joint(b)) => self.cov[(a, b)],
+            (Row::Detached { key, row, of }, Row::Detached { key: other, row: col, .. })
+                if key == other =>
+            {
+                of[(row, col)]
+            }
+            _ => 0.0,
+        });
         // In-place updates keep P symmetric only up to rounding.
         Ok((&block + block.transpose()) * 0.5)
     }
@@ -116,6 +181,50 @@ impl GaussianBelief {
     /// The marginal covariance of one variable.
     pub fn marginal(&self, key: Key) -> Result<DMatrix<f64>> {
         self.joint_marginal(&[key])
+    }
+
+    /// A draw of the deviation from the estimate of `keys`, stacked in that
+    /// order: L z with L the Cholesky factor of [`Self::joint_marginal`]
+    /// and z standard normal, drawn in that order. The factor is taken per
+    /// independent block (the joint variables, each detached one), which
+    /// gives the same numbers as the whole factor, whose other entries are
+    /// exact zeros, at a cost cubic in the joint variables only.
+    pub fn sample_deviation(&self, keys: &[Key], rng: &mut dyn Rng) -> Result<DVector<f64>> {
+        let rows = self.rows_of(keys)?;
+        let z = DVector::from_fn(rows.len(), |_, _| StandardNormal.sample(&mut *rng));
+        // The blocks: the joint keys together, each detached key alone.
+        let mut blocks: Vec<Vec<Key>> = vec![Vec::new()];
+        let mut block_rows: Vec<Vec<usize>> = vec![Vec::new()];
+        let mut at = 0;
+        for &key in keys {
+            let dim = self.values.get(key)?.dim();
+            let b = if self.index.contains_key(&key) {
+                0
+            } else {
+                blocks.push(Vec::new());
+                block_rows.push(Vec::new());
+                blocks.len() - 1
+            };
+            blocks[b].push(key);
+            block_rows[b].extend(at..at + dim);
+            at += dim;
+        }
+        let mut draw = DVector::zeros(rows.len());
+        for (keys, rows) in blocks.iter().zip(&block_rows) {
+            if keys.is_empty() {
+                continue;
+            }
+            let l = self
+                .joint_marginal(keys)?
+                .cholesky()
+                .ok_or_else(|| Error::numerical("belief", "a marginal is not positive definite"))?
+                .l();
+            let part = l * DVector::from_fn(rows.len(), |i, _| z[rows[i]]);
+            for (i, &r) in rows.iter().enumerate() {
+                draw[r] = part[i];
+            }
+        }
+        Ok(draw)
     }
 
     /// Adds `factors` over belief variables and the `new` ones, re-solves
@@ -129,23 +238,22 @@ impl GaussianBelief {
         solver: &mut Solver,
     ) -> Result<Update> {
         // The involved variables, in stacking order.
-        let mut involved_flags = vec![false; self.layout.len()];
+        let mut involved: Vec<Key> = Vec::new();
         for factor in &factors.factors {
             for k in factor.keys() {
-                match self.index.get(k) {
-                    Some(&i) => involved_flags[i] = true,
-                    None if new.contains(*k) => {}
-                    None => {
-                        return Err(Error::invalid(
-                            "belief",
-                            format!(
-                                "a factor refers to {k}, which is neither in the belief nor new"
-                            ),
-                        ))
+                if self.contains(*k) {
+                    if !involved.contains(k) {
+                        involved.push(*k);
                     }
+                } else if !new.contains(*k) {
+                    return Err(Error::invalid(
+                        "belief",
+                        format!("a factor refers to {k}, which is neither in the belief nor new"),
+                    ));
                 }
             }
         }
+        involved.sort_by_key(|k| self.rank[k]);
         for k in new.keys() {
             if self.contains(k) {
                 return Err(Error::invalid("belief", format!("{k} is already in it")));
@@ -167,14 +275,16 @@ impl GaussianBelief {
                 format!("cannot marginalise {k}: it is not in the belief"),
             ));
         }
-        let involved: Vec<Key> = self
-            .layout
+        // From here on a failure leaves the same distribution: attaching
+        // only moves variables into the joint matrix.
+        self.attach(&involved);
+        let a_rows: Vec<usize> = involved
             .iter()
-            .zip(&involved_flags)
-            .filter(|(_, &f)| f)
-            .map(|((k, _, _), _)| *k)
+            .flat_map(|k| {
+                let (_, offset, dim) = self.layout[self.index[k]];
+                offset..offset + dim
+            })
             .collect();
-        let a_rows = self.rows_of(&involved)?;
         let p_aa = self.joint_marginal(&involved)?;
         let mut local = new.clone();
         let mut prior_mean = Vec::with_capacity(involved.len());
@@ -206,7 +316,7 @@ impl GaussianBelief {
             }
         }
         let delta_a = nalgebra::DVector::from_vec(delta_a);
-        let n = self.dim();
+        let n = self.cov.nrows();
         let p_na = DMatrix::from_fn(n, na, |i, j| self.cov[(i, a_rows[j])]);
         // P_aa⁻¹ explicitly: |a| is small, and every product with the n
         // rows of the belief then runs as one matrix multiplication.
@@ -236,18 +346,15 @@ impl GaussianBelief {
         let cross = &gain * s.view((0, na), (na, nn));
         let s_nn = s.view((na, na), (nn, nn));
 
-        // A new variable takes the slot of a marginalised one of its size
+        // A new variable takes the rank of a marginalised one of its size
         // where it can (the robot pose x_k that of x_{k−1}, a new l-λ that
-        // of the one it replaces), so the covariance is updated in place;
-        // the others are appended.
-        let mut free: Vec<(usize, usize)> = marginalise
-            .iter()
-            .filter_map(|k| {
-                self.index
-                    .get(k)
-                    .map(|&i| (self.layout[i].1, self.layout[i].2))
-            })
-            .collect();
+        // of the one it replaces), and its slot too if it had one, so the
+        // covariance is updated in place; the others are appended.
+        let mut free: Vec<(u64, Option<usize>, usize)> = Vec::with_capacity(marginalise.len());
+        for k in marginalise {
+            let slot = self.index.get(k).map(|&i| self.layout[i].1);
+            free.push((self.rank[k], slot, self.values.get(*k)?.dim()));
+        }
         let new_values: Vec<Value> = new_keys
             .iter()
             .map(|k| local.get(*k).cloned())
@@ -258,15 +365,25 @@ impl GaussianBelief {
             .collect::<Result<_>>()?;
         let dims: Vec<usize> = new_values.iter().map(Value::dim).collect();
         let mut positions = Vec::with_capacity(new_keys.len());
+        let mut ranks = Vec::with_capacity(new_keys.len());
+        let mut next_rank = self.next_rank;
         let mut appended = 0;
         for &dim in &dims {
-            match free.iter().position(|&(_, d)| d == dim) {
-                Some(i) => positions.push(free.swap_remove(i).0),
-                None => {
-                    positions.push(n + appended);
-                    appended += dim;
+            let (rank, slot) = match free.iter().position(|&(_, _, d)| d == dim) {
+                Some(i) => {
+                    let (rank, slot, _) = free.swap_remove(i);
+                    (rank, slot)
                 }
-            }
+                None => {
+                    next_rank += 1;
+                    (next_rank - 1, None)
+                }
+            };
+            ranks.push(rank);
+            positions.push(slot.unwrap_or_else(|| {
+                appended += dim;
+                n + appended - dim
+            }));
         }
         // Nothing below can fail: the belief changes from here on.
         if appended > 0 {
@@ -311,6 +428,8 @@ impl GaussianBelief {
         }
         for k in marginalise {
             self.values.entries.remove(k);
+            self.detached.remove(k);
+            self.rank.remove(k);
         }
         let mut layout: Vec<(Key, usize, usize)> = self
             .layout
@@ -318,12 +437,14 @@ impl GaussianBelief {
             .filter(|(k, _, _)| !marginalise.contains(k))
             .copied()
             .collect();
-        for ((k, &pos), v) in new_keys.iter().zip(&positions).zip(new_values) {
+        for (((k, &pos), v), rank) in new_keys.iter().zip(&positions).zip(new_values).zip(ranks) {
             layout.push((*k, pos, v.dim()));
             self.values.insert(*k, v);
+            self.rank.insert(*k, rank);
         }
+        self.next_rank = next_rank;
         layout.sort_by_key(|&(_, offset, _)| offset);
-        if !free.is_empty() {
+        if free.iter().any(|(_, slot, _)| slot.is_some()) {
             // Slots left over: compact the covariance.
             let rows: Vec<usize> = layout.iter().flat_map(|&(_, o, d)| o..o + d).collect();
             self.cov = sub_block(&self.cov, &rows);
@@ -452,6 +573,108 @@ mod tests {
         }
         assert!(!belief.contains(state(11)) && !belief.contains(landmark(3)));
         assert_eq!(belief.dim(), 8);
+        Ok(())
+    }
+
+    /// Variables no factor has touched (detached) change no number: a
+    /// chain with 32 prior variables, of which 4 are seen from the start,
+    /// one first at step 5 and one is marginalised unseen, plus one new
+    /// variable, equals bit for bit the run that stores every variable
+    /// jointly from the start (as the belief did before it kept them
+    /// apart), and the unseen ones stay apart.
+    #[test]
+    fn never_seen_variables_change_no_number() -> TestResult {
+        let state = |k: u32| Key::Robot(k);
+        let landmark = |j: u32| Key::Llambda {
+            object: j,
+            version: 0,
+        };
+        let vec2 = |rng: &mut rand::rngs::StdRng| {
+            Value::Vector(DVector::from_fn(2, |_, _| rng.random_range(-3.0..3.0)))
+        };
+        let run = |joint: bool| -> Result<GaussianBelief> {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+            let mut belief = GaussianBelief::new();
+            for key in std::iter::once(state(0)).chain((0..32).map(landmark)) {
+                let (mean, cov) = (vec2(&mut rng), random_spd(2, &mut rng));
+                belief.add_independent(key, mean, &cov)?;
+                if joint {
+                    belief.attach(&[key]);
+                }
+            }
+            for k in 1..=10u32 {
+                let mut pairs = vec![(state(k - 1), state(k)), (state(k), landmark(k % 4))];
+                if k >= 5 {
+                    pairs.push((landmark(20), state(k)));
+                }
+                if k >= 6 {
+                    pairs.push((state(k), landmark(40)));
+                }
+                let mut factors = FactorGraph::new();
+                for (a, b) in pairs {
+                    let mean = vec![vec2(&mut rng), vec2(&mut rng)];
+                    factors.add(GaussianPrior::from_covariance(
+                        vec![a, b],
+                        mean,
+                        random_spd(4, &mut rng),
+                    )?);
+                }
+                let mut new = Values::new();
+                new.insert(state(k), vec2(&mut rng));
+                if k == 6 {
+                    new.insert(landmark(40), vec2(&mut rng));
+                }
+                let mut gone = vec![state(k - 1)];
+                if k == 7 {
+                    gone.push(landmark(30));
+                }
+                belief.update(factors, new, &gone, &mut Solver::default())?;
+            }
+            Ok(belief)
+        };
+        let (apart, joint) = (run(false)?, run(true)?);
+        let keys: Vec<Key> = joint.values().keys().collect();
+        assert_eq!(keys.len(), 1 + 32 - 1 + 1);
+        assert_eq!(apart.values(), joint.values());
+        assert_eq!(apart.joint_marginal(&keys)?, joint.joint_marginal(&keys)?);
+        assert_eq!(apart.dim(), joint.dim());
+        // Seen: 0..4, 20 and 40; the other 26 of the 32 stay apart.
+        assert_eq!(apart.detached.len(), 26);
+        assert_eq!(apart.cov.nrows(), 2 * (1 + 4 + 1 + 1));
+        Ok(())
+    }
+
+    /// A draw of joint and detached variables, interleaved, is the draw of
+    /// the whole joint marginal's Cholesky factor, bit for bit.
+    #[test]
+    fn a_blockwise_draw_is_the_whole_factor_draw() -> TestResult {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let mut belief = GaussianBelief::new();
+        let keys: Vec<Key> = (0..6).map(Key::Object).collect();
+        for &key in &keys {
+            let cov = random_spd(3, &mut rng);
+            belief.add_independent(key, Value::Pose(Pose2::new(0.0, 0.0, 0.0)), &cov)?;
+        }
+        // Objects 1 and 4 become joint (correlated by one measurement).
+        let mut factors = FactorGraph::new();
+        factors.add(RelativePose::new(
+            Key::Object(1),
+            Key::Object(4),
+            Pose2::new(1.0, 0.5, 0.2),
+            [0.1, 0.2, 0.05],
+        ));
+        belief.update(factors, Values::new(), &[], &mut Solver::default())?;
+        assert_eq!(belief.detached.len(), 4);
+        let order = [keys[3], keys[1], keys[0], keys[4], keys[5]];
+        let got = belief.sample_deviation(&order, &mut rand::rngs::StdRng::seed_from_u64(9))?;
+        let l = belief
+            .joint_marginal(&order)?
+            .cholesky()
+            .ok_or("not positive definite")?
+            .l();
+        let mut draws = rand::rngs::StdRng::seed_from_u64(9);
+        let z = DVector::from_fn(15, |_, _| StandardNormal.sample(&mut draws));
+        assert_eq!(got, l * z);
         Ok(())
     }
 

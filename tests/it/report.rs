@@ -439,6 +439,29 @@ fn the_report_renders_in_chromium_with_every_figure() -> TestResult {
     Ok(())
 }
 
+/// `eusbsp run` into a folder whose `report.html` a user wrote is refused
+/// before the study runs: the page is kept and nothing else is written.
+#[test]
+fn run_refuses_a_foreign_report_before_running() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let page = dir.path().join("report.html");
+    std::fs::write(&page, "<html>my own notes</html>")?;
+    let out = Command::new(env!("CARGO_BIN_EXE_eusbsp"))
+        .arg("run")
+        .arg(study().join("study.toml"))
+        .arg("--out")
+        .arg(dir.path())
+        .output()?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("not written by eusbsp"),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read_to_string(&page)?, "<html>my own notes</html>");
+    assert_eq!(names_with(dir.path(), "")?, ["report.html"]);
+    Ok(())
+}
+
 /// `eusbsp report DIR` on a folder a user has touched: a hand-written
 /// `report.html` is refused and kept; a corrupt `provenance.json` is shown
 /// as such in a report still made; a huge stray file is not read; a binary

@@ -390,23 +390,31 @@ figure{margin:18px 0}figure img{max-width:100%;border:1px solid #eee}\
 figcaption{font-size:14px;color:#555}.swatch{display:inline-block;width:14px;height:14px;\
 margin-right:6px;vertical-align:-2px;border-radius:2px}code{font-size:14px}";
 
+/// Refuses a `report.html` in `dir` that eusbsp did not write, which a
+/// report would replace; `eusbsp run` asks before the study runs.
+pub fn check_report_replaceable(dir: &Path) -> Result<()> {
+    let path = dir.join(REPORT);
+    if !path.exists() {
+        return Ok(());
+    }
+    let ours = shown_text(&path)
+        .map(|t| t.contains(GENERATOR) || t.contains(": eusbsp study report</title>"))
+        .unwrap_or(false);
+    if ours {
+        return Ok(());
+    }
+    Err(Error::File {
+        path,
+        message: "exists and was not written by eusbsp: it would be replaced; move it away first"
+            .into(),
+    })
+}
+
 /// Writes `dir/report.html` from the files in `dir`; `shown_dir` is how the
 /// folder is named in the commands it prints. Returns the report's path.
 pub fn write_report(dir: &Path, shown_dir: &str) -> Result<PathBuf> {
+    check_report_replaceable(dir)?;
     let path = dir.join(REPORT);
-    if path.exists() {
-        let ours = shown_text(&path)
-            .map(|t| t.contains(GENERATOR) || t.contains(": eusbsp study report</title>"))
-            .unwrap_or(false);
-        if !ours {
-            return Err(Error::File {
-                path,
-                message: "exists and was not written by eusbsp: it would be replaced; move it \
-                          away first"
-                    .into(),
-            });
-        }
-    }
     // A corrupt provenance.json is shown as such; the rest of the report is
     // still made.
     let (provenance, provenance_error) = match Provenance::read(dir) {

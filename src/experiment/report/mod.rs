@@ -4,7 +4,7 @@
 mod html;
 mod provenance;
 
-pub use html::{write_report, FINAL_TABLE, REPORT, STUDY_COPY};
+pub use html::{check_report_replaceable, write_report, FINAL_TABLE, REPORT, STUDY_COPY};
 pub use provenance::{git_commit, utc_timestamp, Provenance};
 
 use crate::fs::write_atomic;

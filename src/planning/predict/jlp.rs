@@ -106,8 +106,8 @@ impl JlpPrediction {
         let robot = Key::Robot(self.step);
         let mut keys = vec![robot];
         keys.extend(self.objects.iter().map(|&o| Key::Object(o)));
-        let joint = self.belief.joint_marginal(&keys)?;
-        let d = sample_normal(&joint, rng)?;
+        // Per independent block: never-seen objects cost linear time.
+        let d = self.belief.sample_deviation(&keys, rng)?;
         let values = self.belief.values();
         let x = values.pose(robot)?.retract(&[d[0], d[1], d[2]]);
         let mut poses = Vec::with_capacity(self.objects.len());
