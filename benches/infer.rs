@@ -7,12 +7,18 @@
 //!
 //! `methods`: JLP (latest form) beside WEU and MH(10) on the same logs (5
 //! and 15 objects, m = 2 and m = 5, 40 steps), for the ratios of their
-//! per-step costs.
+//! per-step costs; JLP also with its reports to 1e-4 within 2¹⁴ evaluations
+//! (`study.report_accuracy`) instead of the default 1e-6 within 2¹⁸.
 //!
 //! `jlp_growth`: the latest form along a corridor whose length grows with
 //! the number of objects at the density of the 5-object run (one object per
 //! 8.6 m, one step per metre), so each step sees a bounded number of them
 //! while the belief holds all of them. Throughput is in steps.
+//!
+//! `jlp_classes`: cost against the number of classes, m = 2, 3, 5, 10, 20
+//! (`sim-mclass` beyond 2), 5 objects, the first 10 steps of the 40-step
+//! corridor: JLP (latest form) with its reports at the default accuracy
+//! and at 1e-4 within 2¹⁴ (at m = 20 only that), beside WEU.
 //!
 //! `jlp_never_seen`: the 5-object log (m = 2, 40 steps) whose prior also
 //! lists 0 to 2 000 objects that are never seen (issue 32: the latest form
@@ -23,6 +29,7 @@ use eusbsp::beliefs::hybrid::HybridOptions;
 use eusbsp::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpOptions};
 use eusbsp::experiment::ExperimentConfig;
 use eusbsp::io::measurement_log::ObjectPrior;
+use eusbsp::math::simplex::lg::Accuracy;
 use eusbsp::worlds::sim::simulate;
 use std::path::Path;
 
@@ -96,6 +103,38 @@ fn growth(c: &mut Criterion) {
     group.finish();
 }
 
+fn classes(c: &mut Criterion) {
+    let mut group = c.benchmark_group("jlp_classes");
+    group.sample_size(10);
+    let default = JlpOptions {
+        form: BeliefForm::Latest,
+        ..JlpOptions::default()
+    };
+    let coarse = JlpOptions {
+        accuracy: Accuracy::PLANNING,
+        ..default
+    };
+    for m in [2usize, 3, 5, 10, 20] {
+        let log = simulate(&corridor(5, m, 43.0, 10).world, 1).expect("simulate");
+        for (options, name) in [(default, "jlp-latest"), (coarse, "jlp-latest-report-1e-4")] {
+            // At m = 20 the default reports take about a minute a run
+            // (criterion's warm-up): left out.
+            if m == 20 && options == default {
+                continue;
+            }
+            group.bench_with_input(BenchmarkId::new(name, m), &log, |b, log| {
+                b.iter(|| infer_jlp(log, &options).expect("inference"))
+            });
+        }
+        group.bench_with_input(BenchmarkId::new("weu", m), &log, |b, log| {
+            b.iter(|| {
+                infer_hybrid(log, HybridMethod::Weu, &HybridOptions::default()).expect("inference")
+            })
+        });
+    }
+    group.finish();
+}
+
 fn never_seen(c: &mut Criterion) {
     let mut group = c.benchmark_group("jlp_never_seen");
     group.sample_size(10);
@@ -136,6 +175,14 @@ fn methods(c: &mut Criterion) {
             group.bench_with_input(id("jlp-latest"), &log, |b, log| {
                 b.iter(|| infer_jlp(log, &jlp).expect("inference"))
             });
+            // The same with reports to 1e-4 (`study.report_accuracy`).
+            let coarse = JlpOptions {
+                accuracy: Accuracy::PLANNING,
+                ..jlp
+            };
+            group.bench_with_input(id("jlp-latest-report-1e-4"), &log, |b, log| {
+                b.iter(|| infer_jlp(log, &coarse).expect("inference"))
+            });
             for method in [HybridMethod::Weu, HybridMethod::Mh { beliefs: 10 }] {
                 group.bench_with_input(id(&method.name()), &log, |b, log| {
                     b.iter(|| infer_hybrid(log, method, &hybrid).expect("inference"))
@@ -146,5 +193,5 @@ fn methods(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, inference, growth, never_seen, methods);
+criterion_group!(benches, inference, growth, classes, never_seen, methods);
 criterion_main!(benches);

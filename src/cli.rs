@@ -3,6 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use eusbsp::beliefs::infer::BeliefForm;
+use eusbsp::math::simplex::lg::Accuracy;
 use eusbsp::prep::classifier::ClassifierChoice;
 use std::path::PathBuf;
 
@@ -213,6 +214,13 @@ pub struct InferArgs {
     /// Also draw the per-object MSDE and H(λ) curves into this PNG.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Absolute tolerance of JLP's reported E(λ) and H(λ) (a study's
+    /// `report_accuracy.tolerance`).
+    #[arg(long, default_value_t = Accuracy::REPORTING.tolerance)]
+    pub report_tolerance: f64,
+    /// The most integrand evaluations one reported value may spend.
+    #[arg(long, default_value_t = Accuracy::REPORTING.max_evaluations)]
+    pub report_evaluations: usize,
     /// Recording (default: beside the log, `*.<method>.rrd`).
     #[command(flatten)]
     pub recording: RecordingArgs,
@@ -478,6 +486,10 @@ impl From<InferArgs> for eusbsp::experiment::infer::InferRequest {
             plot: args.plot,
             recording: args.recording.target(),
             summary: args.summary,
+            report: Accuracy {
+                tolerance: args.report_tolerance,
+                max_evaluations: args.report_evaluations,
+            },
         }
     }
 }

@@ -7,6 +7,7 @@ use crate::experiment::closed_loop::{observe_log, MethodSpec};
 use crate::experiment::paths::LogPaths;
 use crate::fs::{check_output_path, check_outputs_spare_inputs};
 use crate::io::measurement_log::MeasurementLog;
+use crate::math::simplex::lg::Accuracy;
 use crate::viz::record::{Recorder, RecordingTarget};
 use crate::Result;
 use std::path::PathBuf;
@@ -24,6 +25,8 @@ pub struct InferRequest {
     pub recording: Option<RecordingTarget>,
     /// Make the summary table.
     pub summary: bool,
+    /// Accuracy of JLP's reported E(λ) and H(λ).
+    pub report: Accuracy,
 }
 
 /// What `eusbsp infer` wrote and found.
@@ -47,7 +50,9 @@ pub fn infer_log(request: &InferRequest) -> Result<Inferred> {
         plot,
         recording,
         summary,
+        report,
     } = request;
+    report.validate_as("--report-tolerance", "--report-evaluations")?;
     let paths = LogPaths::of(log);
     let out = out.clone().unwrap_or_else(|| paths.posterior());
     let target = recording
@@ -73,7 +78,7 @@ pub fn infer_log(request: &InferRequest) -> Result<Inferred> {
     let measurements = measurements?;
     check_outputs_spare_inputs(&reads, &outputs)?;
     let posterior = method
-        .infer(&measurements, &Default::default())
+        .infer(&measurements, &Default::default(), *report)
         .map_err(|e| e.context(format!("{} inference on {}", method.name(), log.display())))?;
     crate::io::posterior_log::write(&out, &posterior)?;
     let mut warnings = Vec::new();

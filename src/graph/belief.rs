@@ -167,11 +167,14 @@ impl GaussianBelief {
         let rows = self.rows_of(keys)?;
         let block = DMatrix::from_fn(rows.len(), rows.len(), |i, j| match (rows[i], rows[j]) {
             (Row::Joint(a), Row::Joint(b)) => self.cov[(a, b)],
-            (Row::Detached { key, row, of }, Row::Detached { key: other, row: col, .. })
-                if key == other =>
-            {
-                of[(row, col)]
-            }
+            (
+                Row::Detached { key, row, of },
+                Row::Detached {
+                    key: other,
+                    row: col,
+                    ..
+                },
+            ) if key == other => of[(row, col)],
             _ => 0.0,
         });
         // In-place updates keep P symmetric only up to rounding.

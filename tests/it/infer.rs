@@ -361,3 +361,62 @@ fn weu_runs_under_pose_noise_and_mh_needs_enough_members() {
     .unwrap_err();
     assert!(err.to_string().contains("cloud members"), "{err}");
 }
+
+/// The report accuracy a study sets reaches JLP's reports (m = 5, where it
+/// matters): each coarse report says it met the coarse tolerance exactly
+/// when its error is within it, the coarse run reports differently, and
+/// each coarse value lies within the two errors of the default report's.
+#[test]
+fn the_report_accuracy_reaches_every_report_m5() -> Result<(), Box<dyn std::error::Error>> {
+    use eusbsp::experiment::closed_loop::config::{InferenceSpec, MethodSpec};
+    use eusbsp::math::simplex::lg::Accuracy;
+    let mut config = ExperimentConfig::embedded_default()?;
+    config.world.classes = (0..5).map(|c| format!("class-{c}")).collect();
+    config.world.classifier_model = analytic("sim-mclass", Some(5));
+    config.world.trajectory = vec!["forward*12".into()];
+    config.world.validate()?;
+    let log = simulate(&config.world, 2)?;
+    let method = MethodSpec::inference_only(InferenceSpec::Jlp {
+        form: BeliefForm::Latest,
+    });
+    let coarse = Accuracy {
+        tolerance: 0.05,
+        max_evaluations: 1 << 12,
+    };
+    let fine = method.infer(&log, &Default::default(), Accuracy::default())?;
+    let rough = method.infer(&log, &Default::default(), coarse)?;
+    let (mut reports, mut differ, mut met) = (0, 0, 0);
+    for (f, r) in fine.iter().zip(&rough) {
+        for (a, b) in f.objects.iter().zip(&r.objects) {
+            let (ea, eb) = (
+                a.entropy_error.ok_or("no error")?,
+                b.entropy_error.ok_or("no error")?,
+            );
+            assert_eq!(
+                b.entropy_met,
+                Some(eb <= coarse.tolerance),
+                "object {} at step {}",
+                b.id,
+                r.step
+            );
+            assert!(
+                (a.entropy - b.entropy).abs() <= ea + eb,
+                "step {} object {}: {} ± {ea} vs {} ± {eb}",
+                r.step,
+                b.id,
+                a.entropy,
+                b.entropy
+            );
+            reports += 1;
+            differ += usize::from(a.entropy != b.entropy || ea != eb);
+            met += usize::from(eb <= coarse.tolerance && eb > Accuracy::default().tolerance);
+        }
+    }
+    assert!(
+        reports > 10 && differ > 0,
+        "{reports} reports, {differ} differ"
+    );
+    // Some report is met only because less was asked of it.
+    assert!(met > 0, "{reports} reports");
+    Ok(())
+}

@@ -369,7 +369,7 @@ fn a_learned_model_drives_simulation_and_inference() -> TestResult {
     let posterior = MethodSpec::inference_only(InferenceSpec::Jlp {
         form: eusbsp::beliefs::infer::BeliefForm::Latest,
     })
-    .infer(&log, &Default::default())?;
+    .infer(&log, &Default::default(), Default::default())?;
     let last = posterior.last().ok_or("no steps")?;
     assert!(!last.objects.is_empty());
     for o in &last.objects {

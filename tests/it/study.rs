@@ -206,6 +206,14 @@ fn bad_study_settings_are_refused_with_the_field() {
             "study.methods[0].beliefs",
         ),
         ("hybrid = { prune_ratio = 2.0 }", "study.hybrid.prune_ratio"),
+        (
+            "report_accuracy = { tolerance = 0.0, max_evaluations = 64 }",
+            "study.report_accuracy.tolerance",
+        ),
+        (
+            "report_accuracy = { tolerance = 1e-4, max_evaluations = 100000000000 }",
+            "study.report_accuracy.max_evaluations",
+        ),
     ] {
         let text = format!("{}[study]\n{study}\n", &base[..start]);
         let err = ExperimentConfig::from_toml(&text, Path::new("bad.toml")).unwrap_err();
@@ -341,6 +349,7 @@ fn planning_methods_drive_their_own_runs() {
     let on_a_log = config.study.methods[0].infer(
         &eusbsp::worlds::sim::simulate(&config.world, 1).unwrap(),
         &Default::default(),
+        Default::default(),
     );
     assert!(on_a_log
         .unwrap_err()
@@ -371,6 +380,41 @@ fn the_cli_names_a_bad_field_once() {
         "{err}"
     );
     assert_eq!(err.matches("study.runs").count(), 1, "{err}");
+}
+
+/// `infer`'s report accuracy: a bad value is refused naming its flag, and
+/// nothing is written; a coarse one is used (its reports are met).
+#[test]
+fn infer_takes_the_report_accuracy_from_its_flags() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = simulated_log(dir.path());
+    let out = dir.path().join("coarse.posterior.jsonl");
+    let (l, o) = (log.to_str().unwrap(), out.to_str().unwrap());
+    for (flag, value) in [("--report-tolerance", "0"), ("--report-evaluations", "0")] {
+        let run = eusbsp(&["infer", "--log", l, "--out", o, "--no-rrd", flag, value]);
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert!(!run.status.success() && err.contains(flag), "{err}");
+        assert!(!out.exists());
+    }
+    let run = eusbsp(&[
+        "infer",
+        "--log",
+        l,
+        "--out",
+        o,
+        "--no-rrd",
+        "--report-tolerance",
+        "0.01",
+        "--report-evaluations",
+        "64",
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let text = read(&out);
+    assert!(text.contains("\"entropy_met\":true") && !text.contains("\"entropy_met\":false"));
 }
 
 /// Runs the binary.

@@ -7,6 +7,7 @@ use crate::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, J
 use crate::experiment::study::file::{check_name, check_runs};
 use crate::io::measurement_log::MeasurementLog;
 use crate::io::posterior_log::PosteriorStep;
+use crate::math::simplex::lg::Accuracy;
 use crate::planning::{Planner, RewardSpec};
 use crate::worlds::avd_replay::{AvdScene, SceneWorldConfig};
 use crate::worlds::sim::{simulate, Simulation, WorldConfig};
@@ -100,6 +101,10 @@ pub struct StudyConfig {
     /// The planner of planning methods that name none.
     #[serde(default = "default_planner")]
     pub planner: Planner,
+    /// Accuracy of JLP's reported E(λ) and H(λ) (posterior logs, tables,
+    /// recordings); each report carries its error and whether it met this.
+    #[serde(default)]
+    pub report_accuracy: Accuracy,
 }
 
 fn default_steps() -> usize {
@@ -142,6 +147,7 @@ impl StudyConfig {
             return bad("study.r_max".into(), "expected a finite number > 0");
         }
         self.hybrid.validate("study.hybrid")?;
+        self.report_accuracy.validate("study.report_accuracy")?;
         let mut planners = vec![("study.planner".to_string(), self.planner)];
         for (i, m) in self.methods.iter().enumerate() {
             if let InferenceSpec::Hybrid(HybridMethod::Mh { beliefs: 0 }) = m.inference {
@@ -171,6 +177,7 @@ impl Default for StudyConfig {
             steps: default_steps(),
             r_max: default_r_max(),
             planner: default_planner(),
+            report_accuracy: Accuracy::default(),
         }
     }
 }
@@ -372,11 +379,13 @@ impl MethodSpec {
         }
     }
 
-    /// Runs an inference-only method over a log.
+    /// Runs an inference-only method over a log; JLP reports E(λ) and
+    /// H(λ) to `report`.
     pub fn infer(
         &self,
         log: &MeasurementLog,
         hybrid: &HybridOptions,
+        report: Accuracy,
     ) -> Result<Vec<PosteriorStep>> {
         if log.steps.is_empty() {
             return Err(Error::invalid(
@@ -397,6 +406,7 @@ impl MethodSpec {
             InferenceSpec::Jlp { form } => {
                 let options = JlpOptions {
                     form,
+                    accuracy: report,
                     ..JlpOptions::default()
                 };
                 let mut posterior = infer_jlp(log, &options)?;

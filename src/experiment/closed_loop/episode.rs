@@ -107,6 +107,7 @@ pub fn closed_loop(
         InferenceSpec::Jlp { .. } => {
             let options = JlpOptions {
                 form: BeliefForm::Latest,
+                accuracy: study.report_accuracy,
                 ..JlpOptions::default()
             };
             let inference = JlpInference::new(&header, &options)?;

@@ -314,7 +314,9 @@ fn run_once(
             let log = log
                 .as_ref()
                 .ok_or_else(|| Error::invalid(format!("study.methods[{i}]"), "no shared log"))?;
-            let posterior = method.infer(log, &study.hybrid).map_err(in_run)?;
+            let posterior = method
+                .infer(log, &study.hybrid, study.report_accuracy)
+                .map_err(in_run)?;
             if let Some(rec) = recorder.as_mut() {
                 observe_log(rec, &name, log, &posterior)?;
             }

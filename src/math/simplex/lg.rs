@@ -37,21 +37,28 @@ impl Accuracy {
         max_evaluations: 1 << 18,
     };
 
+    /// The most evaluations a config may ask of one expectation (about a
+    /// second at m = 5): bounded work.
+    pub const MAX_EVALUATIONS: usize = 1 << 24;
+
     /// Checks the fields (for accuracies read from a config).
     pub fn validate(&self, field: &str) -> Result<()> {
+        self.validate_as(
+            &format!("{field}.tolerance"),
+            &format!("{field}.max_evaluations"),
+        )
+    }
+
+    /// Checks the fields, named `tolerance` and `evaluations` (e.g. the
+    /// command line's flags).
+    pub fn validate_as(&self, tolerance: &str, evaluations: &str) -> Result<()> {
         if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
             return Err(Error::invalid(
-                format!("{field}.tolerance"),
+                tolerance,
                 format!("must be a positive number, got {}", self.tolerance),
             ));
         }
-        if self.max_evaluations == 0 {
-            return Err(Error::invalid(
-                format!("{field}.max_evaluations"),
-                "must be at least 1",
-            ));
-        }
-        Ok(())
+        crate::error::check_count(evaluations, self.max_evaluations, Self::MAX_EVALUATIONS)
     }
 }
 
