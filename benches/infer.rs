@@ -24,11 +24,12 @@
 //! lists 0 to 2 000 objects that are never seen (issue 32: the latest form
 //! was cubic in them, 3.8 s at 500 and over 60 s at 2 000).
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use criterion::measurement::WallTime;
+use criterion::{criterion_group, criterion_main, BenchmarkGroup, BenchmarkId, Criterion};
 use eusbsp::beliefs::hybrid::HybridOptions;
 use eusbsp::beliefs::infer::{infer_hybrid, infer_jlp, BeliefForm, HybridMethod, JlpOptions};
 use eusbsp::experiment::ExperimentConfig;
-use eusbsp::io::measurement_log::ObjectPrior;
+use eusbsp::io::measurement_log::{MeasurementLog, ObjectPrior};
 use eusbsp::math::simplex::lg::Accuracy;
 use eusbsp::worlds::sim::simulate;
 use std::path::Path;
@@ -84,21 +85,41 @@ fn inference(c: &mut Criterion) {
     group.finish();
 }
 
+/// JLP in the latest form, its reports to `accuracy`.
+fn latest(accuracy: Accuracy) -> JlpOptions {
+    JlpOptions {
+        form: BeliefForm::Latest,
+        accuracy,
+        ..JlpOptions::default()
+    }
+}
+
+/// Times JLP over `log` with `options`.
+fn bench_jlp(
+    group: &mut BenchmarkGroup<'_, WallTime>,
+    id: BenchmarkId,
+    log: &MeasurementLog,
+    options: JlpOptions,
+) {
+    group.bench_with_input(id, log, |b, log| {
+        b.iter(|| infer_jlp(log, &options).expect("inference"))
+    });
+}
+
 fn growth(c: &mut Criterion) {
     let mut group = c.benchmark_group("jlp_growth");
     group.sample_size(10);
-    let options = JlpOptions {
-        form: BeliefForm::Latest,
-        ..JlpOptions::default()
-    };
     for objects in [5u32, 15, 50, 100] {
         let length = 8.6 * objects as f64;
         let steps = length.round() as usize;
         let log = simulate(&corridor(objects, 2, length, steps).world, 1).expect("simulate");
         group.throughput(criterion::Throughput::Elements(steps as u64));
-        group.bench_with_input(BenchmarkId::new("latest-m2", objects), &log, |b, log| {
-            b.iter(|| infer_jlp(log, &options).expect("inference"))
-        });
+        bench_jlp(
+            &mut group,
+            BenchmarkId::new("latest-m2", objects),
+            &log,
+            latest(Accuracy::REPORTING),
+        );
     }
     group.finish();
 }
@@ -106,25 +127,23 @@ fn growth(c: &mut Criterion) {
 fn classes(c: &mut Criterion) {
     let mut group = c.benchmark_group("jlp_classes");
     group.sample_size(10);
-    let default = JlpOptions {
-        form: BeliefForm::Latest,
-        ..JlpOptions::default()
-    };
-    let coarse = JlpOptions {
-        accuracy: Accuracy::PLANNING,
-        ..default
-    };
     for m in [2usize, 3, 5, 10, 20] {
         let log = simulate(&corridor(5, m, 43.0, 10).world, 1).expect("simulate");
-        for (options, name) in [(default, "jlp-latest"), (coarse, "jlp-latest-report-1e-4")] {
+        for (accuracy, name) in [
+            (Accuracy::REPORTING, "jlp-latest"),
+            (Accuracy::PLANNING, "jlp-latest-report-1e-4"),
+        ] {
             // At m = 20 the default reports take about a minute a run
             // (criterion's warm-up): left out.
-            if m == 20 && options == default {
+            if m == 20 && accuracy == Accuracy::REPORTING {
                 continue;
             }
-            group.bench_with_input(BenchmarkId::new(name, m), &log, |b, log| {
-                b.iter(|| infer_jlp(log, &options).expect("inference"))
-            });
+            bench_jlp(
+                &mut group,
+                BenchmarkId::new(name, m),
+                &log,
+                latest(accuracy),
+            );
         }
         group.bench_with_input(BenchmarkId::new("weu", m), &log, |b, log| {
             b.iter(|| {
@@ -138,10 +157,6 @@ fn classes(c: &mut Criterion) {
 fn never_seen(c: &mut Criterion) {
     let mut group = c.benchmark_group("jlp_never_seen");
     group.sample_size(10);
-    let options = JlpOptions {
-        form: BeliefForm::Latest,
-        ..JlpOptions::default()
-    };
     for unseen in [0u32, 100, 500, 2000] {
         let mut log = simulate(&study(5, 2).world, 1).expect("simulate");
         // Far from the corridor, so never in view.
@@ -153,9 +168,12 @@ fn never_seen(c: &mut Criterion) {
                 mean: [f64::from(i), 500.0, 0.0],
                 sigmas: [1.0, 1.0, 0.1],
             }));
-        group.bench_with_input(BenchmarkId::new("latest-m2", unseen), &log, |b, log| {
-            b.iter(|| infer_jlp(log, &options).expect("inference"))
-        });
+        bench_jlp(
+            &mut group,
+            BenchmarkId::new("latest-m2", unseen),
+            &log,
+            latest(Accuracy::REPORTING),
+        );
     }
     group.finish();
 }
@@ -163,26 +181,20 @@ fn never_seen(c: &mut Criterion) {
 fn methods(c: &mut Criterion) {
     let mut group = c.benchmark_group("methods_40_steps");
     group.sample_size(10);
-    let jlp = JlpOptions {
-        form: BeliefForm::Latest,
-        ..JlpOptions::default()
-    };
     let hybrid = HybridOptions::default();
     for m in [2usize, 5] {
         for objects in [5u32, 15] {
             let log = simulate(&study(objects, m).world, 1).expect("simulate");
             let id = |name: &str| BenchmarkId::new(format!("{name}-m{m}"), objects);
-            group.bench_with_input(id("jlp-latest"), &log, |b, log| {
-                b.iter(|| infer_jlp(log, &jlp).expect("inference"))
-            });
+            bench_jlp(
+                &mut group,
+                id("jlp-latest"),
+                &log,
+                latest(Accuracy::REPORTING),
+            );
             // The same with reports to 1e-4 (`study.report_accuracy`).
-            let coarse = JlpOptions {
-                accuracy: Accuracy::PLANNING,
-                ..jlp
-            };
-            group.bench_with_input(id("jlp-latest-report-1e-4"), &log, |b, log| {
-                b.iter(|| infer_jlp(log, &coarse).expect("inference"))
-            });
+            let coarse = latest(Accuracy::PLANNING);
+            bench_jlp(&mut group, id("jlp-latest-report-1e-4"), &log, coarse);
             for method in [HybridMethod::Weu, HybridMethod::Mh { beliefs: 10 }] {
                 group.bench_with_input(id(&method.name()), &log, |b, log| {
                     b.iter(|| infer_hybrid(log, method, &hybrid).expect("inference"))

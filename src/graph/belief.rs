@@ -493,20 +493,29 @@ mod tests {
         &a * a.transpose() + DMatrix::identity(n, n) * 0.5
     }
 
+    /// The vector state of step k.
+    fn state(k: u32) -> Key {
+        Key::Robot(k)
+    }
+
+    /// Vector landmark j.
+    fn landmark(j: u32) -> Key {
+        Key::Llambda {
+            object: j,
+            version: 0,
+        }
+    }
+
+    fn vec2(rng: &mut rand::rngs::StdRng) -> Value {
+        Value::Vector(DVector::from_fn(2, |_, _| rng.random_range(-3.0..3.0)))
+    }
+
     /// With linear factors filtering is exact: a chain of vector states,
     /// each step marginalising the previous one, against one batch solve
     /// of the whole graph and its joint marginal.
     #[test]
     fn filtering_matches_batch_on_a_linear_problem() -> TestResult {
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
-        let state = |k: u32| Key::Robot(k);
-        let landmark = |j: u32| Key::Llambda {
-            object: j,
-            version: 0,
-        };
-        let vec2 = |rng: &mut rand::rngs::StdRng| {
-            Value::Vector(DVector::from_fn(2, |_, _| rng.random_range(-3.0..3.0)))
-        };
         let mut belief = GaussianBelief::new();
         let mut batch = FactorGraph::new();
         let mut batch_values = Values::new();
@@ -587,14 +596,6 @@ mod tests {
     /// apart), and the unseen ones stay apart.
     #[test]
     fn never_seen_variables_change_no_number() -> TestResult {
-        let state = |k: u32| Key::Robot(k);
-        let landmark = |j: u32| Key::Llambda {
-            object: j,
-            version: 0,
-        };
-        let vec2 = |rng: &mut rand::rngs::StdRng| {
-            Value::Vector(DVector::from_fn(2, |_, _| rng.random_range(-3.0..3.0)))
-        };
         let run = |joint: bool| -> Result<GaussianBelief> {
             let mut rng = rand::rngs::StdRng::seed_from_u64(11);
             let mut belief = GaussianBelief::new();
