@@ -180,6 +180,20 @@ fn bad_study_settings_are_refused_with_the_field() {
         &base[..start]
     );
     let config = ExperimentConfig::from_toml(&text, Path::new("twice.toml")).unwrap();
+    // A report accuracy may set its tolerance alone.
+    let coarse = format!(
+        "{}[study]\nreport_accuracy = {{ tolerance = 1e-4 }}\n",
+        &base[..start]
+    );
+    let accuracy = ExperimentConfig::from_toml(&coarse, Path::new("coarse.toml"))
+        .unwrap()
+        .study
+        .report_accuracy;
+    assert_eq!(accuracy.tolerance, 1e-4);
+    assert_eq!(
+        accuracy.max_evaluations,
+        eusbsp::math::simplex::lg::Accuracy::REPORTING.max_evaluations
+    );
     let err = crate::common::run_closed_loop(&config, &StudyOverrides::default()).unwrap_err();
     assert!(err.to_string().contains("study.methods[1]"), "{err}");
     for (study, field) in [

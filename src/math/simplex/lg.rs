@@ -17,9 +17,10 @@ use rand_distr::{Distribution, StandardNormal};
 
 /// The accuracy a caller asks of an expectation: an absolute tolerance on
 /// the value it reports (H(λ); every entry of E(λ) or Cov(λ)) and the most
-/// integrand evaluations it may spend.
+/// integrand evaluations it may spend. In a file, a field left out is the
+/// default's ([`Accuracy::REPORTING`]).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Accuracy {
     pub tolerance: f64,
     pub max_evaluations: usize,
