@@ -232,7 +232,9 @@ impl GaussianBelief {
 
     /// Adds `factors` over belief variables and the `new` ones, re-solves
     /// the involved variables (see the module doc), then marginalises out
-    /// `marginalise`. The belief is unchanged if any part fails.
+    /// `marginalise`. The belief (its estimate and distribution) is
+    /// unchanged if any part fails; the detached variables it involves may
+    /// have moved into the joint matrix, which changes no number.
     pub fn update(
         &mut self,
         mut factors: FactorGraph,

@@ -38,8 +38,9 @@ impl Accuracy {
         max_evaluations: 1 << 18,
     };
 
-    /// The most evaluations a config may ask of one expectation (about a
-    /// second at m = 5): bounded work.
+    /// The most evaluations a config may ask of one expectation: bounded
+    /// work (about a second at m = 5, scaled from [`Self::PLANNING`]'s
+    /// 2^14 ≈ 1 ms; not measured itself).
     pub const MAX_EVALUATIONS: usize = 1 << 24;
 
     /// Checks the fields (for accuracies read from a config).
