@@ -72,6 +72,10 @@ pub(crate) const SAFETY: f64 = 2.0;
 /// that resolve the bends) no error estimate is given: the caller falls
 /// back on proved bounds.
 const LOWEST_TRUSTED_LEVEL: i32 = -3;
+/// The levels' targets resolve the bends to this tolerance, or to the one
+/// asked if coarser: the finest at which the tests confirmed the estimate
+/// from level −3 up (H to 1e-4 at m = 10 integrates E ln Z to 1e-5).
+const LADDER_TOLERANCE: f64 = 1e-5;
 /// Error of the line scheme per unit weight (its tested accuracy).
 pub(crate) const LINE_ERROR: f64 = 1e-10;
 
@@ -298,12 +302,16 @@ impl GaussianSoftmax<'_> {
                 scheme: Scheme::Line,
             };
         }
-        let targets = self.target_levels(quantity, tolerance);
+        // One ladder for every tolerance finer than LADDER_TOLERANCE: a
+        // finer one climbs the same levels further, so asking for more never
+        // stops at coarser, untrusted levels than asking for less would.
+        let targets = self.target_levels(quantity, tolerance.max(LADDER_TOLERANCE));
         let budget = max_evaluations as f64;
         let terms = Terms::new(&targets, max_evaluations as f64);
         let (family, mut level, line_cost) = self.choose(quantity, &terms, budget, &mut scratch);
         let mut previous = self.evaluate(quantity, family, level, &terms, &mut out, &mut scratch);
         let mut error = f64::INFINITY;
+        let mut last_change = f64::INFINITY;
         loop {
             let next = level + 1;
             let cost = self.cost(family, next, &terms, line_cost);
@@ -316,7 +324,11 @@ impl GaussianSoftmax<'_> {
                 .zip(&current)
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0_f64, f64::max);
-            error = SAFETY * change + LINE_ERROR;
+            // The larger of the last two changes: one small change can be two
+            // coarse levels agreeing by chance (measured on an AVD posterior:
+            // levels −4 and −3 agreed to 2e-5 with both 0.1 off the truth).
+            error = SAFETY * change.max(last_change) + LINE_ERROR;
+            last_change = change;
             previous = current;
             level = next;
             if error <= tolerance {
@@ -377,7 +389,7 @@ impl GaussianSoftmax<'_> {
     }
 
     /// The family whose levels −1 and 0 (0: every axis at its target) cost
-    /// least, and the level to start from: −1, or lower while the first two
+    /// least, and the level to start from: −2, or lower while the first three
     /// levels would exceed the work limit (at least one level is computed).
     /// Also returns the cost of one line (∞ where no line family is weighed).
     fn choose(
@@ -417,8 +429,11 @@ impl GaussianSoftmax<'_> {
             Family::LineGrid => -(widest(1) as i32),
             Family::Plane => -2,
         };
-        let mut level = lowest.min(-1);
-        while level < -1 && pair(family, level + 1) <= budget {
+        // Three levels up to 0 where they fit: the estimate needs two changes.
+        let triple =
+            |level: i32| pair(family, level) + self.cost(family, level + 2, terms, line_cost);
+        let mut level = lowest.min(-2);
+        while level < -2 && triple(level + 1) <= budget {
             level += 1;
         }
         (family, level, line_cost)
@@ -564,10 +579,13 @@ fn grid_terms(targets: &[usize], level: i32, max_nodes: f64) -> Option<GridTerms
     if top == 0 {
         return Some(vec![(1.0, vec![1; targets.len()])]);
     }
-    let reach = 1.0 + level as f64 / top as f64;
-    if reach < 0.0 || (top as f64 * reach).floor() as usize >= ORDERS.len() {
+    // The widest axis reaches index top + level, in integers: the float
+    // top·reach can round below an integer that `inside`'s slack admits.
+    let widest = top as i32 + level;
+    if widest < 0 || widest >= ORDERS.len() as i32 {
         return None;
     }
+    let reach = 1.0 + level as f64 / top as f64;
     let inside = |l: &[usize]| -> bool {
         let mut used = 0.0;
         for (&lk, &t) in l.iter().zip(targets) {
@@ -1108,6 +1126,22 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// A sparse grid whose widest axis would pass the last order is not
+    /// built, for every widest target: the float bound 9·(1 + 6/9) rounds to
+    /// 14.999…, which once let an index past [`ORDERS`] through (a panic).
+    #[test]
+    fn a_sparse_grid_past_the_last_order_is_refused() {
+        for top in 1..ORDERS.len() {
+            let targets = [top, 0, 0, 1.min(top - 1), 0];
+            let past = (ORDERS.len() - top) as i32;
+            assert!(grid_terms(&targets, past, f64::INFINITY).is_none(), "{top}");
+            let last = grid_terms(&targets, past - 1, f64::INFINITY);
+            assert!(last.is_some_and(|t| t
+                .iter()
+                .any(|(_, orders)| orders[0] == ORDERS[ORDERS.len() - 1])));
         }
     }
 }

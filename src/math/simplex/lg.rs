@@ -1004,4 +1004,34 @@ mod monte_carlo_tests {
         }
         Ok(())
     }
+
+    /// A JLP posterior of the AVD replay (Home_005, JLP-BSP R2, step 4; l-λ
+    /// eigenvalues 1.2 … 47): at the planning accuracy two coarse grid
+    /// levels once agreed to 2e-5 while both were 0.47 nats off, and the
+    /// estimate said 3e-4. Now every accuracy's error covers Monte Carlo
+    /// (10⁷ draws, 4.5 standard errors).
+    #[test]
+    fn coarse_levels_agreeing_by_chance_do_not_hide_the_error() -> crate::Result<()> {
+        let lg = LogisticGaussian::from_rows(
+            vec![-14.688565, 0.638436, -1.746366, -8.958798],
+            &[
+                vec![42.891557, 8.109927, 2.589333, 6.669213],
+                vec![8.109927, 3.236856, 1.055013, 1.755761],
+                vec![2.589333, 1.055013, 2.919681, -1.601597],
+                vec![6.669213, 1.755761, -1.601597, 24.635827],
+            ],
+        )?;
+        let (mc, se) = monte_carlo(&lg, 10_000_000, 41);
+        let m = lg.num_classes() as f64;
+        let h_mc = lg.logit_entropy() + lg.mean_logit().iter().sum::<f64>() - m * mc[0];
+        for accuracy in [Accuracy::PLANNING, Accuracy::REPORTING] {
+            let h = lg.entropy(accuracy);
+            assert!(
+                (h.value - h_mc).abs() <= h.error + 4.5 * m * se[0],
+                "{accuracy:?}: {h:?} against Monte Carlo {h_mc} ± {:e}",
+                m * se[0]
+            );
+        }
+        Ok(())
+    }
 }
