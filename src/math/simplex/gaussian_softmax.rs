@@ -206,38 +206,43 @@ impl GaussianSoftmax<'_> {
         candidates.sort_by(|a, b| a.1.total_cmp(&b.1));
         let mut dropped_error = 0.0;
         let mut dropped = vec![false; m];
+        let mut tail = Vec::new();
         for (j, bound) in candidates {
-            if dropped_error + bound > 0.25 * tolerance {
-                break;
+            if dropped_error + bound <= 0.25 * tolerance {
+                dropped_error += bound;
+                dropped[j] = true;
+            } else if quantity == Quantity::LogNormaliser {
+                tail.push(j);
             }
-            dropped_error += bound;
-            dropped[j] = true;
         }
-        if r == d && !dropped.iter().any(|&x| x) {
+        if r == d && !dropped.iter().any(|&x| x) && tail.is_empty() {
             let mut result = self.integrate_all(quantity, tolerance, max_evaluations);
             result.evaluations += scratch.evaluations;
             return result;
         }
-        // The kept classes other than r, then r as the reference.
-        let kept: Vec<usize> = (0..m).filter(|&j| j != r && !dropped[j]).collect();
-        let k = kept.len();
-        let mut values = vec![0.0; quantity.len(m)];
-        let (reduced, error, evaluations, scheme) = if k == 0 {
-            let mut only = vec![0.0; quantity.len(1)];
-            if quantity != Quantity::LogNormaliser {
-                only[0] = 1.0;
-                if quantity == Quantity::Moments {
-                    only[1] = 1.0;
+        let y = |j: usize| mean(j) - mean(r);
+        let y_cov = |i: usize, j: usize| cov(i, j) - cov(i, r) - cov(j, r) + cov(r, r);
+        // E[quantity] over the classes `kept` and r (the reference).
+        let reduce = |kept: &[usize], tolerance: f64, budget: usize| -> Integral {
+            let k = kept.len();
+            if k == 0 {
+                let mut only = vec![0.0; quantity.len(1)];
+                if quantity != Quantity::LogNormaliser {
+                    only[0] = 1.0;
+                    if quantity == Quantity::Moments {
+                        only[1] = 1.0;
+                    }
                 }
+                return Integral {
+                    values: only,
+                    error: 0.0,
+                    evaluations: 0,
+                    scheme: Scheme::Line,
+                };
             }
-            (only, 0.0, 0, Scheme::Line)
-        } else {
-            let y_mean: Vec<f64> = kept.iter().map(|&j| mean(j) - mean(r)).collect();
-            let y_cov = nalgebra::DMatrix::from_fn(k, k, |a, b| {
-                let (i, j) = (kept[a], kept[b]);
-                cov(i, j) - cov(i, r) - cov(j, r) + cov(r, r)
-            });
-            let eig = y_cov.symmetric_eigen();
+            let y_mean: Vec<f64> = kept.iter().map(|&j| y(j)).collect();
+            let eig =
+                nalgebra::DMatrix::from_fn(k, k, |a, b| y_cov(kept[a], kept[b])).symmetric_eigen();
             let mut axes: Vec<(f64, Vec<f64>)> = (0..k)
                 .map(|i| {
                     (
@@ -247,13 +252,72 @@ impl GaussianSoftmax<'_> {
                 })
                 .collect();
             axes.sort_by(|a, b| b.0.total_cmp(&a.0));
-            let inner = GaussianSoftmax {
+            GaussianSoftmax {
                 mean: &y_mean,
                 axes: &axes,
             }
-            .integrate_all(quantity, tolerance - dropped_error, max_evaluations);
-            (inner.values, inner.error, inner.evaluations, inner.scheme)
+            .integrate_all(quantity, tolerance, budget)
         };
+        // The kept classes other than r, then r as the reference.
+        let race: Vec<usize> = (0..m)
+            .filter(|&j| j != r && !dropped[j] && !tail.contains(&j))
+            .collect();
+        let tolerance = tolerance - dropped_error;
+        let (kept, inner) = if tail.is_empty() {
+            let inner = reduce(&race, tolerance, max_evaluations);
+            (race, inner)
+        } else {
+            // The race classes within half the limit, then the tail's share
+            // if its outer grid fits what is left. Where that misses the
+            // tolerance (or does not fit), the tail classes are integrated
+            // with the race within what is left, and the smaller error kept.
+            let inner = reduce(&race, tolerance, max_evaluations / 2);
+            let mut spent = inner.evaluations;
+            let race_means: Vec<f64> = race.iter().map(|&j| y(j)).collect();
+            let tail_means: Vec<f64> = tail.iter().map(|&j| y(j)).collect();
+            let index = |i: usize| {
+                if i < race.len() {
+                    race[i]
+                } else {
+                    tail[i - race.len()]
+                }
+            };
+            let correction = TailCorrection::new(
+                &race_means,
+                &tail_means,
+                |a, b| y_cov(index(a), index(b)),
+                tolerance,
+            );
+            let left = max_evaluations.saturating_sub(spent);
+            let split = correction.fits(left as f64).then(|| {
+                let c = correction.integrate(tolerance - inner.error, left);
+                spent += c.evaluations;
+                Integral {
+                    values: vec![inner.values[0] + c.values[0]],
+                    error: inner.error + c.error,
+                    evaluations: 0,
+                    scheme: inner.scheme,
+                }
+            });
+            let all: Vec<usize> = (0..m).filter(|&j| j != r && !dropped[j]).collect();
+            let (kept, mut best) = match split {
+                Some(split) if split.error <= tolerance => (race, split),
+                split => {
+                    let full = reduce(&all, tolerance, max_evaluations.saturating_sub(spent));
+                    spent += full.evaluations;
+                    match split {
+                        Some(split) if split.error < full.error => (race, split),
+                        _ => (all, full),
+                    }
+                }
+            };
+            best.evaluations = spent;
+            (kept, best)
+        };
+        let k = kept.len();
+        let mut values = vec![0.0; quantity.len(m)];
+        let (reduced, error, evaluations, scheme) =
+            (inner.values, inner.error, inner.evaluations, inner.scheme);
         // Reduced index i < k is class kept[i]; index k is r.
         let full = |i: usize| if i < k { kept[i] } else { r };
         match quantity {
@@ -308,33 +372,19 @@ impl GaussianSoftmax<'_> {
         let targets = self.target_levels(quantity, tolerance.max(LADDER_TOLERANCE));
         let budget = max_evaluations as f64;
         let terms = Terms::new(&targets, max_evaluations as f64);
-        let (family, mut level, line_cost) = self.choose(quantity, &terms, budget, &mut scratch);
-        let mut previous = self.evaluate(quantity, family, level, &terms, &mut out, &mut scratch);
-        let mut error = f64::INFINITY;
-        let mut last_change = f64::INFINITY;
-        loop {
-            let next = level + 1;
-            let cost = self.cost(family, next, &terms, line_cost);
-            if !(scratch.evaluations as f64 + cost <= budget) {
-                break;
-            }
-            let current = self.evaluate(quantity, family, next, &terms, &mut out, &mut scratch);
-            let change = previous
-                .iter()
-                .zip(&current)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0_f64, f64::max);
-            // The larger of the last two changes: one small change can be two
-            // coarse levels agreeing by chance (measured on an AVD posterior:
-            // levels −4 and −3 agreed to 2e-5 with both 0.1 off the truth).
-            error = SAFETY * change.max(last_change) + LINE_ERROR;
-            last_change = change;
-            previous = current;
-            level = next;
-            if error <= tolerance {
-                break;
-            }
-        }
+        let (family, start, line_cost) = self.choose(quantity, &terms, budget, &mut scratch);
+        let Climbed {
+            values: previous,
+            mut error,
+            level,
+        } = climb(
+            start,
+            tolerance,
+            budget,
+            &mut scratch,
+            |level| self.cost(family, level, &terms, line_cost),
+            &mut |level, scratch| self.evaluate(quantity, family, level, &terms, &mut out, scratch),
+        );
         if level < LOWEST_TRUSTED_LEVEL {
             // Too coarse for the bends: the change between levels says
             // nothing about the error (measured: it missed by 2× at level −8).
@@ -514,6 +564,239 @@ impl GaussianSoftmax<'_> {
             .iter()
             .map(|(s, v)| v.iter().map(|c| s * c).collect())
             .collect()
+    }
+}
+
+/// The tail classes' share of E ln(1 + Σ_j e^{y_j}), in logits y relative to
+/// the leading class: `E ln Z(y) − E ln Z(y_K)` for the race classes K (means
+/// `race`) and the tail classes T (means `tail`, each far below the leader),
+/// with `cov(a, b)` the covariance of y over the race then the tail indices.
+///
+/// With L = ln Z(y_K), `ln Z(y) − L = ln(1 + Σ_T e^{u_j})`, u_j = y_j − L.
+/// Its first-order part Σ_T ln(1 + e^{u_j}) exceeds it by at most
+/// Σ_{j<k} ln(1 + e^{u_j + u_k}) (since ln(1 + Σ a) ≤ Σ ln(1 + a) and
+/// ln(1+a) + ln(1+b) − ln(1+a+b) = ln(1 + ab/(1+a+b)) ≤ ln(1 + ab), by
+/// induction over the classes); the result is the first-order part less half
+/// that bound, its error half the bound plus the outer rule's. Given y_K,
+/// each y_j (and each y_j + y_k) is Gaussian, so its term is the line scheme
+/// at m = 2 (exact); the outer expectation over y_K is a Gauss–Hermite grid
+/// on y_K's eigen-axes, raised level by level as in the grid family.
+struct TailCorrection<'a> {
+    race: &'a [f64],
+    /// Per term: offset and regression on y_K of its conditional mean, its
+    /// conditional sd, and its weight (1: a class; −½: a pair's bound).
+    terms: Vec<(f64, Vec<f64>, f64, f64)>,
+    axes: Vec<(f64, Vec<f64>)>,
+    targets: Vec<usize>,
+    /// Evaluations per outer node: one ln Z and one line per term (the
+    /// lines' cost at the mean).
+    node_cost: f64,
+}
+
+impl<'a> TailCorrection<'a> {
+    fn new(
+        race: &'a [f64],
+        tail: &[f64],
+        cov: impl Fn(usize, usize) -> f64,
+        tolerance: f64,
+    ) -> Self {
+        let k = race.len();
+        let race_cov = nalgebra::DMatrix::from_fn(k, k, |a, b| cov(a, b));
+        let inverse = race_cov.clone().try_inverse();
+        let mut terms = Vec::new();
+        let mut add_term = |pick: &[usize], weight: f64| {
+            let cross =
+                nalgebra::DVector::from_fn(k, |a, _| pick.iter().map(|&j| cov(a, k + j)).sum());
+            let var: f64 = pick
+                .iter()
+                .flat_map(|&i| pick.iter().map(move |&j| (i, j)))
+                .map(|(i, j)| cov(k + i, k + j))
+                .sum();
+            let beta = inverse
+                .as_ref()
+                .map_or_else(|| nalgebra::DVector::zeros(k), |inv| inv * &cross);
+            let sd = (var - cross.dot(&beta)).max(0.0).sqrt();
+            let offset = pick.iter().map(|&j| tail[j]).sum::<f64>()
+                - beta.dot(&nalgebra::DVector::from_column_slice(race));
+            terms.push((offset, beta.iter().copied().collect::<Vec<_>>(), sd, weight));
+        };
+        for j in 0..tail.len() {
+            add_term(&[j], 1.0);
+        }
+        for j in 0..tail.len() {
+            for l in j + 1..tail.len() {
+                add_term(&[j, l], -0.5);
+            }
+        }
+        // (No race class but the leader: no axes, one node.)
+        let mut axes: Vec<(f64, Vec<f64>)> = Vec::new();
+        if k > 0 {
+            let eig = race_cov.symmetric_eigen();
+            axes = (0..k)
+                .map(|i| {
+                    (
+                        eig.eigenvalues[i].max(0.0).sqrt(),
+                        eig.eigenvectors.column(i).iter().copied().collect(),
+                    )
+                })
+                .collect();
+            axes.sort_by(|a, b| b.0.total_cmp(&a.0));
+        }
+        let outer = GaussianSoftmax {
+            mean: race,
+            axes: &axes,
+        };
+        let targets = outer.target_levels(Quantity::LogNormaliser, tolerance.max(LADDER_TOLERANCE));
+        let mut scratch = Scratch::new(2);
+        let mut sink = [0.0; 2];
+        for (offset, beta, sd, _) in &terms {
+            let a = offset + beta.iter().zip(race).map(|(b, v)| b * v).sum::<f64>();
+            line_expectation(
+                Quantity::LogNormaliser,
+                &[a],
+                &[*sd],
+                1.0,
+                &mut sink,
+                &mut scratch,
+            );
+        }
+        let node_cost = 1.0 + scratch.evaluations as f64;
+        TailCorrection {
+            race,
+            terms,
+            axes,
+            targets,
+            node_cost,
+        }
+    }
+
+    fn cost(&self, grids: &Terms, level: i32) -> f64 {
+        grids
+            .get(0, level)
+            .map_or(f64::INFINITY, |t| terms_cost(&t) * self.node_cost)
+    }
+
+    /// Whether levels −2, −1 and 0 fit within `budget` evaluations.
+    fn fits(&self, budget: f64) -> bool {
+        let grids = Terms::new(&self.targets, budget);
+        (-2..=0).map(|level| self.cost(&grids, level)).sum::<f64>() <= budget
+    }
+
+    fn integrate(&self, tolerance: f64, max_evaluations: usize) -> Integral {
+        let budget = max_evaluations as f64;
+        let grids = Terms::new(&self.targets, budget);
+        let columns = GaussianSoftmax {
+            mean: self.race,
+            axes: &self.axes,
+        }
+        .columns();
+        let mut evaluate = |level: i32, scratch: &mut Scratch| -> Vec<f64> {
+            // [first-order part − half the pair bound, half the pair bound]
+            let mut sums = [0.0; 2];
+            let mut out = [0.0; 2];
+            for (coefficient, orders) in grids
+                .get(0, level)
+                .as_deref()
+                .map_or(&[][..], |t| t.as_slice())
+            {
+                walk_tensor(self.race, &columns, orders, |y, w| {
+                    let ln_z = log_normaliser(y);
+                    scratch.evaluations += 1;
+                    for (offset, beta, sd, weight) in &self.terms {
+                        let classes = if *weight < 0.0 { 2.0 } else { 1.0 };
+                        let a = offset + beta.iter().zip(y).map(|(b, v)| b * v).sum::<f64>()
+                            - classes * ln_z;
+                        out[0] = 0.0;
+                        line_expectation(
+                            Quantity::LogNormaliser,
+                            &[a],
+                            &[*sd],
+                            coefficient * w,
+                            &mut out,
+                            scratch,
+                        );
+                        sums[0] += weight * out[0];
+                        if *weight < 0.0 {
+                            sums[1] -= weight * out[0];
+                        }
+                    }
+                });
+            }
+            sums.to_vec()
+        };
+        let lowest = -(self.targets.iter().copied().max().unwrap_or(0) as i32);
+        let mut level = lowest.min(-2);
+        while level < -2 && (1..=3).map(|l| self.cost(&grids, level + l)).sum::<f64>() <= budget {
+            level += 1;
+        }
+        let mut scratch = Scratch::new(2);
+        let climbed = climb(
+            level,
+            tolerance,
+            budget,
+            &mut scratch,
+            |l| self.cost(&grids, l),
+            &mut evaluate,
+        );
+        let error = if climbed.level < LOWEST_TRUSTED_LEVEL {
+            f64::INFINITY
+        } else {
+            climbed.error
+        };
+        Integral {
+            values: vec![climbed.values[0]],
+            error: error + climbed.values[1] + self.terms.len() as f64 * LINE_ERROR,
+            evaluations: scratch.evaluations,
+            scheme: Scheme::Grid {
+                level: climbed.level,
+            },
+        }
+    }
+}
+
+/// A ladder's last level: its values, error estimate and level.
+struct Climbed {
+    values: Vec<f64>,
+    error: f64,
+    level: i32,
+}
+
+/// Raises levels one at a time from `start` (computed first, whatever its
+/// cost) while the next level's predicted `cost` fits the budget, until the
+/// error estimate is within the tolerance. The estimate is [`SAFETY`] times
+/// the larger of the last two changes between levels (∞ before two), plus
+/// [`LINE_ERROR`]: one small change can be two coarse levels agreeing by
+/// chance.
+fn climb(
+    start: i32,
+    tolerance: f64,
+    budget: f64,
+    scratch: &mut Scratch,
+    cost: impl Fn(i32) -> f64,
+    evaluate: &mut impl FnMut(i32, &mut Scratch) -> Vec<f64>,
+) -> Climbed {
+    let mut level = start;
+    let mut previous = evaluate(level, scratch);
+    let (mut error, mut last_change) = (f64::INFINITY, f64::INFINITY);
+    while scratch.evaluations as f64 + cost(level + 1) <= budget {
+        let current = evaluate(level + 1, scratch);
+        let change = previous
+            .iter()
+            .zip(&current)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0_f64, f64::max);
+        error = SAFETY * change.max(last_change) + LINE_ERROR;
+        last_change = change;
+        previous = current;
+        level += 1;
+        if error <= tolerance {
+            break;
+        }
+    }
+    Climbed {
+        values: previous,
+        error,
+        level,
     }
 }
 

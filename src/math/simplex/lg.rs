@@ -749,6 +749,32 @@ mod tests {
         Ok(())
     }
 
+    /// Classes 3–4 σ below the leader whose bounds are too large to drop
+    /// them: E ln Z is the race classes' plus the tail's share (one class at
+    /// m = 3, a pair at m = 4), against brute force and the converged tensor
+    /// rule.
+    #[test]
+    fn tail_classes_against_references() -> TestResult {
+        let lg3 = LogisticGaussian::new(
+            vec![-20.0, 0.3],
+            DMatrix::from_row_slice(2, 2, &[40.0, 2.0, 2.0, 1.5]),
+        )?;
+        let reference = reference_2d(&lg3);
+        check_against(&lg3, &reference, 2e-9, "m=3 tail");
+        let (mean, cov) = (
+            vec![-12.0, -14.0, 0.5],
+            DMatrix::from_row_slice(3, 3, &[9.0, 1.0, 0.5, 1.0, 10.0, 0.3, 0.5, 0.3, 1.0]),
+        );
+        let lg4 = LogisticGaussian::new(mean.clone(), cov.clone())?;
+        let (reference, _) = converged_tensor(&mean, &cov);
+        check_against(&lg4, &reference, 1e-10, "m=4 tail pair");
+        for lg in [&lg3, &lg4] {
+            let h = lg.entropy(Accuracy::PLANNING);
+            assert!(h.met, "{h:?}");
+        }
+        Ok(())
+    }
+
     /// Σ → 0: the plug-in values ln Z(μ) and softmax(μ).
     #[test]
     fn small_variance_gives_the_plug_in_values() -> TestResult {
@@ -1032,6 +1058,60 @@ mod monte_carlo_tests {
                 m * se[0]
             );
         }
+        Ok(())
+    }
+
+    /// A JLP posterior of the AVD replay (JLP-BSP R2, step 4) with two
+    /// classes 4 σ below the leader: their share of E ln Z is integrated, not
+    /// bounded, so the reporting accuracy has an estimate of 1e-4 or better
+    /// (before: the bounds' gap, 42 nats). Against Monte Carlo with the race
+    /// classes' E ln Z (the m = 3 schemes, brute-force tested) as control
+    /// variate: the tail's share by 10⁷ draws of ln Z(x) − ln Z(x_race).
+    #[test]
+    fn a_rare_tail_is_integrated_not_bounded() -> crate::Result<()> {
+        let cov = [
+            [57.364996, 11.276875, 3.395369, 10.615353],
+            [11.276875, 4.107282, 1.375401, 3.191059],
+            [3.395369, 1.375401, 3.476162, -2.225476],
+            [10.615353, 3.191059, -2.225476, 32.950980],
+        ];
+        let mean = vec![-26.016103, -0.044660, -2.341570, -17.278909];
+        let lg = LogisticGaussian::from_rows(mean.clone(), &cov.map(|r| r.to_vec()))?;
+        let race = [1, 2];
+        let race_lg = LogisticGaussian::new(
+            race.iter().map(|&i| mean[i]).collect(),
+            DMatrix::from_fn(2, 2, |a, b| cov[race[a]][race[b]]),
+        )?;
+        let race_z = race_lg.expected_log_normaliser(Accuracy::REPORTING);
+        assert!(race_z.met, "{race_z:?}");
+        let n = 10_000_000usize;
+        let chunk = 1_000_000;
+        let (sum, sum2) = (0..n / chunk)
+            .into_par_iter()
+            .map(|c| {
+                let mut rng = rand::rngs::StdRng::seed_from_u64(7 + c as u64);
+                let (mut a, mut b) = (0.0, 0.0);
+                for _ in 0..chunk {
+                    let x = lg.sample_logit(&mut rng);
+                    let share = log_normaliser(&x) - log_normaliser(&[x[1], x[2]]);
+                    a += share;
+                    b += share * share;
+                }
+                (a, b)
+            })
+            .reduce(|| (0.0, 0.0), |x, y| (x.0 + y.0, x.1 + y.1));
+        let nf = n as f64;
+        let share = sum / nf;
+        let se = ((sum2 / nf - share * share).max(0.0) / nf).sqrt();
+        let m = lg.num_classes() as f64;
+        let h_mc = lg.logit_entropy() + mean.iter().sum::<f64>() - m * (race_z.value + share);
+        let h = lg.entropy(Accuracy::REPORTING);
+        assert!(h.error <= 1e-4, "{h:?}");
+        assert!(
+            (h.value - h_mc).abs() <= h.error + m * (race_z.error + 4.5 * se),
+            "{h:?} against {h_mc} ± {:e}",
+            m * se
+        );
         Ok(())
     }
 }
