@@ -601,7 +601,7 @@ impl<'a> TailCorrection<'a> {
         tolerance: f64,
     ) -> Self {
         let k = race.len();
-        let race_cov = nalgebra::DMatrix::from_fn(k, k, |a, b| cov(a, b));
+        let race_cov = nalgebra::DMatrix::from_fn(k, k, &cov);
         let inverse = race_cov.clone().try_inverse();
         let mut terms = Vec::new();
         let mut add_term = |pick: &[usize], weight: f64| {
