@@ -241,17 +241,9 @@ impl GaussianSoftmax<'_> {
                 };
             }
             let y_mean: Vec<f64> = kept.iter().map(|&j| y(j)).collect();
-            let eig =
-                nalgebra::DMatrix::from_fn(k, k, |a, b| y_cov(kept[a], kept[b])).symmetric_eigen();
-            let mut axes: Vec<(f64, Vec<f64>)> = (0..k)
-                .map(|i| {
-                    (
-                        eig.eigenvalues[i].max(0.0).sqrt(),
-                        eig.eigenvectors.column(i).iter().copied().collect(),
-                    )
-                })
-                .collect();
-            axes.sort_by(|a, b| b.0.total_cmp(&a.0));
+            let axes = eigen_axes(nalgebra::DMatrix::from_fn(k, k, |a, b| {
+                y_cov(kept[a], kept[b])
+            }));
             GaussianSoftmax {
                 mean: &y_mean,
                 axes: &axes,
@@ -479,14 +471,9 @@ impl GaussianSoftmax<'_> {
             Family::LineGrid => -(widest(1) as i32),
             Family::Plane => -2,
         };
-        // Three levels up to 0 where they fit: the estimate needs two changes.
         let triple =
             |level: i32| pair(family, level) + self.cost(family, level + 2, terms, line_cost);
-        let mut level = lowest.min(-2);
-        while level < -2 && triple(level + 1) <= budget {
-            level += 1;
-        }
-        (family, level, line_cost)
+        (family, start_level(lowest, budget, triple), line_cost)
     }
 
     /// Predicted evaluations of a family at a level (∞ beyond the rules).
@@ -567,7 +554,27 @@ impl GaussianSoftmax<'_> {
     }
 }
 
-/// The tail classes' share of E ln(1 + Σ_j e^{y_j}), in logits y relative to
+/// The eigen-axes of a covariance: (standard deviation, unit direction),
+/// largest first (none for a 0×0 matrix).
+pub(crate) fn eigen_axes(cov: nalgebra::DMatrix<f64>) -> Vec<(f64, Vec<f64>)> {
+    if cov.is_empty() {
+        return Vec::new();
+    }
+    let eig = cov.symmetric_eigen();
+    let mut axes: Vec<(f64, Vec<f64>)> = (0..eig.eigenvalues.len())
+        .map(|i| {
+            (
+                eig.eigenvalues[i].max(0.0).sqrt(),
+                eig.eigenvectors.column(i).iter().copied().collect(),
+            )
+        })
+        .collect();
+    axes.sort_by(|a, b| b.0.total_cmp(&a.0));
+    axes
+}
+
+/// The tail classes' share of E ln(1 + Σ_j e^{y_j}), the expected
+/// log-normaliser of (6.78), in logits y relative to
 /// the leading class: `E ln Z(y) − E ln Z(y_K)` for the race classes K (means
 /// `race`) and the tail classes T (means `tail`, each far below the leader),
 /// with `cov(a, b)` the covariance of y over the race then the tail indices.
@@ -583,14 +590,30 @@ impl GaussianSoftmax<'_> {
 /// on y_K's eigen-axes, raised level by level as in the grid family.
 struct TailCorrection<'a> {
     race: &'a [f64],
-    /// Per term: offset and regression on y_K of its conditional mean, its
-    /// conditional sd, and its weight (1: a class; −½: a pair's bound).
-    terms: Vec<(f64, Vec<f64>, f64, f64)>,
+    terms: Vec<TailTerm>,
     axes: Vec<(f64, Vec<f64>)>,
     targets: Vec<usize>,
     /// Evaluations per outer node: one ln Z and one line per term (the
     /// lines' cost at the mean).
     node_cost: f64,
+}
+
+/// One line integral of the tail: E ln(1 + e^{c − classes·L}) for c the sum
+/// of `classes` tail logits (one class, or a pair's bound), Gaussian given
+/// y_K with mean `offset + beta·y_K` and sd `sd`.
+struct TailTerm {
+    offset: f64,
+    beta: Vec<f64>,
+    sd: f64,
+    classes: usize,
+}
+
+impl TailTerm {
+    /// The line's offset at the race point `y` (ln Z(y) = `ln_z`).
+    fn at(&self, y: &[f64], ln_z: f64) -> f64 {
+        self.offset + self.beta.iter().zip(y).map(|(b, v)| b * v).sum::<f64>()
+            - self.classes as f64 * ln_z
+    }
 }
 
 impl<'a> TailCorrection<'a> {
@@ -604,7 +627,7 @@ impl<'a> TailCorrection<'a> {
         let race_cov = nalgebra::DMatrix::from_fn(k, k, &cov);
         let inverse = race_cov.clone().try_inverse();
         let mut terms = Vec::new();
-        let mut add_term = |pick: &[usize], weight: f64| {
+        let mut add_term = |pick: &[usize]| {
             let cross =
                 nalgebra::DVector::from_fn(k, |a, _| pick.iter().map(|&j| cov(a, k + j)).sum());
             let var: f64 = pick
@@ -618,30 +641,23 @@ impl<'a> TailCorrection<'a> {
             let sd = (var - cross.dot(&beta)).max(0.0).sqrt();
             let offset = pick.iter().map(|&j| tail[j]).sum::<f64>()
                 - beta.dot(&nalgebra::DVector::from_column_slice(race));
-            terms.push((offset, beta.iter().copied().collect::<Vec<_>>(), sd, weight));
+            terms.push(TailTerm {
+                offset,
+                beta: beta.iter().copied().collect(),
+                sd,
+                classes: pick.len(),
+            });
         };
         for j in 0..tail.len() {
-            add_term(&[j], 1.0);
+            add_term(&[j]);
         }
         for j in 0..tail.len() {
             for l in j + 1..tail.len() {
-                add_term(&[j, l], -0.5);
+                add_term(&[j, l]);
             }
         }
         // (No race class but the leader: no axes, one node.)
-        let mut axes: Vec<(f64, Vec<f64>)> = Vec::new();
-        if k > 0 {
-            let eig = race_cov.symmetric_eigen();
-            axes = (0..k)
-                .map(|i| {
-                    (
-                        eig.eigenvalues[i].max(0.0).sqrt(),
-                        eig.eigenvectors.column(i).iter().copied().collect(),
-                    )
-                })
-                .collect();
-            axes.sort_by(|a, b| b.0.total_cmp(&a.0));
-        }
+        let axes = eigen_axes(race_cov);
         let outer = GaussianSoftmax {
             mean: race,
             axes: &axes,
@@ -649,12 +665,12 @@ impl<'a> TailCorrection<'a> {
         let targets = outer.target_levels(Quantity::LogNormaliser, tolerance.max(LADDER_TOLERANCE));
         let mut scratch = Scratch::new(2);
         let mut sink = [0.0; 2];
-        for (offset, beta, sd, _) in &terms {
-            let a = offset + beta.iter().zip(race).map(|(b, v)| b * v).sum::<f64>();
+        for term in &terms {
+            // At the race mean, with ln Z taken as 0: a representative line.
             line_expectation(
                 Quantity::LogNormaliser,
-                &[a],
-                &[*sd],
+                &[term.at(race, 0.0)],
+                &[term.sd],
                 1.0,
                 &mut sink,
                 &mut scratch,
@@ -676,10 +692,14 @@ impl<'a> TailCorrection<'a> {
             .map_or(f64::INFINITY, |t| terms_cost(&t) * self.node_cost)
     }
 
+    /// The cost of levels `level` … `level` + 2.
+    fn three_levels(&self, grids: &Terms, level: i32) -> f64 {
+        (level..=level + 2).map(|l| self.cost(grids, l)).sum()
+    }
+
     /// Whether levels −2, −1 and 0 fit within `budget` evaluations.
     fn fits(&self, budget: f64) -> bool {
-        let grids = Terms::new(&self.targets, budget);
-        (-2..=0).map(|level| self.cost(&grids, level)).sum::<f64>() <= budget
+        self.three_levels(&Terms::new(&self.targets, budget), -2) <= budget
     }
 
     fn integrate(&self, tolerance: f64, max_evaluations: usize) -> Integral {
@@ -702,22 +722,21 @@ impl<'a> TailCorrection<'a> {
                 walk_tensor(self.race, &columns, orders, |y, w| {
                     let ln_z = log_normaliser(y);
                     scratch.evaluations += 1;
-                    for (offset, beta, sd, weight) in &self.terms {
-                        let classes = if *weight < 0.0 { 2.0 } else { 1.0 };
-                        let a = offset + beta.iter().zip(y).map(|(b, v)| b * v).sum::<f64>()
-                            - classes * ln_z;
+                    for term in &self.terms {
                         out[0] = 0.0;
                         line_expectation(
                             Quantity::LogNormaliser,
-                            &[a],
-                            &[*sd],
+                            &[term.at(y, ln_z)],
+                            &[term.sd],
                             coefficient * w,
                             &mut out,
                             scratch,
                         );
-                        sums[0] += weight * out[0];
-                        if *weight < 0.0 {
-                            sums[1] -= weight * out[0];
+                        if term.classes == 1 {
+                            sums[0] += out[0];
+                        } else {
+                            sums[0] -= 0.5 * out[0];
+                            sums[1] += 0.5 * out[0];
                         }
                     }
                 });
@@ -725,10 +744,7 @@ impl<'a> TailCorrection<'a> {
             sums.to_vec()
         };
         let lowest = -(self.targets.iter().copied().max().unwrap_or(0) as i32);
-        let mut level = lowest.min(-2);
-        while level < -2 && (1..=3).map(|l| self.cost(&grids, level + l)).sum::<f64>() <= budget {
-            level += 1;
-        }
+        let level = start_level(lowest, budget, |level| self.three_levels(&grids, level));
         let mut scratch = Scratch::new(2);
         let climbed = climb(
             level,
@@ -752,6 +768,17 @@ impl<'a> TailCorrection<'a> {
             },
         }
     }
+}
+
+/// The level a ladder starts from: −2, so that levels −2 … 0 give the two
+/// changes the estimate needs, or lower (down to `lowest`) while those three
+/// levels (`three(level)`: the cost of level … level + 2) exceed the budget.
+fn start_level(lowest: i32, budget: f64, three: impl Fn(i32) -> f64) -> i32 {
+    let mut level = lowest.min(-2);
+    while level < -2 && three(level + 1) <= budget {
+        level += 1;
+    }
+    level
 }
 
 /// A ladder's last level: its values, error estimate and level.

@@ -8,7 +8,7 @@
 //! [`Estimate`] with its error estimate.
 
 pub use crate::math::simplex::gaussian_softmax::Scheme;
-use crate::math::simplex::gaussian_softmax::{GaussianSoftmax, Integral, Quantity};
+use crate::math::simplex::gaussian_softmax::{eigen_axes, GaussianSoftmax, Integral, Quantity};
 use crate::math::simplex::{inverse_logit_into, logit_into, max_with_zero};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
@@ -140,16 +140,7 @@ impl LogisticGaussian {
             .ok_or_else(|| Error::numerical("cov", "not positive definite"))?;
         let chol_lower = chol.l();
         let ln_det = 2.0 * chol_lower.diagonal().iter().map(|v| v.ln()).sum::<f64>();
-        let eig = sym.clone().symmetric_eigen();
-        let mut axes: Vec<(f64, Vec<f64>)> = (0..d)
-            .map(|i| {
-                (
-                    eig.eigenvalues[i].max(0.0).sqrt(),
-                    eig.eigenvectors.column(i).iter().copied().collect(),
-                )
-            })
-            .collect();
-        axes.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let axes = eigen_axes(sym.clone());
         Ok(Self {
             mean,
             cov: sym,
