@@ -8,6 +8,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use eusbsp::beliefs::infer::{BeliefForm, HybridInference, HybridMethod, JlpInference, JlpOptions};
 use eusbsp::experiment::ExperimentConfig;
 use eusbsp::models::ClassifierModelSpec;
+use eusbsp::planning::search::DEFAULT_TIE;
 use eusbsp::planning::{
     decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, PredictionContext,
     RewardSpec,
@@ -36,6 +37,7 @@ fn mcts(simulations: usize) -> Planner {
         samples: 3,
         simulations,
         exploration: std::f64::consts::SQRT_2,
+        tie: DEFAULT_TIE,
     }
 }
 

@@ -8,6 +8,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use eusbsp::experiment::closed_loop::config::MethodEntry;
 use eusbsp::experiment::{closed_loop, ExperimentConfig, MethodSpec};
+use eusbsp::planning::search::DEFAULT_TIE;
 use eusbsp::planning::Planner;
 use eusbsp::viz::record::{Recorder, RecordingTarget};
 use eusbsp::worlds::sim::{simulate, Simulation};
@@ -18,7 +19,13 @@ fn recording(c: &mut Criterion) {
     let dir = tempfile::tempdir().expect("temporary folder");
     for (label, planner) in [
         ("mcts-200", None),
-        ("myopic", Some(Planner::Myopic { samples: 3 })),
+        (
+            "myopic",
+            Some(Planner::Myopic {
+                samples: 3,
+                tie: DEFAULT_TIE,
+            }),
+        ),
     ] {
         let mut config = ExperimentConfig::embedded_study().expect("the embedded study");
         if let Some(p) = planner {

@@ -23,5 +23,5 @@ mod tests;
 pub use predict::hybrid::{HybridContext, HybridPrediction, Particles};
 pub use predict::jlp::{JlpContext, JlpPrediction};
 pub use predict::{PlanningBelief, PredictionContext};
-pub use reward::{Categorical, ClassPosterior, Reward, RewardSpec, R1, R2};
-pub use search::{decide, Decision, Planner};
+pub use reward::{Categorical, ClassPosterior, Reward, RewardSpec, WithError, R1, R2};
+pub use search::{decide, Decision, Planner, Settlement};

@@ -2,8 +2,9 @@
 //! (UCT), maximising the expected cumulative reward (Alg. 6.2/6.4).
 
 use crate::math::geometry::Pose2;
+use crate::math::simplex::lg::Accuracy;
 use crate::planning::predict::PlanningBelief;
-use crate::planning::reward::Reward;
+use crate::planning::reward::{ClassPosterior, Reward, Summarised, WithError};
 use crate::{Error, Result};
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
@@ -16,6 +17,9 @@ pub enum Planner {
     Myopic {
         #[serde(default = "default_samples")]
         samples: usize,
+        /// Actions whose values may differ by at most this much are a tie.
+        #[serde(default = "default_tie")]
+        tie: f64,
     },
     /// UCT over action sequences of length `horizon`.
     Mcts {
@@ -30,6 +34,9 @@ pub enum Planner {
         /// UCT constant, on returns normalised to [0, 1].
         #[serde(default = "default_exploration")]
         exploration: f64,
+        /// Actions whose values may differ by at most this much are a tie.
+        #[serde(default = "default_tie")]
+        tie: f64,
     },
 }
 
@@ -38,8 +45,11 @@ impl Planner {
     /// (`study.planner`, `study.methods[2].planner`).
     pub fn validate(&self, field: &str) -> Result<()> {
         let bad = |name: &str, what: &str| Err(Error::invalid(format!("{field}.{name}"), what));
+        if !(self.tie().is_finite() && self.tie() >= 0.0) {
+            return bad("tie", "expected a finite number ≥ 0");
+        }
         match *self {
-            Planner::Myopic { samples } => {
+            Planner::Myopic { samples, .. } => {
                 crate::error::check_count(format!("{field}.samples"), samples, MAX_SAMPLES)
             }
             Planner::Mcts {
@@ -47,6 +57,7 @@ impl Planner {
                 samples,
                 simulations,
                 exploration,
+                ..
             } => {
                 for (name, v, max) in [
                     ("horizon", horizon, MAX_HORIZON),
@@ -60,6 +71,13 @@ impl Planner {
                 }
                 Ok(())
             }
+        }
+    }
+
+    /// The tie tolerance on the actions' values.
+    pub fn tie(&self) -> f64 {
+        match *self {
+            Planner::Myopic { tie, .. } | Planner::Mcts { tie, .. } => tie,
         }
     }
 }
@@ -80,8 +98,14 @@ impl Default for Planner {
     fn default() -> Self {
         Planner::Myopic {
             samples: default_samples(),
+            tie: default_tie(),
         }
     }
+}
+/// The default tie tolerance: a thousandth of a nat of summed entropy.
+pub const DEFAULT_TIE: f64 = 1e-3;
+fn default_tie() -> f64 {
+    DEFAULT_TIE
 }
 fn default_horizon() -> usize {
     10
@@ -93,17 +117,56 @@ fn default_exploration() -> f64 {
     std::f64::consts::SQRT_2
 }
 
-/// A decision: the chosen action and the value estimated for each.
+/// A decision: the chosen action, the value estimated for each action and
+/// the numerical error of that value (from the rewards' errors; the
+/// spread of the sampled measurements is not in it).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Decision {
     pub action: usize,
     /// Expected cumulative reward per action (NaN where never tried).
     pub values: Vec<f64>,
+    /// The error bound of each value (NaN where never tried).
+    pub errors: Vec<f64>,
+    pub settlement: Settlement,
 }
+
+/// Whether a decision's leader is the argmax of the exact values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Settlement {
+    /// The leader's interval lies above every other action's.
+    Settled,
+    /// The actions still overlapping the leader are within the tie
+    /// tolerance of it.
+    Tie,
+    /// Neither, at the finest accuracy or at the refinement's work budget.
+    Unsettled,
+}
+
+impl Settlement {
+    /// The name in results files: `settled`, `tie`, `unsettled`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Settlement::Settled => "settled",
+            Settlement::Tie => "tie",
+            Settlement::Unsettled => "unsettled",
+        }
+    }
+}
+
+/// The accuracy each reward is first computed to (per object).
+const SEARCH_ACCURACY: Accuracy = Accuracy::PLANNING;
+/// The finest a decision refines a reward to: the prior's summary's.
+const FINEST_ACCURACY: Accuracy = Summarised::ACCURACY;
+/// The most integrand evaluations a decision's refinement may spend:
+/// about 0.3 s at m = 5 (2^14 ≈ 1 ms, [`Accuracy::PLANNING`]).
+const REFINEMENT_EVALUATIONS: usize = 1 << 22;
 
 /// Picks the action that maximises the expected cumulative reward from
 /// `belief`: an index into the belief's available actions, or into
-/// `actions` when the belief has none of its own.
+/// `actions` when the belief has none of its own. The search runs on
+/// rewards at [`SEARCH_ACCURACY`]; then the rewards of the actions whose
+/// value intervals overlap the leader's are refined until it separates,
+/// the overlap is a tie, or refinement is spent.
 pub fn decide<B: PlanningBelief>(
     belief: &B,
     actions: &[Pose2],
@@ -116,31 +179,32 @@ pub fn decide<B: PlanningBelief>(
     if root_actions.is_empty() {
         return Err(Error::invalid("planning", "the action set is empty"));
     }
-    match *planner {
-        Planner::Myopic { samples } => {
-            let mut values = Vec::with_capacity(root_actions.len());
-            for motion in root_actions {
-                let mut total = 0.0;
-                for _ in 0..samples.max(1) {
+    let mut terms = Terms {
+        reward,
+        terms: Vec::new(),
+    };
+    let visits = match *planner {
+        Planner::Myopic { samples, .. } => {
+            let samples = samples.max(1);
+            for (a, motion) in root_actions.iter().enumerate() {
+                for _ in 0..samples {
                     let next = belief.predict(motion, rng)?;
-                    total += finite_reward(reward, &next)?;
+                    terms.add(a, &next)?;
                 }
-                values.push(total / samples.max(1) as f64);
             }
-            Ok(Decision {
-                action: argmax(&values),
-                values,
-            })
+            vec![samples as u32; root_actions.len()]
         }
         Planner::Mcts {
             horizon,
             samples,
             simulations,
             exploration,
+            ..
         } => {
             let mut tree = Tree {
                 default: actions,
-                reward,
+                terms: &mut terms,
+                root_action: 0,
                 horizon: horizon.max(1),
                 samples: samples.max(1),
                 exploration,
@@ -150,35 +214,166 @@ pub fn decide<B: PlanningBelief>(
             for _ in 0..simulations.max(1) {
                 tree.simulate(&mut root, belief, 0, rng)?;
             }
-            let values: Vec<f64> = root
-                .children
+            let visits: Vec<u32> = root.children.iter().map(|a| a.visits).collect();
+            // The terms' bookkeeping reproduces the tree's own totals.
+            if cfg!(debug_assertions) {
+                let (values, _) = terms.values(&visits);
+                for (v, a) in values.iter().zip(&root.children) {
+                    let mean = a.total / a.visits as f64;
+                    assert!(a.visits == 0 || (v - mean).abs() <= 1e-9 * (1.0 + mean.abs()));
+                }
+            }
+            visits
+        }
+    };
+    terms.settle(&visits, planner.tie())
+}
+
+/// One reward a decision rests on: a predicted belief's class posteriors,
+/// their reward at the accuracy reached, and how often its root action's
+/// value counts it (MCTS counts a step's reward once per simulation
+/// through it).
+struct Term {
+    action: usize,
+    count: u32,
+    posteriors: Vec<Box<dyn ClassPosterior>>,
+    accuracy: Accuracy,
+    reward: WithError<f64>,
+}
+
+/// The rewards of one decision.
+struct Terms<'a> {
+    reward: &'a dyn Reward,
+    terms: Vec<Term>,
+}
+
+impl Terms<'_> {
+    /// Scores a predicted belief under root action `action`; returns the
+    /// term's index and its reward.
+    fn add<B: PlanningBelief>(&mut self, action: usize, belief: &B) -> Result<(usize, f64)> {
+        let posteriors = belief.class_posteriors()?;
+        let reward = finite_reward(self.reward, &posteriors, SEARCH_ACCURACY)?;
+        let value = reward.value;
+        self.terms.push(Term {
+            action,
+            count: 1,
+            posteriors,
+            accuracy: SEARCH_ACCURACY,
+            reward,
+        });
+        Ok((self.terms.len() - 1, value))
+    }
+
+    /// Each root action's value Σ count·r / visits and its error.
+    fn values(&self, visits: &[u32]) -> (Vec<f64>, Vec<f64>) {
+        let (mut values, mut errors) = (vec![0.0; visits.len()], vec![0.0; visits.len()]);
+        for t in &self.terms {
+            values[t.action] += t.count as f64 * t.reward.value;
+            errors[t.action] += t.count as f64 * t.reward.error;
+        }
+        for (a, &n) in visits.iter().enumerate() {
+            let n = if n == 0 { f64::NAN } else { n as f64 };
+            values[a] /= n;
+            errors[a] /= n;
+        }
+        (values, errors)
+    }
+
+    /// Refines the rewards of the leader and of the actions overlapping it
+    /// (largest count·error first) until the leader separates, the overlap
+    /// is a tie, or refinement is spent.
+    fn settle(mut self, visits: &[u32], tie: f64) -> Result<Decision> {
+        let mut spent = 0;
+        loop {
+            let (values, errors) = self.values(visits);
+            let action = argmax(&values);
+            let (lead, lead_error) = (values[action], errors[action]);
+            let open: Vec<usize> = (0..values.len())
+                .filter(|&a| a != action && values[a] + errors[a] >= lead - lead_error)
+                .collect();
+            let settlement = if open.is_empty() {
+                Some(Settlement::Settled)
+            } else if open
                 .iter()
-                .map(|a| {
-                    if a.visits == 0 {
-                        f64::NAN
-                    } else {
-                        a.total / a.visits as f64
-                    }
+                .all(|&a| lead - values[a] + lead_error + errors[a] <= tie)
+            {
+                Some(Settlement::Tie)
+            } else if spent >= REFINEMENT_EVALUATIONS {
+                Some(Settlement::Unsettled)
+            } else {
+                None
+            };
+            if let Some(settlement) = settlement {
+                return Ok(Decision {
+                    action,
+                    values,
+                    errors,
+                    settlement,
+                });
+            }
+            let mut order: Vec<usize> = (0..self.terms.len())
+                .filter(|&i| {
+                    let t = &self.terms[i];
+                    (t.action == action || open.contains(&t.action))
+                        && t.reward.error > 0.0
+                        && finer(t.accuracy).is_some()
                 })
                 .collect();
-            Ok(Decision {
-                action: argmax(&values),
-                values,
-            })
+            if order.is_empty() {
+                spent = REFINEMENT_EVALUATIONS;
+                continue;
+            }
+            let weight = |t: &Term| t.count as f64 * t.reward.error;
+            order.sort_by(|&i, &j| weight(&self.terms[j]).total_cmp(&weight(&self.terms[i])));
+            for i in order {
+                if spent >= REFINEMENT_EVALUATIONS {
+                    break;
+                }
+                let t = &mut self.terms[i];
+                let Some(accuracy) = finer(t.accuracy) else {
+                    continue;
+                };
+                let refined = finite_reward(self.reward, &t.posteriors, accuracy)?;
+                spent += refined.evaluations;
+                t.accuracy = accuracy;
+                // A budget-limited level may estimate a larger error than
+                // the coarser one; keep the smaller.
+                if refined.error < t.reward.error {
+                    t.reward = refined;
+                }
+            }
         }
     }
 }
 
-/// The reward of a predicted belief; an error if it is not finite (a
-/// failed fit or entropy would otherwise steer the search).
-fn finite_reward<B: PlanningBelief>(reward: &dyn Reward, belief: &B) -> Result<f64> {
-    let r = reward.reward(&belief.class_posteriors()?);
-    if r.is_finite() {
+/// The next accuracy of a refinement: a tenth of the tolerance on four
+/// times the work, down to [`FINEST_ACCURACY`]; `None` there.
+fn finer(accuracy: Accuracy) -> Option<Accuracy> {
+    let next = Accuracy {
+        tolerance: (accuracy.tolerance / 10.0).max(FINEST_ACCURACY.tolerance),
+        max_evaluations: (accuracy.max_evaluations * 4).min(FINEST_ACCURACY.max_evaluations),
+    };
+    (next != accuracy).then_some(next)
+}
+
+/// The reward of a predicted belief's class posteriors; an error if it is
+/// not finite (a failed fit or entropy would otherwise steer the search).
+fn finite_reward(
+    reward: &dyn Reward,
+    posteriors: &[Box<dyn ClassPosterior>],
+    accuracy: Accuracy,
+) -> Result<WithError<f64>> {
+    let r = reward.reward(posteriors, accuracy);
+    if r.value.is_finite() {
         Ok(r)
     } else {
         Err(Error::invalid(
             "planning",
-            format!("the reward {} of a predicted belief is {r}", reward.name()),
+            format!(
+                "the reward {} of a predicted belief is {}",
+                reward.name(),
+                r.value
+            ),
         ))
     }
 }
@@ -204,8 +399,8 @@ struct Node<B> {
 struct ActionNode<B> {
     visits: u32,
     total: f64,
-    /// (reward of the step, belief after it, its subtree).
-    outcomes: Vec<(f64, B, Node<B>)>,
+    /// (the step's term and reward, belief after it, its subtree).
+    outcomes: Vec<(usize, f64, B, Node<B>)>,
 }
 
 impl<B> Node<B> {
@@ -225,10 +420,12 @@ impl<B> Node<B> {
     }
 }
 
-struct Tree<'a> {
+struct Tree<'a, 'r> {
     /// The action set of beliefs without their own.
     default: &'a [Pose2],
-    reward: &'a dyn Reward,
+    terms: &'a mut Terms<'r>,
+    /// The root action of the current simulation.
+    root_action: usize,
     horizon: usize,
     samples: usize,
     exploration: f64,
@@ -237,7 +434,7 @@ struct Tree<'a> {
     ranges: Vec<(f64, f64)>,
 }
 
-impl Tree<'_> {
+impl Tree<'_, '_> {
     fn actions_of<B: PlanningBelief>(&self, belief: &B) -> Vec<Pose2> {
         belief
             .available_actions()
@@ -257,18 +454,21 @@ impl Tree<'_> {
             return Ok(0.0);
         }
         let a = self.select(node, depth);
+        if depth == 0 {
+            self.root_action = a;
+        }
         let value = if node.children[a].outcomes.len() < self.samples {
             let next = belief.predict(&node.actions[a], rng)?;
-            let r = finite_reward(self.reward, &next)?;
+            let (term, r) = self.terms.add(self.root_action, &next)?;
             let rest = self.rollout(&next, depth + 1, rng)?;
             let child = Node::new(self.actions_of(&next));
-            node.children[a].outcomes.push((r, next, child));
+            node.children[a].outcomes.push((term, r, next, child));
             r + rest
         } else {
             let i = rng.random_range(0..node.children[a].outcomes.len());
-            let (r, next, child) = &mut node.children[a].outcomes[i];
-            let r = *r;
-            r + self.simulate(child, next, depth + 1, rng)?
+            let (term, r, next, child) = &mut node.children[a].outcomes[i];
+            self.terms.terms[*term].count += 1;
+            *r + self.simulate(child, next, depth + 1, rng)?
         };
         node.visits += 1;
         node.children[a].visits += 1;
@@ -302,7 +502,7 @@ impl Tree<'_> {
 
     /// Random actions to the horizon, summing the predicted rewards.
     fn rollout<B: PlanningBelief>(
-        &self,
+        &mut self,
         belief: &B,
         depth: usize,
         rng: &mut dyn Rng,
@@ -317,7 +517,7 @@ impl Tree<'_> {
             }
             let a = rng.random_range(0..actions.len());
             let next = from.predict(&actions[a], rng)?;
-            total += finite_reward(self.reward, &next)?;
+            total += self.terms.add(self.root_action, &next)?.1;
             current = Some(next);
         }
         Ok(total)

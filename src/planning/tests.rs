@@ -12,8 +12,8 @@ use crate::models::ClassifierUncertaintyModel;
 use crate::planning::predict::{sample_categorical, sample_normal};
 use crate::Result;
 use nalgebra::{DMatrix, DVector};
-use rand::Rng;
 use rand::SeedableRng;
+use rand::{Rng, RngExt};
 use std::sync::Arc;
 
 /// ∫ f(x) N(x; μ, s²) dx by the trapezoid rule on ±12 s (error far
@@ -39,7 +39,8 @@ fn rewards_by_hand_on_two_classes() -> TestResult {
     let p = Categorical(vec![0.8, 0.2]);
     let by_hand = 0.8 * 0.8f64.ln() + 0.2 * 0.2f64.ln();
     let objects: Vec<Box<dyn ClassPosterior>> = vec![Box::new(p.clone())];
-    assert!((R2.reward(&objects) - by_hand).abs() < 1e-15);
+    let exact = R2.reward(&objects, Accuracy::PLANNING);
+    assert!((exact.value - by_hand).abs() < 1e-15 && exact.error == 0.0);
     // A logistic-Gaussian, m = 2: H(λ) = H(lλ) + E(lλ) − 2 E ln(1 + e^{lλ}),
     // E(λ_0) = E[σ(lλ)], by dense quadrature here.
     let (mu, var): (f64, f64) = (1.0, 0.5);
@@ -50,17 +51,25 @@ fn rewards_by_hand_on_two_classes() -> TestResult {
     let e0 = expect_1d(mu, s, |x| 1.0 / (1.0 + (-x).exp()));
     let lg = LogisticGaussian::new(vec![mu], DMatrix::from_element(1, 1, var))?;
     let objects: Vec<Box<dyn ClassPosterior>> = vec![Box::new(lg.clone()), Box::new(lg)];
-    let r1 = R1 { r_max: 500.0 }.reward(&objects);
-    assert!((r1 - 2.0 * (-h)).abs() < 1e-7, "{r1} vs {}", -2.0 * h);
-    let r2 = R2.reward(&objects);
+    // Each reward within its error of the reference, at a coarse and the
+    // planning accuracy.
     let h_mean = -(e0 * e0.ln() + (1.0 - e0) * (1.0 - e0).ln());
-    assert!(
-        (r2 + 2.0 * h_mean).abs() < 1e-7,
-        "{r2} vs {}",
-        -2.0 * h_mean
-    );
+    let coarse = Accuracy {
+        tolerance: 1e-2,
+        max_evaluations: 1 << 14,
+    };
+    for accuracy in [coarse, Accuracy::PLANNING] {
+        let r1 = R1 { r_max: 500.0 }.reward(&objects, accuracy);
+        let r2 = R2.reward(&objects, accuracy);
+        for (r, exact) in [(&r1, -2.0 * h), (&r2, -2.0 * h_mean)] {
+            let off = (r.value - exact).abs();
+            assert!(off <= r.error + 1e-9, "{r:?} vs {exact}");
+            assert!(r.error <= 10.0 * accuracy.tolerance, "{r:?}");
+        }
+    }
     // The cap R_max.
-    assert!((R1 { r_max: 0.1 }.reward(&objects) - 0.2).abs() < 1e-15);
+    let capped = R1 { r_max: 0.1 }.reward(&objects, Accuracy::PLANNING);
+    assert!((capped.value - 0.2).abs() < 1e-15);
     assert_eq!(RewardSpec::R1.build(3.0).name(), "r1");
     Ok(())
 }
@@ -275,8 +284,13 @@ impl Reward for ToyReward {
     fn name(&self) -> String {
         "toy".into()
     }
-    fn reward(&self, objects: &[Box<dyn ClassPosterior>]) -> f64 {
-        objects[0].expected_lambda()[0]
+    fn reward(&self, objects: &[Box<dyn ClassPosterior>], accuracy: Accuracy) -> WithError<f64> {
+        let p = objects[0].expected_lambda(accuracy);
+        WithError {
+            value: p.value[0],
+            error: p.error,
+            evaluations: p.evaluations,
+        }
     }
 }
 
@@ -310,16 +324,23 @@ fn mcts_finds_the_exhaustive_optimum_and_myopic_the_greedy_action() -> TestResul
         samples: 1,
         simulations: 3000,
         exploration: 1.0,
+        tie: search::DEFAULT_TIE,
     };
     let d = decide(&root, &actions, &ToyReward, &mcts, &mut rng)?;
     assert_eq!(d.action, 1, "{:?}", d.values);
+    // Exact rewards: no error, and the leader is apart.
+    assert!(d.errors.iter().all(|&e| e == 0.0), "{:?}", d.errors);
+    assert_eq!(d.settlement, Settlement::Settled);
     assert!(
         (d.values[1] - best.0).abs() < 0.2,
         "{:?} vs {}",
         d.values,
         best.0
     );
-    let myopic = Planner::Myopic { samples: 1 };
+    let myopic = Planner::Myopic {
+        samples: 1,
+        tie: search::DEFAULT_TIE,
+    };
     assert_eq!(
         decide(&root, &actions, &ToyReward, &myopic, &mut rng)?.action,
         0
@@ -371,6 +392,7 @@ fn beliefs_may_bring_their_own_actions() -> TestResult {
         samples: 1,
         simulations: 200,
         exploration: 1.0,
+        tie: search::DEFAULT_TIE,
     };
     let d = decide(&root, &actions, &ToyReward, &mcts, &mut rng)?;
     assert_eq!((d.action, d.values.len()), (0, 1));
@@ -391,5 +413,124 @@ fn beliefs_may_bring_their_own_actions() -> TestResult {
         );
     }
     assert!(seen.iter().all(|h| h[0] == 2));
+    Ok(())
+}
+
+/// A belief whose one object's class posterior after action a is the
+/// a-th of a list (the root: none seen).
+#[derive(Clone)]
+struct Fixed(Arc<Vec<LogisticGaussian>>, Option<usize>);
+
+impl PlanningBelief for Fixed {
+    fn predict(&self, motion: &Pose2, _: &mut dyn Rng) -> Result<Self> {
+        Ok(Fixed(self.0.clone(), Some(motion.x as usize)))
+    }
+    fn class_posteriors(&self) -> Result<Vec<Box<dyn ClassPosterior>>> {
+        let a = self.1.unwrap_or(0);
+        Ok(vec![Box::new(self.0[a].clone())])
+    }
+}
+
+/// On problems whose exact rewards are known (converged references), the
+/// decision is the exact argmax whenever the exact gap exceeds the tie
+/// tolerance, and within the tolerance of it when reported a tie. The
+/// actions' posteriors differ by gaps from 10⁻⁵ to 10⁻², spanning the
+/// errors at the search's accuracy, so that most need refinement.
+#[test]
+fn settled_decisions_are_the_exact_argmax() -> TestResult {
+    let tie = 1e-4;
+    let reference = Accuracy {
+        tolerance: 1e-7,
+        max_evaluations: 1 << 22,
+    };
+    let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+    let (mut settled, mut ties, mut close, mut refined) = (0, 0, 0, 0);
+    for trial in 0..12 {
+        // m = 3, eigenvalues up to ~20: wide enough that the search's
+        // accuracy leaves errors near 1e-4.
+        let scale = 2.0 + trial as f64;
+        let posteriors: Vec<LogisticGaussian> = (0..4)
+            .map(|_| {
+                let shrink = 1.0 + 10f64.powf(rng.random_range(-5.0..-2.0));
+                let cov = DMatrix::from_row_slice(2, 2, &[scale, 0.4, 0.4, 0.7 * scale]) / shrink;
+                LogisticGaussian::new(vec![0.5, -0.3], cov)
+            })
+            .collect::<Result<_>>()?;
+        let exact: Vec<f64> = posteriors
+            .iter()
+            .map(|lg| {
+                let h = lg.entropy(reference);
+                assert!(h.met, "reference not converged: {h:?}");
+                -h.value
+            })
+            .collect();
+        let mut sorted = exact.clone();
+        sorted.sort_by(|a, b| b.total_cmp(a));
+        let best = sorted[0];
+        let gap = sorted[0] - sorted[1];
+        let actions: Vec<Pose2> = (0..4).map(|a| Pose2::new(a as f64, 0.0, 0.0)).collect();
+        let root = Fixed(Arc::new(posteriors), None);
+        let planner = Planner::Myopic { samples: 2, tie };
+        let d = decide(&root, &actions, &R1 { r_max: 500.0 }, &planner, &mut rng)?;
+        for (v, (e, x)) in d.values.iter().zip(d.errors.iter().zip(&exact)) {
+            assert!((v - x).abs() <= *e + 1e-12, "{v} ± {e} vs exact {x}");
+        }
+        // The same search without refinement (everything a tie).
+        let unrefined = Planner::Myopic {
+            samples: 2,
+            tie: f64::MAX,
+        };
+        let first = decide(&root, &actions, &R1 { r_max: 500.0 }, &unrefined, &mut rng)?;
+        if d.errors[d.action] < first.errors[d.action] {
+            refined += 1;
+        }
+        match d.settlement {
+            Settlement::Settled => {
+                settled += 1;
+                assert_eq!(exact[d.action], best, "trial {trial}: {d:?} vs {exact:?}");
+            }
+            Settlement::Tie => {
+                ties += 1;
+                assert!(
+                    best - exact[d.action] <= tie,
+                    "trial {trial}: {d:?} vs {exact:?}"
+                );
+            }
+            Settlement::Unsettled => panic!("trial {trial} unsettled: {d:?}"),
+        }
+        if gap > tie {
+            assert_eq!(
+                d.settlement,
+                Settlement::Settled,
+                "trial {trial}, gap {gap}"
+            );
+        }
+        if gap < 1e-3 {
+            close += 1;
+        }
+    }
+    // The trials span both outcomes, gaps near the search's errors, and
+    // decisions that needed refinement.
+    assert!(
+        settled > 0 && ties > 0 && close > 3 && refined > 1,
+        "{settled} {ties} {close} {refined}"
+    );
+    Ok(())
+}
+
+/// Two actions of equal exact value are a tie, not a settled leader.
+#[test]
+fn equal_values_are_a_tie() -> TestResult {
+    let lg = LogisticGaussian::new(vec![0.2, 0.1], DMatrix::identity(2, 2) * 3.0)?;
+    let root = Fixed(Arc::new(vec![lg.clone(), lg]), None);
+    let actions: Vec<Pose2> = (0..2).map(|a| Pose2::new(a as f64, 0.0, 0.0)).collect();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let planner = Planner::Myopic {
+        samples: 1,
+        tie: 1e-6,
+    };
+    let d = decide(&root, &actions, &R1 { r_max: 500.0 }, &planner, &mut rng)?;
+    assert_eq!(d.settlement, Settlement::Tie, "{d:?}");
+    assert!(d.errors.iter().all(|&e| e <= 1e-6), "{d:?}");
     Ok(())
 }

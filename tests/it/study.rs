@@ -53,12 +53,12 @@ fn a_study_writes_its_results_and_reproduces_them() {
         let mut lines = text.lines();
         assert_eq!(
             lines.next().unwrap(),
-            "run,step,method,reward,msde,entropy_sum,step_seconds,robot_x,robot_y,robot_yaw"
+            "run,step,method,reward,decision,msde,entropy_sum,step_seconds,robot_x,robot_y,robot_yaw"
         );
         assert_eq!(lines.count(), 2 * 10, "{name}: one row per run and step");
         assert_eq!(
-            without_times(&text, 6),
-            without_times(&read(&b.out.join(name)), 6)
+            without_times(&text, 7),
+            without_times(&read(&b.out.join(name)), 7)
         );
     }
     for name in [
@@ -82,7 +82,7 @@ fn a_study_writes_its_results_and_reproduces_them() {
         weu.lines()
             .map(|l| l.split(',').collect::<Vec<_>>())
             .find(|f| f[0] == run && f[1] == step)
-            .unwrap()[4]
+            .unwrap()[5]
             .parse()
             .unwrap()
     };
@@ -103,7 +103,7 @@ fn a_study_writes_its_results_and_reproduces_them() {
         text.lines()
             .map(|l| l.split(',').collect::<Vec<_>>())
             .find(|f| f[0] == run && f[1] == "10")
-            .unwrap()[4]
+            .unwrap()[5]
             .parse()
             .unwrap()
     };
@@ -345,6 +345,11 @@ fn planning_methods_drive_their_own_runs() {
             rows.iter().all(|r| r[3].parse::<f64>().is_ok()),
             "{name}: reward column"
         );
+        assert!(
+            rows.iter()
+                .all(|r| ["settled", "tie", "unsettled"].contains(&r[4])),
+            "{name}: decision column"
+        );
         let log = eusbsp::io::measurement_log::MeasurementLog::read(
             &a.out.join(format!("run-1.{name}.measurements.jsonl")),
         )
@@ -352,8 +357,8 @@ fn planning_methods_drive_their_own_runs() {
         assert_eq!(log.steps.len(), 4);
         // Same seed, same choices: the runs reproduce (step times aside).
         assert_eq!(
-            without_times(&text, 6),
-            without_times(&read(&b.out.join(format!("{name}.csv"))), 6)
+            without_times(&text, 7),
+            without_times(&read(&b.out.join(format!("{name}.csv"))), 7)
         );
     }
     // The inference-only method follows the study's fixed trajectory.

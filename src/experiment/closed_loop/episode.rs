@@ -6,9 +6,10 @@ use crate::experiment::closed_loop::config::{InferenceSpec, MethodSpec, StudyCon
 use crate::io::measurement_log::MeasurementLog;
 use crate::io::posterior_log::PosteriorStep;
 use crate::math::geometry::Pose2;
+use crate::math::simplex::lg::Accuracy;
 use crate::planning::{
     decide, HybridContext, HybridPrediction, JlpContext, JlpPrediction, Planner, PlanningBelief,
-    PredictionContext,
+    PredictionContext, Settlement,
 };
 use crate::viz::record::{MethodStep, PlanRecord, StepObserver};
 use crate::worlds::ClosedLoopWorld;
@@ -23,6 +24,8 @@ pub struct ClosedLoop {
     pub posterior: Vec<PosteriorStep>,
     pub rewards: Vec<f64>,
     pub actions: Vec<String>,
+    /// Whether each step's decision was settled by its rewards' errors.
+    pub decisions: Vec<Settlement>,
 }
 
 /// An inference a closed loop can plan with.
@@ -204,6 +207,7 @@ fn drive<I: LoopInference>(
         posterior: Vec::new(),
         rewards: Vec::new(),
         actions: Vec::new(),
+        decisions: Vec::new(),
     };
     let mut robot = Pose2::from(world.header().prior.robot.mean);
     for _ in 0..steps {
@@ -226,7 +230,12 @@ fn drive<I: LoopInference>(
         let mut posterior = inference.step(&step)?;
         posterior.step_seconds = started.elapsed().as_secs_f64();
         posterior.method = name.to_string();
-        let value = reward.reward(&inference.planning_belief()?.class_posteriors()?);
+        let value = reward
+            .reward(
+                &inference.planning_belief()?.class_posteriors()?,
+                Accuracy::PLANNING,
+            )
+            .value;
         observer.observe(&MethodStep {
             method: name,
             measured: &step,
@@ -237,12 +246,15 @@ fn drive<I: LoopInference>(
                 names: &names,
                 targets: motions.iter().map(|m| robot.compose(m)).collect(),
                 values: &decision.values,
+                errors: &decision.errors,
+                settlement: decision.settlement.name(),
                 chosen: decision.action,
             }),
         })?;
         robot = Pose2::from(posterior.robot.mean);
         out.rewards.push(value);
         out.actions.push(action.clone());
+        out.decisions.push(decision.settlement);
         out.log.steps.push(step);
         out.posterior.push(posterior);
     }

@@ -17,6 +17,9 @@ pub struct MethodRow {
     /// The planner's reward of the belief after the step (planning methods).
     #[serde(serialize_with = "optional_number")]
     pub reward: Option<f64>,
+    /// Whether the step's decision was settled, a tie or unsettled
+    /// (planning methods).
+    pub decision: Option<&'static str>,
     /// Mean MSDE over the objects seen so far (NaN, written empty, before the first).
     #[serde(serialize_with = "number")]
     pub msde: f64,
@@ -40,6 +43,7 @@ impl MethodRow {
             step: s.step,
             method: method.to_string(),
             reward: None,
+            decision: None,
             msde: s.msde_mean(),
             entropy_sum: s.entropy_sum(),
             step_seconds: s.step_seconds,

@@ -309,7 +309,10 @@ fn run_once(
                 run.observed
                     .insert(name.clone(), observed_objects(&episode.log));
             }
-            (episode.posterior, Some(episode.rewards))
+            (
+                episode.posterior,
+                Some((episode.rewards, episode.decisions)),
+            )
         } else {
             let log = log
                 .as_ref()
@@ -351,7 +354,10 @@ fn run_once(
             .extend(object_rows(run_seed, &name, &posterior, &truth));
         run.rows[i].extend(posterior.iter().enumerate().map(|(t, s)| {
             let mut row = MethodRow::of(run_seed, &name, s);
-            row.reward = rewards.as_ref().and_then(|r| r.get(t).copied());
+            if let Some((rewards, decisions)) = &rewards {
+                row.reward = rewards.get(t).copied();
+                row.decision = decisions.get(t).map(|d| d.name());
+            }
             row
         }));
         context.tick();

@@ -5,7 +5,8 @@ use super::{sample_categorical, sample_normal, PlanningBelief, PredictionContext
 use crate::graph::Key;
 use crate::math::geometry::perturb;
 use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
-use crate::planning::reward::{Categorical, ClassPosterior};
+use crate::math::simplex::lg::Accuracy;
+use crate::planning::reward::{Categorical, ClassPosterior, WithError};
 use crate::Result;
 use rand::{Rng, RngExt};
 use std::sync::Arc;
@@ -44,17 +45,25 @@ pub struct HybridPrediction {
 pub struct Particles(pub Vec<Vec<f64>>);
 
 impl ClassPosterior for Particles {
-    fn expected_lambda(&self) -> Vec<f64> {
+    fn expected_lambda(&self, _: Accuracy) -> WithError<Vec<f64>> {
         let m = self.0.first().map_or(0, Vec::len);
         let n = self.0.len().max(1) as f64;
-        (0..m)
-            .map(|c| self.0.iter().map(|p| p[c]).sum::<f64>() / n)
-            .collect()
+        WithError::exact(
+            (0..m)
+                .map(|c| self.0.iter().map(|p| p[c]).sum::<f64>() / n)
+                .collect(),
+        )
     }
-    fn entropy(&self) -> f64 {
+    /// H of the fit, to `accuracy`; NaN (with an infinite error) where the
+    /// fit fails.
+    fn entropy(&self, accuracy: Accuracy) -> WithError<f64> {
         crate::math::simplex::cloud::particle_lg_fit(&self.0)
-            .map(|lg| ClassPosterior::entropy(&lg))
-            .unwrap_or(f64::NAN)
+            .map(|lg| ClassPosterior::entropy(&lg, accuracy))
+            .unwrap_or(WithError {
+                value: f64::NAN,
+                error: f64::INFINITY,
+                evaluations: 0,
+            })
     }
 }
 

@@ -14,6 +14,10 @@ pub struct PlanRecord<'a> {
     pub names: &'a [String],
     pub targets: Vec<Pose2>,
     pub values: &'a [f64],
+    /// The values' error bounds.
+    pub errors: &'a [f64],
+    /// Whether the decision was settled, a tie or unsettled.
+    pub settlement: &'static str,
     pub chosen: usize,
 }
 

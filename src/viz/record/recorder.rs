@@ -552,13 +552,14 @@ impl Recorder {
             let values: Vec<String> = plan
                 .names
                 .iter()
-                .zip(plan.values)
-                .map(|(n, v)| format!("{n} {v:.3}"))
+                .zip(plan.values.iter().zip(plan.errors))
+                .map(|(n, (v, e))| format!("{n} {v:.3} ± {e:.1e}"))
                 .collect();
             self.event(
                 "DEBUG",
                 format!(
-                    "step {k}: {method} chose {name} (values: {})",
+                    "step {k}: {method} chose {name}, {} (values: {})",
+                    plan.settlement,
                     values.join(", ")
                 ),
             )?;
