@@ -2,7 +2,9 @@
 
 use crate::math::simplex::lg::{Accuracy, Estimate, LogisticGaussian};
 use crate::math::simplex::shannon_entropy;
+use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
+use std::sync::{Arc, Mutex};
 
 /// A value with the estimated absolute error of its computation (0 where
 /// it is closed-form), and the integrand evaluations it cost.
@@ -51,6 +53,73 @@ impl ClassPosterior for LogisticGaussian {
     }
     fn entropy(&self, accuracy: Accuracy) -> WithError<f64> {
         LogisticGaussian::entropy(self, accuracy).into()
+    }
+}
+
+/// A logistic-Gaussian that keeps what it computed, per accuracy asked, so
+/// that the predicted beliefs sharing it (an object whose l-λ marginal a
+/// step left bit-identical) compute each quantity once. A quantity
+/// recomputed would be the same bits: sharing changes no result.
+#[derive(Clone)]
+pub struct Memoised(Arc<MemoisedLg>);
+
+struct MemoisedLg {
+    lg: LogisticGaussian,
+    entropy: Mutex<Vec<(Accuracy, WithError<f64>)>>,
+    expected_lambda: Mutex<Vec<(Accuracy, WithError<Vec<f64>>)>>,
+}
+
+impl Memoised {
+    pub fn new(lg: LogisticGaussian) -> Self {
+        Memoised(Arc::new(MemoisedLg {
+            lg,
+            entropy: Mutex::new(Vec::new()),
+            expected_lambda: Mutex::new(Vec::new()),
+        }))
+    }
+
+    /// Whether this is LG(mean, cov), bit for bit.
+    pub fn is(&self, mean: &[f64], cov: &DMatrix<f64>) -> bool {
+        self.0.lg.mean_logit() == mean && self.0.lg.cov_logit() == cov
+    }
+}
+
+/// The value memoised at `accuracy`, or computed (and then kept) by
+/// `compute`; a computation repeated for a memo no longer there (a
+/// poisoned lock) gives the same value. A memoised value costs no
+/// evaluations.
+fn memoised<T: Clone>(
+    memo: &Mutex<Vec<(Accuracy, WithError<T>)>>,
+    accuracy: Accuracy,
+    compute: impl FnOnce() -> WithError<T>,
+) -> WithError<T> {
+    let kept = memo.lock().ok().and_then(|m| {
+        m.iter()
+            .find(|(a, _)| *a == accuracy)
+            .map(|(_, v)| WithError {
+                evaluations: 0,
+                ..v.clone()
+            })
+    });
+    kept.unwrap_or_else(|| {
+        let value = compute();
+        if let Ok(mut m) = memo.lock() {
+            m.push((accuracy, value.clone()));
+        }
+        value
+    })
+}
+
+impl ClassPosterior for Memoised {
+    fn expected_lambda(&self, accuracy: Accuracy) -> WithError<Vec<f64>> {
+        memoised(&self.0.expected_lambda, accuracy, || {
+            ClassPosterior::expected_lambda(&self.0.lg, accuracy)
+        })
+    }
+    fn entropy(&self, accuracy: Accuracy) -> WithError<f64> {
+        memoised(&self.0.entropy, accuracy, || {
+            ClassPosterior::entropy(&self.0.lg, accuracy)
+        })
     }
 }
 
@@ -169,7 +238,7 @@ impl Reward for R2 {
 /// The most |H(p) − H(p̂)| for a p within `error` of p̂ in every entry:
 /// per entry, the largest change of the convex q ln q over the interval,
 /// found at its ends or at its minimum 1/e (the true q lies in [0, 1]).
-fn shannon_entropy_error(p: &[f64], error: f64) -> f64 {
+pub(in crate::planning) fn shannon_entropy_error(p: &[f64], error: f64) -> f64 {
     if error == 0.0 {
         return 0.0;
     }

@@ -534,3 +534,97 @@ fn equal_values_are_a_tie() -> TestResult {
     assert!(d.errors.iter().all(|&e| e <= 1e-6), "{d:?}");
     Ok(())
 }
+
+/// R2's error bound against brute force: per entry, the largest change of
+/// q ln q over a fine grid of the interval (the bound is that maximum, to
+/// the grid's resolution); and no vector within the error moves H more.
+#[test]
+fn shannon_entropy_error_is_the_largest_change() -> TestResult {
+    use crate::math::simplex::shannon_entropy;
+    use crate::planning::reward::shannon_entropy_error;
+    let f = |q: f64| if q > 0.0 { q * q.ln() } else { 0.0 };
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    for _ in 0..200 {
+        let m = rng.random_range(2..6);
+        let raw: Vec<f64> = (0..m)
+            .map(|_| rng.random_range(0.0..1.0f64).powi(3))
+            .collect();
+        let total: f64 = raw.iter().sum();
+        let p: Vec<f64> = raw.iter().map(|v| v / total).collect();
+        let e = 10f64.powf(rng.random_range(-6.0..-0.5));
+        let bound = shannon_entropy_error(&p, e);
+        let brute: f64 = p
+            .iter()
+            .map(|&v| {
+                let (low, high) = ((v - e).max(0.0), (v + e).min(1.0));
+                (0..=20_000)
+                    .map(|k| low + (high - low) * k as f64 / 20_000.0)
+                    .map(|q| (f(q) - f(v)).abs())
+                    .fold(0.0, f64::max)
+            })
+            .sum();
+        // The grid misses the maximum by at most its step times the slope.
+        assert!(
+            bound >= brute && bound - brute <= 1e-3 * bound + 1e-12,
+            "{p:?} ± {e}: {bound} vs {brute}"
+        );
+        for _ in 0..20 {
+            let q: Vec<f64> = p
+                .iter()
+                .map(|&v| (v + rng.random_range(-e..e)).clamp(0.0, 1.0))
+                .collect();
+            let change = (shannon_entropy(&q) - shannon_entropy(&p)).abs();
+            assert!(change <= bound + 1e-15, "{change} > {bound}");
+        }
+    }
+    Ok(())
+}
+
+/// A predicted JLP belief shares its parent's class posterior for an
+/// object its step left bit-identical, with what it computed; every
+/// reward equals one of fresh logistic-Gaussians of the belief's own
+/// marginals, bit for bit.
+#[test]
+fn predicted_beliefs_share_unchanged_posteriors() -> TestResult {
+    let root = jlp_state(2)?;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+    let reward = R1 { r_max: 500.0 };
+    let mut belief = root.predict(&Pose2::new(1.0, 0.0, 0.0), &mut rng)?;
+    let (mut shared, mut fresh) = (0, 0);
+    for depth in 0..12 {
+        let posteriors = belief.class_posteriors()?;
+        let values = belief.belief.values();
+        let rebuilt: Vec<Box<dyn ClassPosterior>> = belief
+            .objects
+            .iter()
+            .map(|o| match belief.llambda.get(o) {
+                Some(&k) => Ok(Box::new(LogisticGaussian::new(
+                    values.vector(k)?.iter().copied().collect(),
+                    belief.belief.marginal(k)?,
+                )?) as Box<dyn ClassPosterior>),
+                None => belief.context.shared.prior_posterior(),
+            })
+            .collect::<Result<_>>()?;
+        // Each object's first ask: free where inherited, and the same bits.
+        for (p, r) in posteriors.iter().zip(&rebuilt) {
+            let (first, own) = (p.entropy(Accuracy::PLANNING), r.entropy(Accuracy::PLANNING));
+            assert_eq!((first.value, first.error), (own.value, own.error));
+            if first.evaluations == 0 && own.evaluations > 0 {
+                shared += 1;
+            } else {
+                fresh += 1;
+            }
+        }
+        let (a, b) = (
+            reward.reward(&posteriors, Accuracy::PLANNING),
+            reward.reward(&rebuilt, Accuracy::PLANNING),
+        );
+        assert_eq!((a.value, a.error), (b.value, b.error), "depth {depth}");
+        let turn = if depth % 3 == 0 { 0.6 } else { 0.0 };
+        belief = belief.predict(&Pose2::new(1.0, 0.0, turn), &mut rng)?;
+    }
+    // Both happen along the path: steps that see nothing, and steps
+    // that see an object or move the pose estimate of a seen one.
+    assert!(shared > 0 && fresh > 0, "{shared} {fresh}");
+    Ok(())
+}

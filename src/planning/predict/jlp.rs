@@ -11,11 +11,11 @@ use crate::math::geometry::perturb;
 use crate::math::geometry::{relative_pose, Pose2, Viewpoint};
 use crate::math::simplex::inverse_logit;
 use crate::math::simplex::lg::LogisticGaussian;
-use crate::planning::reward::ClassPosterior;
+use crate::planning::reward::{ClassPosterior, Memoised};
 use crate::{Error, Result};
 use rand::Rng;
 use std::collections::BTreeMap;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 /// What JLP prediction needs besides the belief.
 pub struct JlpContext {
@@ -72,6 +72,14 @@ pub struct JlpPrediction {
     /// The object ids of the belief's object poses.
     pub objects: Vec<u32>,
     pub context: Arc<JlpContext>,
+    /// The class posteriors `class_posteriors` built for this belief; a
+    /// belief predicted from it starts from them.
+    posteriors: Arc<Mutex<BTreeMap<u32, Memoised>>>,
+    /// Those of the belief this one was predicted from: an object whose
+    /// l-λ marginal the step left bit-identical (none of the step's
+    /// measurements reaches it) shares its parent's, with what they
+    /// computed.
+    inherited: Arc<BTreeMap<u32, Memoised>>,
 }
 
 impl JlpPrediction {
@@ -92,6 +100,8 @@ impl JlpPrediction {
             step,
             objects,
             context,
+            posteriors: Arc::default(),
+            inherited: Arc::default(),
         })
     }
 
@@ -141,6 +151,13 @@ impl PlanningBelief for JlpPrediction {
         let moved = x.compose(&perturb(motion, &ctx.motion_sigmas, rng));
         let (k0, k1) = (Key::Robot(self.step), Key::Robot(self.step + 1));
         let mut next = self.clone();
+        next.inherited = Arc::new(
+            self.posteriors
+                .lock()
+                .map(|p| p.clone())
+                .unwrap_or_default(),
+        );
+        next.posteriors = Arc::default();
         let mut factors = FactorGraph::new();
         let mut new = Values::new();
         let mut old = vec![k0];
@@ -217,10 +234,20 @@ impl PlanningBelief for JlpPrediction {
         self.objects
             .iter()
             .map(|o| match self.llambda.get(o) {
-                Some(&k) => Ok(Box::new(LogisticGaussian::new(
-                    values.vector(k)?.iter().copied().collect(),
-                    self.belief.marginal(k)?,
-                )?) as Box<dyn ClassPosterior>),
+                Some(&k) => {
+                    let (mean, cov) = (values.vector(k)?, self.belief.marginal(k)?);
+                    let posterior = match self.inherited.get(o) {
+                        Some(p) if p.is(mean.as_slice(), &cov) => p.clone(),
+                        _ => Memoised::new(LogisticGaussian::new(
+                            mean.iter().copied().collect(),
+                            cov,
+                        )?),
+                    };
+                    if let Ok(mut built) = self.posteriors.lock() {
+                        built.insert(*o, posterior.clone());
+                    }
+                    Ok(Box::new(posterior) as Box<dyn ClassPosterior>)
+                }
                 None => self.context.shared.prior_posterior(),
             })
             .collect()
