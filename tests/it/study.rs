@@ -361,6 +361,16 @@ fn planning_methods_drive_their_own_runs() {
             without_times(&read(&b.out.join(format!("{name}.csv"))), 7)
         );
     }
+    // summary.csv counts the decisions of planning methods only.
+    for row in &a.report.summary {
+        let counted = row.decisions_settled.zip(row.decisions_tied);
+        if row.method == "jlp" {
+            assert_eq!(counted, None);
+        } else {
+            let (settled, tied) = counted.unwrap();
+            assert!(settled + tied <= row.runs, "{row:?}");
+        }
+    }
     // The inference-only method follows the study's fixed trajectory.
     assert_eq!(read(&a.out.join("jlp.csv")).lines().count(), 1 + 20);
     assert!(a.out.join("trajectories-run-1.png").is_file());

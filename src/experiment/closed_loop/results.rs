@@ -74,6 +74,10 @@ pub struct SummaryRow {
     pub reward_std: f64,
     #[serde(serialize_with = "plain")]
     pub step_seconds_median: f64,
+    /// Of the runs' decisions at this step, how many were settled and how
+    /// many ties (the rest unsettled); empty for inference-only methods.
+    pub decisions_settled: Option<usize>,
+    pub decisions_tied: Option<usize>,
 }
 
 /// One row of `objects.csv`: an object seen by a method at a run and step.
@@ -143,9 +147,19 @@ pub(super) fn summarise(method: &str, rows: &[MethodRow]) -> Result<Vec<SummaryR
                 step_seconds_median: median(
                     &mut rs.iter().map(|r| r.step_seconds).collect::<Vec<_>>(),
                 ),
+                decisions_settled: decisions(&rs, "settled"),
+                decisions_tied: decisions(&rs, "tie"),
             }
         })
         .collect())
+}
+
+/// How many of `rows` hold the decision `outcome`; `None` where none holds
+/// a decision.
+fn decisions(rows: &[&MethodRow], outcome: &str) -> Option<usize> {
+    rows.iter()
+        .any(|r| r.decision.is_some())
+        .then(|| rows.iter().filter(|r| r.decision == Some(outcome)).count())
 }
 
 /// Paired final differences of every method against each method after it
