@@ -11,6 +11,9 @@
 //! - [`Planner`]: exhaustive myopic search and Monte-Carlo tree search (UCT,
 //!   horizon L, N_s sampled measurement sets per action node, a budget of
 //!   simulations), maximising the expected cumulative reward (Alg. 6.2/6.4).
+//!   Every reward carries its numerical error; a [`Decision`] refines the
+//!   rewards of the actions overlapping the leader and says whether it is
+//!   settled, a tie or unsettled ([`Settlement`]).
 //!
 //! May use `math`, `graph`, `models`, `io` and `beliefs`.
 

@@ -125,7 +125,7 @@ pub struct Decision {
     pub action: usize,
     /// Expected cumulative reward per action (NaN where never tried).
     pub values: Vec<f64>,
-    /// The error bound of each value (NaN where never tried).
+    /// The estimated numerical error of each value (NaN where never tried).
     pub errors: Vec<f64>,
     pub settlement: Settlement,
 }
@@ -157,9 +157,11 @@ impl Settlement {
 const SEARCH_ACCURACY: Accuracy = Accuracy::PLANNING;
 /// The finest a decision refines a reward to: the prior's summary's.
 const FINEST_ACCURACY: Accuracy = Summarised::ACCURACY;
-/// The most integrand evaluations a decision's refinement may spend:
-/// about 0.3 s at m = 5 (2^14 ≈ 1 ms, [`Accuracy::PLANNING`]).
-const REFINEMENT_EVALUATIONS: usize = 1 << 22;
+/// The least integrand evaluations a decision's refinement may spend
+/// (about 4 ms at m = 5, 2^14 ≈ 1 ms at [`Accuracy::PLANNING`]); beyond
+/// it, as many as the search itself spent, so that settling at most
+/// doubles a decision's quadrature.
+const MIN_REFINEMENT_EVALUATIONS: usize = 1 << 16;
 
 /// Picks the action that maximises the expected cumulative reward from
 /// `belief`: an index into the belief's available actions, or into
@@ -283,6 +285,8 @@ impl Terms<'_> {
     /// (largest count·error first) until the leader separates, the overlap
     /// is a tie, or refinement is spent.
     fn settle(mut self, visits: &[u32], tie: f64) -> Result<Decision> {
+        let searched: usize = self.terms.iter().map(|t| t.reward.evaluations).sum();
+        let budget = searched.max(MIN_REFINEMENT_EVALUATIONS);
         let mut spent = 0;
         loop {
             let (values, errors) = self.values(visits);
@@ -298,7 +302,7 @@ impl Terms<'_> {
                 .all(|&a| lead - values[a] + lead_error + errors[a] <= tie)
             {
                 Some(Settlement::Tie)
-            } else if spent >= REFINEMENT_EVALUATIONS {
+            } else if spent >= budget {
                 Some(Settlement::Unsettled)
             } else {
                 None
@@ -320,13 +324,13 @@ impl Terms<'_> {
                 })
                 .collect();
             if order.is_empty() {
-                spent = REFINEMENT_EVALUATIONS;
+                spent = budget;
                 continue;
             }
             let weight = |t: &Term| t.count as f64 * t.reward.error;
             order.sort_by(|&i, &j| weight(&self.terms[j]).total_cmp(&weight(&self.terms[i])));
             for i in order {
-                if spent >= REFINEMENT_EVALUATIONS {
+                if spent >= budget {
                     break;
                 }
                 let t = &mut self.terms[i];
