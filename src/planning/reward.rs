@@ -7,7 +7,10 @@ use serde::{Deserialize, Serialize};
 use std::sync::{Arc, Mutex};
 
 /// A value with the estimated absolute error of its computation (0 where
-/// it is closed-form), and the integrand evaluations it cost.
+/// it is closed-form), and the integrand evaluations it cost. Unlike an
+/// [`Estimate`], which is one integral with its scheme and tolerance, this
+/// is what a reward combines: several objects' values, some exact, with
+/// their errors propagated.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WithError<T> {
     pub value: T,

@@ -628,3 +628,30 @@ fn predicted_beliefs_share_unchanged_posteriors() -> TestResult {
     assert!(shared > 0 && fresh > 0, "{shared} {fresh}");
     Ok(())
 }
+
+/// A tie tolerance that is negative or not finite is refused, naming the
+/// field.
+#[test]
+fn a_bad_tie_tolerance_names_its_field() {
+    for tie in [-1e-3, f64::NAN, f64::INFINITY] {
+        let planners = [
+            Planner::Myopic { samples: 5, tie },
+            Planner::Mcts {
+                horizon: 3,
+                samples: 2,
+                simulations: 10,
+                exploration: 1.0,
+                tie,
+            },
+        ];
+        for planner in planners {
+            match planner.validate("study.planner") {
+                Err(crate::Error::Invalid { field, .. }) => {
+                    assert_eq!(field, "study.planner.tie")
+                }
+                other => panic!("{tie}: {other:?}"),
+            }
+        }
+    }
+    assert!(Planner::default().validate("study.planner").is_ok());
+}
